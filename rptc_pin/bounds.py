@@ -1,0 +1,260 @@
+"""Automatic bounds γ1, γ2 of M⁻¹(q), eqs. (14)–(17).
+
+The paper needs constants with γ1 ≤ λmin(M⁻¹(q)) and λmax(M⁻¹(q)) ≤ γ2 for every posture q
+(eq. (15) prints a norm; the bound on ‖E‖ of (16)–(17) needs the eigenvalue bounds, see
+``docs/paper-notes.md``). Then
+
+    M0 = 2/(γ1 + γ2) · I        (14)
+    σ  = (γ2 − γ1)/(γ1 + γ2)    (17)
+
+and ‖E‖ = ‖I − M0·M⁻¹(q)‖ ≤ σ (16) for every q whose M⁻¹ eigenvalues lie in [γ1, γ2].
+
+Since λ(M⁻¹) = 1/λ(M): γ1 = 1 / max_q λmax(M(q)) and γ2 = 1 / min_q λmin(M(q)).
+
+How they are found:
+
+1. uniform samples of q inside the joint limits (continuous joints over one turn), M(q) from
+   Pinocchio's CRBA, eigenvalues of all samples at once (batched ``eigvalsh``);
+2. local refinement (bounded L-BFGS-B) from the few worst samples of each extreme, so the
+   extremes are found, not just approximated;
+3. over the uncertainty set (every body's mass and inertia scaled within [1 − p, 1 + p]):
+   M(q) = A + Σ_k s_k M_k(q) with the armature A fixed and each body's contribution M_k(q)
+   positive semi-definite, so M grows monotonically (Loewner order) with every s_k. The
+   extremes over the box are therefore at its two corners: λmax at all s_k = 1 + p, λmin at
+   all s_k = 1 − p. No sampling of the factors is needed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import BoundsError, ConfigError
+from .model_pair import ModelPair, scale_model
+from .robot import Robot
+
+__all__ = ["InertiaBounds", "compute_bounds", "mass_matrices", "sample_postures"]
+
+
+def sample_postures(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None) -> np.ndarray:
+    """Uniform postures inside [lower, upper], (samples, n)."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(lower, upper, size=(samples, len(lower)))
+
+
+def mass_matrices(model: pin.Model, qs: np.ndarray) -> np.ndarray:
+    """M(q) for each row of ``qs`` (CRBA, symmetrised), (N, n, n)."""
+    data = model.createData()
+    n = model.nv
+    out = np.empty((qs.shape[0], n, n))
+    crba = pin.crba
+    for k in range(qs.shape[0]):
+        out[k] = crba(model, data, qs[k])
+    iu = np.triu_indices(n, 1)
+    out[:, iu[1], iu[0]] = out[:, iu[0], iu[1]]  # CRBA fills the upper triangle
+    return out
+
+
+def _eig_extreme(model: pin.Model, data: pin.Data, q: np.ndarray, which: int) -> float:
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    return float(np.linalg.eigvalsh(M)[which])
+
+
+def _refine(
+    model: pin.Model,
+    starts: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    which: int,
+    sense: float,
+) -> tuple[float, np.ndarray]:
+    """Minimise ``sense · λ_which(M(q))`` from each start; best (value, q) in the original sense."""
+    from scipy.optimize import minimize
+
+    data = model.createData()
+    best_val, best_q = np.inf, starts[0]
+    for q0 in starts:
+        res = minimize(
+            lambda q: sense * _eig_extreme(model, data, q, which),
+            q0,
+            method="L-BFGS-B",
+            bounds=list(zip(lower, upper, strict=True)),
+            options={"maxiter": 200, "ftol": 1e-14, "gtol": 1e-10},
+        )
+        val = sense * _eig_extreme(model, data, res.x, which)
+        val0 = sense * _eig_extreme(model, data, q0, which)
+        if val0 < val:  # never worse than the sample itself
+            val, res.x = val0, q0
+        if val < best_val:
+            best_val, best_q = val, np.array(res.x)
+    return sense * best_val, best_q
+
+
+@dataclass(frozen=True)
+class InertiaBounds:
+    """Eigenvalue bounds of M⁻¹ over the joint space and what follows from them.
+
+    Attributes:
+        gamma1: sampled and refined min over q of λmin(M⁻¹(q)), no margin [1/(kg·m²)].
+        gamma2: sampled and refined max over q of λmax(M⁻¹(q)), no margin [1/(kg·m²)].
+        q_gamma1, q_gamma2: postures where those extremes were found, (n,).
+        samples: number of sampled postures.
+        uncertainty: p of the uncertainty set the bounds cover (0: the model alone).
+        margin: relative safety margin: the bounds used are γ1(1 − margin), γ2(1 + margin).
+        E_max_true: max over samples of ‖I − M0·M_true⁻¹(q)‖ for a given true plant, or None.
+        q_E_max: posture of ``E_max_true``.
+    """
+
+    gamma1: float
+    gamma2: float
+    q_gamma1: np.ndarray
+    q_gamma2: np.ndarray
+    samples: int
+    uncertainty: float = 0.0
+    margin: float = 0.0
+    E_max_true: float | None = None
+    q_E_max: np.ndarray | None = field(default=None)
+
+    @property
+    def gamma1_used(self) -> float:
+        """γ1 widened by the margin: what M0 and σ are computed from."""
+        return self.gamma1 * (1.0 - self.margin)
+
+    @property
+    def gamma2_used(self) -> float:
+        """γ2 widened by the margin."""
+        return self.gamma2 * (1.0 + self.margin)
+
+    @property
+    def M0(self) -> float:
+        """Scalar of M0 = 2/(γ1 + γ2)·I, eq. (14) [kg·m²]."""
+        return 2.0 / (self.gamma1_used + self.gamma2_used)
+
+    @property
+    def sigma(self) -> float:
+        """σ = (γ2 − γ1)/(γ1 + γ2), eq. (17); ‖E‖ ≤ σ (16) within the bounds."""
+        g1, g2 = self.gamma1_used, self.gamma2_used
+        return (g2 - g1) / (g1 + g2)
+
+    @property
+    def assumption_holds(self) -> bool | None:
+        """Whether ‖E‖ ≤ σ < 1 on the true plant (None when no true plant was given)."""
+        if self.E_max_true is None:
+            return None
+        return bool(self.E_max_true <= self.sigma + 1e-12 and self.sigma < 1.0)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly view: the sampled extremes, M0, σ, postures and the ‖E‖ check."""
+        d = {
+            "gamma1": self.gamma1,
+            "gamma2": self.gamma2,
+            "M0": self.M0,
+            "sigma": self.sigma,
+            "samples": self.samples,
+            "q_gamma1": [float(x) for x in self.q_gamma1],
+            "q_gamma2": [float(x) for x in self.q_gamma2],
+            "uncertainty": self.uncertainty,
+            "margin": self.margin,
+        }
+        if self.margin:
+            d["gamma1_with_margin"] = self.gamma1_used
+            d["gamma2_with_margin"] = self.gamma2_used
+        if self.E_max_true is not None:
+            d["E_max_true"] = self.E_max_true
+            d["q_E_max"] = [float(x) for x in self.q_E_max]
+            d["assumption_holds"] = self.assumption_holds
+        return d
+
+
+def compute_bounds(
+    source: Robot | ModelPair | pin.Model,
+    *,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    samples: int = 20000,
+    seed: int | None = 0,
+    uncertainty: float = 0.0,
+    margin: float = 0.0,
+    refine: int = 6,
+) -> InertiaBounds:
+    """Sample the eigenvalue bounds γ1, γ2 of M⁻¹ over the joint space.
+
+    Args:
+        source: a :class:`Robot` (its URDF model), a :class:`ModelPair` (bounds of the
+            *nominal* model, and the ‖E‖ check on the *true* plant), or a bare Pinocchio model
+            (then ``lower``/``upper`` are required).
+        lower, upper: sampling box, (n,); by default the robot's joint limits.
+        samples: number of uniform postures (≥ 1).
+        seed: seed of the posture sampler.
+        uncertainty: p ≥ 0: bound over every model whose bodies are scaled within [1 − p, 1 + p].
+        margin: relative widening of the bounds used for M0 and σ (reported separately).
+        refine: number of worst samples each extreme is refined from (0: no refinement).
+
+    Returns:
+        The :class:`InertiaBounds`.
+
+    Raises:
+        ConfigError: bad ``samples``, ``uncertainty`` or ``margin``.
+        BoundsError: M(q) is not positive definite at some sample.
+    """
+    if int(samples) < 1:
+        raise ConfigError(f"samples must be ≥ 1, got {samples}")
+    if not (0.0 <= uncertainty < 1.0):
+        raise ConfigError(f"uncertainty must be in [0, 1), got {uncertainty}")
+    if not (0.0 <= margin < 1.0):
+        raise ConfigError(f"margin must be in [0, 1), got {margin}")
+    true_model = None
+    if isinstance(source, ModelPair):
+        model, true_model = source.nominal, source.true
+        robot: Robot | None = source.robot
+    elif isinstance(source, Robot):
+        model, robot = source.model, source
+    else:
+        model, robot = source, None
+    if lower is None or upper is None:
+        if robot is None:
+            raise ConfigError("compute_bounds on a bare model needs lower and upper")
+        lower = robot.lower if lower is None else lower
+        upper = robot.upper if upper is None else upper
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+
+    heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model  # λmax(M) corner
+    light = scale_model(model, 1.0 - uncertainty) if uncertainty else model  # λmin(M) corner
+
+    qs = sample_postures(lower, upper, int(samples), seed)
+    lam_light = np.linalg.eigvalsh(mass_matrices(light, qs))  # (N, n), ascending
+    lam_heavy = lam_light if heavy is light else np.linalg.eigvalsh(mass_matrices(heavy, qs))
+    if np.any(lam_light[:, 0] <= 0) or not np.all(np.isfinite(lam_light)):
+        k = int(np.argmin(lam_light[:, 0]))
+        raise BoundsError(f"M(q) is not positive definite at q = {np.round(qs[k], 4).tolist()}")
+
+    k_min = np.argsort(lam_light[:, 0])[: max(refine, 1)]  # smallest λmin(M) → γ2
+    k_max = np.argsort(-lam_heavy[:, -1])[: max(refine, 1)]  # largest λmax(M) → γ1
+    if refine > 0:
+        lam_min, q2 = _refine(light, qs[k_min], lower, upper, which=0, sense=1.0)
+        lam_max, q1 = _refine(heavy, qs[k_max], lower, upper, which=-1, sense=-1.0)
+    else:
+        lam_min, q2 = float(lam_light[k_min[0], 0]), qs[k_min[0]]
+        lam_max, q1 = float(lam_heavy[k_max[0], -1]), qs[k_max[0]]
+
+    bounds = InertiaBounds(
+        gamma1=1.0 / lam_max,
+        gamma2=1.0 / lam_min,
+        q_gamma1=np.array(q1),
+        q_gamma2=np.array(q2),
+        samples=int(samples),
+        uncertainty=float(uncertainty),
+        margin=float(margin),
+    )
+    if true_model is None:
+        return bounds
+
+    # ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))|  (M0 is a scalar times I).
+    lam_true = np.linalg.eigvalsh(mass_matrices(true_model, qs))
+    E = np.max(np.abs(1.0 - bounds.M0 / lam_true), axis=1)
+    kE = int(np.argmax(E))
+    return InertiaBounds(**{**bounds.__dict__, "E_max_true": float(E[kE]), "q_E_max": qs[kE].copy()})

@@ -1,0 +1,123 @@
+"""The simulation log: every sample of one closed-loop run, with save/load to ``.npz``.
+
+Arrays have one row per sample k = 0 … T−1 at ``t[k] = k·dt``:
+
+======================  ==========  =====================================================
+name                    shape       meaning
+======================  ==========  =====================================================
+``t``                   (T,)        sample time [s]
+``q``, ``v``            (T, n)      joint position [rad] and velocity [rad/s] of the plant
+``q_d``, ``v_d``,       (T, n)      desired position, velocity, acceleration
+``a_d``
+``u``                   (T, n)      torque applied (after saturation) over [t_k, t_k+1) [N·m]
+``u_cmd``               (T, n)      torque the controller asked for (before saturation)
+``saturated``           (T, n)      bool: u_cmd was clipped at the effort limit
+``d``                   (T, n)      external disturbance at t_k [N·m]
+``e``, ``e_dot``        (T, n)      derived: q − q_d, v − v_d
+======================  ==========  =====================================================
+
+plus ``extras`` (controller internals such as χ, each (T, m)) and ``meta`` (label, robot,
+controller, dt, substeps, diverged, t_fail, reason, sim_wall_s, steps, …).
+
+A diverged run keeps the samples up to the last finite one; ``meta["diverged"]`` is True and
+``meta["t_fail"]`` the time it failed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultError
+
+__all__ = ["SimLog"]
+
+_ARRAYS = ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d")
+
+
+@dataclass(frozen=True, eq=False)
+class SimLog:
+    """One closed-loop run. Arrays are read-only; see the module docstring for shapes."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    q_d: np.ndarray
+    v_d: np.ndarray
+    a_d: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    saturated: np.ndarray
+    d: np.ndarray
+    meta: dict = field(default_factory=dict)
+    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in _ARRAYS:
+            getattr(self, name).setflags(write=False)
+        for arr in self.extras.values():
+            arr.setflags(write=False)
+
+    @property
+    def e(self) -> np.ndarray:
+        """Position error e = q − q_d, eq. (5), (T, n) [rad]."""
+        return self.q - self.q_d
+
+    @property
+    def e_dot(self) -> np.ndarray:
+        """Velocity error ė = q̇ − q̇_d, eq. (5), (T, n) [rad/s]."""
+        return self.v - self.v_d
+
+    @property
+    def n(self) -> int:
+        """Degrees of freedom."""
+        return self.q.shape[1]
+
+    @property
+    def label(self) -> str:
+        """The run's label (``meta["label"]``)."""
+        return str(self.meta.get("label", ""))
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run stopped early on a non-finite or overflowing value."""
+        return bool(self.meta.get("diverged", False))
+
+    def save(self, path: str | Path) -> Path:
+        """Write the log to ``path`` (``.npz``); the file is written whole or not at all."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays.update({f"extra__{k}": v for k, v in self.extras.items()})
+        arrays["meta_json"] = np.array(json.dumps(self.meta, default=_json_default))
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimLog:
+        """Read a log written by :meth:`save`."""
+        path = Path(path)
+        if not path.exists():
+            raise ResultError(f"log '{path}' does not exist")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {name: np.array(z[name]) for name in _ARRAYS}
+                extras = {k[len("extra__"):]: np.array(z[k]) for k in z.files if k.startswith("extra__")}
+                meta = json.loads(str(z["meta_json"]))
+        except (KeyError, ValueError, OSError) as exc:
+            raise ResultError(f"log '{path}' is not an rptc-pin log: {exc}") from None
+        return cls(**arrays, meta=meta, extras=extras)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
