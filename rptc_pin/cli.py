@@ -125,6 +125,91 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resolve_config(target: str, duration: float | None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
+    from pathlib import Path
+
+    from .config import load_config
+    from .runner import default_config
+
+    path = Path(target)
+    if target.endswith(".toml") or path.is_file() and path.suffix == ".toml":
+        cfg = load_config(path)
+    else:
+        bundled = _bundled_config_dir() / f"{target}.toml"
+        cfg = load_config(bundled) if bundled.exists() else default_config(target)
+    return cfg.with_duration(duration) if duration is not None else cfg
+
+
+def _bundled_config_dir():
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    for cand in (here / "_data" / "configs", here.parent / "configs"):
+        if cand.is_dir():
+            return cand
+    return here / "_data" / "configs"
+
+
+def _peak(v) -> str:
+    return "n/a" if not v else f"{max(v):.3g}"
+
+
+def print_summary(result: dict) -> None:
+    """The metrics of every run as a table on stdout."""
+    rows = result["runs"]
+    hdr = f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}{'max|u|':>10}{'sat':>6}  status"
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        ts = r["settling_time"]
+        f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
+        g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
+        status = f"diverged t={r['t_fail']:.3g}s" if r["diverged"] else "ok"
+        print(
+            f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
+            f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
+            f"{100 * r['saturation_fraction']:>5.1f}%  {status}"
+        )
+    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
+
+
+@_command("run")
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .runner import prepare_out_dir, run_config
+
+    cfg = _resolve_config(args.target, args.duration)
+    out = prepare_out_dir(cfg.name, args.out, force=args.force)
+    print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
+    result = run_config(cfg, out, plots=not args.no_plots)
+    if args.html:
+        from .playback import export_html
+
+        path = export_html(out)
+        print(f"rptc-pin: playback written to {path}", file=sys.stderr)
+    print_summary(result)
+    print(f"\nresults in {out}/ (metrics.json, one .npz log per run" + ("" if args.no_plots else ", figures *.png") + ")")
+    return 1 if any(r["diverged"] for r in result["runs"]) and args.strict else 0
+
+
+@_command("play")
+def _cmd_play(args: argparse.Namespace) -> int:
+    from .playback import play
+
+    play(args.dir, runs=args.run, speed=args.speed, zmq_url=args.zmq_url, loop=args.loop,
+         open_browser=args.open)
+    return 0
+
+
+@_command("export-html")
+def _cmd_export_html(args: argparse.Namespace) -> int:
+    from .playback import export_html
+
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps)
+    print(path)
+    return 0
+
+
 def _lock_arg(args: argparse.Namespace):
     if getattr(args, "lock", None) is None:
         return None
@@ -159,13 +244,29 @@ def _parser() -> argparse.ArgumentParser:
                     help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
-    for name, fn in _EXTRA_PARSERS:
-        fn(sub)
+    sp = sub.add_parser("run", help="run a config (TOML path or bundled name) or the default run of a robot")
+    sp.add_argument("target", help="config.toml, a bundled config (paper_fig2_5, …) or a robot (name or URDF)")
+    sp.add_argument("--out", default=None, help="result directory (default results/<config name>/)")
+    sp.add_argument("--force", action="store_true", help="allow writing into a non-empty --out")
+    sp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
+    sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
+    sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+
+    sp = sub.add_parser("play", help="play a result live in meshcat")
+    sp.add_argument("dir", help="result directory")
+    sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to show (default all)")
+    sp.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
+    sp.add_argument("--zmq-url", default=None, help="connect to a running meshcat-server")
+    sp.add_argument("--loop", action="store_true", help="replay until interrupted")
+    sp.add_argument("--open", action="store_true", help="open the viewer in a browser")
+
+    sp = sub.add_parser("export-html", help="write DIR/playback.html, a self-contained meshcat animation")
+    sp.add_argument("dir", help="result directory")
+    sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
+    sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
+    sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
     return p
-
-
-#: Later modules register their sub-commands here: (name, add_parser(sub)).
-_EXTRA_PARSERS: list[tuple[str, Callable]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -74,7 +74,10 @@ def scale_model(
             I.mass * f[j - 1], I.lever.copy(), np.asarray(I.inertia, dtype=float) * f[j - 1]
         )
     if armature_factor is not None:
-        a = np.broadcast_to(np.asarray(armature_factor, dtype=float), (model.nv,))
+        a = np.asarray(armature_factor, dtype=float)
+        if a.ndim > 1 or a.size not in (1, model.nv):
+            raise ConfigError(f"armature scale: expected 1 or {model.nv} factors, got {a.size}")
+        a = np.broadcast_to(a.reshape(-1), (model.nv,))
         if np.any(a <= 0) or not np.all(np.isfinite(a)):
             raise ConfigError(f"armature scale must be > 0, got {a.tolist()}")
         out.armature = model.armature * a

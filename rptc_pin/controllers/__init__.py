@@ -1,5 +1,37 @@
-"""Tracking controllers: one file each, one interface (:class:`~rptc_pin.controllers.base.Controller`)."""
+"""Tracking controllers: one file each, one interface (:class:`~rptc_pin.controllers.base.Controller`).
 
-from .base import Controller, ControllerContext, Params, Reference
+Adding a controller: write ``rptc_pin/controllers/<name>.py`` with a :class:`Controller`
+subclass (``name``, ``Params``, ``compute_torque``) and add one line to :data:`CONTROLLERS`.
+"""
 
-__all__ = ["Controller", "ControllerContext", "Params", "Reference"]
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .base import Controller, ControllerContext, Params, Reference, parse_params
+from .rptc import RPTC
+
+__all__ = [
+    "CONTROLLERS",
+    "Controller",
+    "ControllerContext",
+    "Params",
+    "Reference",
+    "make_controller",
+]
+
+#: Registry: config name → controller class.
+CONTROLLERS: dict[str, type[Controller]] = {
+    RPTC.name: RPTC,
+}
+
+
+def make_controller(name: str, context: ControllerContext, params: Mapping[str, Any] | None = None) -> Controller:
+    """Build the controller registered as ``name`` from a parameter mapping (validated)."""
+    from ..errors import ConfigError
+
+    if name not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {name!r} (known: {', '.join(sorted(CONTROLLERS))})")
+    cls = CONTROLLERS[name]
+    return cls(context, parse_params(cls.Params, params, name))

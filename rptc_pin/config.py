@@ -1,0 +1,342 @@
+"""Run configurations: TOML files parsed into validated, frozen dataclasses.
+
+A config is one scenario (robot(s), trajectory, disturbance, model pair, bounds, sampling) and
+several labelled runs (controller + parameters + initial state). Unknown keys and values that
+break a rule raise :class:`~rptc_pin.errors.ConfigError` naming the key, e.g.
+``runs[0] (rptc): rptc: r must be > 1, got 0.8``. Controller parameters are checked by the
+controller's own ``Params`` when the config is loaded, before anything runs.
+
+Keys (units in brackets; defaults after ``=``)::
+
+    name = <file stem>            description = ""
+    duration = 10.0 [s]           dt = 0.001 [s]          substeps = 1
+    t_ss = 3.0 [s]                (start of the steady-state window of the metrics)
+    robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf)
+    robots = [...]                (instead of robot: every run is repeated on each robot)
+    [model]       nominal_scale = 1.0, true_scale = 1.0, uncertainty = 0.0, seed = 0
+    [bounds]      samples = 20000, seed = 0, margin = 0.0, uncertainty = 0.0
+    [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
+    [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
+    saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
+    [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
+                  q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Config", "RobotSpec", "RunSpec", "config_from_dict", "load_config", "load_robot_spec"]
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RobotSpec:
+    """Which robot to load: a bundled name or a URDF path, plus loader options."""
+
+    name: str
+    lock_joints: tuple[str, ...] | None = None
+    gravity: float | None = None
+    srdf: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "lock_joints": None if self.lock_joints is None else list(self.lock_joints),
+            "gravity": self.gravity,
+            "srdf": self.srdf,
+        }
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunSpec:
+    """One labelled run: a controller, its parameters and an initial state."""
+
+    label: str
+    controller: str
+    params: Mapping[str, Any]
+    q0: tuple[float, ...] | None = None
+    v0: tuple[float, ...] | None = None
+    q0_offset: float | tuple[float, ...] = 0.0
+    robot: RobotSpec | None = None  # set when the config has `robots = [...]`
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label,
+            "controller": self.controller,
+            "params": dict(self.params),
+            "q0": None if self.q0 is None else list(self.q0),
+            "v0": None if self.v0 is None else list(self.v0),
+            "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
+            "robot": None if self.robot is None else self.robot.name,
+        }
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Config:
+    """A validated scenario with its runs. Build with :func:`load_config` or :func:`config_from_dict`."""
+
+    name: str
+    description: str
+    robots: tuple[RobotSpec, ...]
+    runs: tuple[RunSpec, ...]
+    duration: float = 10.0
+    dt: float = 1e-3
+    substeps: int = 1
+    t_ss: float = 3.0
+    model: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    bounds: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    trajectory: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "sinusoid"})
+    disturbance: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "none"})
+    saturation: str | bool = "auto"
+    source: str | None = None
+
+    def with_duration(self, duration: float) -> Config:
+        """A copy with another duration (t_ss clipped so the window is not empty)."""
+        _positive(duration, "duration")
+        return dataclasses.replace(self, duration=float(duration), t_ss=min(self.t_ss, 0.3 * float(duration)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly view (what ``metrics.json["config"]`` holds)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "robots": [r.to_dict() for r in self.robots],
+            "duration": self.duration,
+            "dt": self.dt,
+            "substeps": self.substeps,
+            "t_ss": self.t_ss,
+            "model": _plain(self.model),
+            "bounds": _plain(self.bounds),
+            "trajectory": _plain(self.trajectory),
+            "disturbance": _plain(self.disturbance),
+            "saturation": self.saturation,
+            "runs": [r.to_dict() for r in self.runs],
+        }
+
+
+_TOP = {
+    "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
+    "bounds", "trajectory", "disturbance", "saturation", "runs",
+}
+_MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
+_BOUNDS = {"samples", "seed", "margin", "uncertainty"}
+_ROBOT = {"name", "lock_joints", "gravity", "srdf"}
+_RUN = {"label", "controller", "params", "q0", "v0", "q0_offset", "robot"}
+
+
+def _plain(x):
+    if isinstance(x, Mapping):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _unknown(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
+    bad = sorted(set(table) - allowed)
+    if bad:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(bad)} (known: {', '.join(sorted(allowed))})")
+
+
+def _positive(x, key: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+        raise ConfigError(f"{key} must be a number > 0, got {x!r}")
+    return float(x)
+
+
+def _table(x, key: str) -> dict[str, Any]:
+    if not isinstance(x, Mapping):
+        raise ConfigError(f"[{key}] must be a table, got {type(x).__name__}")
+    return dict(x)
+
+
+def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
+    if isinstance(x, str):
+        x = {"name": x}
+    x = _table(x, where)
+    _unknown(where, x, _ROBOT)
+    if "name" not in x or not isinstance(x["name"], str) or not x["name"]:
+        raise ConfigError(f"{where}: needs a robot name (bundled name or URDF path)")
+    name = x["name"]
+    from .robot import BUNDLED_ROBOTS
+
+    if name not in BUNDLED_ROBOTS and base is not None and not Path(name).is_absolute():
+        cand = (base / name).resolve()
+        if cand.exists():
+            name = str(cand)
+    lock = x.get("lock_joints")
+    if lock is not None and (not isinstance(lock, list) or not all(isinstance(j, str) for j in lock)):
+        raise ConfigError(f"{where}: lock_joints must be a list of joint names")
+    gravity = x.get("gravity")
+    if gravity is not None and (not isinstance(gravity, (int, float)) or gravity < 0):
+        raise ConfigError(f"{where}: gravity must be a magnitude ≥ 0 [m/s²], got {gravity!r}")
+    return RobotSpec(
+        name=name,
+        lock_joints=None if lock is None else tuple(lock),
+        gravity=None if gravity is None else float(gravity),
+        srdf=x.get("srdf"),
+    )
+
+
+def _vector(x, key: str) -> tuple[float, ...]:
+    if not isinstance(x, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in x):
+        raise ConfigError(f"{key} must be a list of numbers, got {x!r}")
+    if not all(math.isfinite(v) for v in x):
+        raise ConfigError(f"{key} must be finite, got {x!r}")
+    return tuple(float(v) for v in x)
+
+
+def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
+                     base: Path | None = None) -> Config:
+    """Validate a config mapping (as parsed from TOML) into a :class:`Config`.
+
+    Args:
+        data: the parsed TOML.
+        name: default name (the file stem).
+        source: where it came from (for messages and metrics.json).
+        base: folder that relative URDF paths are resolved against.
+    """
+    data = dict(data)
+    _unknown("config", data, _TOP)
+    if "robot" in data and "robots" in data:
+        raise ConfigError("config: give either 'robot' or 'robots', not both")
+    if "robots" in data:
+        if not isinstance(data["robots"], list) or not data["robots"]:
+            raise ConfigError("config: robots must be a non-empty list")
+        robots = tuple(_robot_spec(r, f"robots[{i}]", base) for i, r in enumerate(data["robots"]))
+    else:
+        robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base),)
+
+    duration = _positive(data.get("duration", 10.0), "duration")
+    dt = _positive(data.get("dt", 1e-3), "dt")
+    if dt > duration:
+        raise ConfigError(f"dt ({dt} s) is longer than the duration ({duration} s)")
+    substeps = data.get("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
+    t_ss = data.get("t_ss", 3.0)
+    if isinstance(t_ss, bool) or not isinstance(t_ss, (int, float)) or not 0 <= t_ss < duration:
+        raise ConfigError(f"t_ss must be in [0, duration) = [0, {duration}) s, got {t_ss!r}")
+
+    model = _table(data.get("model", {}), "model")
+    _unknown("[model]", model, _MODEL)
+    unc = model.get("uncertainty", 0.0)
+    if isinstance(unc, bool) or not isinstance(unc, (int, float)) or not 0 <= unc < 1:
+        raise ConfigError(f"[model] uncertainty must be in [0, 1), got {unc!r}")
+    bounds = _table(data.get("bounds", {}), "bounds")
+    _unknown("[bounds]", bounds, _BOUNDS)
+    if "samples" in bounds and (not isinstance(bounds["samples"], int) or bounds["samples"] < 1):
+        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {bounds['samples']!r}")
+    for k in ("margin", "uncertainty"):
+        v = bounds.get(k, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < 1:
+            raise ConfigError(f"[bounds] {k} must be in [0, 1), got {v!r}")
+    trajectory = _table(data.get("trajectory", {"kind": "sinusoid"}), "trajectory")
+    disturbance = _table(data.get("disturbance", {"kind": "none"}), "disturbance")
+    saturation = data.get("saturation", "auto")
+    if saturation not in ("auto", True, False):
+        raise ConfigError(f"saturation must be \"auto\", true or false, got {saturation!r}")
+
+    from .controllers import CONTROLLERS
+
+    runs_in = data.get("runs")
+    if not isinstance(runs_in, list) or not runs_in:
+        raise ConfigError("config: needs at least one [[runs]] entry")
+    runs: list[RunSpec] = []
+    labels: set[str] = set()
+    for i, r in enumerate(runs_in):
+        where = f"runs[{i}]"
+        r = _table(r, where)
+        _unknown(where, r, _RUN)
+        ctrl = r.get("controller")
+        if ctrl not in CONTROLLERS:
+            raise ConfigError(f"{where}: unknown controller {ctrl!r} (known: {', '.join(sorted(CONTROLLERS))})")
+        label = r.get("label", ctrl)
+        if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
+            raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
+        if label in labels:
+            raise ConfigError(f"{where}: duplicate label {label!r}")
+        labels.add(label)
+        where = f"runs[{i}] ({label})"
+        params = _table(r.get("params", {}), f"{where} params")
+        q0 = _vector(r["q0"], f"{where} q0") if "q0" in r else None
+        v0 = _vector(r["v0"], f"{where} v0") if "v0" in r else None
+        off = r.get("q0_offset", 0.0)
+        off = _vector(off, f"{where} q0_offset") if isinstance(off, list) else float(off)
+        run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+        runs.append(RunSpec(label=label, controller=ctrl, params=params, q0=q0, v0=v0, q0_offset=off, robot=run_robot))
+
+    cfg = Config(
+        name=str(data.get("name", name)),
+        description=str(data.get("description", "")),
+        robots=robots,
+        runs=tuple(runs),
+        duration=duration,
+        dt=dt,
+        substeps=substeps,
+        t_ss=float(t_ss),
+        model=model,
+        bounds=bounds,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        saturation=saturation,
+        source=source,
+    )
+    _check_params(cfg)
+    return cfg
+
+
+def _check_params(cfg: Config) -> None:
+    """Load each robot (bad robot → one-line error) and validate every run's parameters for its DOF."""
+    from .controllers import CONTROLLERS
+    from .controllers.base import parse_params
+
+    dof: dict[RobotSpec, int] = {}
+    for i, run in enumerate(cfg.runs):
+        where = f"runs[{i}] ({run.label})"
+        p = parse_params(CONTROLLERS[run.controller].Params, run.params, where)
+        for spec in (run.robot,) if run.robot is not None else cfg.robots:
+            if spec not in dof:
+                dof[spec] = load_robot_spec(spec).n
+            n = dof[spec]
+            try:
+                p.validate(n)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {exc}") from None
+            for key, vec in (("q0", run.q0), ("v0", run.v0)):
+                if vec is not None and len(vec) != n:
+                    raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
+
+
+def load_robot_spec(spec: RobotSpec):
+    """Load the robot a :class:`RobotSpec` names."""
+    from .robot import load_robot
+
+    return load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a TOML config file."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config '{path}' does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config '{path}' is not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config '{path}': {exc}") from None
+    return config_from_dict(data, name=path.stem, source=str(path), base=path.parent)

@@ -1,0 +1,102 @@
+"""Metrics: pure functions of a :class:`~rptc_pin.log.SimLog`.
+
+All per-joint values are lists of n floats; times are in seconds; ``None`` means "never" or
+"not available" (e.g. a steady-state window the run did not reach).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .log import SimLog
+
+__all__ = [
+    "SETTLING_THRESHOLDS",
+    "compute_metrics",
+    "max_abs_torque",
+    "saturation_fraction",
+    "settling_time",
+    "steady_state",
+]
+
+#: Thresholds on max_i |e_i| for the settling times [rad].
+SETTLING_THRESHOLDS = (1e-2, 1e-3)
+
+
+def settling_time(log: SimLog, threshold: float) -> float | None:
+    """First sample time after which max_i |e_i| stays below ``threshold`` to the end of the run.
+
+    ``None`` if the error is at or above the threshold at the last sample, or the run diverged
+    (a diverged run never settles).
+    """
+    if log.diverged or len(log.t) == 0:
+        return None
+    err = np.max(np.abs(log.e), axis=1)  # (T,)
+    above = np.nonzero(~(err < threshold))[0]
+    if len(above) == 0:
+        return float(log.t[0])
+    k = int(above[-1]) + 1
+    return float(log.t[k]) if k < len(log.t) else None
+
+
+def _window(log: SimLog, t_ss: float) -> np.ndarray:
+    return log.t >= t_ss - 1e-12
+
+
+def steady_state(log: SimLog, t_ss: float = 3.0) -> dict[str, list[float] | None]:
+    """RMS and max |e_i|, RMS |ė_i| and total variation of u_i over [t_ss, T], per joint.
+
+    Total variation Σ_k |u_i[k+1] − u_i[k]| [N·m] over the window measures chattering.
+    Values are ``None`` when the run ended before ``t_ss``.
+    """
+    m = _window(log, t_ss)
+    if log.diverged or m.sum() < 2:
+        return {"rms_error_ss": None, "max_abs_error_ss": None, "rms_velocity_error_ss": None, "torque_tv_ss": None}
+    e, ed, u = log.e[m], log.e_dot[m], log.u[m]
+    return {
+        "rms_error_ss": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+        "max_abs_error_ss": np.max(np.abs(e), axis=0).tolist(),
+        "rms_velocity_error_ss": np.sqrt(np.mean(ed**2, axis=0)).tolist(),
+        "torque_tv_ss": np.sum(np.abs(np.diff(u, axis=0)), axis=0).tolist(),
+    }
+
+
+def max_abs_torque(log: SimLog) -> list[float] | None:
+    """max_k |u_i[k]| over the whole run (applied torque), per joint [N·m]; None for an empty log."""
+    if len(log.t) == 0:
+        return None
+    return np.max(np.abs(log.u), axis=0).tolist()
+
+
+def saturation_fraction(log: SimLog) -> float:
+    """Fraction of samples at which at least one joint's torque was clipped."""
+    if len(log.t) == 0:
+        return 0.0
+    return float(np.mean(np.any(log.saturated, axis=1)))
+
+
+def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
+    """Every metric of one run, as the ``runs`` entries of ``metrics.json``."""
+    meta = log.meta
+    out: dict[str, Any] = {
+        "label": meta.get("label", ""),
+        "robot": meta.get("robot", ""),
+        "controller": meta.get("controller", ""),
+        "settling_time": {f"{th:g}": settling_time(log, th) for th in SETTLING_THRESHOLDS},
+    }
+    out.update(steady_state(log, t_ss))
+    out.update(
+        {
+            "max_abs_torque": max_abs_torque(log),
+            "saturation_fraction": saturation_fraction(log),
+            "diverged": bool(meta.get("diverged", False)),
+            "t_fail": meta.get("t_fail"),
+            "reason": meta.get("reason", ""),
+            "sim_wall_s": meta.get("sim_wall_s"),
+            "steps": meta.get("steps"),
+            "t_ss": t_ss,
+        }
+    )
+    return out

@@ -1,0 +1,260 @@
+"""From a config to results on disk, in the order of the data flow:
+
+    config → Robot → ModelPair → bounds of M⁻¹ → controller → simulate(true plant) → log
+           → metrics.json, <label>.npz, figures
+
+Everything a run writes goes into one result directory; ``metrics.json`` is rewritten
+(atomically) after every run, so a crash or a diverging run loses nothing already done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bounds import InertiaBounds, compute_bounds
+from .config import Config, RobotSpec, RunSpec, load_robot_spec
+from .controllers import ControllerContext, make_controller
+from .disturbances import make_disturbance
+from .errors import ResultError
+from .log import SimLog
+from .metrics import compute_metrics
+from .model_pair import ModelPair, make_model_pair
+from .robot import Robot
+from .simulate import simulate
+from .trajectories import make_trajectory
+
+__all__ = ["Scenario", "build_scenario", "default_config", "prepare_out_dir", "run_config", "run_one", "write_json"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything shared by the runs of one robot in a config."""
+
+    robot: Robot
+    pair: ModelPair
+    bounds: InertiaBounds
+    trajectory: Any
+    disturbance: Any
+    effort_limit: np.ndarray | None
+
+
+def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
+    """Load the robot, build the model pair, sample the bounds of the nominal model."""
+    robot = load_robot_spec(spec)
+    m = dict(cfg.model)
+    pair = make_model_pair(
+        robot,
+        nominal_scale=m.get("nominal_scale", 1.0),
+        true_scale=m.get("true_scale", 1.0),
+        uncertainty=float(m.get("uncertainty", 0.0)),
+        seed=m.get("seed", 0),
+    )
+    b = dict(cfg.bounds)
+    bounds = compute_bounds(
+        pair,
+        samples=int(b.get("samples", 20000)),
+        seed=b.get("seed", 0),
+        margin=float(b.get("margin", 0.0)),
+        uncertainty=float(b.get("uncertainty", 0.0)),
+    )
+    trajectory = make_trajectory(dict(cfg.trajectory), robot.lower, robot.upper)
+    disturbance = make_disturbance(dict(cfg.disturbance))
+    disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
+    if cfg.saturation is False:
+        limit = None
+    else:
+        limit = np.array(robot.effort_limit)
+        if cfg.saturation is True and not np.any(np.isfinite(limit)):
+            from .errors import ConfigError
+
+            raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
+    return Scenario(robot, pair, bounds, trajectory, disturbance, limit)
+
+
+def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """q0 as given, or q_d(0) + q0_offset; v0 as given or 0."""
+    n = sc.robot.n
+    if run.q0 is not None:
+        q0 = np.array(run.q0)
+    else:
+        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + np.broadcast_to(np.asarray(run.q0_offset, dtype=float), (n,))
+    v0 = np.zeros(n) if run.v0 is None else np.array(run.v0)
+    return q0, v0
+
+
+def run_one(
+    cfg: Config,
+    run: RunSpec,
+    sc: Scenario,
+    *,
+    label: str | None = None,
+    q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    duration: float | None = None,
+) -> SimLog:
+    """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
+    ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
+    controller = make_controller(run.controller, ctx, run.params)
+    q0_, v0_ = initial_state(run, sc)
+    q0 = q0_ if q0 is None else q0
+    v0 = v0_ if v0 is None else v0
+    meta = {
+        "label": label or run.label,
+        "robot": sc.robot.name if sc.robot.name in _bundled() else str(sc.robot.urdf_path),
+        "robot_name": sc.robot.name,
+        "lock_joints": list(sc.robot.locked_joints),
+        "controller": run.controller,
+        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in run.params.items()},
+        "Tc": float(run.params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+    }
+    for attr in ("gamma1", "gamma2", "M0", "sigma"):
+        if hasattr(controller, attr):
+            meta[attr] = float(getattr(controller, attr))
+    return simulate(
+        sc.pair.true,
+        controller,
+        sc.trajectory,
+        q0=q0,
+        v0=v0,
+        duration=duration or cfg.duration,
+        dt=cfg.dt,
+        substeps=cfg.substeps,
+        disturbance=sc.disturbance,
+        effort_limit=sc.effort_limit,
+        meta=meta,
+    )
+
+
+def _bundled() -> set[str]:
+    from .robot import BUNDLED_ROBOTS
+
+    return set(BUNDLED_ROBOTS)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=_default) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(type(obj).__name__)
+
+
+def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:
+    """The result directory: ``--out`` as given, or ``results/<name>/`` (never silently overwritten).
+
+    An explicit ``out`` that already holds results needs ``force``; the default location gets
+    a numbered suffix (``results/<name>-2/``) instead of overwriting.
+    """
+    if out is not None:
+        path = Path(out)
+        if path.exists() and any(path.iterdir()) and not force:
+            raise ResultError(f"'{path}' already holds results; choose another --out or pass --force")
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+    path = root / name
+    k = 2
+    while path.exists() and any(path.iterdir()):
+        path = root / f"{name}-{k}"
+        k += 1
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def run_config(
+    cfg: Config,
+    out_dir: Path,
+    *,
+    plots: bool = True,
+    echo: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run every run of ``cfg``; write logs, ``metrics.json`` and figures into ``out_dir``.
+
+    Returns the ``metrics.json`` content. Runs that diverge are flagged and saved; the other
+    runs still run.
+    """
+    echo = echo or (lambda s: print(s, file=sys.stderr))
+    out_dir = Path(out_dir)
+    multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
+    scenarios: dict[RobotSpec, Scenario] = {}
+    result: dict[str, Any] = {"config": cfg.to_dict(), "bounds": {}, "model_pair": {}, "runs": []}
+    logs_by_robot: dict[str, list[SimLog]] = {}
+
+    jobs: list[tuple[RunSpec, RobotSpec]] = []
+    for run in cfg.runs:
+        for spec in (run.robot,) if run.robot is not None else cfg.robots:
+            jobs.append((run, spec))
+    for i, (run, spec) in enumerate(jobs):
+        if spec not in scenarios:
+            echo(f"[{spec.name}] loading, model pair, bounds of M⁻¹ …")
+            sc = scenarios[spec] = build_scenario(cfg, spec)
+            result["bounds"][sc.robot.name] = sc.bounds.to_dict()
+            result["model_pair"][sc.robot.name] = sc.pair.describe()
+        sc = scenarios[spec]
+        label = f"{sc.robot.name}-{run.label}" if multi else run.label
+        log = run_one(cfg, run, sc, label=label)
+        log.save(out_dir / f"{label}.npz")
+        met = compute_metrics(log, cfg.t_ss)
+        met["effort_limit"] = log.meta.get("effort_limit")
+        for attr in ("gamma1", "gamma2", "M0", "sigma", "Tc"):
+            if log.meta.get(attr) is not None:
+                met[attr] = log.meta[attr]
+        result["runs"].append(met)
+        write_json(out_dir / "metrics.json", result)
+        logs_by_robot.setdefault(sc.robot.name, []).append(log)
+        status = f"DIVERGED at t = {log.meta['t_fail']:.4g} s: {log.meta['reason']}" if log.diverged else (
+            f"settled(1e-2) {_s(met['settling_time']['0.01'])}, rms e_ss max {_maxs(met['rms_error_ss'])} rad"
+        )
+        echo(f"[{i + 1}/{len(jobs)}] {label}: {status}  ({log.meta['sim_wall_s']:.2f} s)")
+
+    if plots:
+        for robot_name, logs in logs_by_robot.items():
+            prefix = f"{robot_name}_" if len(logs_by_robot) > 1 else ""
+            from .plots import save_figures
+
+            save_figures(logs, out_dir, t_ss=cfg.t_ss, prefix=prefix)
+    return result
+
+
+def _s(x) -> str:
+    return "never" if x is None else f"{x:.3f} s"
+
+
+def _maxs(x) -> str:
+    return "n/a" if x is None else f"{max(x):.2e}"
+
+
+def default_config(robot: str, *, duration: float = 10.0) -> Config:
+    """The "point at a URDF and run" config: RPTC with automatic bounds on a sinusoid in the
+    limits, ±20 % per-link inertia perturbation, saturation at the URDF effort limits."""
+    from .config import config_from_dict
+
+    name = Path(robot).stem if robot.endswith(".urdf") else robot
+    data = {
+        "name": name,
+        "description": f"default run of {robot}: RPTC (automatic bounds) vs computed torque",
+        "robot": robot,
+        "duration": duration,
+        "model": {"uncertainty": 0.2, "seed": 0},
+        "trajectory": {"kind": "sinusoid"},
+        "disturbance": {"kind": "none"},
+        "saturation": "auto",
+        "runs": [{"label": "rptc", "controller": "rptc", "q0_offset": 0.1}],
+    }
+    return config_from_dict(data, name=name, source=f"default for {robot}")
