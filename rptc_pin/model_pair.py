@@ -39,9 +39,15 @@ def _factor_vector(
         unknown = sorted(set(factors) - set(names))
         if unknown:
             raise ConfigError(f"{what}: unknown link/joint name(s) {', '.join(unknown)}")
-        f = np.array([float(factors.get(n, 1.0)) for n in names])
+        try:
+            f = np.array([float(factors.get(n, 1.0)) for n in names])
+        except (TypeError, ValueError):
+            raise ConfigError(f"{what}: factors must be numbers, got {dict(factors)!r}") from None
     else:
-        arr = np.asarray(factors, dtype=float)
+        try:
+            arr = np.asarray(factors, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{what}: factors must be numbers, got {factors!r}") from None
         f = np.full(nb, float(arr)) if arr.ndim == 0 else arr.reshape(-1).copy()
         if f.shape != (nb,):
             raise ConfigError(f"{what}: expected 1 or {nb} factors, got {f.size}")

@@ -215,7 +215,9 @@ def _check_inertials(urdf_label: str, xml_root: ET.Element) -> None:
             mass = float(mass_el.get("value")) if mass_el is not None else 0.0
         except (TypeError, ValueError):
             raise RobotLoadError(f"{urdf_label}: link '{name}' has an unreadable mass") from None
-        if not np.isfinite(mass) or mass < 0.0:
+        if not np.isfinite(mass):
+            raise RobotLoadError(f"{urdf_label}: link '{name}' has a non-finite mass ({mass})")
+        if mass < 0.0:
             raise RobotLoadError(f"{urdf_label}: link '{name}' has non-positive mass {mass:g} kg")
         inertia_el = inertial.find("inertia")
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")

@@ -133,7 +133,9 @@ def test_ur5_joint_names_and_limits(ur5_robot):
         "wrist_2_joint",
         "wrist_3_joint",
     )
-    np.testing.assert_allclose(ur5_robot.upper, [2 * PI, 2 * PI, PI, 2 * PI, 2 * PI, 2 * PI], atol=1e-6)
+    np.testing.assert_allclose(
+        ur5_robot.upper, [2 * PI, 2 * PI, PI, 2 * PI, 2 * PI, 2 * PI], atol=1e-6
+    )
     np.testing.assert_allclose(ur5_robot.lower, -ur5_robot.upper, atol=0)
     assert ur5_robot.gravity == 9.81
     np.testing.assert_array_equal(ur5_robot.armature, np.zeros(6))
@@ -222,8 +224,13 @@ def test_continuous_joint_becomes_one_angle_in_one_turn(tmp_path):
 def test_lock_joints_by_name(tmp_path):
     path = _write(
         tmp_path,
-        _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(0.5, 1.0)),
-               ("j3", "prismatic", _lim(-0.1, 0.1))]),
+        _urdf(
+            [
+                ("j1", "revolute", _lim(-1, 1)),
+                ("j2", "revolute", _lim(0.5, 1.0)),
+                ("j3", "prismatic", _lim(-0.1, 0.1)),
+            ]
+        ),
     )
     full = load_robot(path, lock_joints=())
     assert full.joint_names == ("j1", "j2", "j3")
@@ -244,7 +251,9 @@ def test_lock_joints_by_name(tmp_path):
 
 
 def test_lock_unknown_or_all_joints_errors(tmp_path):
-    path = _write(tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))]))
+    path = _write(
+        tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))])
+    )
     with pytest.raises(RobotLoadError, match="nope") as e:
         load_robot(path, lock_joints=["nope"])
     assert "\n" not in str(e.value)
@@ -256,7 +265,8 @@ def test_lock_unknown_or_all_joints_errors(tmp_path):
 
 def test_gripper_like_joints_are_locked_by_default(tmp_path):
     path = _write(
-        tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("left_finger_joint", "prismatic", _lim(0, 0.04))])
+        tmp_path,
+        _urdf([("j1", "revolute", _lim(-1, 1)), ("left_finger_joint", "prismatic", _lim(0, 0.04))]),
     )
     r = load_robot(path)
     assert r.joint_names == ("j1",)
@@ -265,11 +275,14 @@ def test_gripper_like_joints_are_locked_by_default(tmp_path):
 
 
 def test_srdf_beside_the_urdf_sets_armature(tmp_path):
-    path = _write(tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))]))
+    path = _write(
+        tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))])
+    )
     assert np.all(load_robot(path).armature == 0.0)
     (tmp_path / "arm.srdf").write_text(
         '<?xml version="1.0"?><robot name="arm"><rotor_params>'
-        '<joint name="j1" mass="0.5" gear_ratio="2.0"/><joint name="j2" mass="0.1" gear_ratio="10"/>'
+        '<joint name="j1" mass="0.5" gear_ratio="2.0"/>'
+        '<joint name="j2" mass="0.1" gear_ratio="10"/>'
         "</rotor_params></robot>"
     )
     r = load_robot(path)

@@ -1,0 +1,207 @@
+"""The simulator: zero-order hold, RK4 accuracy, divergence flags, saturation, logs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+
+from rptc_pin.controllers.base import Controller, ControllerContext, Params, Reference
+from rptc_pin.controllers.rptc import RPTC, RPTCParams
+from rptc_pin.disturbances import PaperDisturbance
+from rptc_pin.errors import SimulationError
+from rptc_pin.log import SimLog
+from rptc_pin.metrics import compute_metrics
+from rptc_pin.model_pair import make_model_pair
+from rptc_pin.simulate import simulate
+from rptc_pin.trajectories import PaperExp
+
+PAPER = dict(lam=[5.0, 5.0], alpha=1.1, r=1.2, Tc=1.8, a0=12.0, a1=2.8, kappa=100.0, gamma1=0.09, gamma2=0.2)
+
+
+@pytest.fixture(scope="module")
+def pair(paper_robot):
+    return make_model_pair(paper_robot, nominal_scale=0.8)
+
+
+class Recorder(Controller):
+    """Returns a torque that changes every call and records when it is called."""
+
+    name = "recorder"
+    Params = Params
+
+    def __init__(self, context):
+        super().__init__(context, Params())
+        self.calls: list[float] = []
+
+    def compute_torque(self, t, q, v, ref):
+        self.calls.append(t)
+        k = len(self.calls)
+        return np.array([20.0 * np.sin(0.7 * k), 10.0 * np.cos(1.3 * k)])
+
+
+class ReturnsNaN(Recorder):
+    def compute_torque(self, t, q, v, ref):
+        return np.full(2, np.nan) if t >= 0.005 - 1e-12 else np.zeros(2)
+
+
+def test_zero_order_hold_against_an_independent_integrator(pair):
+    """Torque is held constant over each sample: compare with scipy's adaptive RK45 (tight
+    tolerances) integrating q̈ = ABA(q, q̇, u_k) piecewise, sample by sample."""
+    ctrl = Recorder(ControllerContext(pair.nominal))
+    dt, T = 1e-3, 0.05
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[0.3, -0.2], v0=[0.1, 0.0], duration=T, dt=dt, substeps=1)
+    assert len(log.t) == 51
+    np.testing.assert_allclose(ctrl.calls, log.t, atol=1e-15)  # one call per sample, at t_k
+    data = pair.true.createData()
+    x = np.array([0.3, -0.2, 0.1, 0.0])
+    for k in range(50):
+        u = log.u[k]
+
+        def f(_t, x, u=u):
+            return np.concatenate([x[2:], pin.aba(pair.true, data, x[:2], x[2:], u)])
+
+        x = solve_ivp(f, (0, dt), x, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
+        np.testing.assert_allclose(log.q[k + 1], x[:2], atol=1e-10)
+        np.testing.assert_allclose(log.v[k + 1], x[2:], atol=1e-9)
+
+
+def test_halving_the_rk4_step_changes_a_smooth_run_by_less_than_1e9(pair):
+    logs = []
+    for substeps in (2, 4):
+        ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+        logs.append(simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=2.0, substeps=substeps))
+    assert np.max(np.abs(logs[0].q - logs[1].q)) < 1e-9
+    assert np.max(np.abs(logs[0].v - logs[1].v)) < 1e-9
+
+
+def test_four_substeps_change_the_paper_metrics_negligibly(pair):
+    mets = []
+    for substeps in (1, 4):
+        ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+        log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=10.0, substeps=substeps)
+        mets.append(compute_metrics(log))
+    a, b = mets
+    for th in ("0.01", "0.001"):
+        assert a["settling_time"][th] == pytest.approx(b["settling_time"][th], abs=1.01e-3)  # ≤ one sample
+    np.testing.assert_allclose(a["rms_error_ss"], b["rms_error_ss"], rtol=1e-6)
+    np.testing.assert_allclose(a["max_abs_torque"], b["max_abs_torque"], rtol=1e-6)
+
+
+def test_rptc_converges_on_the_paper_case(pair):
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=4.0)
+    after3 = log.t >= 3.0
+    assert np.max(np.abs(log.e[after3])) < 1e-2
+    assert not log.diverged and log.meta["steps"] == 4000
+    assert "chi" in log.extras and log.extras["chi"].shape == (4001, 2)
+
+
+def test_p3_overflow_is_flagged_not_raised(pair):
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**{**PAPER, "r": 3.0}))
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=1.0)
+    assert log.diverged
+    assert log.meta["t_fail"] == 0.0
+    assert "eq. (23)" in log.meta["reason"]
+    met = compute_metrics(log)
+    assert met["diverged"] and met["settling_time"] == {"0.01": None, "0.001": None}
+    json.dumps(met, allow_nan=False)  # valid JSON: no NaN sneaks in
+
+
+def test_nonfinite_torque_is_flagged_with_the_time(pair):
+    log = simulate(pair.true, ReturnsNaN(ControllerContext(pair.nominal)), PaperExp(), q0=[0.0, 0.0], duration=0.1)
+    assert log.diverged and log.meta["t_fail"] == pytest.approx(0.005)
+    assert len(log.t) == 5 and np.all(np.isfinite(log.q))
+    assert "non-finite" in log.meta["reason"]
+
+
+def test_saturation_clips_and_is_recorded(pair):
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+    limit = np.array([50.0, 40.0])
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=1.0, effort_limit=limit)
+    assert np.all(np.abs(log.u) <= limit + 1e-12)
+    assert log.saturated.any()
+    np.testing.assert_array_equal(log.saturated, np.abs(log.u_cmd) > limit)
+    assert 0 < compute_metrics(log)["saturation_fraction"] <= 1
+
+
+def test_disturbance_is_evaluated_in_continuous_time(pair):
+    """d_r has a 100 Hz term: the plant must see d(t) at every RK4 stage, not d(t_k) held.
+    Compare with scipy integrating q̈ = ABA(q, q̇, d(t)) in continuous time (zero torque)."""
+
+    class Zero(Recorder):
+        def compute_torque(self, t, q, v, ref):
+            return np.zeros(2)
+
+    dist = PaperDisturbance()
+    x0 = np.array([0.2, 1.0, 0.0, 0.0])
+    log = simulate(pair.true, Zero(ControllerContext(pair.nominal)), PaperExp(), q0=x0[:2], duration=0.05,
+                   disturbance=dist)
+    t = log.t
+    np.testing.assert_allclose(log.d[:, 0], 2 * np.sin(t) + 0.5 * np.sin(200 * np.pi * t), atol=1e-12)
+    np.testing.assert_allclose(log.d[:, 1], np.cos(2 * t) + 0.5 * np.sin(200 * np.pi * t), atol=1e-12)
+    data = pair.true.createData()
+
+    def f(tt, x, held=None):
+        d = dist.evaluate(np.array([tt if held is None else held]), 2)[0]
+        return np.concatenate([x[2:], pin.aba(pair.true, data, x[:2], x[2:], d)])
+
+    exact = solve_ivp(f, (0, 0.05), x0, rtol=1e-12, atol=1e-14, method="DOP853", t_eval=t)
+    err = np.max(np.abs(log.v - exact.y[2:].T))
+    # the same plant with d held at d(t_k) over each sample (what a sampled disturbance would do)
+    x, held = x0.copy(), []
+    for k in range(50):
+        x = solve_ivp(f, (t[k], t[k + 1]), x, rtol=1e-12, atol=1e-14, args=(t[k],)).y[:, -1]
+        held.append(x[2:])
+    err_held = np.max(np.abs(log.v[1:] - np.array(held)))
+    assert err < 1e-7  # measured 1.1e-8
+    assert err_held > 100 * err  # measured 3.5e-5
+
+
+def test_log_roundtrip(tmp_path, pair):
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=0.2, meta={"label": "x", "robot": "paper_2dof"})
+    path = log.save(tmp_path / "x.npz")
+    back = SimLog.load(path)
+    for name in ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
+    np.testing.assert_array_equal(back.extras["chi"], log.extras["chi"])
+    assert back.meta == json.loads(json.dumps(log.meta))
+    with pytest.raises(ValueError):
+        back.q[0, 0] = 1.0  # read-only
+
+
+def test_inconsistent_setup_is_an_error(pair):
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+    with pytest.raises(SimulationError, match="2 positions"):
+        simulate(pair.true, ctrl, PaperExp(), q0=[0.0, 0.0, 0.0])
+    with pytest.raises(SimulationError, match="dt"):
+        simulate(pair.true, ctrl, PaperExp(), q0=[0.0, 0.0], dt=0.0)
+    with pytest.raises(SimulationError, match="substeps"):
+        simulate(pair.true, ctrl, PaperExp(), q0=[0.0, 0.0], substeps=0)
+
+
+def test_simulate_does_not_touch_its_inputs(pair):
+    q0 = np.array([-2.0, 2.5])
+    before = [pair.true.inertias[j].mass for j in (1, 2)]
+    ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
+    simulate(pair.true, ctrl, PaperExp(), q0=q0, duration=0.05)
+    np.testing.assert_array_equal(q0, [-2.0, 2.5])
+    assert [pair.true.inertias[j].mass for j in (1, 2)] == before
+
+
+def test_reference_is_what_the_controller_sees(pair):
+    seen: list[Reference] = []
+
+    class Spy(Recorder):
+        def compute_torque(self, t, q, v, ref):
+            seen.append(Reference(ref.q.copy(), ref.v.copy(), ref.a.copy()))
+            return np.zeros(2)
+
+    log = simulate(pair.true, Spy(ControllerContext(pair.nominal)), PaperExp(), q0=[0, 0], duration=0.01)
+    qd, vd, ad = PaperExp().evaluate(log.t)
+    np.testing.assert_allclose(np.array([r.q for r in seen]), qd, atol=1e-15)
+    np.testing.assert_allclose(np.array([r.a for r in seen]), ad, atol=1e-15)
