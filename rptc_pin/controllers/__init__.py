@@ -10,6 +10,11 @@ from collections.abc import Mapping
 from typing import Any
 
 from .base import Controller, ControllerContext, Params, Reference, parse_params
+from .ctc import ComputedTorque
+from .ftsmc import FTSMC
+from .pd_gravity import PDGravity
+from .prsc import PRSC
+from .psmc import PSMC
 from .rptc import RPTC
 
 __all__ = [
@@ -24,6 +29,11 @@ __all__ = [
 #: Registry: config name → controller class.
 CONTROLLERS: dict[str, type[Controller]] = {
     RPTC.name: RPTC,
+    PSMC.name: PSMC,
+    PRSC.name: PRSC,
+    FTSMC.name: FTSMC,
+    ComputedTorque.name: ComputedTorque,
+    PDGravity.name: PDGravity,
 }
 
 

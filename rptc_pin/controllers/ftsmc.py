@@ -1,4 +1,4 @@
-"""FTSMC: the nonsingular fast terminal sliding mode control the paper compares against, eqs. (53)–(57).
+"""FTSMC: the nonsingular fast terminal sliding mode control compared against, eqs. (53)–(57).
 
 With e = q − q_d, ė = q̇ − q̇_d (5) and the nominal model M0, C0, g0::
 
@@ -86,7 +86,8 @@ class FTSMCParams(Params):
         require(bool(np.all(g1 > 1.0)), f"{w}: Gamma1 must be > 1, got {g1.tolist()}")
         g2 = joint_vector(self.Gamma2, n, f"{w}: Gamma2")
         require(
-            bool(np.all((g2 > 1.0) & (g2 < 2.0))), f"{w}: Gamma2 must be in (1, 2), got {g2.tolist()}"
+            bool(np.all((g2 > 1.0) & (g2 < 2.0))),
+            f"{w}: Gamma2 must be in (1, 2), got {g2.tolist()}",
         )
         for key in ("M1", "M2", "c0", "c1", "c2"):
             x = _number(w, key, getattr(self, key))

@@ -1,4 +1,4 @@
-"""PRSC: the predefined-time robust stabilization control the paper compares against, eqs. (44)–(50).
+"""PRSC: the predefined-time robust stabilization control compared against, eqs. (44)–(50).
 
 With e = q − q_d, ė = q̇ − q̇_d (5)::
 

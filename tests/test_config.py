@@ -1,0 +1,122 @@
+"""Configs: validation with one-line errors, and `rptc-pin run` end to end on short runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rptc_pin.cli import main
+from rptc_pin.config import config_from_dict, load_config
+from rptc_pin.errors import ConfigError, RobotLoadError
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+RPTC_RUN = {"label": "rptc", "controller": "rptc", "q0": [-2.0, 2.5],
+            "params": {"gamma1": 0.09, "gamma2": 0.2}}
+
+
+def base(**over):
+    d = {"robot": "paper_2dof", "model": {"nominal_scale": 0.8}, "trajectory": {"kind": "paper_exp"},
+         "runs": [dict(RPTC_RUN)]}
+    d.update(over)
+    return d
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (base(durration=3.0), r"config: unknown key\(s\) durration"),
+        (base(model={"nominal_scal": 0.8}), r"\[model\]: unknown key\(s\) nominal_scal"),
+        (base(runs=[{**RPTC_RUN, "params": {"r": 1.0, "gamma1": 0.09, "gamma2": 0.2}}]), "r must be > 1, got 1.0"),
+        (base(runs=[{**RPTC_RUN, "params": {"r": 0.8}}]), "r must be > 1, got 0.8"),
+        (base(runs=[{**RPTC_RUN, "params": {"alpha": 0.9}}]), "alpha must be > 1, got 0.9"),
+        (base(runs=[{**RPTC_RUN, "params": {"Tc": 0}}]), "Tc must be > 0, got 0"),
+        (base(runs=[{**RPTC_RUN, "params": {"Tc": -1.8}}]), "Tc must be > 0, got -1.8"),
+        (base(runs=[{**RPTC_RUN, "params": {"lamda": 5}}]), r"unknown parameter\(s\) lamda"),
+        (base(runs=[{**RPTC_RUN, "controller": "mpc"}]), "unknown controller 'mpc'"),
+        (base(runs=[{**RPTC_RUN, "q0": [1.0, 2.0, 3.0]}]), "q0 needs 2 values"),
+        (base(runs=[RPTC_RUN, RPTC_RUN]), "duplicate label 'rptc'"),
+        (base(runs=[{**RPTC_RUN, "label": "a/b"}]), "label must be a plain"),
+        (base(runs=[]), r"at least one \[\[runs\]\]"),
+        (base(duration=-1.0), "duration must be a number > 0"),
+        (base(dt=0.0), "dt must be a number > 0"),
+        (base(substeps=0), "substeps must be an integer"),
+        (base(t_ss=20.0), r"t_ss must be in \[0, duration\)"),
+        (base(saturation="maybe"), "saturation must be"),
+        (base(bounds={"samples": 0}), r"\[bounds\] samples must be"),
+        (base(model={"uncertainty": 1.2}), r"\[model\] uncertainty must be in \[0, 1\)"),
+    ],
+)
+def test_bad_configs_give_one_line_errors(data, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        config_from_dict(data)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_robot_in_a_config():
+    with pytest.raises(RobotLoadError, match="no such URDF"):
+        config_from_dict(base(robot="no_such_robot"))
+
+
+def test_trajectory_and_disturbance_errors_surface_before_running(tmp_path):
+    from rptc_pin.runner import build_scenario
+
+    cfg = config_from_dict(base(trajectory={"kind": "spiral"}))
+    with pytest.raises(ConfigError, match="unknown trajectory kind 'spiral'"):
+        build_scenario(cfg, cfg.robots[0])
+    cfg = config_from_dict(base(robot="ur5", trajectory={"kind": "paper_exp"}, runs=[{"controller": "rptc"}]))
+    with pytest.raises(ConfigError, match="2-DOF"):
+        build_scenario(cfg, cfg.robots[0])
+
+
+@pytest.mark.parametrize("name", ["paper_fig2_5", "paper_fig6_8", "paper_fig9_10", "paper_fig11"])
+def test_shipped_paper_configs_load(name):
+    cfg = load_config(CONFIGS / f"{name}.toml")
+    assert cfg.name == name and cfg.duration == 10.0 and cfg.dt == 1e-3
+    assert cfg.robots[0].name == "paper_2dof"
+
+
+def test_cli_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('robot = "paper_2dof"\n[[runs]]\ncontroller = "rptc"\nparams = { r = 0.5 }\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["rptc-pin: error: runs[0] (rptc): rptc: r must be > 1, got 0.5"]
+    broken = tmp_path / "broken.toml"
+    broken.write_text("robot = [\n")
+    assert main(["run", str(broken)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_cli_run_fig9_10_flags_p3_and_keeps_the_others(tmp_path, capsys):
+    out = tmp_path / "f910"
+    assert main(["run", str(CONFIGS / "paper_fig9_10.toml"), "--out", str(out), "--duration", "2", "--no-plots"]) == 0
+    met = json.loads((out / "metrics.json").read_text())
+    runs = {r["label"]: r for r in met["runs"]}
+    assert set(runs) == {"p1", "p2", "p3", "p4"}
+    assert runs["p3"]["diverged"] and runs["p3"]["t_fail"] == 0.0 and "eq. (23)" in runs["p3"]["reason"]
+    assert not runs["p1"]["diverged"] and runs["p1"]["steps"] == 2000
+    for label in runs:
+        assert (out / f"{label}.npz").exists()
+    assert met["config"]["duration"] == 2.0
+    # never overwrite silently
+    assert main(["run", str(CONFIGS / "paper_fig9_10.toml"), "--out", str(out), "--duration", "2"]) == 2
+    assert "already holds results" in capsys.readouterr().err
+    assert json.loads((out / "metrics.json").read_text()) == met
+
+
+def test_cli_default_out_never_overwrites(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = ["run", str(CONFIGS / "paper_fig11.toml"), "--duration", "0.5", "--no-plots"]
+    assert main(args) == 0
+    assert main(args) == 0
+    assert (tmp_path / "results" / "paper_fig11" / "metrics.json").exists()
+    assert (tmp_path / "results" / "paper_fig11-2" / "metrics.json").exists()
+
+
+def test_cli_run_writes_figures(tmp_path):
+    out = tmp_path / "f11"
+    assert main(["run", str(CONFIGS / "paper_fig11.toml"), "--out", str(out), "--duration", "1"]) == 0
+    for name in ("tracking", "position_errors", "velocity_errors", "torques"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
