@@ -158,7 +158,7 @@ def _peak(v) -> str:
 def print_summary(result: dict) -> None:
     """The metrics of every run as a table on stdout."""
     rows = result["runs"]
-    hdr = f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}{'max|u|':>10}{'sat':>6}  status"
+    hdr = f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}{'max|u|':>10}{'sat':>8}  status"
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
@@ -169,7 +169,7 @@ def print_summary(result: dict) -> None:
         print(
             f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
             f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>5.1f}%  {status}"
+            f"{100 * r['saturation_fraction']:>7.1f}%  {status}"
         )
     print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
 

@@ -38,7 +38,7 @@ def settling_time(log: SimLog, threshold: float) -> float | None:
     if len(above) == 0:
         return float(log.t[0])
     k = int(above[-1]) + 1
-    return float(log.t[k]) if k < len(log.t) else None
+    return round(float(log.t[k]), 9) if k < len(log.t) else None  # t = k·dt, rounded to 1 ns
 
 
 def _window(log: SimLog, t_ss: float) -> np.ndarray:

@@ -255,6 +255,9 @@ def default_config(robot: str, *, duration: float = 10.0) -> Config:
         "trajectory": {"kind": "sinusoid"},
         "disturbance": {"kind": "none"},
         "saturation": "auto",
-        "runs": [{"label": "rptc", "controller": "rptc", "q0_offset": 0.1}],
+        "runs": [
+            {"label": "rptc", "controller": "rptc", "q0_offset": 0.1},
+            {"label": "ctc", "controller": "ctc", "q0_offset": 0.1},
+        ],
     }
     return config_from_dict(data, name=name, source=f"default for {robot}")
