@@ -18,6 +18,7 @@ Keys (units in brackets; defaults after ``=``)::
     [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
     saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
+    effort_limit = [...] [N·m]           (override the URDF's effort limits, one per joint)
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given)
 """
@@ -100,6 +101,7 @@ class Config:
     trajectory: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "sinusoid"})
     disturbance: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "none"})
     saturation: str | bool = "auto"
+    effort_limit: tuple[float, ...] | None = None
     source: str | None = None
 
     def with_duration(self, duration: float) -> Config:
@@ -123,13 +125,14 @@ class Config:
             "trajectory": _plain(self.trajectory),
             "disturbance": _plain(self.disturbance),
             "saturation": self.saturation,
+            "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
             "runs": [r.to_dict() for r in self.runs],
         }
 
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "saturation", "runs",
+    "bounds", "trajectory", "disturbance", "saturation", "effort_limit", "runs",
 }
 _MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
 _BOUNDS = {"samples", "seed", "margin", "uncertainty"}
@@ -250,6 +253,14 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     if saturation not in ("auto", True, False):
         raise ConfigError(f"saturation must be \"auto\", true or false, got {saturation!r}")
 
+    effort_limit = None
+    if "effort_limit" in data:
+        effort_limit = _vector(data["effort_limit"], "effort_limit")
+        if any(x <= 0 for x in effort_limit):
+            raise ConfigError(f"effort_limit must be > 0 N·m per joint, got {list(effort_limit)}")
+        if saturation is False:
+            raise ConfigError("effort_limit is given but saturation = false")
+
     from .controllers import CONTROLLERS
 
     runs_in = data.get("runs")
@@ -293,6 +304,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         trajectory=trajectory,
         disturbance=disturbance,
         saturation=saturation,
+        effort_limit=effort_limit,
         source=source,
     )
     _check_params(cfg)

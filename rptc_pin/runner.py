@@ -70,6 +70,12 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
     if cfg.saturation is False:
         limit = None
+    elif cfg.effort_limit is not None:
+        if len(cfg.effort_limit) != robot.n:
+            from .errors import ConfigError
+
+            raise ConfigError(f"effort_limit needs {robot.n} values for {robot.name}, got {len(cfg.effort_limit)}")
+        limit = np.array(cfg.effort_limit)
     else:
         limit = np.array(robot.effort_limit)
         if cfg.saturation is True and not np.any(np.isfinite(limit)):

@@ -120,3 +120,17 @@ def test_cli_run_writes_figures(tmp_path):
     assert main(["run", str(CONFIGS / "paper_fig11.toml"), "--out", str(out), "--duration", "1"]) == 0
     for name in ("tracking", "position_errors", "velocity_errors", "torques"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_configured_effort_limits_saturate(tmp_path):
+    from rptc_pin.runner import run_config
+
+    cfg = config_from_dict(base(duration=0.5, t_ss=0.2, effort_limit=[60.0, 50.0]))
+    res = run_config(cfg, tmp_path, plots=False, echo=lambda s: None)
+    run = res["runs"][0]
+    assert run["saturation_fraction"] > 0
+    assert max(run["max_abs_torque"]) <= 60.0
+    with pytest.raises(ConfigError, match="effort_limit must be > 0"):
+        config_from_dict(base(effort_limit=[60.0, 0.0]))
+    with pytest.raises(ConfigError, match="saturation = false"):
+        config_from_dict(base(effort_limit=[60.0, 50.0], saturation=False))
