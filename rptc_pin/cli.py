@@ -266,6 +266,11 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+
+    from .sweep import add_sweep_parser, cmd_sweep
+
+    add_sweep_parser(sub)
+    _COMMANDS["sweep"] = cmd_sweep
     return p
 
 

@@ -1,0 +1,245 @@
+"""Sweeps: the same per-sample results on every executor, resumable after a crash, checked headers.
+
+Short runs (3 s, 6 samples) of the paper case (configs/paper_fig11.toml, RPTC) keep this file
+fast; the 200-sample verdict itself is in docs/sweep-verdict.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rptc_pin.config import load_config
+from rptc_pin.errors import ConfigError, ResultError
+from rptc_pin.sweep import (
+    SAMPLES_FILE,
+    add_sweep_parser,
+    cmd_sweep,
+    sample_state,
+    summarize,
+    sweep,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "paper_fig11.toml"
+N = 6
+DURATION = 3.0  # [s]
+# timing fields: the only per-sample values allowed to differ between executors
+_TIMING = ("sim_wall_s",)
+
+
+def _per_sample(result: dict) -> list[dict]:
+    return [{k: v for k, v in rec.items() if k not in _TIMING} for rec in result["samples"]]
+
+
+def _summary(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k not in ("samples", "timing", "traj_steps_per_s")}
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def serial(cfg, tmp_path_factory):
+    """The reference: every sample run in this process, one after the other."""
+    out = tmp_path_factory.mktemp("sweep") / "serial"
+    result = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, seed=0)
+    return out, result
+
+
+def test_initial_states_depend_on_seed_and_index_only(paper_robot):
+    lo, hi = paper_robot.lower, paper_robot.upper
+    q_a, v_a = sample_state(3, 17, lo, hi, 1.0)
+    q_b, v_b = sample_state(3, 17, lo, hi, 1.0)
+    assert np.array_equal(q_a, q_b) and np.array_equal(v_a, v_b)
+    assert not np.array_equal(q_a, sample_state(4, 17, lo, hi, 1.0)[0])
+    assert not np.array_equal(q_a, sample_state(3, 18, lo, hi, 1.0)[0])
+    # zero velocity box: v0 = +0.0 exactly, and the same postures as with a box
+    q_0, v_0 = sample_state(3, 17, lo, hi, 0.0)
+    assert np.array_equal(q_0, q_a) and np.all(v_0 == 0.0) and not np.any(np.signbit(v_0))
+    qs = np.array([sample_state(0, i, lo, hi, 0.5) for i in range(500)])  # (500, 2, n)
+    assert np.all(qs[:, 0] >= lo) and np.all(qs[:, 0] <= hi)
+    assert np.all(np.abs(qs[:, 1]) <= 0.5)
+    # uniform in [-π, π]: the mean is near 0 (±4 standard errors of π/√3/√500)
+    assert np.all(np.abs(qs[:, 0].mean(axis=0)) < 4 * np.pi / np.sqrt(3 * 500))
+
+
+def test_sweep_json_has_the_documented_keys_and_consistent_fractions(serial):
+    out, result = serial
+    on_disk = json.loads((out / "sweep.json").read_text())
+    assert _per_sample(on_disk) == _per_sample(result)
+    for key in (
+        "samples", "fraction_settled_by_Tc", "fraction_settled", "settling_time_stats",
+        "correlation", "worst_cases", "traj_steps_per_s", "diverged", "verdict", "Tc", "sweep",
+        "timing",
+    ):  # fmt: skip
+        assert key in result, key
+    assert result["Tc"] == 1.8
+    assert [r["index"] for r in result["samples"]] == list(range(N))
+    for k in ("0.01", "0.001"):
+        ts = [r["settling_time"][k] for r in result["samples"]]
+        expect = sum(t is not None and t <= 1.8 for t in ts) / N
+        assert result["fraction_settled_by_Tc"][k] == expect
+        assert result["fraction_settled"][k] == sum(t is not None for t in ts) / N
+        finite = [t for t in ts if t is not None]
+        assert result["settling_time_stats"][k]["max"] == max(finite)
+        assert result["settling_time_stats"][k]["median"] == float(np.median(finite))
+        assert result["verdict"][k]["bound_holds"] == (expect == 1.0)
+    for k in ("0.01", "0.001"):  # χ of eq. (21): RPTC logs it, so its settling times exist
+        chi = [r["chi_settling_time"][k] for r in result["samples"]]
+        stats = result["chi_settling_time_stats"][k]
+        assert stats["settled"] == sum(t is not None for t in chi)
+        assert stats["fraction_by_Tc"] == sum(t is not None and t <= 1.8 for t in chi) / N
+    for rec in result["samples"]:
+        e0 = np.array(rec["q0"]) - np.array([0.2, 2.0])  # q_d(0) of eq. (52)
+        assert rec["initial_error_norm"] == pytest.approx(np.linalg.norm(e0), abs=1e-12)
+        assert rec["steps"] == int(round(DURATION / 1e-3)) or rec["diverged"]
+    worst = result["worst_cases"]
+    assert 1 <= len(worst) <= 5
+    ts_worst = [w["settling_time"]["0.001"] for w in worst]
+    assert ts_worst == sorted(ts_worst, key=lambda t: -np.inf if t is None else -t)
+    assert result["traj_steps_per_s"] > 0
+    assert result["timing"]["samples_run"] == N and result["timing"]["samples_resumed"] == 0
+    assert (out / "sweep_settling_hist.png").stat().st_size > 0
+    assert (out / "sweep_settling_vs_error.png").stat().st_size > 0
+    for key, value in summarize(
+        result["samples"], tc=1.8
+    ).items():  # a pure function of the samples
+        assert result[key] == value, key
+
+
+def test_process_pool_gives_the_serial_results(cfg, serial, tmp_path):
+    result = sweep(
+        cfg, samples=N, out_dir=tmp_path / "pool", workers=2, duration=DURATION, plots=False
+    )
+    assert result["timing"]["executor"] == "ProcessPoolExecutor(2)"
+    assert _per_sample(result) == _per_sample(serial[1])
+    assert _summary(result) == _summary(serial[1])
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_serial_results(serial, tmp_path, capsys):
+    """Through the CLI's --scheduler path: distributed.Client(address).get_executor()."""
+    import distributed
+
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        p = argparse.ArgumentParser()
+        add_sweep_parser(p.add_subparsers())
+        args = p.parse_args(
+            ["sweep", str(CONFIG), "--samples", str(N), "--duration", str(DURATION), "--seed", "0",
+             "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask"),
+             "--no-plots"]
+        )  # fmt: skip
+        assert cmd_sweep(args) == 0
+    printed = capsys.readouterr().out
+    assert "verdict" in printed and "0.001 rad" in printed
+    result = json.loads((tmp_path / "dask" / "sweep.json").read_text())
+    assert result["timing"]["executor"].startswith("dask tcp://127.0.0.1:")
+    assert _per_sample(result) == _per_sample(serial[1])
+    assert _summary(result) == _summary(serial[1])
+
+
+class _CrashAfter(cf.Executor):
+    """Runs the first ``k`` tasks, then every later one fails: a sweep that dies midway."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.submitted = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        f: cf.Future = cf.Future()
+        self.submitted += 1
+        if self.submitted > self.k:
+            f.set_exception(RuntimeError("simulated crash"))
+        else:
+            f.set_result(fn(*args, **kwargs))
+        return f
+
+
+def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
+    out = tmp_path / "crash"
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        sweep(cfg, samples=N, out_dir=out, executor=_CrashAfter(2), duration=DURATION, plots=False)
+    lines = (out / SAMPLES_FILE).read_text().splitlines()
+    assert len(lines) == 2  # what finished before the crash is on disk
+    with open(out / SAMPLES_FILE, "a") as fh:  # a crash in the middle of writing a line
+        fh.write('{"index": 4, "q0": [0.1')
+    result = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, plots=False)
+    assert result["timing"]["samples_resumed"] == 2 and result["timing"]["samples_run"] == N - 2
+    assert _per_sample(result) == _per_sample(serial[1])
+    assert _summary(result) == _summary(serial[1])
+    assert len((out / SAMPLES_FILE).read_text().splitlines()) == N  # the torn line is gone
+    again = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, plots=False)
+    assert again["timing"]["samples_run"] == 0 and again["traj_steps_per_s"] is None
+    assert _per_sample(again) == _per_sample(serial[1])
+
+
+def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "rptc_pin.sweep", str(CONFIG), "--samples", str(N), "--duration",
+           str(DURATION), "--workers", "1", "--out", str(out), "--no-plots"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    path = out / SAMPLES_FILE
+    deadline = time.monotonic() + 60.0
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if path.exists() and len(path.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    k = len(path.read_text().splitlines())
+    assert 2 <= k < N
+    result = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, plots=False)
+    assert result["timing"]["samples_resumed"] == k
+    assert _per_sample(result) == _per_sample(serial[1])
+    assert _summary(result) == _summary(serial[1])
+
+
+def test_other_settings_on_the_same_out_dir_are_refused(cfg, serial, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(serial[0], out)
+    with pytest.raises(ResultError, match="seed = 0, this one has 1"):
+        sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, seed=1)
+    with pytest.raises(ResultError, match="duration"):
+        sweep(cfg, samples=N, out_dir=out, workers=1, duration=2.0)
+    with pytest.raises(ResultError, match="velocity_box"):
+        sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, velocity_box=0.0)
+    with pytest.raises(ResultError, match="run = 'case1', this one has 'case2'"):
+        sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, run_label="case2")
+    changed = dataclasses.replace(cfg, dt=5e-4)
+    with pytest.raises(ResultError, match="another version of config 'paper_fig11'"):
+        sweep(changed, samples=N, out_dir=out, workers=1, duration=DURATION)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "metrics.json").write_text("{}")
+    with pytest.raises(ResultError, match="already holds other results"):
+        sweep(cfg, samples=N, out_dir=other, workers=1, duration=DURATION)
+
+
+def test_bad_arguments_are_config_errors(cfg, tmp_path):
+    with pytest.raises(ConfigError, match="no run labelled 'nope'"):
+        sweep(cfg, samples=2, out_dir=tmp_path / "a", run_label="nope")
+    with pytest.raises(ConfigError, match="samples must be an integer"):
+        sweep(cfg, samples=0, out_dir=tmp_path / "b")
+    with pytest.raises(ConfigError, match="velocity_box"):
+        sweep(cfg, samples=2, out_dir=tmp_path / "c", velocity_box=-1.0)
+    assert not any(tmp_path.iterdir())  # nothing written
