@@ -129,26 +129,16 @@ def _resolve_config(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
-    from .config import load_config
+    from .config import bundled_config_dir, load_config
     from .runner import default_config
 
     path = Path(target)
     if target.endswith(".toml") or path.is_file() and path.suffix == ".toml":
         cfg = load_config(path)
     else:
-        bundled = _bundled_config_dir() / f"{target}.toml"
+        bundled = bundled_config_dir() / f"{target}.toml"
         cfg = load_config(bundled) if bundled.exists() else default_config(target)
     return cfg.with_duration(duration) if duration is not None else cfg
-
-
-def _bundled_config_dir():
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    for cand in (here / "_data" / "configs", here.parent / "configs"):
-        if cand.is_dir():
-            return cand
-    return here / "_data" / "configs"
 
 
 def _peak(v) -> str:
@@ -277,6 +267,9 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rptc-pin`` console script."""
     args = _parser().parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI only writes figures to files
     try:
         return _COMMANDS[args.command](args)
     except RptcError as exc:

@@ -39,7 +39,15 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Config", "RobotSpec", "RunSpec", "config_from_dict", "load_config", "load_robot_spec"]
+__all__ = [
+    "Config",
+    "RobotSpec",
+    "RunSpec",
+    "bundled_config_dir",
+    "config_from_dict",
+    "load_config",
+    "load_robot_spec",
+]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -338,6 +346,15 @@ def load_robot_spec(spec: RobotSpec):
     from .robot import load_robot
 
     return load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+
+
+def bundled_config_dir() -> Path:
+    """The shipped ``configs/`` folder (the checkout's, or the copy inside an installed wheel)."""
+    here = Path(__file__).resolve().parent
+    for cand in (here / "_data" / "configs", here.parent / "configs"):
+        if cand.is_dir():
+            return cand
+    return here / "_data" / "configs"
 
 
 def load_config(path: str | Path) -> Config:

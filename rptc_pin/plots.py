@@ -10,13 +10,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .log import SimLog  # noqa: E402
+from .log import SimLog
 
 __all__ = ["plot_errors", "plot_torques", "plot_tracking", "save_figures"]
 
