@@ -155,7 +155,12 @@ def print_summary(result: dict) -> None:
         ts = r["settling_time"]
         f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
         g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
-        status = f"diverged t={r['t_fail']:.3g}s" if r["diverged"] else "ok"
+        if r["diverged"]:
+            status = f"diverged t={r['t_fail']:.3g}s"
+        elif ts["0.01"] is None:
+            status = "not settled"
+        else:
+            status = "ok"
         print(
             f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
             f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
@@ -172,13 +177,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
     result = run_config(cfg, out, plots=not args.no_plots)
+    from .report import write_report
+
+    write_report(result, out)
     if args.html:
         from .playback import export_html
 
         path = export_html(out)
         print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
-    print(f"\nresults in {out}/ (metrics.json, one .npz log per run" + ("" if args.no_plots else ", figures *.png") + ")")
+    print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
+          + ("" if args.no_plots else ", figures *.png") + ")")
     return 1 if any(r["diverged"] for r in result["runs"]) and args.strict else 0
 
 

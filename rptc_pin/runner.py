@@ -121,7 +121,7 @@ def run_one(
         "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in run.params.items()},
         "Tc": float(run.params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
     }
-    for attr in ("gamma1", "gamma2", "M0", "sigma"):
+    for attr in _REPORTED:
         if hasattr(controller, attr):
             meta[attr] = float(getattr(controller, attr))
     return simulate(
@@ -137,6 +137,10 @@ def run_one(
         effort_limit=sc.effort_limit,
         meta=meta,
     )
+
+
+#: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).
+_REPORTED = ("gamma1", "gamma2", "M0", "sigma", "inertia_scale", "inertia_ref", "a0", "a1")
 
 
 def _bundled() -> set[str]:
@@ -218,7 +222,7 @@ def run_config(
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in ("gamma1", "gamma2", "M0", "sigma", "Tc"):
+        for attr in (*_REPORTED, "Tc"):
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)
@@ -247,14 +251,16 @@ def _maxs(x) -> str:
 
 
 def default_config(robot: str, *, duration: float = 10.0) -> Config:
-    """The "point at a URDF and run" config: RPTC with automatic bounds on a sinusoid in the
-    limits, ±20 % per-link inertia perturbation, saturation at the URDF effort limits."""
+    """The "point at a URDF and run" config: the faithful RPTC (automatic bounds), the
+    acceleration-level RPTC of docs/any-arm.md (automatic σ, ā0, ā1) and computed torque, on a
+    sinusoid inside the limits, ±20 % per-link inertia perturbation, saturation at the URDF
+    effort limits."""
     from .config import config_from_dict
 
     name = Path(robot).stem if robot.endswith(".urdf") else robot
     data = {
         "name": name,
-        "description": f"default run of {robot}: RPTC (automatic bounds) vs computed torque",
+        "description": f"default run of {robot}: RPTC (faithful and acceleration-level) vs computed torque",
         "robot": robot,
         "duration": duration,
         "model": {"uncertainty": 0.2, "seed": 0},
@@ -263,6 +269,7 @@ def default_config(robot: str, *, duration: float = 10.0) -> Config:
         "saturation": "auto",
         "runs": [
             {"label": "rptc", "controller": "rptc", "q0_offset": 0.1},
+            {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},
             {"label": "ctc", "controller": "ctc", "q0_offset": 0.1},
         ],
     }

@@ -16,6 +16,7 @@ from .pd_gravity import PDGravity
 from .prsc import PRSC
 from .psmc import PSMC
 from .rptc import RPTC
+from .rptc_acc import RPTCAcc
 
 __all__ = [
     "CONTROLLERS",
@@ -29,6 +30,7 @@ __all__ = [
 #: Registry: config name → controller class.
 CONTROLLERS: dict[str, type[Controller]] = {
     RPTC.name: RPTC,
+    RPTCAcc.name: RPTCAcc,
     PSMC.name: PSMC,
     PRSC.name: PRSC,
     FTSMC.name: FTSMC,

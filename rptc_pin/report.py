@@ -1,0 +1,334 @@
+"""A Markdown report of a result directory: one table per robot × controller, figures, verdicts.
+
+:func:`write_report` turns the ``metrics.json`` content (:func:`rptc_pin.runner.run_config`'s
+return value) into ``report.md`` beside it. It is a pure function of that content plus the
+list of figure files present in the directory; nothing is recomputed.
+
+Per robot it writes
+
+* the bounds the runs used (γ1, γ2, M0, σ of (14)–(17) from ``result["bounds"]``, and the
+  check ‖E‖ ≤ σ on the true plant when it was made);
+* a table, one row per run: settling times ts(1e-2), ts(1e-3) against Tc, the worst joint's
+  steady-state RMS and max |e|, the torque peak against the effort limit, the saturated
+  fraction, σ and bounds used, and the failure (diverged at t_fail, reason);
+* a per-joint table of the steady-state RMS error;
+* the figures the runner wrote (``<robot>_position_errors.png`` … or unprefixed for a
+  one-robot config);
+* a verdict line against :data:`TARGET`: every RPTC run (controller ``rptc*``) with
+  steady-state RMS ≤ 1e-3 rad on every joint, saturated less than 5 % of the time, not diverged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["FIGURES", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
+
+#: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.
+TARGET = {"rms_error_ss": 1e-3, "saturation_fraction": 0.05}
+
+#: Figure stems the runner writes per robot (prefixed ``<robot>_`` in multi-robot configs).
+FIGURES = ("tracking", "position_errors", "velocity_errors", "torques")
+
+#: A run whose steady-state error exceeds this [rad] has lost the trajectory.
+LOST_TRACKING = 1.0
+
+
+def robot_key(run: Mapping[str, Any]) -> str:
+    """The robot name a run belongs to: the bundled name, or a URDF path's file stem."""
+    robot = str(run.get("robot", "") or "")
+    if robot.endswith(".urdf") or "/" in robot or "\\" in robot:
+        return Path(robot).stem
+    return robot
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _max(xs: Sequence[float] | None) -> float | None:
+    if not xs:
+        return None
+    vals = [x for x in xs if _finite(x)]
+    return max(vals) if len(vals) == len(xs) else math.inf
+
+
+def _argmax(xs: Sequence[float]) -> int:
+    return max(range(len(xs)), key=lambda i: xs[i] if _finite(xs[i]) else math.inf)
+
+
+def meets_target(run: Mapping[str, Any]) -> tuple[bool, str]:
+    """(ok, why): whether a run meets :data:`TARGET`; ``why`` lists every miss (or the margins)."""
+    if run.get("diverged"):
+        t = run.get("t_fail")
+        return False, f"diverged at t = {t:.3g} s" if _finite(t) else "diverged"
+    rms = run.get("rms_error_ss")
+    if not rms:
+        return False, "no steady-state window"
+    misses = []
+    worst = _max(rms)
+    if worst is None or not worst <= TARGET["rms_error_ss"]:
+        k = _argmax(rms)
+        lost = ", lost the trajectory" if not (_finite(worst) and worst < LOST_TRACKING) else ""
+        misses.append(
+            f"RMS e_ss {_e(rms[k])} rad on joint {k + 1} > {TARGET['rms_error_ss']:g}{lost}"
+        )
+    sat = run.get("saturation_fraction") or 0.0
+    if not sat < TARGET["saturation_fraction"]:
+        misses.append(
+            f"saturated {100 * sat:.1f} % of the time (≥ {100 * TARGET['saturation_fraction']:g} %)"
+        )
+    if misses:
+        return False, "; ".join(misses)
+    return True, f"max RMS e_ss {_e(worst)} rad, saturated {100 * sat:.1f} %"
+
+
+def _e(x) -> str:
+    if x is None:
+        return "—"
+    if not _finite(x):
+        return "∞" if isinstance(x, (int, float)) else str(x)
+    return f"{x:.2e}"
+
+
+def _t(x, tc) -> str:
+    if x is None:
+        return "never"
+    s = f"{x:.3f}"
+    if _finite(tc):
+        s += " ≤ Tc" if x <= tc else " > Tc"
+    return s
+
+
+def _g(x, digits: int = 4) -> str:
+    return "—" if x is None or not _finite(x) else f"{x:.{digits}g}"
+
+
+def _torque(run: Mapping[str, Any]) -> str:
+    peaks = run.get("max_abs_torque")
+    if not peaks:
+        return "—"
+    lim = run.get("effort_limit") or [None] * len(peaks)
+    ratios = [
+        p / L if _finite(p) and _finite(L) and L > 0 else None
+        for p, L in zip(peaks, lim, strict=False)
+    ]
+    if any(r is not None for r in ratios):
+        k = max((i for i, r in enumerate(ratios) if r is not None), key=lambda i: ratios[i])
+        return f"{peaks[k]:.3g} / {lim[k]:.3g} (j{k + 1}, {100 * ratios[k]:.0f} %)"
+    k = _argmax(peaks)
+    return f"{_g(peaks[k], 3)} (j{k + 1}, no limit)"
+
+
+def _bounds_used(run: Mapping[str, Any]) -> str:
+    parts = []
+    if run.get("gamma1") is not None:
+        parts.append(f"γ1 {_g(run['gamma1'])}, γ2 {_g(run['gamma2'])}")
+    if run.get("M0") is not None:
+        parts.append(f"M0 {_g(run['M0'])}")
+    for key, sym in (("inertia_scale", "c"), ("inertia_ref", "m_ref"), ("a0", "ā0"), ("a1", "ā1")):
+        if run.get(key) is not None:
+            parts.append(f"{sym} {_g(run[key])}")
+    return ", ".join(parts) or "—"
+
+
+def _status(run: Mapping[str, Any]) -> str:
+    if run.get("diverged"):
+        reason = " ".join(str(run.get("reason", "")).split())
+        t = run.get("t_fail")
+        return f"**diverged** at {_g(t)} s: {reason}" if reason else f"**diverged** at {_g(t)} s"
+    worst = _max(run.get("max_abs_error_ss"))
+    if worst is not None and not (_finite(worst) and worst < LOST_TRACKING):
+        return "**lost the trajectory**"
+    return "ok"
+
+
+def _short_label(run: Mapping[str, Any], robot: str) -> str:
+    label = str(run.get("label", ""))
+    return label[len(robot) + 1 :] if label.startswith(robot + "-") else label
+
+
+def _robot_section(
+    robot: str,
+    runs: list[Mapping[str, Any]],
+    bounds: Mapping[str, Any] | None,
+    figures: Sequence[str],
+) -> list[str]:
+    out = [f"## {robot}", ""]
+    if bounds:
+        line = (
+            f"Bounds of M⁻¹ ({bounds.get('samples', '?')} samples"
+            + (f", uncertainty ±{bounds['uncertainty']:g}" if bounds.get("uncertainty") else "")
+            + f"): γ1 = {_g(bounds.get('gamma1'))}, γ2 = {_g(bounds.get('gamma2'))}, "
+            f"M0 = {_g(bounds.get('M0'))}, σ = {_g(bounds.get('sigma'))} of (17)"
+        )
+        if bounds.get("sigma") is not None and _finite(bounds["sigma"]) and bounds["sigma"] < 1:
+            line += f", 1/(1 − σ) = {1.0 / (1.0 - bounds['sigma']):.3g}"
+        if bounds.get("E_max_true") is not None:
+            holds = bounds.get("assumption_holds")
+            line += f"; on the true plant max ‖I − M0·M⁻¹‖ = {_g(bounds['E_max_true'])} " + (
+                "≤ σ (assumption holds)" if holds else "> σ (assumption **violated**)"
+            )
+        out += [line + ".", ""]
+    out += [
+        "| run | controller | ts(1e-2) [s] | ts(1e-3) [s] | Tc [s] | max RMS e_ss [rad]"
+        " | max \\|e\\|_ss [rad]"
+        " | peak \\|τ\\| / limit [N·m] | saturated | σ | bounds used | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for run in runs:
+        st = run.get("settling_time") or {}
+        tc = run.get("Tc")
+        rms = run.get("rms_error_ss")
+        worst = _max(rms)
+        joint = f" (j{_argmax(rms) + 1})" if rms else ""
+        sat = run.get("saturation_fraction")
+        cells = [
+            _short_label(run, robot),
+            str(run.get("controller", "")),
+            _t(st.get("0.01"), tc),
+            _t(st.get("0.001"), tc),
+            _g(tc),
+            _e(worst) + joint,
+            _e(_max(run.get("max_abs_error_ss"))),
+            _torque(run),
+            "—" if sat is None else f"{100 * sat:.1f} %",
+            _g(run.get("sigma")),
+            _bounds_used(run),
+            _status(run),
+        ]
+        out.append("| " + " | ".join(cells) + " |")
+    n = max((len(r.get("rms_error_ss") or []) for r in runs), default=0)
+    if n:
+        out += ["", "Steady-state RMS error per joint [rad]:", ""]
+        out.append("| run | " + " | ".join(f"j{i + 1}" for i in range(n)) + " |")
+        out.append("|---|" + "---|" * n)
+        for run in runs:
+            rms = run.get("rms_error_ss") or []
+            cells = [_e(x) for x in rms] + ["—"] * (n - len(rms))
+            out.append(f"| {_short_label(run, robot)} | " + " | ".join(cells) + " |")
+    if figures:
+        out += ["", "Figures: " + ", ".join(f"[{Path(f).stem}]({f})" for f in figures), ""]
+        pos = [f for f in figures if Path(f).stem.endswith("position_errors")]
+        if pos:
+            out += [f"![{robot} position errors]({pos[0]})", ""]
+    rptc = [r for r in runs if str(r.get("controller", "")).startswith("rptc")]
+    if rptc:
+        verdicts = []
+        for r in rptc:
+            ok, why = meets_target(r)
+            verdicts.append(f"{_short_label(r, robot)} {'meets' if ok else 'misses'} it ({why})")
+        all_ok = any(meets_target(r)[0] for r in rptc)
+        out += [
+            "",
+            f"**Verdict ({robot})**: {'target met' if all_ok else 'target NOT met'} "
+            f"(RMS ≤ {TARGET['rms_error_ss']:g} rad per joint, saturated < "
+            f"{100 * TARGET['saturation_fraction']:g} %, not diverged) — "
+            + "; ".join(verdicts)
+            + ".",
+        ]
+    out.append("")
+    return out
+
+
+def render_report(
+    result: Mapping[str, Any], figures: Mapping[str, Sequence[str]] | None = None
+) -> str:
+    """The report's Markdown text.
+
+    Args:
+        result: the ``metrics.json`` content (``config``, ``bounds``, ``runs``).
+        figures: robot name → figure file names (relative to the report) to link.
+    """
+    figures = figures or {}
+    cfg = result.get("config") or {}
+    runs = list(result.get("runs") or [])
+    bounds = result.get("bounds") or {}
+    order: list[str] = []
+    for r in runs:
+        k = robot_key(r)
+        if k not in order:
+            order.append(k)
+    for k in bounds:
+        if k not in order:
+            order.append(k)
+    title = cfg.get("name") or "results"
+    lines = [f"# Report: {title}", ""]
+    if cfg.get("description"):
+        lines += [str(cfg["description"]), ""]
+    facts = []
+    if cfg.get("duration") is not None:
+        facts.append(f"{_g(cfg['duration'])} s at dt = {_g(cfg.get('dt'))} s")
+    if cfg.get("t_ss") is not None:
+        facts.append(f"steady state from t = {_g(cfg['t_ss'])} s")
+    model = cfg.get("model") or {}
+    if model.get("uncertainty"):
+        facts.append(
+            f"true plant ±{100 * model['uncertainty']:g} % per link (seed {model.get('seed', 0)})"
+        )
+    if cfg.get("saturation") is not None:
+        facts.append(f"saturation {cfg['saturation']}")
+    dist = cfg.get("disturbance") or {}
+    if dist:
+        facts.append("disturbance " + ", ".join(f"{k} = {v}" for k, v in dist.items()))
+    traj = cfg.get("trajectory") or {}
+    if traj:
+        facts.append("trajectory " + ", ".join(f"{k} = {v}" for k, v in traj.items()))
+    if facts:
+        lines += ["; ".join(facts) + ".", ""]
+    lines += [
+        f"Target for the RPTC runs: steady-state RMS error ≤ {TARGET['rms_error_ss']:g} rad on "
+        f"every joint, saturated < {100 * TARGET['saturation_fraction']:g} % of the samples, "
+        "not diverged. ts(θ) is the first time after which max_i |e_i| stays below θ; "
+        "'never' means not within the run.",
+        "",
+    ]
+    summary = []
+    for robot in order:
+        rr = [r for r in runs if robot_key(r) == robot]
+        lines += _robot_section(robot, rr, bounds.get(robot), figures.get(robot, ()))
+        rptc = [r for r in rr if str(r.get("controller", "")).startswith("rptc")]
+        if rptc:
+            met = [_short_label(r, robot) for r in rptc if meets_target(r)[0]]
+            summary.append(f"| {robot} | {', '.join(met) if met else '**none**'} |")
+    if summary:
+        lines += [
+            "## Summary",
+            "",
+            "| robot | RPTC runs meeting the target |",
+            "|---|---|",
+            *summary,
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def _find_figures(out_dir: Path, robots: Sequence[str]) -> dict[str, list[str]]:
+    found: dict[str, list[str]] = {}
+    for robot in robots:
+        names = [f"{robot}_{stem}.png" for stem in FIGURES]
+        have = [n for n in names if (out_dir / n).exists()]
+        if not have and len(robots) == 1:
+            have = [f"{stem}.png" for stem in FIGURES if (out_dir / f"{stem}.png").exists()]
+        found[robot] = have
+    return found
+
+
+def write_report(result: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """Write ``out_dir/report.md`` from the ``metrics.json`` content; return its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    robots = []
+    for r in result.get("runs") or []:
+        k = robot_key(r)
+        if k not in robots:
+            robots.append(k)
+    text = render_report(result, _find_figures(out_dir, robots))
+    path = out_dir / "report.md"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+    return path
