@@ -20,7 +20,8 @@ Keys (units in brackets; defaults after ``=``)::
     saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
     effort_limit = [...] [N·m]           (override the URDF's effort limits, one per joint)
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
-                  q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given)
+                  q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
+                  robot_params = { <robot> = {...} } (per-robot overrides of params)
 """
 
 from __future__ import annotations
@@ -79,12 +80,18 @@ class RunSpec:
     v0: tuple[float, ...] | None = None
     q0_offset: float | tuple[float, ...] = 0.0
     robot: RobotSpec | None = None  # set when the config has `robots = [...]`
+    robot_params: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+
+    def params_for(self, robot_name: str) -> dict[str, Any]:
+        """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF stem)."""
+        return {**self.params, **self.robot_params.get(robot_name, {})}
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "label": self.label,
             "controller": self.controller,
             "params": dict(self.params),
+            "robot_params": {k: dict(v) for k, v in self.robot_params.items()},
             "q0": None if self.q0 is None else list(self.q0),
             "v0": None if self.v0 is None else list(self.v0),
             "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
@@ -145,7 +152,7 @@ _TOP = {
 _MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
 _BOUNDS = {"samples", "seed", "margin", "uncertainty"}
 _ROBOT = {"name", "lock_joints", "gravity", "srdf"}
-_RUN = {"label", "controller", "params", "q0", "v0", "q0_offset", "robot"}
+_RUN = {"label", "controller", "params", "robot_params", "q0", "v0", "q0_offset", "robot"}
 
 
 def _plain(x):
@@ -291,12 +298,16 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         labels.add(label)
         where = f"runs[{i}] ({label})"
         params = _table(r.get("params", {}), f"{where} params")
+        robot_params = _table(r.get("robot_params", {}), f"{where} robot_params")
+        for rname, over in robot_params.items():
+            robot_params[rname] = _table(over, f"{where} robot_params.{rname}")
         q0 = _vector(r["q0"], f"{where} q0") if "q0" in r else None
         v0 = _vector(r["v0"], f"{where} v0") if "v0" in r else None
         off = r.get("q0_offset", 0.0)
         off = _vector(off, f"{where} q0_offset") if isinstance(off, list) else float(off)
         run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
-        runs.append(RunSpec(label=label, controller=ctrl, params=params, q0=q0, v0=v0, q0_offset=off, robot=run_robot))
+        runs.append(RunSpec(label=label, controller=ctrl, params=params, q0=q0, v0=v0, q0_offset=off,
+                            robot=run_robot, robot_params=robot_params))
 
     cfg = Config(
         name=str(data.get("name", name)),
@@ -327,8 +338,14 @@ def _check_params(cfg: Config) -> None:
     dof: dict[RobotSpec, int] = {}
     for i, run in enumerate(cfg.runs):
         where = f"runs[{i}] ({run.label})"
-        p = parse_params(CONTROLLERS[run.controller].Params, run.params, where)
-        for spec in (run.robot,) if run.robot is not None else cfg.robots:
+        specs = (run.robot,) if run.robot is not None else cfg.robots
+        names = {robot_key(s) for s in specs}
+        unknown = sorted(set(run.robot_params) - names)
+        if unknown:
+            raise ConfigError(f"{where}: robot_params for unknown robot(s) {', '.join(unknown)} "
+                              f"(robots: {', '.join(sorted(names))})")
+        for spec in specs:
+            p = parse_params(CONTROLLERS[run.controller].Params, run.params_for(robot_key(spec)), where)
             if spec not in dof:
                 dof[spec] = load_robot_spec(spec).n
             n = dof[spec]
@@ -339,6 +356,11 @@ def _check_params(cfg: Config) -> None:
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
+
+
+def robot_key(spec: RobotSpec) -> str:
+    """The name ``robot_params`` tables use: the bundled name, or the URDF file's stem."""
+    return Path(spec.name).stem if spec.name.endswith(".urdf") else spec.name
 
 
 def load_robot_spec(spec: RobotSpec):

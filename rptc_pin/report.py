@@ -143,6 +143,11 @@ def _status(run: Mapping[str, Any]) -> str:
     worst = _max(run.get("max_abs_error_ss"))
     if worst is not None and not (_finite(worst) and worst < LOST_TRACKING):
         return "**lost the trajectory**"
+    sat = run.get("saturation_fraction") or 0.0
+    if sat >= 0.5:
+        return f"**saturated** {100 * sat:.0f} % of the time"
+    if run.get("settling_time", {}).get("0.01") is None:
+        return "not settled (1e-2)"
     return "ok"
 
 

@@ -108,7 +108,8 @@ def run_one(
 ) -> SimLog:
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
     ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
-    controller = make_controller(run.controller, ctx, run.params)
+    params = run.params_for(sc.robot.name)
+    controller = make_controller(run.controller, ctx, params)
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
@@ -118,8 +119,8 @@ def run_one(
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
         "controller": run.controller,
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in run.params.items()},
-        "Tc": float(run.params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
+        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):

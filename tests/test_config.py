@@ -134,3 +134,21 @@ def test_configured_effort_limits_saturate(tmp_path):
         config_from_dict(base(effort_limit=[60.0, 0.0]))
     with pytest.raises(ConfigError, match="saturation = false"):
         config_from_dict(base(effort_limit=[60.0, 50.0], saturation=False))
+
+
+def test_robot_params_override_per_robot():
+    from rptc_pin.runner import build_scenario, run_one
+
+    data = {"robots": ["paper_2dof", "ur5"], "duration": 0.05, "t_ss": 0.0,
+            "runs": [{"label": "pd", "controller": "pd_gravity", "params": {"kp": 100.0, "kd": 10.0},
+                      "robot_params": {"ur5": {"kd": 2.0}}}]}
+    cfg = config_from_dict(data)
+    run = cfg.runs[0]
+    assert run.params_for("ur5") == {"kp": 100.0, "kd": 2.0}
+    assert run.params_for("paper_2dof") == {"kp": 100.0, "kd": 10.0}
+    log = run_one(cfg, run, build_scenario(cfg, cfg.robots[1]))
+    assert log.meta["params"] == {"kp": 100.0, "kd": 2.0}
+    with pytest.raises(ConfigError, match=r"robot_params for unknown robot\(s\) panda"):
+        config_from_dict({**data, "runs": [{**data["runs"][0], "robot_params": {"panda": {"kd": 1.0}}}]})
+    with pytest.raises(ConfigError, match="kd must be > 0|kd"):
+        config_from_dict({**data, "runs": [{**data["runs"][0], "robot_params": {"ur5": {"kd": -1.0}}}]})
