@@ -12,6 +12,7 @@ registry of ``rptc_pin/controllers/__init__.py``.
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, ClassVar, NamedTuple
@@ -27,6 +28,8 @@ __all__ = [
     "Params",
     "Reference",
     "joint_vector",
+    "is_number",
+    "number",
     "parse_params",
     "require",
 ]
@@ -95,6 +98,24 @@ def joint_vector(value: float | list | tuple | np.ndarray, n: int, key: str, *, 
         raise ConfigError(f"{key} must be > 0, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
+
+
+def number(where: str, key: str, value: object) -> float:
+    """``value`` as a finite float, or a :class:`ConfigError` naming ``where`` and ``key``."""
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: {key} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}: {key} must be finite, got {x}")
+    return x
+
+
+def is_number(x: object) -> bool:
+    """True for a finite int or float that is not a bool."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def require(cond: bool, message: str) -> None:

@@ -28,23 +28,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ConfigError
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .base import number as _number
 
 __all__ = ["PRSC", "PRSCParams"]
-
-
-def _number(where: str, key: str, value: object) -> float:
-    """``value`` as a finite float, or a :class:`ConfigError` naming ``key``."""
-    if isinstance(value, bool):
-        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: {key} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ConfigError(f"{where}: {key} must be finite, got {x}")
-    return x
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

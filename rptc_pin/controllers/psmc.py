@@ -32,26 +32,14 @@ import math
 
 import numpy as np
 
-from ..errors import ConfigError, DivergenceError
+from ..errors import DivergenceError
 from .base import Controller, ControllerContext, Params, Reference, require
+from .base import number as _number
 
 __all__ = ["PSMC", "PSMCParams", "psmc_gains"]
 
 #: Largest argument of exp(·) that stays finite in float64.
 _EXP_MAX = 709.0
-
-
-def _number(where: str, key: str, value: object) -> float:
-    """``value`` as a finite float, or a :class:`ConfigError` naming ``key``."""
-    if isinstance(value, bool):
-        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: {key} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ConfigError(f"{where}: {key} must be finite, got {x}")
-    return x
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -41,13 +41,10 @@ import pinocchio as pin
 
 from ..errors import ConfigError, DivergenceError
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .base import is_number as _num
 from .rptc import EXP_LIMIT, REACH_LIMIT
 
 __all__ = ["RPTCAcc", "RPTCAccParams"]
-
-
-def _num(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _opt(x, rule, key: str, what: str) -> None:
