@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import ConfigError
+from .jsonutil import describe
 
 __all__ = ["BandLimitedNoise", "Disturbance", "NoDisturbance", "PaperDisturbance", "Sinusoids", "make_disturbance"]
 
@@ -27,12 +28,8 @@ class Disturbance:
         raise NotImplementedError
 
     def describe(self) -> dict[str, Any]:
-        """JSON-friendly description."""
-        d = {"kind": self.kind}
-        for f in dataclasses.fields(self):
-            val = getattr(self, f.name)
-            d[f.name] = val.tolist() if isinstance(val, np.ndarray) else val
-        return d
+        """JSON-friendly description (kind and parameters)."""
+        return describe(self)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ResultError
+from .jsonutil import json_default
 
 __all__ = ["SimLog"]
 
@@ -92,7 +93,7 @@ class SimLog:
         tmp = path.with_name(path.name + ".tmp.npz")
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays.update({f"extra__{k}": v for k, v in self.extras.items()})
-        arrays["meta_json"] = np.array(json.dumps(self.meta, default=_json_default))
+        arrays["meta_json"] = np.array(json.dumps(self.meta, default=json_default))
         np.savez_compressed(tmp, **arrays)
         tmp.replace(path)
         return path
@@ -112,12 +113,3 @@ class SimLog:
             raise ResultError(f"log '{path}' is not an rptc-pin log: {exc}") from None
         return cls(**arrays, meta=meta, extras=extras)
 
-
-def _json_default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

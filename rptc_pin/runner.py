@@ -24,6 +24,7 @@ from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .controllers import ControllerContext, make_controller
 from .disturbances import make_disturbance
 from .errors import ResultError
+from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
@@ -153,18 +154,8 @@ def _bundled() -> set[str]:
 def write_json(path: Path, obj: Any) -> None:
     """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=_default) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(obj, indent=2, default=json_default) + "\n", encoding="utf-8")
     os.replace(tmp, path)
-
-
-def _default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(type(obj).__name__)
 
 
 def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:

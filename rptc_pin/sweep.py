@@ -41,6 +41,7 @@ import numpy as np
 from . import __version__
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .errors import ConfigError, ResultError, RptcError, SimulationError
+from .jsonutil import json_default
 from .metrics import SETTLING_THRESHOLDS, compute_metrics
 from .runner import Scenario, build_scenario, run_one, write_json
 
@@ -266,17 +267,9 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
 
 
 def _fsync_append(fh, rec: dict[str, Any]) -> None:
-    fh.write(json.dumps(rec, default=_json_default, allow_nan=True) + "\n")
+    fh.write(json.dumps(rec, default=json_default, allow_nan=True) + "\n")
     fh.flush()
     os.fsync(fh.fileno())
-
-
-def _json_default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(type(obj).__name__)
 
 
 def _load_records(path: Path) -> dict[int, dict[str, Any]]:

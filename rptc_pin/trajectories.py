@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import ConfigError
+from .jsonutil import describe
 
 __all__ = [
     "PaperExp",
@@ -35,11 +36,7 @@ class Trajectory:
 
     def describe(self) -> dict[str, Any]:
         """JSON-friendly description (kind and parameters)."""
-        d = {"kind": self.kind}
-        for f in dataclasses.fields(self):
-            val = getattr(self, f.name)
-            d[f.name] = val.tolist() if isinstance(val, np.ndarray) else val
-        return d
+        return describe(self)
 
 
 @dataclasses.dataclass(frozen=True)
