@@ -11,8 +11,11 @@ With e = q − q_d, ė = q̇ − q̇_d (5) and the constant M0 = 2/(γ1+γ2)·I 
     w    = (ā0 + ā1‖q̇‖² + σ‖u_r0 − η‖) / (1 − σ),   σ = (γ2−γ1)/(γ1+γ2)        (25), (17)
 
 Sgn is replaced by the smoothed sign (33), (e^{κx} − 1)/(e^{κx} + 1) = tanh(κx/2), unless
-``sign = "hard"``. C0 q̇ + g0 is one ``nonLinearEffects`` call of the nominal model. λ is a
-scalar or one gain per joint (Table 1 prints diag{5, 5}).
+``sign = "hard"``. C0 q̇ + g0 is one ``rnea(q, q̇, 0)`` call of the nominal model (what
+``nonLinearEffects`` computes; ``rnea`` because its batched twin ``rneaInParallel`` exists). λ is
+a scalar or one gain per joint (Table 1 prints diag{5, 5}). The law itself is one compiled
+kernel (:func:`_law`) shared by :meth:`RPTC.compute_torque`, the simulator's fast path
+(:meth:`RPTC.fast_law`) and batched runs (:meth:`RPTC.batch_law`).
 
 The exponent of (23) is checked before exp(·) is taken: above :data:`EXP_LIMIT` the law cannot
 be evaluated in floating point and :class:`~rptc_pin.errors.DivergenceError` is raised, which
@@ -26,6 +29,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from ..errors import ConfigError, DivergenceError
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
@@ -115,38 +119,214 @@ class RPTC(Controller):
         self.u_r1_gain = 0.5 * (g1 + g2) * self.M0  # (γ1+γ2)/2 · M0 of (24), = 1
         self._model = context.nominal
         self._data = context.nominal.createData()
+        self._zero = np.zeros(self.n)  # q̈ = 0: rnea(q, q̇, 0) = C0(q,q̇)q̇ + g0(q)
+        self._P = _pack(self)  # scalar parameters of the kernel
         self._last: dict[str, np.ndarray] = {}
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
-        M0 = self.M0
-        e = q - ref.q  # (n,) [rad], eq. (5)
-        ed = v - ref.v  # (n,) [rad/s]
-        eta = -pin.nonLinearEffects(self._model, self._data, q, v) - M0 * ref.a  # (20) [N·m]
-        abs_e = np.abs(e)
-        pow_e = abs_e ** (self.alpha - 1.0)  # |e_i|^(α−1)
-        chi = ed + self.lam * (pow_e * abs_e * np.sign(e))  # (21): λ Sig^α(e)
-        sgn = np.sign(chi) if self.hard else np.tanh(self.half_kappa * chi)  # (3) or (33)
-        s = float(np.sum(np.abs(chi)) + 0.5 * (e @ e))  # Σ |χ_i| + ½ e_i²
-        expo = s ** (self.r - 1.0)
-        if not expo <= EXP_LIMIT:  # also catches NaN
-            raise DivergenceError(
-                f"exp(·) of eq. (23) overflows: exponent (Σ|χ|+½|e|²)^(r−1) = {expo:.4g} > {EXP_LIMIT:g}"
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
+        u, L = np.empty(self.n), np.empty(self.n + 1)
+        nle = pin.rnea(self._model, self._data, q, v, self._zero)  # C0(q,q̇)q̇ + g0(q), (n,) [N·m]
+        status = _law(q, v, nle, ref_q, ref_v, ref_a, self._P, u, L)
+        if status != _OK:
+            raise self._overflow(status)
+        self._last = {"chi": L[: self.n], "w": L[self.n :]}
+        return u
+
+    def fast_law(self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray):
+        """The law bound to a whole sampled reference, for :func:`rptc_pin.simulate.simulate`.
+
+        Same law, same floating-point results as :meth:`compute_torque`, without the per-step
+        conversions: the reference rows are indexed inside the compiled kernel and χ, w are
+        written straight into per-run logs.
+
+        Args:
+            q_d, v_d, a_d: the reference at every sample, (T, n) each.
+
+        Returns:
+            ``(step, internals)``: ``step(k, q, v) -> u`` is the torque at sample k for the
+            measured state (q, v), (n,) [N·m] (a buffer reused by the next call);
+            ``internals`` maps ``"chi"`` to (T, n) and ``"w"`` to (T, 1) arrays that ``step``
+            fills at row k (NaN where never called).
+        """
+        n = self.n
+        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
+        L = np.full((R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample
+        u = np.empty(n)
+        model, data, zero, P = self._model, self._data, self._zero, self._P
+        rnea, kernel, overflow = pin.rnea, _step, self._overflow
+        # compile (first run ever) or load the kernel now, not inside the timed loop
+        kernel(0, R[0, :n], R[0, n : 2 * n], zero, R, P, u, L)
+        L[0] = np.nan
+
+        def step(k: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            status = kernel(k, q, v, rnea(model, data, q, v, zero), R, P, u, L)
+            if status != _OK:
+                raise overflow(status)
+            return u
+
+        return step, {"chi": L[:, :n], "w": L[:, n:]}
+
+    def batch_law(
+        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, batch: int, num_threads: int = 1
+    ):
+        """The law for B samples stepped together, for :func:`rptc_pin.batch.simulate_batch`.
+
+        C0 q̇ + g0 of all samples is one ``pinocchio.rneaInParallel`` call (q̈ = 0) on a pool of
+        the nominal model, then the compiled law runs row by row: each sample's torque is what
+        :meth:`fast_law` gives for the same state, to the last bit.
+
+        Args:
+            q_d, v_d, a_d: the reference at every sample, (T, n) each (shared by the batch).
+            batch: B, the number of samples (rows of the logs).
+            num_threads: threads of ``rneaInParallel``.
+
+        Returns:
+            ``(step, internals)``: ``step(k, Q, V, rows) -> (U, failed)`` takes the states of the
+            m ≤ B samples still running, (m, n) each (views of any strides), and their log rows
+            ``rows`` (m,) int64; ``U`` (m, n) [N·m] is a reused buffer and ``failed`` lists
+            ``(i, DivergenceError)`` for the rows i whose law could not be evaluated.
+            ``internals`` maps ``"chi"`` to (B, T, n) and ``"w"`` to (B, T, 1) views of the logs.
+        """
+        n = self.n
+        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
+        L = np.full((batch, R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample and time
+        U, NLE, status = np.empty((batch, n)), np.empty((batch, n)), np.empty(batch)
+        Z = np.zeros((batch, n))  # q̈ = 0
+        pool = pin.ModelPool(self._model, max(int(num_threads), 1))
+        P, rnea_par, kernel, overflow = self._P, pin.rneaInParallel, _step_batch, self._overflow
+
+        def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
+            m = Q.shape[0]
+            u, nle, st = U[:m], NLE[:m], status[:m]
+            rnea_par(num_threads, pool, Q.T, V.T, Z[:m].T, nle.T)  # (n, m) column-major views
+            if kernel(k, Q, V, nle, R, P, u, rows, L, st) == 0:
+                return u, ()
+            return u, [(i, overflow(float(st[i]))) for i in np.flatnonzero(st != _OK)]
+
+        return step, {"chi": L[..., :n], "w": L[..., n:]}
+
+    def _overflow(self, expo: float) -> DivergenceError:
+        """The error of eq. (23) for the exponent ``expo`` the kernel stopped at."""
+        if not expo <= EXP_LIMIT:
+            return DivergenceError(
+                "exp(·) of eq. (23) overflows: exponent (Σ|χ|+½|e|²)^(r−1) = "
+                f"{expo:.4g} > {EXP_LIMIT:g}"
             )
         reach = math.exp(expo) / ((self.r - 1.0) * self.Tc)
-        if M0 * reach > REACH_LIMIT:
-            raise DivergenceError(
-                f"exp(·) of eq. (23) overflows: exp({expo:.4g}) gives a reaching torque of "
-                f"{M0 * reach:.3g} N·m (> {REACH_LIMIT:g})"
-            )
-        u_r0 = -M0 * (self.lam * self.alpha * pow_e * ed + sgn * (float(ed @ e) + reach))  # (23)
-        diff = u_r0 - eta
-        w = (self.a0 + self.a1 * float(v @ v) + self.sigma * math.sqrt(float(diff @ diff))) / (
-            1.0 - self.sigma
-        )  # (25)
-        u = -eta + u_r0 - self.u_r1_gain * w * sgn  # (22) with (24)
-        self._last = {"chi": chi, "w": np.array([w])}
-        return u
+        return DivergenceError(
+            f"exp(·) of eq. (23) overflows: exp({expo:.4g}) gives a reaching torque of "
+            f"{self.M0 * reach:.3g} N·m (> {REACH_LIMIT:g})"
+        )
 
     def internals(self) -> dict[str, np.ndarray]:
         """χ of (21), (n,), and w of (25), (1,), at the last call."""
         return self._last
+
+
+# --- the law, compiled -------------------------------------------------------------------------
+# One sample of eqs. (20)-(25) as a scalar loop over the joints, compiled by numba (no fast-math:
+# IEEE arithmetic, no reassociation). The single run (RPTC.fast_law), compute_torque and the
+# batched run (rptc_pin.batch) all call this one function, so they agree to the last bit.
+
+_OK = -1.0  # status of a successful call; any other value is the offending exponent of (23)
+# layout of the parameter vector P of _law: 10 scalars, then λ per joint
+_M0, _ALPHA, _R, _TC, _A0, _A1, _HALF_KAPPA, _SIGMA, _UR1_GAIN, _HARD, _LAM = range(11)
+
+
+def _pack(c: RPTC) -> np.ndarray:
+    P = np.empty(_LAM + c.n)
+    P[_M0], P[_ALPHA], P[_R], P[_TC] = c.M0, c.alpha, c.r, c.Tc
+    P[_A0], P[_A1], P[_HALF_KAPPA], P[_SIGMA] = c.a0, c.a1, c.half_kappa, c.sigma
+    P[_UR1_GAIN], P[_HARD] = c.u_r1_gain, float(c.hard)
+    P[_LAM:] = c.lam
+    return P
+
+
+@njit(cache=True)
+def _sign(x: float) -> float:
+    """sign(x) of eq. (3): −1, 0 or 1 (NaN stays NaN), as numpy.sign."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x
+
+
+@njit(cache=True)
+def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
+    """RPTC at one sample: writes u (n,) [N·m] and L = [χ | w] (n + 1,); returns _OK or the
+    exponent of (23).
+
+    ``nle`` is C0(q,q̇)q̇ + g0(q) of the nominal model; (qd, vd, ad) the reference. When the
+    exponent of (23) is beyond EXP_LIMIT (or NaN), or the reaching torque beyond REACH_LIMIT, the
+    exponent is returned and u is left unspecified.
+    """
+    n = q.shape[0]
+    M0, alpha, r = P[_M0], P[_ALPHA], P[_R]
+    s = 0.0  # Σ_i |χ_i| + ½|e_i|²
+    ee = 0.0  # eᵀe
+    ede = 0.0  # ėᵀe
+    vv = 0.0  # q̇ᵀq̇
+    for i in range(n):
+        e = q[i] - qd[i]  # (5) [rad]
+        ed = v[i] - vd[i]  # [rad/s]
+        abs_e = abs(e)
+        pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
+        lam = P[_LAM + i]
+        c = ed + lam * (pow_e * abs_e * _sign(e))  # (21): ė + λ Sig^α(e)
+        L[i] = c
+        s += abs(c)
+        ee += e * e
+        ede += ed * e
+        vv += v[i] * v[i]
+        # keep what (23) needs per joint in u: λα|e_i|^(α−1) ė_i, finished below
+        u[i] = lam * alpha * pow_e * ed
+    s += 0.5 * ee
+    expo = s ** (r - 1.0)
+    if not expo <= EXP_LIMIT:  # also catches NaN
+        return expo
+    reach = math.exp(expo) / ((r - 1.0) * P[_TC])
+    if M0 * reach > REACH_LIMIT:
+        return expo
+    hard = P[_HARD] != 0.0
+    hk = P[_HALF_KAPPA]
+    dd = 0.0  # ‖u_r0 − η‖²
+    for i in range(n):
+        eta = -nle[i] - M0 * ad[i]  # (20) [N·m]
+        sgn = _sign(L[i]) if hard else math.tanh(hk * L[i])  # (3) or (33)
+        ur0 = -M0 * (u[i] + sgn * (ede + reach))  # (23)
+        d = ur0 - eta
+        dd += d * d
+        u[i] = -eta + ur0  # u = −η + u_r0 (+ u_r1 below), (22)
+    sigma = P[_SIGMA]
+    wk = (P[_A0] + P[_A1] * vv + sigma * math.sqrt(dd)) / (1.0 - sigma)  # (25)
+    g = P[_UR1_GAIN] * wk
+    for i in range(n):
+        sgn = _sign(L[i]) if hard else math.tanh(hk * L[i])
+        u[i] = u[i] - g * sgn  # u_r1 = −(γ1+γ2)/2·M0 Sgn(χ) w, (24)
+    L[n] = wk
+    return _OK
+
+
+@njit(cache=True)
+def _step(k, q, v, nle, R, P, u, L) -> float:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); [χ | w] into L[k]."""
+    n = q.shape[0]
+    return _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
+
+
+@njit(cache=True)
+def _step_batch(k, Q, V, NLE, R, P, U, rows, L, status) -> int:
+    """_law at sample k for every row b of (Q, V, NLE, U), (B, n); logs [χ | w] of row b in
+    L[rows[b], k] ((B_all, T, n + 1)) and its status in status[b]; returns how many failed."""
+    n = Q.shape[1]
+    qd, vd, ad = R[k, :n], R[k, n : 2 * n], R[k, 2 * n :]
+    failed = 0
+    for b in range(Q.shape[0]):
+        status[b] = _law(Q[b], V[b], NLE[b], qd, vd, ad, P, U[b], L[rows[b], k])
+        if status[b] != _OK:
+            failed += 1
+    return failed

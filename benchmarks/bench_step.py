@@ -1,0 +1,450 @@
+"""What one control step costs, against what Pinocchio alone costs, in the same process.
+
+    python benchmarks/bench_step.py [--json] [--quick] [--plots DIR] [--skip-scaling]
+
+Per robot (paper_2dof, ur5, panda): µs per control step of the real simulator
+(``rptc_pin.runner.run_one``, RPTC, RK4 plant at 1 ms, 10 s; the number is the run's own
+``sim_wall_s / steps``), the *floor* measured right before and after it in the same process, and
+their ratio (median over repetitions). The floor is what no Python simulator can beat: one
+``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
+RK4 step), called back to back on preallocated arrays. Then the batched throughput
+(``rptc_pin.batch.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
+the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
+
+The machine may be shared: each number is a median over repetitions, the floor is re-measured
+around every run, and the load average is printed with the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rptc_pin.batch import default_threads, run_batch  # noqa: E402
+from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
+from rptc_pin.config import config_from_dict  # noqa: E402
+from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
+from rptc_pin.runner import build_scenario, initial_state, run_one  # noqa: E402
+
+TABLE1 = {
+    "lam": [5.0, 5.0],
+    "alpha": 1.1,
+    "r": 1.2,
+    "Tc": 1.8,
+    "a0": 12.0,
+    "a1": 2.8,
+    "kappa": 100.0,
+}
+
+
+def _erd(rel: str) -> str:
+    """A file of example-robot-data (found through the bundled UR5)."""
+    ur5 = resolve_robot_path("ur5")[0]  # …/robots/ur_description/urdf/ur5_robot.urdf
+    return str(ur5.parents[3] / rel)
+
+
+def robot_configs() -> dict[str, dict]:
+    """The benchmarked scenarios: the paper's Figs. 2-5 RPTC run, and for every other robot the
+    "point at a URDF" scenario (sinusoid in the limits, ±20 % link inertia, saturation at the
+    URDF effort limits, automatic bounds), RPTC from q_d(0) + 0.1 rad."""
+    paper = {
+        "name": "paper_2dof",
+        "robot": "paper_2dof",
+        "model": {"nominal_scale": 0.8},
+        "trajectory": {"kind": "paper_exp"},
+        "saturation": False,
+        "runs": [
+            {
+                "label": "rptc",
+                "controller": "rptc",
+                "q0": [-2.0, 2.5],
+                "params": {**TABLE1, "gamma1": 0.09, "gamma2": 0.2},
+            }
+        ],
+    }
+
+    def arm(name, robot):
+        return {
+            "name": name,
+            "robot": robot,
+            "model": {"uncertainty": 0.2, "seed": 0},
+            "bounds": {"samples": 5000},
+            "trajectory": {"kind": "sinusoid"},
+            "saturation": "auto",
+            "runs": [{"label": "rptc", "controller": "rptc", "q0_offset": 0.1}],
+        }
+
+    baxter_lock = ["head_pan"] + [f"{s}_gripper_{f}_finger_joint" for s in "lr" for f in "lr"]
+    talos_lock = [f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7)]
+    talos_lock += ["gripper_left_joint", "gripper_right_joint", "head_1_joint", "head_2_joint"]
+    return {
+        "paper_2dof": paper,
+        "ur5": arm("ur5", "ur5"),
+        "panda": arm("panda", "panda"),
+        "baxter (2 arms)": arm(
+            "baxter",
+            {
+                "name": _erd("robots/baxter_description/urdf/baxter.urdf"),
+                "lock_joints": baxter_lock,
+            },
+        ),
+        "talos upper body": arm(
+            "talos_upper",
+            {
+                "name": _erd("robots/talos_data/robots/talos_reduced.urdf"),
+                "lock_joints": talos_lock,
+            },
+        ),
+        "talos, all joints": arm(
+            "talos_all",
+            {"name": _erd("robots/talos_data/robots/talos_reduced.urdf"), "lock_joints": []},
+        ),
+    }
+
+
+def scenario(name: str, duration: float):
+    data = dict(robot_configs()[name], duration=duration, t_ss=min(3.0, 0.3 * duration))
+    cfg = config_from_dict(data, name=data["name"], source="benchmark")
+    return cfg, build_scenario(cfg, cfg.robots[0])
+
+
+def floor_us(sc, calls: int = 2000) -> float:
+    """µs of one nonLinearEffects (nominal) + four aba (true plant), default conventions."""
+    m, mn = sc.pair.true, sc.pair.nominal
+    d, dn = m.createData(), mn.createData()
+    rng = np.random.default_rng(0)
+    q = rng.uniform(sc.robot.lower, sc.robot.upper)
+    q = np.where(np.isfinite(q), q, 0.0)
+    v, tau = rng.uniform(-1, 1, m.nv), rng.uniform(-1, 1, m.nv)
+    aba, nle = pin.aba, pin.nonLinearEffects
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        nle(mn, dn, q, v)
+        aba(m, d, q, v, tau)
+        aba(m, d, q, v, tau)
+        aba(m, d, q, v, tau)
+        aba(m, d, q, v, tau)
+    return (time.perf_counter() - t0) / calls * 1e6
+
+
+def bench_single(name: str, reps: int, duration: float) -> dict:
+    """Median µs/step of run_one, the floor around it, and the median ratio."""
+    cfg, sc = scenario(name, duration)
+    run = cfg.runs[0]
+    run_one(cfg, run, sc, duration=0.01)  # load the compiled kernels outside the measurement
+    sims, floors, ratios = [], [], []
+    for _ in range(reps):
+        f1 = floor_us(sc)
+        log = run_one(cfg, run, sc)
+        f2 = floor_us(sc)
+        us = log.meta["sim_wall_s"] / max(log.meta["steps"], 1) * 1e6
+        sims.append(us)
+        floors.append(0.5 * (f1 + f2))
+        ratios.append(us / floors[-1])
+    return {
+        "robot": name,
+        "dof": sc.robot.n,
+        "us_per_step": float(np.median(sims)),
+        "floor_us": float(np.median(floors)),
+        "ratio": float(np.median(ratios)),
+        "ratio_min": float(np.min(ratios)),
+        "steps": int(log.meta["steps"]),
+        "diverged": bool(log.diverged),
+        "realtime_factor": float(cfg.dt * 1e6 / np.median(sims)),
+        "reps": reps,
+    }
+
+
+def _q0s(cfg, sc, B: int, seed: int = 0) -> np.ndarray:
+    q0 = initial_state(cfg.runs[0], sc)[0]
+    return q0 + np.random.default_rng(seed).uniform(-0.1, 0.1, (B, sc.robot.n))
+
+
+def _batch_rate(cfg, sc, q0s, duration, threads) -> float:
+    logs = run_batch(cfg, cfg.runs[0], sc, q0s=q0s, duration=duration, num_threads=threads)
+    wall = logs[0].meta["batch"]["wall_s"]
+    return sum(log.meta["steps"] for log in logs) / wall
+
+
+def _worker_rate(args) -> tuple[int, float]:
+    """One process of a process-parallel batch: (trajectory-steps, wall [s])."""
+    name, q0s, duration = args
+    cfg, sc = _worker_scenario(name, duration)
+    logs = run_batch(cfg, cfg.runs[0], sc, q0s=q0s, duration=duration, num_threads=1)
+    return sum(log.meta["steps"] for log in logs), logs[0].meta["batch"]["wall_s"]
+
+
+_WORKER: dict = {}
+
+
+def _worker_scenario(name, duration):
+    """The scenario, built once per worker process (the duration is passed to run_batch)."""
+    if name not in _WORKER:
+        _WORKER[name] = scenario(name, 1.0)
+    return _WORKER[name]
+
+
+def bench_batch(
+    name: str, sizes: list[int], threads: list[int], reps: int, traj_steps: float
+) -> dict:
+    """Throughput of run_batch [trajectory-steps/s] for each batch size B and thread count."""
+    cfg, sc = scenario(name, 1.0)
+    run_batch(
+        cfg, cfg.runs[0], sc, q0s=_q0s(cfg, sc, 2), duration=0.01, num_threads=1
+    )  # load kernels
+    floors = [floor_us(sc) for _ in range(3)]
+    out = {"robot": name, "dof": sc.robot.n, "floor_us": float(np.median(floors)), "rows": []}
+    for B in sizes:
+        steps = int(max(50, min(2000, traj_steps / B)))
+        duration = steps * cfg.dt
+        q0s = _q0s(cfg, sc, B)
+        for th in threads:
+            rates = [_batch_rate(cfg, sc, q0s, duration, th) for _ in range(reps)]
+            out["rows"].append(
+                {
+                    "B": B,
+                    "threads": th,
+                    "mode": "openmp",
+                    "steps": steps,
+                    "traj_steps_per_s": float(np.median(rates)),
+                }
+            )
+    out["floor_us"] = float(np.median(floors + [floor_us(sc) for _ in range(3)]))
+    return out
+
+
+def bench_processes(name: str, B: int, workers: int, reps: int, traj_steps: float) -> dict:
+    """B samples split over ``workers`` processes, each a one-thread batch."""
+    cfg, sc = scenario(name, 1.0)
+    steps = int(max(50, min(2000, traj_steps / B)))
+    duration = steps * cfg.dt
+    q0s = _q0s(cfg, sc, B)
+    chunks = np.array_split(q0s, workers)
+    rates = []
+    with cf.ProcessPoolExecutor(workers) as ex:
+        list(ex.map(_worker_rate, [(name, c[:1], 0.01) for c in chunks]))  # start-up, kernels
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            res = list(ex.map(_worker_rate, [(name, c, duration) for c in chunks]))
+            wall = time.perf_counter() - t0
+            rates.append(sum(r[0] for r in res) / wall)  # includes sending the work and results
+    return {
+        "B": B,
+        "threads": workers,
+        "mode": "processes",
+        "steps": steps,
+        "traj_steps_per_s": float(np.median(rates)),
+    }
+
+
+def bench_bounds(samples: int = 100_000, reps: int = 3) -> dict:
+    """Seconds to sample Panda postures, compute M(q) (CRBA) and all eigenvalues."""
+    robot = load_robot("panda")
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        qs = sample_postures(robot.lower, robot.upper, samples, 0)
+        lam = np.linalg.eigvalsh(mass_matrices(robot.model, qs))
+        times.append(time.perf_counter() - t0)
+    assert lam.shape == (samples, robot.n) and np.all(lam > 0)
+    return {"robot": "panda", "samples": samples, "seconds": float(np.median(times))}
+
+
+def plots(result: dict, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    dof = sorted(result["scaling_dof"], key=lambda r: r["dof"])
+    if dof:
+        fig, ax = plt.subplots(figsize=(5.2, 3.4), dpi=110)
+        x = [r["dof"] for r in dof]
+        ax.plot(x, [r["us_per_step"] for r in dof], "o-", label="simulator (single run)")
+        ax.plot(x, [r["floor_us"] for r in dof], "s--", label="floor: nle + 4 aba from Python")
+        bat = [r.get("batched_us_per_traj_step") for r in dof]
+        if all(b is not None for b in bat):
+            ax.plot(x, bat, "^-", label=f"batched, B = {dof[0]['batched_B']}, per trajectory")
+        for i, r in enumerate(dof):
+            ax.annotate(
+                r["robot"],
+                (r["dof"], r["us_per_step"]),
+                fontsize=7,
+                xytext=(6, -12) if i % 2 else (-4, 7),
+                ha="left" if i % 2 else "right",
+                textcoords="offset points",
+            )
+        ax.set_xlabel("degrees of freedom")
+        ax.set_ylabel("µs per control step")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        p = out / "perf_dof.png"
+        fig.savefig(p)
+        plt.close(fig)
+        written.append(str(p))
+    rows = result["batch"]["rows"]
+    if rows:
+        from matplotlib.ticker import ScalarFormatter
+
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=110)
+        series = sorted({(r["mode"], r["threads"]) for r in rows})
+        for mode, th in series:
+            rr = sorted(
+                (r for r in rows if (r["mode"], r["threads"]) == (mode, th)), key=lambda r: r["B"]
+            )
+            B = np.array([r["B"] for r in rr], dtype=float)
+            us = np.array([1e6 / r["traj_steps_per_s"] for r in rr])
+            label = f"{th} OpenMP thread(s)" if mode == "openmp" else f"{th} processes × 1 thread"
+            style = "o-" if mode == "openmp" else "D"
+            ax1.loglog(B, us * B / 1e3, style, label=label)
+            ax2.semilogx(B, us, style, label=label)
+        f = result["batch"]["floor_us"]
+        Bs = np.array([1, max(r["B"] for r in rows)], dtype=float)
+        ax1.loglog(Bs, f * Bs / 1e3, "--", color="gray", label="B single runs at the floor")
+        ax2.axhline(f, ls="--", color="gray", label="one-core floor (single run)")
+        ax2.axhline(f / 2.5, ls=":", color="k", label="floor / 2.5")
+        ax1.set_xlabel("batch size B")
+        ax1.set_ylabel("ms per batch step (all B samples)")
+        ax2.set_xlabel("batch size B")
+        ax2.set_ylabel("µs per trajectory-step")
+        ax2.set_ylim(bottom=0)
+        for ax in (ax1, ax2):
+            ax.xaxis.set_major_formatter(ScalarFormatter())
+            ax.grid(alpha=0.3, which="both")
+        ax1.legend(fontsize=7)
+        ax2.legend(fontsize=7)
+        fig.suptitle(
+            f"batched {result['batch']['robot']} ({result['batch']['dof']} DOF)", fontsize=9
+        )
+        fig.tight_layout()
+        p = out / "perf_batch.png"
+        fig.savefig(p)
+        plt.close(fig)
+        written.append(str(p))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter runs")
+    ap.add_argument(
+        "--skip-scaling",
+        action="store_true",
+        help="only the three robots, the Panda batch and the bounds",
+    )
+    ap.add_argument(
+        "--plots", type=Path, default=None, help="write perf_dof.png and perf_batch.png here"
+    )
+    args = ap.parse_args(argv)
+    quick = args.quick
+    reps = 3 if quick else 5
+    duration = 2.0 if quick else 10.0
+    log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else print
+
+    result: dict = {
+        "machine": {
+            "cpus": os.cpu_count(),
+            "usable_cores": default_threads(),
+            "load_avg_start": os.getloadavg(),
+            "python": platform.python_version(),
+            "pinocchio": pin.__version__,
+            "numpy": np.__version__,
+        },
+        "single": [],
+    }
+    log(
+        f"load average {os.getloadavg()[0]:.2f} on {default_threads()} core(s); "
+        f"medians of {reps} repetitions"
+    )
+    log(
+        f"{'robot':18s} {'DOF':>3s} {'µs/step':>8s} {'floor µs':>8s} {'ratio':>6s} "
+        f"{'x real time':>11s}"
+    )
+    for name in ("paper_2dof", "ur5", "panda"):
+        r = bench_single(name, reps, duration)
+        result["single"].append(r)
+        log(
+            f"{name:18s} {r['dof']:3d} {r['us_per_step']:8.1f} {r['floor_us']:8.1f} "
+            f"{r['ratio']:6.2f} {r['realtime_factor']:11.1f}"
+        )
+
+    sizes = [4, 64, 256] if quick else [1, 4, 16, 64, 256, 1024]
+    threads = sorted({1, default_threads()})
+    traj_steps = 1e5 if quick else 4e5
+    bat = bench_batch("panda", sizes, threads, 2 if quick else 3, traj_steps)
+    if default_threads() > 1:
+        bat["rows"].append(
+            bench_processes("panda", 256, default_threads(), 2 if quick else 3, traj_steps)
+        )
+    result["batch"] = bat
+    one_core = 1e6 / bat["floor_us"]
+    log(
+        f"\nbatched Panda (run_batch), one-core floor {one_core / 1e3:.1f} k steps/s "
+        f"(1 / {bat['floor_us']:.1f} µs)"
+    )
+    log(f"{'B':>5s} {'threads':>7s} {'mode':>9s} {'k traj-steps/s':>14s} {'x one-core floor':>16s}")
+    for r in bat["rows"]:
+        r["x_one_core_floor"] = r["traj_steps_per_s"] / one_core
+        log(
+            f"{r['B']:5d} {r['threads']:7d} {r['mode']:>9s} "
+            f"{r['traj_steps_per_s'] / 1e3:14.1f} {r['x_one_core_floor']:16.2f}"
+        )
+
+    result["scaling_dof"] = []
+    if not args.skip_scaling:
+        log("\nscaling with the DOF (single run; batched B = 256 with all cores)")
+        for name in robot_configs():
+            s = next((r for r in result["single"] if r["robot"] == name), None) or bench_single(
+                name, 3, 2.0
+            )
+            cfg, sc = scenario(name, 1.0)
+            run_batch(cfg, cfg.runs[0], sc, q0s=_q0s(cfg, sc, 2), duration=0.01)
+            rate = float(
+                np.median(
+                    [
+                        _batch_rate(cfg, sc, _q0s(cfg, sc, 256), 0.2, default_threads())
+                        for _ in range(2)
+                    ]
+                )
+            )
+            row = {**s, "batched_B": 256, "batched_us_per_traj_step": 1e6 / rate}
+            result["scaling_dof"].append(row)
+            log(
+                f"{name:18s} {row['dof']:3d} DOF: {row['us_per_step']:7.1f} µs/step, "
+                f"floor {row['floor_us']:6.1f}, ratio {row['ratio']:.2f}, "
+                f"batched {row['batched_us_per_traj_step']:6.2f} µs/traj-step"
+            )
+
+    result["bounds"] = bench_bounds(20_000 if quick else 100_000)
+    log(
+        f"\nbounds: {result['bounds']['samples']} Panda postures (CRBA + eigvalsh) in "
+        f"{result['bounds']['seconds']:.2f} s"
+    )
+    result["machine"]["load_avg_end"] = os.getloadavg()
+    if args.plots:
+        result["plots"] = plots(result, args.plots)
+        log("plots:", ", ".join(result["plots"]))
+    if args.json:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
