@@ -292,8 +292,8 @@ def run_batch(
         B logs with the meta of ``run_one`` (plus ``meta["batch"]``); sample b equals
         ``run_one(cfg, run, sc, label=labels[b], q0=q0s[b], v0=v0s[b], duration=duration)``.
     """
-    from .controllers import ControllerContext, make_controller
-    from .runner import _REPORTED, _bundled, initial_state
+    from .controllers import make_controller
+    from .runner import build_controller, initial_state
 
     Q0 = np.atleast_2d(np.asarray(q0s, dtype=float))
     B = Q0.shape[0]
@@ -304,27 +304,12 @@ def run_batch(
     labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
     if len(labels) != B:
         raise SimulationError(f"{len(labels)} labels for {B} initial states")
-    # what run_one does per run (kept in step with it by tests/test_batch.py)
-    ctx = ControllerContext(
-        nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit
-    )
-    params = run.params_for(sc.robot.name)
-    first = make_controller(run.controller, ctx, params)
+    first, base = build_controller(run, sc)  # exactly what run_one builds
     if _fast_path(first, "batch_law") is not None:
         controllers: Controller | list[Controller] = first
     else:
+        ctx, params = first.context, run.params_for(sc.robot.name)
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
-    base = {
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(sc.robot.urdf_path),
-        "robot_name": sc.robot.name,
-        "lock_joints": list(sc.robot.locked_joints),
-        "controller": run.controller,
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
-    }
-    for attr in _REPORTED:
-        if hasattr(first, attr):
-            base[attr] = float(getattr(first, attr))
     metas = [{"label": lab, **base} for lab in labels]
     return simulate_batch(
         sc.pair.true,

@@ -21,7 +21,7 @@ import numpy as np
 
 from .bounds import InertiaBounds, compute_bounds
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
-from .controllers import ControllerContext, make_controller
+from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import make_disturbance
 from .errors import ResultError
 from .jsonutil import json_default
@@ -32,7 +32,16 @@ from .robot import Robot
 from .simulate import simulate
 from .trajectories import make_trajectory
 
-__all__ = ["Scenario", "build_scenario", "default_config", "prepare_out_dir", "run_config", "run_one", "write_json"]
+__all__ = [
+    "Scenario",
+    "build_controller",
+    "build_scenario",
+    "default_config",
+    "prepare_out_dir",
+    "run_config",
+    "run_one",
+    "write_json",
+]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -97,6 +106,26 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return q0, v0
 
 
+def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
+    """The run's controller on the scenario's nominal model, and the log meta describing it
+    (robot, controller, parameters used, and the bounds/gains the controller derived)."""
+    ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
+    params = run.params_for(sc.robot.name)
+    controller = make_controller(run.controller, ctx, params)
+    meta: dict[str, Any] = {
+        "robot": sc.robot.name if sc.robot.name in _bundled() else str(sc.robot.urdf_path),
+        "robot_name": sc.robot.name,
+        "lock_joints": list(sc.robot.locked_joints),
+        "controller": run.controller,
+        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
+        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+    }
+    for attr in _REPORTED:
+        if hasattr(controller, attr):
+            meta[attr] = float(getattr(controller, attr))
+    return controller, meta
+
+
 def run_one(
     cfg: Config,
     run: RunSpec,
@@ -108,24 +137,11 @@ def run_one(
     duration: float | None = None,
 ) -> SimLog:
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
-    ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
-    params = run.params_for(sc.robot.name)
-    controller = make_controller(run.controller, ctx, params)
+    controller, meta = build_controller(run, sc)
+    meta = {"label": label or run.label, **meta}
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
-    meta = {
-        "label": label or run.label,
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(sc.robot.urdf_path),
-        "robot_name": sc.robot.name,
-        "lock_joints": list(sc.robot.locked_joints),
-        "controller": run.controller,
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
-    }
-    for attr in _REPORTED:
-        if hasattr(controller, attr):
-            meta[attr] = float(getattr(controller, attr))
     return simulate(
         sc.pair.true,
         controller,
