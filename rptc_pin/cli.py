@@ -148,7 +148,10 @@ def _peak(v) -> str:
 def print_summary(result: dict) -> None:
     """The metrics of every run as a table on stdout."""
     rows = result["runs"]
-    hdr = f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}{'max|u|':>10}{'sat':>8}  status"
+    hdr = (
+        f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
+        f"{'max|u|':>10}{'sat':>8}  status"
+    )
     print(hdr)
     print("-" * len(hdr))
     for r in rows:

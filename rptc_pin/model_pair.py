@@ -75,9 +75,9 @@ def scale_model(
     f = _factor_vector(model, factors, "mass scale")
     out = pin.Model(model)
     for j in range(1, model.njoints):
-        I = model.inertias[j]
+        body = model.inertias[j]  # mass [kg], COM lever (3,) [m], inertia about the COM (3, 3) [kg·m²]
         out.inertias[j] = pin.Inertia(
-            I.mass * f[j - 1], I.lever.copy(), np.asarray(I.inertia, dtype=float) * f[j - 1]
+            body.mass * f[j - 1], body.lever.copy(), np.asarray(body.inertia, dtype=float) * f[j - 1]
         )
     if armature_factor is not None:
         a = np.asarray(armature_factor, dtype=float)

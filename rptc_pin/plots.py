@@ -39,7 +39,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             if i >= log.n or len(log.t) == 0:
                 continue
             y = getattr(log, series)[:, i]
-            style = dict(color=_COLORS[c % len(_COLORS)], lw=1.1, label=log.label + (" (diverged)" if log.diverged else ""))
+            label = log.label + (" (diverged)" if log.diverged else "")
+            style = dict(color=_COLORS[c % len(_COLORS)], lw=1.1, label=label)
             ax_full.plot(log.t, y, **style)
             m = log.t >= t_ss
             if m.any():

@@ -163,7 +163,8 @@ def test_disturbance_is_evaluated_in_continuous_time(pair):
 
 def test_log_roundtrip(tmp_path, pair):
     ctrl = RPTC(ControllerContext(pair.nominal), RPTCParams(**PAPER))
-    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=0.2, meta={"label": "x", "robot": "paper_2dof"})
+    meta = {"label": "x", "robot": "paper_2dof"}
+    log = simulate(pair.true, ctrl, PaperExp(), q0=[-2.0, 2.5], duration=0.2, meta=meta)
     path = log.save(tmp_path / "x.npz")
     back = SimLog.load(path)
     for name in ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d"):

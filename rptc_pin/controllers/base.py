@@ -159,5 +159,5 @@ class Controller(ABC):
         """Internal signals of the last :meth:`compute_torque` call worth logging (e.g. χ)."""
         return {}
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027  (optional hook, not abstract)
         """Forget any internal state before a new run (stateless controllers do nothing)."""
