@@ -2,9 +2,10 @@
 
 Data flow (the same as ``run``, repeated per sample)::
 
-    config, run, seed → initial states (q0, v0)_i → tasks → executor → worker:
-        scenario (built once per worker process) → run_one → compute_metrics → record
-    → DIR/sweep_samples.jsonl (one line per finished sample, fsync'ed)
+    config, run, seed → initial states (q0, v0)_i → chunks of ``batch`` tasks → executor →
+    worker: scenario (built once per worker process) → run_batch (one thread; run_one for a
+        chunk of one) → compute_metrics → one record per sample
+    → DIR/sweep_samples.jsonl (one line per finished sample, fsync'ed as its chunk completes)
     → DIR/sweep.json (fractions settled by Tc, settling-time statistics, correlation with the
       initial error, worst cases, traj_steps_per_s) and two figures
 
@@ -46,11 +47,14 @@ from .metrics import SETTLING_THRESHOLDS, compute_metrics
 from .runner import Scenario, build_scenario, run_one, write_json
 
 __all__ = [
+    "DEFAULT_BATCH",
     "DEFAULT_VELOCITY_BOX",
     "SweepTask",
     "add_sweep_parser",
     "cmd_sweep",
+    "has_batch_law",
     "make_tasks",
+    "run_chunk",
     "run_sample",
     "sample_state",
     "summarize",
@@ -59,6 +63,8 @@ __all__ = [
 
 #: Half-width of the default initial-velocity box [rad/s].
 DEFAULT_VELOCITY_BOX = 1.0
+#: Samples per task by default when the run's controller has a batched law (see ``sweep``).
+DEFAULT_BATCH = 64
 #: How many worst cases ``sweep.json`` lists.
 N_WORST = 5
 #: Format version of sweep_meta.json / sweep_samples.jsonl.
@@ -214,7 +220,8 @@ def _stays_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None
 
 
 def run_sample(task: SweepTask) -> dict[str, Any]:
-    """Run one sample and return its JSON-ready record (the function the executor calls).
+    """Run one sample and return its JSON-ready record (the function the executor calls for
+    chunks of one sample; :func:`run_chunk` for larger ones).
 
     The record holds the initial state, the initial errors e(0) = q0 − q_d(0) and
     ė(0) = v0 − q̇_d(0) with their norms, the metrics of :func:`~rptc_pin.metrics.compute_metrics`
@@ -225,11 +232,57 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
     cfg = task.cfg
     sc = _cached_scenario(task)
     run = next(r for r in cfg.runs if r.label == task.run_label)
+    log = run_one(
+        cfg,
+        run,
+        sc,
+        label=_label(run, task),
+        q0=np.array(task.q0),
+        v0=np.array(task.v0),
+        duration=cfg.duration,
+    )
+    return _record(task, sc, log)
+
+
+def run_chunk(tasks: Sequence[SweepTask]) -> list[dict[str, Any]]:
+    """Run a chunk of samples of one sweep together and return their records, in order.
+
+    A chunk of one is :func:`run_sample`; a larger one goes through
+    :func:`rptc_pin.batch.run_batch` with one thread (the parallelism is across processes),
+    whose samples equal their single runs to the last bit, so the records are those of
+    :func:`run_sample` (only ``sim_wall_s`` differs: the batch's wall time divided by its size).
+    """
+    tasks = list(tasks)
+    if len(tasks) == 1:
+        return [run_sample(tasks[0])]
+    from .batch import run_batch
+
+    first = tasks[0]
+    cfg = first.cfg
+    sc = _cached_scenario(first)
+    run = next(r for r in cfg.runs if r.label == first.run_label)
+    logs = run_batch(
+        cfg,
+        run,
+        sc,
+        q0s=np.array([t.q0 for t in tasks]),
+        v0s=np.array([t.v0 for t in tasks]),
+        labels=[_label(run, t) for t in tasks],
+        duration=cfg.duration,
+        num_threads=1,
+    )
+    return [_record(t, sc, log) for t, log in zip(tasks, logs, strict=True)]
+
+
+def _label(run: RunSpec, task: SweepTask) -> str:
+    return f"{run.label}[{task.index}]"
+
+
+def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
+    """The JSON-ready record of sample ``task`` from its log (see :func:`run_sample`)."""
+    cfg = task.cfg
     q0 = np.array(task.q0)
     v0 = np.array(task.v0)
-    log = run_one(
-        cfg, run, sc, label=f"{run.label}[{task.index}]", q0=q0, v0=v0, duration=cfg.duration
-    )
     met = compute_metrics(log, cfg.t_ss)
     q_d0, v_d0, _ = sc.trajectory.evaluate(np.zeros(1))
     e0 = q0 - q_d0[0]  # (n,) [rad]
@@ -260,6 +313,19 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
         rec["chi_settling_time"] = {k: None for k in _KEYS}
         rec["V_settling_time"] = {k: None for k in _KEYS}
     return rec
+
+
+def has_batch_law(controller: str) -> bool:
+    """Whether the controller registered as ``controller`` has a batched law that
+    :func:`rptc_pin.batch.run_batch` uses (as :func:`rptc_pin.simulate._fast_path`, on the
+    class): only then do chunks of more than one sample run faster than single runs."""
+    from .controllers import CONTROLLERS
+
+    cls = CONTROLLERS.get(controller)
+    if cls is None or not callable(getattr(cls, "batch_law", None)):
+        return False
+    owner = next((c for c in cls.__mro__ if "batch_law" in c.__dict__), None)
+    return owner is not None and cls.compute_torque is owner.compute_torque
 
 
 # ---------------------------------------------------------------------------------------------
@@ -677,28 +743,34 @@ def _pool_context():
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+def _chunks(tasks: Sequence[SweepTask], size: int) -> list[list[SweepTask]]:
+    """Consecutive chunks of ``size`` tasks (the last one may be shorter)."""
+    return [list(tasks[i : i + size]) for i in range(0, len(tasks), size)]
+
+
 def _execute(
-    tasks: list[SweepTask],
+    chunks: list[list[SweepTask]],
     executor: cf.Executor | None,
     window: int,
     on_done: Callable[[dict[str, Any]], None],
 ) -> None:
-    """Run tasks (serially when executor is None), calling on_done for each record as it
-    completes; keeps at most ``window`` tasks in flight. Every record that completed is passed
-    to on_done before a failure is re-raised."""
+    """Run chunks of tasks (serially when executor is None), calling on_done for each record of
+    a chunk as the chunk completes; keeps at most ``window`` chunks in flight. Every record that
+    completed is passed to on_done before a failure is re-raised."""
     if executor is None:
-        for t in tasks:
-            on_done(run_sample(t))
+        for c in chunks:
+            for rec in run_chunk(c):
+                on_done(rec)
         return
-    it = iter(tasks)
+    it = iter(chunks)
     pending: set[cf.Future] = set()
 
     def fill() -> None:
         while len(pending) < window:
-            t = next(it, None)
-            if t is None:
+            c = next(it, None)
+            if c is None:
                 return
-            pending.add(executor.submit(run_sample, t))
+            pending.add(executor.submit(run_chunk, c))
 
     fill()
     try:
@@ -708,11 +780,12 @@ def _execute(
             for f in done:
                 pending.discard(f)
                 try:
-                    rec = f.result()
+                    recs = f.result()
                 except BaseException as exc:  # noqa: BLE001 - re-raised below, after the others are saved
                     error = error or exc
                     continue
-                on_done(rec)
+                for rec in recs:
+                    on_done(rec)
             if error is not None:
                 raise error
             fill()
@@ -737,6 +810,7 @@ def sweep(
     plots: bool = True,
     executor_name: str | None = None,
     echo: Callable[[str], None] | None = None,
+    batch: int | None = None,
 ) -> dict[str, Any]:
     """Run one run of ``cfg`` from ``samples`` random initial states; write and return sweep.json.
 
@@ -757,6 +831,14 @@ def sweep(
         plots: write the two figures.
         executor_name: how to describe ``executor`` in sweep.json (default its class name).
         echo: where to print notes (default stderr).
+        batch: samples per task, stepped together by :func:`rptc_pin.batch.run_batch` (one
+            thread per task); the samples still to do are cut into chunks of this size. Default:
+            :data:`DEFAULT_BATCH` when the run's controller has a batched law (RPTC), else 1 (one
+            :func:`~rptc_pin.runner.run_one` per task); with the default process pool and no
+            explicit ``batch``, chunks are made smaller when there would be fewer chunks than
+            processes. The per-sample records do not depend on it (but ``sim_wall_s``, which is
+            the batch's wall time over its size), nor does resuming: a sample's record is
+            written when its chunk completes, and a rerun re-chunks the samples left.
 
     Returns:
         The content of DIR/sweep.json.
@@ -774,6 +856,8 @@ def sweep(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ConfigError(f"workers must be an integer ≥ 1, got {workers!r}")
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+        raise ConfigError(f"batch must be an integer ≥ 1, got {batch!r}")
     if duration is not None:
         cfg = cfg.with_duration(duration)
     run = _pick_run(cfg, run_label)
@@ -820,16 +904,21 @@ def sweep(
         echo(f"rptc-pin: resuming {out_dir}: {resumed}/{samples} samples already done")
 
     tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb)
+    size = batch if batch is not None else (DEFAULT_BATCH if has_batch_law(run.controller) else 1)
     own_pool = None
     nproc = 1
     if executor is None and len(tasks) > 1 and (workers is None or workers > 1):
         nproc = min(workers or os.cpu_count() or 1, len(tasks))
+        if batch is None and size > 1:  # no fewer chunks than processes
+            size = max(1, min(size, -(-len(tasks) // nproc)))
+        nproc = min(nproc, -(-len(tasks) // size))
         if nproc > 1:
             own_pool = cf.ProcessPoolExecutor(max_workers=nproc, mp_context=_pool_context())
             executor_name = executor_name or f"ProcessPoolExecutor({nproc})"
+    chunks = _chunks(tasks, size)
     ex = executor if executor is not None else own_pool
     executor_name = executor_name or ("serial" if ex is None else type(ex).__name__)
-    window = 4 * nproc if executor is None else 1024  # tasks in flight
+    window = 4 * nproc if executor is None else 1024  # chunks in flight
 
     from tqdm.auto import tqdm
 
@@ -856,7 +945,7 @@ def sweep(
                 if rec["diverged"]:
                     bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")
 
-            _execute(tasks, ex, window, on_done)
+            _execute(chunks, ex, window, on_done)
         ok = True
     finally:
         wall = time.perf_counter() - t0
@@ -893,6 +982,8 @@ def sweep(
             "executor": executor_name,
             "samples_run": len(new),
             "samples_resumed": resumed,
+            "batch": size,
+            "chunks": len(chunks),
             "wall_s": wall,
             "steps": steps_now,
             "traj_steps_per_s": steps_now / wall if new and wall > 0 else None,
@@ -962,6 +1053,14 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         default=DEFAULT_VELOCITY_BOX,
         metavar="V",
         help=f"v0 uniform in [-V, V] rad/s (default {DEFAULT_VELOCITY_BOX:g}; 0 = at rest)",
+    )
+    sp.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        metavar="B",
+        help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
+        "has a batched law, e.g. rptc, else 1; results do not depend on it)",
     )
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     return sp
@@ -1081,6 +1180,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             velocity_box=args.velocity_box,
             plots=not args.no_plots,
             executor_name=name,
+            batch=args.batch,
         )
     finally:
         if client is not None:

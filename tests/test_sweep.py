@@ -55,9 +55,9 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def serial(cfg, tmp_path_factory):
-    """The reference: every sample run in this process, one after the other."""
+    """The reference: every sample run in this process, one after the other (run_one each)."""
     out = tmp_path_factory.mktemp("sweep") / "serial"
-    result = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, seed=0)
+    result = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, seed=0, batch=1)
     return out, result
 
 
@@ -114,6 +114,7 @@ def test_sweep_json_has_the_documented_keys_and_consistent_fractions(serial):
     assert ts_worst == sorted(ts_worst, key=lambda t: -np.inf if t is None else -t)
     assert result["traj_steps_per_s"] > 0
     assert result["timing"]["samples_run"] == N and result["timing"]["samples_resumed"] == 0
+    assert result["timing"]["batch"] == 1 and result["timing"]["chunks"] == N
     assert (out / "sweep_settling_hist.png").stat().st_size > 0
     assert (out / "sweep_settling_vs_error.png").stat().st_size > 0
     for key, value in summarize(
@@ -175,7 +176,10 @@ class _CrashAfter(cf.Executor):
 def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
     out = tmp_path / "crash"
     with pytest.raises(RuntimeError, match="simulated crash"):
-        sweep(cfg, samples=N, out_dir=out, executor=_CrashAfter(2), duration=DURATION, plots=False)
+        sweep(
+            cfg, samples=N, out_dir=out, executor=_CrashAfter(2), duration=DURATION, plots=False,
+            batch=1,
+        )
     lines = (out / SAMPLES_FILE).read_text().splitlines()
     assert len(lines) == 2  # what finished before the crash is on disk
     with open(out / SAMPLES_FILE, "a") as fh:  # a crash in the middle of writing a line
@@ -193,7 +197,7 @@ def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
 def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "rptc_pin.sweep", str(CONFIG), "--samples", str(N), "--duration",
-           str(DURATION), "--workers", "1", "--out", str(out), "--no-plots"]  # fmt: skip
+           str(DURATION), "--workers", "1", "--batch", "1", "--out", str(out), "--no-plots"]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = out / SAMPLES_FILE
     deadline = time.monotonic() + 60.0
@@ -212,6 +216,67 @@ def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
     assert result["timing"]["samples_resumed"] == k
     assert _per_sample(result) == _per_sample(serial[1])
     assert _summary(result) == _summary(serial[1])
+
+
+N7 = 7  # with batch = 3: chunks of 3, 3 and 1 (a partial last chunk, run by run_one)
+
+
+@pytest.fixture(scope="module")
+def serial7(cfg, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep7") / "serial"
+    return sweep(cfg, samples=N7, out_dir=out, workers=1, duration=DURATION, batch=1, plots=False)
+
+
+def test_batched_chunks_give_the_unbatched_records(cfg, serial7, tmp_path):
+    batched = sweep(
+        cfg, samples=N7, out_dir=tmp_path / "b3", workers=1, duration=DURATION, batch=3,
+        plots=False,
+    )  # fmt: skip
+    assert batched["timing"]["batch"] == 3 and batched["timing"]["chunks"] == 3
+    assert batched["timing"]["executor"] == "serial"
+    assert _per_sample(batched) == _per_sample(serial7)  # the same floats
+    assert _summary(batched) == _summary(serial7)
+    pool = sweep(
+        cfg, samples=N7, out_dir=tmp_path / "pool3", workers=2, duration=DURATION, batch=3,
+        plots=False,
+    )  # fmt: skip
+    assert pool["timing"]["executor"] == "ProcessPoolExecutor(2)"
+    assert _per_sample(pool) == _per_sample(serial7)
+    assert _summary(pool) == _summary(serial7)
+    # the default for RPTC (a batched law): chunks of several samples, one per process here
+    auto = sweep(cfg, samples=N7, out_dir=tmp_path / "auto", workers=2, duration=DURATION,
+                 plots=False)  # fmt: skip
+    assert auto["timing"]["batch"] == 4 and auto["timing"]["chunks"] == 2
+    assert _per_sample(auto) == _per_sample(serial7)
+    on_disk = json.loads((tmp_path / "auto" / "sweep.json").read_text())
+    assert on_disk["timing"]["batch"] == 4
+
+
+def test_default_batch_follows_the_batched_law():
+    from rptc_pin.sweep import DEFAULT_BATCH, has_batch_law
+
+    assert DEFAULT_BATCH == 64
+    assert has_batch_law("rptc")
+    assert not has_batch_law("ctc") and not has_batch_law("pd_gravity")
+
+
+def test_resume_after_a_crash_with_chunks(cfg, serial7, tmp_path):
+    """Records are written per chunk; a rerun skips the done samples and re-chunks the rest."""
+    out = tmp_path / "crash3"
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        sweep(
+            cfg, samples=N7, out_dir=out, executor=_CrashAfter(1), duration=DURATION,
+            plots=False, batch=3,
+        )  # fmt: skip
+    lines = (out / SAMPLES_FILE).read_text().splitlines()
+    assert [json.loads(line)["index"] for line in lines] == [0, 1, 2]  # the first chunk
+    result = sweep(cfg, samples=N7, out_dir=out, workers=1, duration=DURATION, plots=False,
+                   batch=3)  # fmt: skip
+    t = result["timing"]
+    assert t["samples_resumed"] == 3 and t["samples_run"] == 4 and t["chunks"] == 2
+    assert _per_sample(result) == _per_sample(serial7)
+    assert _summary(result) == _summary(serial7)
+    assert len((out / SAMPLES_FILE).read_text().splitlines()) == N7
 
 
 def test_other_settings_on_the_same_out_dir_are_refused(cfg, serial, tmp_path):
@@ -242,4 +307,6 @@ def test_bad_arguments_are_config_errors(cfg, tmp_path):
         sweep(cfg, samples=0, out_dir=tmp_path / "b")
     with pytest.raises(ConfigError, match="velocity_box"):
         sweep(cfg, samples=2, out_dir=tmp_path / "c", velocity_box=-1.0)
+    with pytest.raises(ConfigError, match="batch must be an integer"):
+        sweep(cfg, samples=2, out_dir=tmp_path / "d", batch=0)
     assert not any(tmp_path.iterdir())  # nothing written
