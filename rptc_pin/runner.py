@@ -113,7 +113,7 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(sc.robot.urdf_path),
+        "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
         "controller": run.controller,
@@ -209,6 +209,7 @@ def run_config(
     """
     echo = echo or (lambda s: print(s, file=sys.stderr))
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
     scenarios: dict[RobotSpec, Scenario] = {}
     result: dict[str, Any] = {"config": cfg.to_dict(), "bounds": {}, "model_pair": {}, "runs": []}
@@ -266,11 +267,14 @@ def default_config(robot: str, *, duration: float = 10.0) -> Config:
     from .config import config_from_dict
 
     name = Path(robot).stem if robot.endswith(".urdf") else robot
+    if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
+        robot = str(Path(robot).resolve())
     data = {
         "name": name,
         "description": f"default run of {robot}: RPTC (faithful and acceleration-level) vs computed torque",
         "robot": robot,
         "duration": duration,
+        "t_ss": min(3.0, 0.3 * duration),
         "model": {"uncertainty": 0.2, "seed": 0},
         "trajectory": {"kind": "sinusoid"},
         "disturbance": {"kind": "none"},

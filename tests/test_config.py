@@ -152,3 +152,19 @@ def test_robot_params_override_per_robot():
         config_from_dict({**data, "runs": [{**data["runs"][0], "robot_params": {"panda": {"kd": 1.0}}}]})
     with pytest.raises(ConfigError, match="kd must be > 0|kd"):
         config_from_dict({**data, "runs": [{**data["runs"][0], "robot_params": {"ur5": {"kd": -1.0}}}]})
+
+
+def test_default_run_of_a_relative_urdf_path_records_an_absolute_path(tmp_path, monkeypatch):
+    import shutil
+
+    from rptc_pin.log import SimLog
+    from rptc_pin.runner import default_config, run_config
+
+    shutil.copy(CONFIGS.parent / "urdf" / "paper_2dof.urdf", tmp_path / "arm.urdf")
+    monkeypatch.chdir(tmp_path)
+    cfg = default_config("arm.urdf", duration=0.2)
+    assert Path(cfg.robots[0].name).is_absolute()
+    relative = config_from_dict({"robot": "arm.urdf", "duration": 0.2, "t_ss": 0.1, "runs": [{"controller": "ctc"}]})
+    run_config(relative, tmp_path / "out", plots=False, echo=lambda s: None)
+    log = SimLog.load(tmp_path / "out" / "ctc.npz")
+    assert Path(log.meta["robot"]).is_absolute() and Path(log.meta["robot"]).exists()
