@@ -1146,6 +1146,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``rptc-pin sweep``: resolve the config as ``run`` does, sweep, print the verdict."""
     from .cli import _resolve_config
 
+    if args.samples < 1:
+        raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
     cfg = _resolve_config(args.target, args.duration)
     run = _pick_run(cfg, args.run)
     out = (
