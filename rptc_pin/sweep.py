@@ -41,7 +41,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
-from .errors import ConfigError, ResultError, RptcError, SimulationError
+from .errors import ConfigError, ResultError, SimulationError
 from .jsonutil import json_default
 from .metrics import SETTLING_THRESHOLDS, compute_metrics
 from .runner import Scenario, build_scenario, run_one, write_json
@@ -1195,26 +1195,3 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
     return 0
 
-
-def _main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover
-    """``python -m rptc_pin.sweep CONFIG_OR_ROBOT --samples N …`` (until cli.py registers it)."""
-    p = argparse.ArgumentParser(prog="rptc-pin")
-    sub = p.add_subparsers(dest="command", required=True)
-    add_sweep_parser(sub)
-    args = p.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return cmd_sweep(args)
-    except RptcError as exc:
-        print(f"rptc-pin: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("rptc-pin: interrupted (finished samples are kept; rerun to resume)", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    # `python -m rptc_pin.sweep …`: call the imported module, so workers unpickle
-    # rptc_pin.sweep.run_sample rather than __main__.run_sample
-    from rptc_pin.sweep import _main as _sweep_main
-
-    sys.exit(_sweep_main())

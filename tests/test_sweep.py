@@ -196,7 +196,7 @@ def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
 
 def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "rptc_pin.sweep", str(CONFIG), "--samples", str(N), "--duration",
+    cmd = [sys.executable, "-m", "rptc_pin.cli", "sweep", str(CONFIG), "--samples", str(N), "--duration",
            str(DURATION), "--workers", "1", "--batch", "1", "--out", str(out), "--no-plots"]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = out / SAMPLES_FILE
