@@ -39,7 +39,7 @@ from numba import njit
 from .controllers.base import Controller
 from .disturbances import Disturbance
 from .errors import SimulationError
-from .log import SimLog
+from .log import SimLog, batch_buffer
 from .simulate import (
     STATE_LIMIT,
     _fast_path,
@@ -157,9 +157,9 @@ def _run_batched(
     # --- buffers: sample b of the running set is row b; rows[b] is its log row (0 … B−1) ---
     WB = np.zeros((B, 4, 3 * n))  # per sample, the (4, 3n) RK4 stage rows of simulate()
     WB[:, 0, :n], WB[:, 0, n : 2 * n] = Q0, V0
-    X = np.full((B, T, 2 * n), np.nan)  # logged [q | q̇]
+    X = batch_buffer(B, T, 2 * n)  # logged [q | q̇], (B, T, 2n) view of time-major memory
     X[:, 0] = WB[:, 0, : 2 * n]
-    UU = np.full((B, T, 3 * n), np.nan)  # logged [u_cmd | u | clipped]
+    UU = batch_buffer(B, T, 3 * n)  # logged [u_cmd | u | clipped], (B, T, 3n), as X
     TAU = np.zeros((2 * substeps + 1, B, n))  # stage torques, one (B, n) slab per stage time
     A = np.zeros((B, n))  # q̈ of one stage
     amax, ok = np.zeros(B), np.zeros(B, dtype=bool)
@@ -337,14 +337,11 @@ def _load_batch_kernels() -> None:
     global _loaded
     if _loaded:
         return
-    WB, A, X = np.zeros((1, 4, 3)), np.zeros((1, 1)), np.zeros((1, 2, 2))
+    # the logs are time-major views (rptc_pin.log.batch_buffer): warm that layout, not C's
+    WB, A, X, UU = np.zeros((1, 4, 3)), np.zeros((1, 1)), batch_buffer(1, 2, 2), batch_buffer(1, 1, 3)
     rows, out, ok = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(1, dtype=bool)
-    _hold_batch(
-        0, A, np.ones(1), np.zeros((1, 1, 3)), rows, np.zeros((3, 1)), 0, np.zeros((3, 1, 1)), ok
-    )
-    _hold_batch(
-        0, A, np.empty(0), np.zeros((1, 1, 3)), rows, np.empty((0, 1)), 0, np.zeros((3, 1, 1)), ok
-    )
+    _hold_batch(0, A, np.ones(1), UU, rows, np.zeros((3, 1)), 0, np.zeros((3, 1, 1)), ok)
+    _hold_batch(0, A, np.empty(0), UU, rows, np.empty((0, 1)), 0, np.zeros((3, 1, 1)), ok)
     _stage_batch(WB, A, 0, 0.5)
     _final_batch(WB, A, 1.0 / 6.0, X, rows, 1, out)
     _loaded = True

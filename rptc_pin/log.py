@@ -34,9 +34,22 @@ import numpy as np
 from .errors import ResultError
 from .jsonutil import json_default
 
-__all__ = ["SimLog"]
+__all__ = ["SimLog", "batch_buffer"]
 
 _ARRAYS = ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d")
+
+
+def batch_buffer(batch: int, T: int, m: int) -> np.ndarray:
+    """A NaN-filled log buffer of ``batch`` runs stepped together, indexed ``[b, k, :]`` (B, T, m)
+    but stored time-major: it is the (B, T, m) transposed view of a C-ordered (T, B, m) array.
+
+    A batched loop writes sample k of every run at once; time-major, those B rows are one
+    contiguous block, where a run-major (B, T, m) array scatters them over B pages. Measured on
+    Panda (64 runs of 5 s, one thread per process, the two layouts alternated in one process,
+    docs/performance.md): the same speed alone, about 4 % faster with two processes side by side
+    (the sweep's case), where the scattered writes of each slow the other down.
+    """
+    return np.full((T, batch, m), np.nan).transpose(1, 0, 2)
 
 
 @dataclass(frozen=True, eq=False)

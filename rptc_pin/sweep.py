@@ -2,9 +2,10 @@
 
 Data flow (the same as ``run``, repeated per sample)::
 
-    config, run, seed → initial states (q0, v0)_i → chunks of ``batch`` tasks → executor →
-    worker: scenario (built once per worker process) → run_batch (one thread; run_one for a
-        chunk of one) → compute_metrics → one record per sample
+    config, run, seed → scenario (built once, here) → initial states (q0, v0)_i → chunks of
+    ``batch`` tasks (each carrying the scenario) → executor →
+    worker: run_batch (one thread; run_one for a chunk of one) → compute_metrics → one record
+        per sample
     → DIR/sweep_samples.jsonl (one line per finished sample, fsync'ed as its chunk completes)
     → DIR/sweep.json (fractions settled by Tc, settling-time statistics, correlation with the
       initial error, worst cases, traj_steps_per_s) and two figures
@@ -127,8 +128,14 @@ def sample_state(
 
 
 class SweepTask(NamedTuple):
-    """One sample, as sent to a worker: plain data only (the Config is frozen dataclasses and
-    dicts; no Pinocchio model is pickled — the worker builds the scenario itself)."""
+    """One sample, as sent to a worker.
+
+    ``scenario`` is the scenario the parent built once for the whole sweep (robot, model pair,
+    sampled bounds, …; Pinocchio models pickle exactly, ~0.1 MB for Panda, sent once per chunk):
+    a worker then loads no URDF and samples no bounds, and a remote worker needs no URDF on its
+    disk. Without it (None) the worker builds the scenario from ``cfg`` and ``robot`` itself, once
+    per ``key``.
+    """
 
     cfg: Config
     robot: RobotSpec
@@ -137,6 +144,7 @@ class SweepTask(NamedTuple):
     q0: tuple[float, ...]  # (n,) [rad]
     v0: tuple[float, ...]  # (n,) [rad/s]
     key: str  # digest of what the scenario depends on: the worker's cache key
+    scenario: Scenario | None = None
 
 
 def _scenario_key(cfg: Config, spec: RobotSpec) -> str:
@@ -178,14 +186,18 @@ def make_tasks(
     lower: np.ndarray,
     upper: np.ndarray,
     velocity_box: float | Sequence[float],
+    scenario: Scenario | None = None,
 ) -> list[SweepTask]:
-    """The tasks of the given sample indices (initial states from :func:`sample_state`)."""
+    """The tasks of the given sample indices (initial states from :func:`sample_state`), each
+    carrying ``scenario`` when given (``build_scenario(cfg, spec)``, see :class:`SweepTask`)."""
     key = _scenario_key(cfg, spec)
     tasks = []
     for i in indices:
         q0, v0 = sample_state(seed, i, lower, upper, velocity_box)
         tasks.append(
-            SweepTask(cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key)
+            SweepTask(
+                cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario
+            )
         )
     return tasks
 
@@ -193,12 +205,14 @@ def make_tasks(
 # ---------------------------------------------------------------------------------------------
 # worker side
 
-#: Scenarios built in this process, by :func:`_scenario_key` (a worker builds each once).
+#: Scenarios used in this process, by :func:`_scenario_key` (a worker builds each at most once).
 _SCENARIOS: dict[str, Scenario] = {}
 _MAX_CACHED = 4
 
 
 def _cached_scenario(task: SweepTask) -> Scenario:
+    if task.scenario is not None:
+        return task.scenario
     sc = _SCENARIOS.get(task.key)
     if sc is None:
         sc = build_scenario(task.cfg, task.robot)
@@ -903,7 +917,13 @@ def sweep(
     if resumed:
         echo(f"rptc-pin: resuming {out_dir}: {resumed}/{samples} samples already done")
 
-    tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb)
+    # the scenario (URDF, model pair, sampled bounds) once, here, for every worker (SweepTask)
+    t_setup = time.perf_counter()
+    scenario = build_scenario(cfg, spec) if todo else None
+    setup_s = time.perf_counter() - t_setup
+    tasks = make_tasks(
+        cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb, scenario=scenario
+    )
     size = batch if batch is not None else (DEFAULT_BATCH if has_batch_law(run.controller) else 1)
     own_pool = None
     nproc = 1
@@ -984,6 +1004,7 @@ def sweep(
             "samples_resumed": resumed,
             "batch": size,
             "chunks": len(chunks),
+            "setup_s": setup_s,
             "wall_s": wall,
             "steps": steps_now,
             "traj_steps_per_s": steps_now / wall if new and wall > 0 else None,

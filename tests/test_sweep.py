@@ -310,3 +310,31 @@ def test_bad_arguments_are_config_errors(cfg, tmp_path):
     with pytest.raises(ConfigError, match="batch must be an integer"):
         sweep(cfg, samples=2, out_dir=tmp_path / "d", batch=0)
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
+    """The parent builds the scenario once and pickles it into every chunk: the worker's models,
+    bounds and records are those of a scenario it builds itself, to the last bit."""
+    import pickle
+
+    import pinocchio as pin
+
+    from rptc_pin.robot import load_robot
+    from rptc_pin.runner import build_scenario
+    from rptc_pin.sweep import make_tasks, run_chunk
+
+    short = cfg.with_duration(1.0)
+    run, spec = short.runs[0], short.robots[0]
+    rob = load_robot("paper_2dof")
+    common = dict(seed=3, lower=np.asarray(rob.lower), upper=np.asarray(rob.upper), velocity_box=1.0)
+    built_here = make_tasks(short, run, spec, [0, 1, 2], **common)
+    sc = build_scenario(short, spec)
+    shipped = pickle.loads(pickle.dumps(make_tasks(short, run, spec, [0, 1, 2], scenario=sc, **common)))
+    got = shipped[0].scenario
+    assert got is not sc and all(t.scenario is got for t in shipped)  # pickled once per chunk
+    for name in ("true", "nominal"):
+        assert getattr(got.pair, name) == getattr(sc.pair, name)  # pinocchio.Model equality
+        assert isinstance(getattr(got.pair, name), pin.Model)
+    assert got.bounds.gamma1 == sc.bounds.gamma1 and got.bounds.gamma2 == sc.bounds.gamma2
+    strip = lambda recs: [{k: v for k, v in r.items() if k not in _TIMING} for r in recs]  # noqa: E731
+    assert strip(run_chunk(shipped)) == strip(run_chunk(built_here))

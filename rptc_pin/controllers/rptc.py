@@ -32,6 +32,7 @@ import pinocchio as pin
 from numba import njit
 
 from ..errors import ConfigError, DivergenceError
+from ..log import batch_buffer
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
 
 __all__ = ["EXP_LIMIT", "REACH_LIMIT", "RPTC", "RPTCParams"]
@@ -192,11 +193,17 @@ class RPTC(Controller):
         """
         n = self.n
         R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
-        L = np.full((batch, R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample and time
+        L = batch_buffer(batch, R.shape[0], n + 1)  # logged [χ | w] per sample and time
         U, NLE, status = np.empty((batch, n)), np.empty((batch, n)), np.empty(batch)
         Z = np.zeros((batch, n))  # q̈ = 0
         pool = pin.ModelPool(self._model, max(int(num_threads), 1))
         P, rnea_par, kernel, overflow = self._P, pin.rneaInParallel, _step_batch, self._overflow
+        # compile or load the kernel now, for states given as C-ordered (m, n) arrays or as
+        # strided views of wider ones (what rptc_pin.batch passes), on scratch rows and logs
+        for Qw in (np.zeros((1, n)), np.zeros((2, 2, n))[:, 0]):
+            m = Qw.shape[0]
+            rw, sw = np.zeros(m, dtype=np.int64), np.zeros(m)
+            kernel(0, Qw, Qw, np.zeros((m, n)), R, P, np.zeros((m, n)), rw, batch_buffer(1, 1, n + 1), sw)
 
         def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
             m = Q.shape[0]
