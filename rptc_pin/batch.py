@@ -44,7 +44,6 @@ from .simulate import (
     STATE_LIMIT,
     _fast_path,
     _hold,
-    _load_kernels,
     _make_log,
     _prepare,
     _rk4_final,
@@ -165,7 +164,6 @@ def _run_batched(
     amax, ok = np.zeros(B), np.zeros(B, dtype=bool)
     rows = np.arange(B, dtype=np.int64)
 
-    _load_kernels()
     _load_batch_kernels()
     ctrl.reset()
     law, law_extras = ctrl.batch_law(sp.q_d, sp.v_d, sp.a_d, B, threads)

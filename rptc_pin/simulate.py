@@ -21,11 +21,15 @@ order): every buffer is allocated before the loop, the RK4 stage states live in 
 whose rows are handed to ``pinocchio.aba`` as views, and each kernel does all the elementwise
 work between two Pinocchio calls (stage combination, final update with the divergence check,
 hold with logging and saturation). A controller may offer an optional fast path,
-``controller.fast_law(q_d, v_d, a_d) -> (step, internals)`` with ``step(k, q, v) -> u`` and
+``controller.fast_law(q_d, v_d, a_d, q, v) -> (step, internals)``: the law bound to the sampled
+reference and to the simulator's state buffers q, q̇ ((n,) C-contiguous float64 views it
+rewrites in place), with ``step(k) -> u`` the torque at sample k for the state they hold and
 ``internals`` a dict of (T, m) arrays that ``step`` fills at row k; RPTC does (a subclass that
-overrides ``compute_torque`` does not inherit it). Controllers without it are called through
-``compute_torque(t, q, v, ref)`` with copies of the state, and then the loop performs exactly the
-floating-point operations of the plain numpy loop it replaced.
+overrides ``compute_torque`` does not inherit it). The kernels are called through their compiled
+entry points (:func:`rptc_pin._jit.entry_point`), which skip numba's per-call type dispatch.
+Controllers without a fast path are called through ``compute_torque(t, q, v, ref)`` with copies
+of the state, and then the loop performs exactly the floating-point operations of the plain
+numpy loop it replaced.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ._jit import entry_point
 from .controllers.base import Controller, Reference
 from .disturbances import Disturbance, NoDisturbance
 from .errors import DivergenceError, SimulationError
@@ -106,12 +111,11 @@ def simulate(
     plain = not sp.sat_on and not sp.has_d  # then u_k itself is the torque of every RK4 stage
     extras: dict[str, np.ndarray] = {}
 
-    _load_kernels()
     controller.reset()
     law = None
     fast_law = _fast_path(controller, "fast_law")
-    if fast_law is not None:  # optional fast path: the law bound to the whole reference
-        law, fast_extras = fast_law(sp.q_d, sp.v_d, sp.a_d)
+    if fast_law is not None:  # optional fast path: the law bound to the reference and to (q, q̇)
+        law, fast_extras = fast_law(sp.q_d, sp.v_d, sp.a_d, q, v)
     q_d, v_d, a_d, t, lim, D = sp.q_d, sp.v_d, sp.a_d, sp.t, sp.lim_k, sp.D_k
     data = plant.createData()
     aba = pin.aba
@@ -121,60 +125,73 @@ def simulate(
     # (sliding-mode laws with a hard sign) amplify a one-ulp change into a different chattering
     # pattern, and their results would move at 1e-6 or more (docs/performance.md)
     conv = pin.Convention.WORLD if law is not None else pin.Convention.LOCAL
-    hold, first, stage, final = _hold, _rk4_first, _rk4_stage, _rk4_final
     half_h, sixth_h = 0.5 * h, h / 6.0
+    # the kernels' compiled entry points for exactly the types passed below: W, UU, X, TAU, lim
+    # and D are the buffers above, u and q̈ fresh float64 (n,) vectors (rptc_pin._jit)
+    vec = np.zeros(n)
+    hold = entry_point(_hold, 0, vec, lim, UU, D, 0, TAU)
+    first = entry_point(_rk4_first, W, vec, half_h, vec, UU, 0)
+    stage = entry_point(_rk4_stage, W, vec, 0, half_h)
+    final = entry_point(_rk4_final, W, vec, sixth_h, X, 0)
     plain_internals = log_internals and law is None
     fail_t: float | None = None
     reason = ""
     last = -1  # index of the last complete sample
 
     t0 = time.perf_counter()
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # plain controllers
-        for k in range(T):
-            try:
-                if law is not None:
-                    u = law(k, q, v)
-                else:  # the plain interface: copies of the state, a Reference per sample
-                    u = controller.compute_torque(
-                        float(t[k]), q.copy(), v.copy(), Reference(q_d[k], v_d[k], a_d[k])
-                    )
-                    u = _as_torque(u, n)
-            except DivergenceError as exc:
-                fail_t, reason = float(t[k]), str(exc)
-                break
-            # zero-order hold: check u, log u_cmd, clip, log u, and the torque of every RK4 stage
-            # of this sample; without saturation or disturbance that is u itself, and the first
-            # stage kernel does the checking and logging (one compiled call fewer per sample)
-            if plain and k < steps:
-                ok = first(W, aba(plant, data, q, v, u, conv), half_h, u, UU, k)
-            else:
-                ok = hold(k, u, lim, UU, D, 2 * substeps * k, TAU)
-            if not ok:
-                fail_t = float(t[k])
-                reason = f"controller returned a non-finite torque at t = {fail_t:.4g} s"
-                break
-            if plain_internals:
-                _log_internals_at(extras, controller.internals(), k, T)
-            last = k
-            if k == steps:
-                break
-            # `substeps` classical RK4 steps of the true plant
-            if plain:  # stage 0 of the sample's first RK4 step ran above, with the hold
-                stage(W, aba(plant, data, q1, v1, u, conv), 1, half_h)
-                stage(W, aba(plant, data, q2, v2, u, conv), 2, h)
-                amax = final(W, aba(plant, data, q3, v3, u, conv), sixth_h, X, k + 1)
-                more = ((u, u, u),) * (substeps - 1) if substeps > 1 else ()
-            else:
-                more = taus
-            for ta, tb, tc in more:  # the sample's (other) RK4 steps
-                stage(W, aba(plant, data, q, v, ta, conv), 0, half_h)
-                stage(W, aba(plant, data, q1, v1, tb, conv), 1, half_h)
-                stage(W, aba(plant, data, q2, v2, tb, conv), 2, h)
-                amax = final(W, aba(plant, data, q3, v3, tc, conv), sixth_h, X, k + 1)
-            if not amax <= STATE_LIMIT:  # catches NaN too
-                fail_t = float(t[k + 1])
-                reason = _state_failure(fail_t, amax)
-                break
+    if law is not None and plain and substeps == 1:
+        # the common case (RPTC without saturation and disturbance): the loop below with its
+        # branches taken out, the same calls in the same order
+        last, fail_t, reason = _lean_loop(
+            law, aba, plant, data, conv, W, UU, X, t, steps, h, (hold, first, stage, final), (lim, D, TAU)
+        )
+    else:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # plain controllers
+            for k in range(T):
+                try:
+                    if law is not None:
+                        u = law(k)
+                    else:  # the plain interface: copies of the state, a Reference per sample
+                        u = controller.compute_torque(
+                            float(t[k]), q.copy(), v.copy(), Reference(q_d[k], v_d[k], a_d[k])
+                        )
+                        u = _as_torque(u, n)
+                except DivergenceError as exc:
+                    fail_t, reason = float(t[k]), str(exc)
+                    break
+                # zero-order hold: check u, log u_cmd, clip, log u, and the torque of every RK4 stage
+                # of this sample; without saturation or disturbance that is u itself, and the first
+                # stage kernel does the checking and logging (one compiled call fewer per sample)
+                if plain and k < steps:
+                    ok = first(W, aba(plant, data, q, v, u, conv), half_h, u, UU, k)
+                else:
+                    ok = hold(k, u, lim, UU, D, 2 * substeps * k, TAU)
+                if not ok:
+                    fail_t = float(t[k])
+                    reason = _torque_failure(fail_t)
+                    break
+                if plain_internals:
+                    _log_internals_at(extras, controller.internals(), k, T)
+                last = k
+                if k == steps:
+                    break
+                # `substeps` classical RK4 steps of the true plant
+                if plain:  # stage 0 of the sample's first RK4 step ran above, with the hold
+                    stage(W, aba(plant, data, q1, v1, u, conv), 1, half_h)
+                    stage(W, aba(plant, data, q2, v2, u, conv), 2, h)
+                    amax = final(W, aba(plant, data, q3, v3, u, conv), sixth_h, X, k + 1)
+                    more = ((u, u, u),) * (substeps - 1) if substeps > 1 else ()
+                else:
+                    more = taus
+                for ta, tb, tc in more:  # the sample's (other) RK4 steps
+                    stage(W, aba(plant, data, q, v, ta, conv), 0, half_h)
+                    stage(W, aba(plant, data, q1, v1, tb, conv), 1, half_h)
+                    stage(W, aba(plant, data, q2, v2, tb, conv), 2, h)
+                    amax = final(W, aba(plant, data, q3, v3, tc, conv), sixth_h, X, k + 1)
+                if not amax <= STATE_LIMIT:  # catches NaN too
+                    fail_t = float(t[k + 1])
+                    reason = _state_failure(fail_t, amax)
+                    break
     wall = time.perf_counter() - t0
     if log_internals and law is not None:
         extras = dict(fast_extras)
@@ -292,7 +309,7 @@ def _fast_path(controller: Controller, name: str):
 def _as_torque(u, n: int) -> np.ndarray:
     """A plain controller's torque as a contiguous float (n,) array (scalars broadcast)."""
     u = np.asarray(u, dtype=np.float64)
-    if u.shape != (n,) or not u.flags.c_contiguous:
+    if u.shape != (n,) or not (u.flags.c_contiguous and u.flags.aligned):  # kernels' entry points
         u = np.ascontiguousarray(np.broadcast_to(u, (n,)))
     return u
 
@@ -306,6 +323,46 @@ def _log_internals_at(
         if buf is None:
             buf = extras[name] = np.full((T, np.size(val)), np.nan)
         buf[k] = val
+
+
+def _lean_loop(law, aba, plant, data, conv, W, UU, X, t, steps, h, kernels, held):
+    """The loop of :func:`simulate` for a bound fast law ``law(k) -> u``, no saturation, no
+    disturbance and one RK4 step per sample; returns (last complete sample, t_fail, reason).
+
+    Per sample: u = law(k), then ABA and a stage kernel four times, the first stage kernel also
+    checking and logging u, the last one updating and logging the state. The general loop makes
+    exactly these calls in this case; here its per-sample branches are gone (measured on the
+    2-DOF arm: docs/performance.md).
+    """
+    hold, first, stage, final = kernels
+    n = W.shape[1] // 3
+    q, q1, q2, q3 = (W[j, :n] for j in range(4))
+    v, v1, v2, v3 = (W[j, n : 2 * n] for j in range(4))
+    half_h, sixth_h = 0.5 * h, h / 6.0
+    k = 0
+    try:
+        for k in range(steps):
+            u = law(k)
+            if not first(W, aba(plant, data, q, v, u, conv), half_h, u, UU, k):
+                return k - 1, float(t[k]), _torque_failure(float(t[k]))
+            stage(W, aba(plant, data, q1, v1, u, conv), 1, half_h)
+            stage(W, aba(plant, data, q2, v2, u, conv), 2, h)
+            amax = final(W, aba(plant, data, q3, v3, u, conv), sixth_h, X, k + 1)
+            if not amax <= STATE_LIMIT:  # catches NaN too
+                return k, float(t[k + 1]), _state_failure(float(t[k + 1]), amax)
+        k = steps
+        u = law(k)  # the last sample: its torque is logged, nothing is integrated
+    except DivergenceError as exc:
+        return k - 1, float(t[k]), str(exc)
+    lim, D, TAU = held
+    if not hold(k, u, lim, UU, D, 2 * k, TAU):
+        return k - 1, float(t[k]), _torque_failure(float(t[k]))
+    return k, None, ""
+
+
+def _torque_failure(fail_t: float) -> str:
+    """The reason of a run stopped by a non-finite controller torque."""
+    return f"controller returned a non-finite torque at t = {fail_t:.4g} s"
 
 
 def _state_failure(fail_t: float, amax: float) -> str:
@@ -378,23 +435,6 @@ def _make_log(
 
 
 # --- compiled pieces of the loop (numba, no fast-math: IEEE arithmetic in the written order) ---
-
-_loaded = False
-
-
-def _load_kernels() -> None:
-    """Compile (first run ever) or load from numba's cache (first run of a process) the kernels
-    below on scratch arrays, so that neither lands in the timed loop (``sim_wall_s``)."""
-    global _loaded
-    if _loaded:
-        return
-    W, a, X = np.zeros((4, 3)), np.zeros(1), np.zeros((2, 2))
-    _hold(0, a, np.ones(1), np.zeros((1, 3)), np.zeros((3, 1)), 0, np.zeros((3, 1)))
-    _rk4_first(W, a, 0.5, a, np.zeros((1, 3)), 0)
-    _rk4_stage(W, a, 0, 0.5)
-    _rk4_final(W, a, 1.0 / 6.0, X, 1)
-    _loaded = True
-
 
 @njit(cache=True)
 def _hold(k, u, lim, UU, D, i0, TAU) -> bool:

@@ -150,15 +150,29 @@ def test_compute_torque_matches_the_fast_law(fig9):
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
     t = np.arange(5) * 1e-3
     q_d, v_d, a_d = sc.trajectory.evaluate(t)
-    step, internals = ctrl.fast_law(q_d, v_d, a_d)
+    state = np.zeros((2, 2))  # the bound buffers: rows q and q̇
+    step, internals = ctrl.fast_law(q_d, v_d, a_d, state[0], state[1])
     rng = np.random.default_rng(3)
     for k in range(5):
         q, v = rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
-        u_fast = step(k, q, v).copy()
+        state[0], state[1] = q, v
+        u_fast = step(k).copy()
         u = ctrl.compute_torque(float(t[k]), q, v, Reference(q_d[k], v_d[k], a_d[k]))
         np.testing.assert_array_equal(u, u_fast)
         np.testing.assert_array_equal(ctrl.internals()["chi"], internals["chi"][k])
         np.testing.assert_array_equal(ctrl.internals()["w"], internals["w"][k])
+
+
+def test_the_fast_law_refuses_buffers_its_kernel_would_misread(fig9):
+    cfg, sc = fig9
+    ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
+    q_d, v_d, a_d = sc.trajectory.evaluate(np.arange(3) * 1e-3)
+    ok = np.zeros(2)
+    for bad in (np.zeros(4)[::2], np.zeros(2, dtype=np.float32), np.zeros(3), [0.0, 0.0]):
+        with pytest.raises(ValueError, match="C-contiguous float64"):
+            ctrl.fast_law(q_d, v_d, a_d, bad, ok)
+        with pytest.raises(ValueError, match="C-contiguous float64"):
+            ctrl.fast_law(q_d, v_d, a_d, ok, bad)
 
 
 def test_bad_batches_are_rejected(fig9):

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
@@ -136,33 +137,52 @@ class RPTC(Controller):
         self._last = {"chi": L[: self.n], "w": L[self.n :]}
         return u
 
-    def fast_law(self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray):
-        """The law bound to a whole sampled reference, for :func:`rptc_pin.simulate.simulate`.
+    def fast_law(
+        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q: np.ndarray, v: np.ndarray
+    ):
+        """The law bound to a whole sampled reference and to the state buffers of a simulator,
+        for :func:`rptc_pin.simulate.simulate`.
 
         Same law, same floating-point results as :meth:`compute_torque`, without the per-step
-        conversions: the reference rows are indexed inside the compiled kernel and χ, w are
-        written straight into per-run logs.
+        conversions: the reference rows are indexed inside the compiled kernel, χ and w are
+        written straight into per-run logs, and the kernel is called through its compiled entry
+        point (no per-call type dispatch, :func:`rptc_pin._jit.entry_point`), which the fixed
+        types of the bound buffers make safe.
 
         Args:
             q_d, v_d, a_d: the reference at every sample, (T, n) each.
+            q, v: the simulator's state buffers, (n,) C-contiguous float64 arrays (views are
+                fine) that it rewrites in place before each call of ``step``.
 
         Returns:
-            ``(step, internals)``: ``step(k, q, v) -> u`` is the torque at sample k for the
-            measured state (q, v), (n,) [N·m] (a buffer reused by the next call);
+            ``(step, internals)``: ``step(k) -> u`` is the torque at sample k for the state held
+            in (q, v) at that moment, (n,) [N·m] (a buffer reused by the next call);
             ``internals`` maps ``"chi"`` to (T, n) and ``"w"`` to (T, 1) arrays that ``step``
             fills at row k (NaN where never called).
+
+        Raises:
+            ValueError: q or v is not an (n,) C-contiguous float64 array.
         """
         n = self.n
+        for name, x in (("q", q), ("v", v)):
+            if not (
+                isinstance(x, np.ndarray)
+                and x.dtype == np.float64
+                and x.shape == (n,)
+                and x.flags.c_contiguous
+                and x.flags.aligned
+            ):
+                raise ValueError(f"rptc fast law: {name} must be an ({n},) C-contiguous float64 array")
         R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
         L = np.full((R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample
         u = np.empty(n)
         model, data, zero, P = self._model, self._data, self._zero, self._P
-        rnea, kernel, overflow = pin.rnea, _step, self._overflow
-        # compile (first run ever) or load the kernel now, not inside the timed loop
-        kernel(0, R[0, :n], R[0, n : 2 * n], zero, R, P, u, L)
-        L[0] = np.nan
+        rnea, overflow = pin.rnea, self._overflow
+        # compiled (first run ever) or loaded now, not inside the timed loop; the types are those
+        # of the bound buffers and of the fresh float64 (n,) vector rnea returns
+        kernel = entry_point(_step, 0, q, v, zero, R, P, u, L)
 
-        def step(k: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        def step(k: int) -> np.ndarray:
             status = kernel(k, q, v, rnea(model, data, q, v, zero), R, P, u, L)
             if status != _OK:
                 raise overflow(status)
