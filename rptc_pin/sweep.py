@@ -44,7 +44,7 @@ from . import __version__
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .errors import ConfigError, ResultError, SimulationError
 from .jsonutil import json_default
-from .metrics import SETTLING_THRESHOLDS, compute_metrics
+from .metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics
 from .runner import Scenario, build_scenario, run_one, write_json
 
 __all__ = [
@@ -314,8 +314,9 @@ def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
     rec.update({k: met[k] for k in _METRICS})
     chi = log.extras.get("chi")
     if chi is not None and len(chi):
-        V = np.sum(np.abs(chi), axis=1) + 0.5 * np.sum(log.e**2, axis=1)  # (T,)
-        chi_max = np.max(np.abs(chi), axis=1)  # (T,)
+        chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint
+        V = chi_j.sum(axis=0) + 0.5 * (by_joint(log.e) ** 2).sum(axis=0)  # (T,)
+        chi_max = chi_j.max(axis=0)  # (T,)
         rec["V0"] = float(V[0])
         for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
             rec[name] = {
