@@ -9,6 +9,7 @@ their ratio (median over repetitions). The floor is what no Python simulator can
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step), called back to back on preallocated arrays. Then the batched throughput
 (``rptc_pin.batch.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
+the throughput of a real Panda sweep (``rptc_pin.sweep.sweep``, its own ``traj_steps_per_s``),
 the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
 
 The machine may be shared: each number is a median over repetitions, the floor is re-measured
@@ -249,6 +250,41 @@ def bench_processes(name: str, B: int, workers: int, reps: int, traj_steps: floa
     }
 
 
+def bench_sweep(samples: int, duration: float, reps: int) -> dict:
+    """``sweep.json``'s ``traj_steps_per_s`` of the real sweep: ``rptc-pin sweep panda --run rptc
+    --samples N --duration T`` (default process pool, default chunks), median of ``reps`` sweeps
+    into fresh directories. The rate is the sweep's own: wall time from the first chunk submitted
+    to the last record written, pool start-up included, the parent's one-off scenario build
+    (``timing.setup_s``) not."""
+    import tempfile
+
+    from rptc_pin.runner import default_config
+    from rptc_pin.sweep import sweep
+
+    cfg = default_config("panda")
+    rows = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as tmp:
+            res = sweep(
+                cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep", run_label="rptc",
+                plots=False, progress=False, echo=lambda _s: None,
+            )  # fmt: skip
+        rows.append(res["timing"])
+    rates = [r["traj_steps_per_s"] for r in rows]
+    return {
+        "robot": "panda",
+        "samples": samples,
+        "duration": duration,
+        "executor": rows[0]["executor"],
+        "batch": rows[0]["batch"],
+        "traj_steps_per_s": float(np.median(rates)),
+        "traj_steps_per_s_all": rates,
+        "steps_per_s_per_worker": float(np.median([r["steps_per_s_per_worker"] for r in rows])),
+        "wall_s": float(np.median([r["wall_s"] for r in rows])),
+        "setup_s": float(np.median([r["setup_s"] for r in rows])),
+    }
+
+
 def bench_bounds(samples: int = 100_000, reps: int = 3) -> dict:
     """Seconds to sample Panda postures, compute M(q) (CRBA) and all eigenvalues."""
     robot = load_robot("panda")
@@ -406,6 +442,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['B']:5d} {r['threads']:7d} {r['mode']:>9s} "
             f"{r['traj_steps_per_s'] / 1e3:14.1f} {r['x_one_core_floor']:16.2f}"
         )
+
+    sw = bench_sweep(128 if quick else 512, 2.0 if quick else 5.0, 1 if quick else 3)
+    result["sweep"] = sw
+    sw["x_one_core_floor"] = sw["traj_steps_per_s"] / one_core
+    log(
+        f"\nsweep (rptc-pin sweep panda --run rptc --samples {sw['samples']} --duration "
+        f"{sw['duration']:g}; {sw['executor']}, chunks of {sw['batch']}): sweep.json "
+        f"traj_steps_per_s {sw['traj_steps_per_s'] / 1e3:.1f} k (median of "
+        f"{len(sw['traj_steps_per_s_all'])}: "
+        + ", ".join(f"{x / 1e3:.1f}" for x in sw["traj_steps_per_s_all"])
+        + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor; "
+        f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
+        f"+ setup {sw['setup_s']:.2f} s"
+    )
 
     result["scaling_dof"] = []
     if not args.skip_scaling:
