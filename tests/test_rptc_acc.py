@@ -61,6 +61,7 @@ def hand_rptc_acc(
     a0,
     a1,
     robust="unit",
+    sign="smooth",
 ):
     """docs/any-arm.md, eqs. (A1)–(A6), written out with independent model terms."""
     n = len(q)
@@ -79,6 +80,8 @@ def hand_rptc_acc(
         reach = math.exp(S ** (r - 1)) / ((r - 1) * Tc)
 
         def phi(k):
+            if sign == "hard":
+                return chi / nrm
             return math.tanh(k / 2 * nrm) / nrm * chi
 
         nu_a = a_b - 0.5 * Minv @ _Mdot_fd(model, q, v) @ chi - (ed @ e + reach) * phi(kappa)
@@ -88,9 +91,12 @@ def hand_rptc_acc(
     else:
         S = np.sum(np.abs(chi)) + 0.5 * e @ e
         reach = math.exp(S ** (r - 1)) / ((r - 1) * Tc)
-        nu_a = a_b - (ed @ e + reach) * np.tanh(kappa / 2 * chi)
+        def sgn(k):
+            return np.sign(chi) if sign == "hard" else np.tanh(k / 2 * chi)
+
+        nu_a = a_b - (ed @ e + reach) * sgn(kappa)
         w = (a0 + a1 * v @ v + sigma * np.linalg.norm(nu_a)) / (1 - sigma)
-        nu = nu_a - w * np.tanh(bandwidth / w * chi)
+        nu = nu_a - w * sgn(2 * bandwidth / w)
     return c * M @ nu + nle
 
 
@@ -104,11 +110,13 @@ GAINS = dict(
 )
 
 
+@pytest.mark.parametrize("sign", ["smooth", "hard"])
 @pytest.mark.parametrize("robust", ["unit", "sgn"])
-def test_torque_at_fixed_states_equals_hand_computation(panda_robot, rng, robust):
+def test_torque_at_fixed_states_equals_hand_computation(panda_robot, rng, robust, sign):
     model = scale_model(panda_robot.model, 0.9)
     fixed = dict(sigma=0.2, inertia_scale=0.96, inertia_ref=3.0, a0=4.0, a1=0.5)
-    ctrl = RPTCAcc(ControllerContext(nominal=model), RPTCAccParams(robust=robust, **GAINS, **fixed))
+    params = RPTCAccParams(robust=robust, sign=sign, **GAINS, **fixed)
+    ctrl = RPTCAcc(ControllerContext(nominal=model), params)
     for _ in range(5):
         q = rng.uniform(panda_robot.lower, panda_robot.upper)
         qd = q - rng.normal(scale=0.05, size=7)
@@ -128,8 +136,77 @@ def test_torque_at_fixed_states_equals_hand_computation(panda_robot, rng, robust
             a0=4.0,
             a1=0.5,
             robust=robust,
+            sign=sign,
         )
         np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-7 * (1 + np.abs(ref).max()))
+
+
+@pytest.mark.parametrize("sign", ["smooth", "hard"])
+@pytest.mark.parametrize("robust", ["unit", "sgn"])
+def test_fast_law_equals_compute_torque_to_the_bit(ur5_robot, rng, robust, sign):
+    """The simulator's fast path (the law bound to the reference and the state buffers) and the
+    plain interface run the same compiled law: the same torques and internals, bit for bit."""
+    fixed = dict(sigma=0.2, inertia_scale=0.96, inertia_ref=3.0, a0=4.0, a1=0.5)
+    ctrl = RPTCAcc(
+        ControllerContext(nominal=ur5_robot.model),
+        RPTCAccParams(robust=robust, sign=sign, lam=40.0, **fixed),
+    )
+    T = 6
+    q_d, v_d, a_d = rng.uniform(-1, 1, (T, 6)), rng.normal(size=(T, 6)), rng.normal(size=(T, 6))
+    state = np.zeros((2, 6))
+    step, internals = ctrl.fast_law(q_d, v_d, a_d, state[0], state[1])
+    for k in range(T):
+        state[0], state[1] = q_d[k] + rng.normal(scale=0.05, size=6), rng.normal(size=6)
+        u_fast = step(k).copy()
+        u = ctrl.compute_torque(0.0, state[0].copy(), state[1].copy(), Reference(q_d[k], v_d[k], a_d[k]))
+        np.testing.assert_array_equal(u, u_fast)
+        for name in ("chi", "w", "kappa_w"):
+            np.testing.assert_array_equal(ctrl.internals()[name], internals[name][k])
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        ctrl.fast_law(q_d, v_d, a_d, np.zeros(12)[::2], state[1])
+
+
+@pytest.mark.parametrize("robust", ["unit", "sgn"])
+def test_exp_overflow_is_a_divergence_error_on_both_paths(paper_robot, robust):
+    from rptc_pin.errors import DivergenceError
+
+    fixed = dict(sigma=0.2, inertia_scale=1.0, inertia_ref=1.0, a0=1.0, a1=0.1)
+    ctrl = RPTCAcc(
+        ControllerContext(nominal=paper_robot.model),
+        RPTCAccParams(robust=robust, r=3.0, **fixed),  # S^(r−1) = S² of a 40 rad error: 1e6
+    )
+    q, z = np.array([40.0, -40.0]), np.zeros(2)
+    with pytest.raises(DivergenceError, match=r"exp\(·\) of eq. \(23\) overflows"):
+        ctrl.compute_torque(0.0, q, z, Reference(z, z, z))
+    state = np.array([q, z])
+    step, _ = ctrl.fast_law(z[None], z[None], z[None], state[0], state[1])
+    with pytest.raises(DivergenceError, match=r"exp\(·\) of eq. \(23\) overflows"):
+        step(0)
+
+
+def test_closed_loop_fast_path_matches_the_plain_interface(ur5_robot):
+    """simulate() takes the fast path for rptc_acc; a subclass that overrides compute_torque
+    (same law) is run through the plain interface, with ABA in the other convention: the two
+    logs agree far below the controller's own precision."""
+    from rptc_pin.simulate import simulate
+    from rptc_pin.trajectories import make_trajectory
+
+    class Plain(RPTCAcc):
+        def compute_torque(self, t, q, v, ref):
+            return super().compute_torque(t, q, v, ref)
+
+    fixed = dict(sigma=0.2, inertia_scale=1.0, inertia_ref=3.0, a0=2.0, a1=0.2, lam=60.0)
+    ctx = ControllerContext(nominal=ur5_robot.model)
+    traj = make_trajectory({"kind": "sinusoid"}, ur5_robot.lower, ur5_robot.upper)
+    q0 = traj.evaluate(np.zeros(1))[0][0] + 0.05
+    logs = [
+        simulate(ur5_robot.model, cls(ctx, RPTCAccParams(**fixed)), traj, q0=q0, duration=0.5)
+        for cls in (RPTCAcc, Plain)
+    ]
+    assert not logs[0].diverged and not logs[1].diverged
+    np.testing.assert_allclose(logs[0].q, logs[1].q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(logs[0].u, logs[1].u, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(logs[0].extras["chi"], logs[1].extras["chi"], rtol=0, atol=1e-8)
 
 
 def test_mdot_is_c_plus_ct(ur5_robot, rng):

@@ -24,6 +24,7 @@ from ..errors import ConfigError
 
 __all__ = [
     "Controller",
+    "check_state_buffers",
     "ControllerContext",
     "Params",
     "Reference",
@@ -33,6 +34,24 @@ __all__ = [
     "parse_params",
     "require",
 ]
+
+
+def check_state_buffers(who: str, n: int, q: Any, v: Any) -> None:
+    """Check the state buffers a simulator binds to a controller's fast law (``fast_law``): (n,)
+    C-contiguous, aligned float64 arrays, the only kind its compiled kernel reads correctly.
+
+    Raises:
+        ValueError: naming the buffer and what it must be.
+    """
+    for name, x in (("q", q), ("v", v)):
+        if not (
+            isinstance(x, np.ndarray)
+            and x.dtype == np.float64
+            and x.shape == (n,)
+            and x.flags.c_contiguous
+            and x.flags.aligned
+        ):
+            raise ValueError(f"{who} fast law: {name} must be an ({n},) C-contiguous float64 array")
 
 
 class Reference(NamedTuple):

@@ -34,7 +34,15 @@ from numba import njit
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .base import (
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    check_state_buffers,
+    joint_vector,
+    require,
+)
 
 __all__ = ["EXP_LIMIT", "REACH_LIMIT", "RPTC", "RPTCParams"]
 
@@ -164,15 +172,7 @@ class RPTC(Controller):
             ValueError: q or v is not an (n,) C-contiguous float64 array.
         """
         n = self.n
-        for name, x in (("q", q), ("v", v)):
-            if not (
-                isinstance(x, np.ndarray)
-                and x.dtype == np.float64
-                and x.shape == (n,)
-                and x.flags.c_contiguous
-                and x.flags.aligned
-            ):
-                raise ValueError(f"rptc fast law: {name} must be an ({n},) C-contiguous float64 array")
+        check_state_buffers("rptc", n, q, v)
         R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
         L = np.full((R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample
         u = np.empty(n)

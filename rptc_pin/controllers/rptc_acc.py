@@ -38,9 +38,19 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
+from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .base import (
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    check_state_buffers,
+    joint_vector,
+    require,
+)
 from .base import is_number as _num
 from .rptc import EXP_LIMIT, REACH_LIMIT
 
@@ -200,86 +210,239 @@ class RPTCAcc(Controller):
         self.alpha, self.r, self.Tc = float(p.alpha), float(p.r), float(p.Tc)
         self.half_kappa = 0.5 * float(p.kappa)
         self.bandwidth = float(p.bandwidth)
+        self._P = _pack(self)  # scalar parameters and λ of the compiled law
+        self._M = np.empty((n, n))  # scratch of the law: M̂, then its Cholesky factor
         self._last: dict[str, np.ndarray] = {}
 
-    # -- smoothed directions -------------------------------------------------------------
-    def _phi_unit(self, chi: np.ndarray, norm: float, half_k: float) -> np.ndarray:
-        """χ/‖χ‖_W, smoothed as tanh(κ‖χ‖/2)·χ/‖χ‖ (→ (κ/2)χ at 0)."""
-        if self.hard:
-            return chi / norm if norm > 0 else np.zeros_like(chi)
-        x = half_k * norm
-        if x < 1e-8:
-            return half_k * chi
-        return (math.tanh(x) / norm) * chi
-
-    def _phi_sgn(self, chi: np.ndarray, half_k: float) -> np.ndarray:
-        return np.sign(chi) if self.hard else np.tanh(half_k * chi)
-
-    def _kappa_w(self, w: float) -> float:
-        """Half-slope κ_w/2 of the robust term: (κ_w/2)·w = bandwidth (or κ/2 without one)."""
-        if self.bandwidth <= 0 or w <= 0:
-            return self.half_kappa
-        return self.bandwidth / w
-
-    def _reach(self, s: float) -> float:
-        expo = s ** (self.r - 1.0)
-        if not expo <= EXP_LIMIT:  # also catches NaN
-            raise DivergenceError(
+    def _overflow(self, expo: float) -> DivergenceError:
+        """The error of eq. (23) for the exponent S^(r−1) the kernel stopped at."""
+        if not expo <= EXP_LIMIT:  # also NaN
+            return DivergenceError(
                 f"exp(·) of eq. (23) overflows: exponent S^(r−1) = {expo:.4g} > {EXP_LIMIT:g}"
             )
         reach = math.exp(expo) / ((self.r - 1.0) * self.Tc)  # [rad/s²]
-        if reach > REACH_LIMIT:
-            raise DivergenceError(
-                f"reaching term exp({expo:.4g})/((r−1)Tc) = {reach:.3g} overflows"
-            )
-        return reach
+        return DivergenceError(f"reaching term exp({expo:.4g})/((r−1)Tc) = {reach:.3g} overflows")
+
+    def _dynamics(self, q: np.ndarray, v: np.ndarray):
+        """The nominal model's terms the law needs: CRBA M (upper triangle), Ĉ(q, q̇), ĝ(q)."""
+        model, data = self._model, self._data
+        return (
+            pin.crba(model, data, q),
+            pin.computeCoriolisMatrix(model, data, q, v),
+            pin.computeGeneralizedGravity(model, data, q),
+        )
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
-        model, data = self._model, self._data
-        c = self.inertia_scale
-        e = q - ref.q  # (n,) [rad], (5)
-        ed = v - ref.v  # (n,) [rad/s]
-        abs_e = np.abs(e)
-        pow_e = abs_e ** (self.alpha - 1.0)  # |e_i|^(α−1)
-        chi = ed + self.lam * (pow_e * abs_e * np.sign(e))  # (21)
-        Mn = pin.crba(model, data, q)
-        Mn = np.triu(Mn) + np.triu(Mn, 1).T  # (n, n) [kg·m²]
-        g = pin.computeGeneralizedGravity(model, data, q)  # (n,) [N·m]
-        # q̈_d − λα diag(|e_i|^(α−1)) ė, (n,) [rad/s²]
-        a_b = ref.a - self.lam * self.alpha * pow_e * ed
-        eTe_d = float(ed @ e)
-        if self.unit:
-            C = pin.computeCoriolisMatrix(model, data, q, v)  # (n, n)
-            Mh = c * Mn  # M̂
-            Wt = Mh / self.inertia_ref  # W = M̂/m_ref (dimensionless)
-            norm = math.sqrt(max(float(chi @ Wt @ chi), 0.0))  # ‖χ‖_W
-            s = norm + 0.5 * float(e @ e)
-            reach = self._reach(s)
-            phi0 = self._phi_unit(chi, norm, self.half_kappa)
-            # torque image of ν_a: M̂ν_a = M̂(a_b − (ėᵀe + reach)φ) − ½ c (Ĉ + Ĉᵀ) χ
-            y = Mh @ (a_b - (eTe_d + reach) * phi0) - 0.5 * c * ((C + C.T) @ chi)
-            # ‖ν_a‖_W = √(yᵀM̂⁻¹y / m_ref)
-            na = math.sqrt(max(float(y @ np.linalg.solve(Mh, y)), 0.0) / self.inertia_ref)
-            w = (self.a0 + self.a1 * float(v @ v) + self.sigma * na) / (1.0 - self.sigma)  # (25)
-            hk = self._kappa_w(w)
-            phi = self._phi_unit(chi, norm, hk)
-            u = y - w * (Mh @ phi) + C @ v + g
-        else:
-            s = float(np.sum(np.abs(chi))) + 0.5 * float(e @ e)
-            reach = self._reach(s)
-            nu_a = a_b - (eTe_d + reach) * self._phi_sgn(chi, self.half_kappa)
-            na = math.sqrt(float(nu_a @ nu_a))  # ‖ν_a‖
-            w = (self.a0 + self.a1 * float(v @ v) + self.sigma * na) / (1.0 - self.sigma)  # (25)
-            hk = self._kappa_w(w)
-            nu = nu_a - w * self._phi_sgn(chi, hk)
-            u = (
-                pin.rnea(model, data, q, v, c * nu)
-                if c == 1.0
-                else c * (Mn @ nu) + pin.nonLinearEffects(model, data, q, v)
-            )
-        self._last = {"chi": chi, "w": np.array([w]), "kappa_w": np.array([2.0 * hk])}
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
+        u, L = np.empty(self.n), np.empty(self.n + 2)
+        status = _law(q, v, *self._dynamics(q, v), ref_q, ref_v, ref_a, self._P, u, L, self._M)
+        if status != _OK:
+            raise self._overflow(status)
+        n = self.n
+        self._last = {"chi": L[:n], "w": L[n : n + 1], "kappa_w": L[n + 1 :]}
         return u
+
+    def fast_law(
+        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q: np.ndarray, v: np.ndarray
+    ):
+        """The law bound to a sampled reference and to a simulator's state buffers, as
+        :meth:`rptc_pin.controllers.rptc.RPTC.fast_law` (the same protocol, see
+        :func:`rptc_pin.simulate.simulate`); the same floating-point results as
+        :meth:`compute_torque`.
+
+        Args:
+            q_d, v_d, a_d: the reference at every sample, (T, n) each.
+            q, v: the simulator's state buffers, (n,) C-contiguous float64 arrays.
+
+        Returns:
+            ``(step, internals)``: ``step(k) -> u`` (n,) [N·m] for the state in (q, v);
+            ``internals`` maps ``"chi"`` (T, n), ``"w"`` (T, 1), ``"kappa_w"`` (T, 1).
+
+        Raises:
+            ValueError: q or v is not an (n,) C-contiguous float64 array.
+        """
+        n = self.n
+        check_state_buffers("rptc_acc", n, q, v)
+        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
+        L = np.full((R.shape[0], n + 2), np.nan)  # logged [χ | w | κ_w] per sample
+        u, P, S = np.empty(n), self._P, self._M
+        dynamics, overflow = self._dynamics, self._overflow
+        # compiled or loaded now, for the types of the bound buffers and of what Pinocchio returns
+        kernel = entry_point(_step, 0, q, v, *dynamics(q, v), R, P, u, L, S)
+
+        def step(k: int) -> np.ndarray:
+            M, C, g = dynamics(q, v)
+            status = kernel(k, q, v, M, C, g, R, P, u, L, S)
+            if status != _OK:
+                raise overflow(status)
+            return u
+
+        return step, {"chi": L[:, :n], "w": L[:, n : n + 1], "kappa_w": L[:, n + 1 :]}
 
     def internals(self) -> dict[str, np.ndarray]:
         """χ of (21), (n,); w of (25), (1,); the robust term's slope κ_w, (1,)."""
         return self._last
+
+
+# --- the law, compiled ----------------------------------------------------------------------
+# One sample of the module docstring's law as scalar loops (numba, no fast-math), called by
+# compute_torque and fast_law alike, so the two agree to the last bit.
+
+_OK = -1.0  # status of a successful call; any other value is the offending exponent S^(r−1)
+# layout of the parameter vector P: 12 scalars, then λ per joint
+_C, _ALPHA, _R, _TC, _HALF_KAPPA, _BANDWIDTH, _SIGMA, _A0, _A1, _MREF, _UNIT, _HARD, _LAM = range(13)
+
+
+def _pack(c: RPTCAcc) -> np.ndarray:
+    P = np.empty(_LAM + c.n)
+    P[_C], P[_ALPHA], P[_R], P[_TC] = c.inertia_scale, c.alpha, c.r, c.Tc
+    P[_HALF_KAPPA], P[_BANDWIDTH], P[_SIGMA] = c.half_kappa, c.bandwidth, c.sigma
+    P[_A0], P[_A1], P[_MREF] = c.a0, c.a1, c.inertia_ref
+    P[_UNIT], P[_HARD] = float(c.unit), float(c.hard)
+    P[_LAM:] = c.lam
+    return P
+
+
+@njit(cache=True)
+def _sign(x: float) -> float:
+    """sign(x): −1, 0 or 1 (NaN stays NaN), as numpy.sign."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x
+
+
+@njit(cache=True)
+def _unit_factor(norm: float, half_k: float, hard: bool) -> float:
+    """f with φ(χ) = f·χ for the W-unit direction: 1/‖χ‖_W (hard), or tanh(κ‖χ‖_W/2)/‖χ‖_W
+    smoothed as (33) (→ κ/2 at ‖χ‖_W = 0)."""
+    if hard:
+        return 1.0 / norm if norm > 0.0 else 0.0
+    if half_k * norm < 1e-8:
+        return half_k
+    return math.tanh(half_k * norm) / norm
+
+
+@njit(cache=True)
+def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
+    """The acceleration-level RPTC at one sample: writes u (n,) [N·m] and L = [χ | w | κ_w]
+    (n + 2,); returns _OK or the exponent S^(r−1) of (23) when exp(·) would overflow.
+
+    Mu: the nominal CRBA matrix (its upper triangle is used); C: the nominal Coriolis matrix Ĉ;
+    g: ĝ(q); S: (n, n) scratch (M̂, then its Cholesky factor).
+    """
+    n = q.shape[0]
+    c, alpha, r, hk0 = P[_C], P[_ALPHA], P[_R], P[_HALF_KAPPA]
+    unit, hard = P[_UNIT] != 0.0, P[_HARD] != 0.0
+    chi = L[:n]
+    nu = np.empty(n)  # q̈_d − λα diag(|e_i|^(α−1)) ė, then ν_a, then ν ("sgn")
+    y = np.empty(n)  # M̂ν_a ("unit")
+    mchi = np.empty(n)  # M̂χ ("unit")
+    z = np.empty(n)
+    ee = 0.0  # eᵀe
+    ede = 0.0  # ėᵀe
+    vv = 0.0  # q̇ᵀq̇
+    for i in range(n):
+        e = q[i] - qd[i]  # (5) [rad]
+        ed = v[i] - vd[i]  # [rad/s]
+        abs_e = abs(e)
+        pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
+        lam = P[_LAM + i]
+        chi[i] = ed + lam * (pow_e * abs_e * _sign(e))  # (21)
+        nu[i] = ad[i] - lam * alpha * pow_e * ed
+        ee += e * e
+        ede += ed * e
+        vv += v[i] * v[i]
+    for i in range(n):  # M̂ = c·M, symmetric from CRBA's upper triangle
+        for j in range(n):
+            S[i, j] = c * (Mu[i, j] if i <= j else Mu[j, i])
+    m_ref = P[_MREF]
+    norm = 0.0  # ‖χ‖_W, W = M̂/m_ref ("unit")
+    if unit:
+        quad = 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += S[i, j] * chi[j]
+            mchi[i] = acc
+            quad += chi[i] * acc
+        norm = math.sqrt(max(quad / m_ref, 0.0))
+        s = norm + 0.5 * ee  # S of (23)
+    else:
+        s = 0.5 * ee
+        for i in range(n):
+            s += abs(chi[i])
+    expo = s ** (r - 1.0)
+    if not expo <= EXP_LIMIT:  # also NaN
+        return expo
+    reach = math.exp(expo) / ((r - 1.0) * P[_TC])  # [rad/s²]
+    if reach > REACH_LIMIT:
+        return expo
+    if unit:
+        f0 = _unit_factor(norm, hk0, hard)  # φ(χ) = f0·χ
+        for i in range(n):
+            nu[i] -= (ede + reach) * f0 * chi[i]
+        # y = M̂ν_a = M̂(a_b − (ėᵀe + reach)φ) − ½c(Ĉ + Ĉᵀ)χ
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += S[i, j] * nu[j] - 0.5 * c * (C[i, j] + C[j, i]) * chi[j]
+            y[i] = acc
+        # ‖ν_a‖_W = √(yᵀM̂⁻¹y / m_ref) = ‖G⁻¹y‖/√m_ref with M̂ = GGᵀ (Cholesky, G in S)
+        for j in range(n):
+            d = S[j, j]
+            for k in range(j):
+                d -= S[j, k] * S[j, k]
+            d = math.sqrt(d) if d > 0.0 else math.nan  # M̂ not positive definite: no norm
+            S[j, j] = d
+            for i in range(j + 1, n):
+                x = S[i, j]
+                for k in range(j):
+                    x -= S[i, k] * S[j, k]
+                S[i, j] = x / d
+        zz = 0.0
+        for i in range(n):
+            x = y[i]
+            for k in range(i):
+                x -= S[i, k] * z[k]
+            z[i] = x / S[i, i]
+            zz += z[i] * z[i]
+        na = math.sqrt(zz / m_ref)
+    else:
+        na = 0.0
+        for i in range(n):
+            nu[i] -= (ede + reach) * (_sign(chi[i]) if hard else math.tanh(hk0 * chi[i]))
+            na += nu[i] * nu[i]
+        na = math.sqrt(na)  # ‖ν_a‖
+    sigma = P[_SIGMA]
+    w = (P[_A0] + P[_A1] * vv + sigma * na) / (1.0 - sigma)  # (25)
+    bw = P[_BANDWIDTH]
+    hk = bw / w if bw > 0.0 and w > 0.0 else hk0  # κ_w/2, so that (κ_w/2)·w = bandwidth
+    if unit:
+        f = w * _unit_factor(norm, hk, hard)  # w·φ(χ) = f·χ
+        for i in range(n):
+            acc = g[i]
+            for j in range(n):
+                acc += C[i, j] * v[j]
+            u[i] = y[i] - f * mchi[i] + acc  # M̂ν + Ĉq̇ + ĝ, ν = ν_a − wφ(χ)
+    else:
+        for i in range(n):
+            nu[i] -= w * (_sign(chi[i]) if hard else math.tanh(hk * chi[i]))  # ν
+        for i in range(n):
+            acc = g[i]
+            for j in range(n):
+                acc += c * (Mu[i, j] if i <= j else Mu[j, i]) * nu[j] + C[i, j] * v[j]
+            u[i] = acc  # M̂ν + Ĉq̇ + ĝ
+    L[n] = w
+    L[n + 1] = 2.0 * hk
+    return _OK
+
+
+@njit(cache=True)
+def _step(k, q, v, M, C, g, R, P, u, L, S) -> float:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); logs into L[k]."""
+    n = q.shape[0]
+    return _law(q, v, M, C, g, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S)
