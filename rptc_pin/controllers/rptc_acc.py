@@ -52,7 +52,7 @@ from .base import (
     require,
 )
 from .base import is_number as _num
-from .rptc import EXP_LIMIT, REACH_LIMIT
+from .rptc import EXP_LIMIT, REACH_LIMIT, _sign  # sign(x) of (3), compiled
 
 __all__ = ["RPTCAcc", "RPTCAccParams"]
 
@@ -303,16 +303,6 @@ def _pack(c: RPTCAcc) -> np.ndarray:
     P[_UNIT], P[_HARD] = float(c.unit), float(c.hard)
     P[_LAM:] = c.lam
     return P
-
-
-@njit(cache=True)
-def _sign(x: float) -> float:
-    """sign(x): −1, 0 or 1 (NaN stays NaN), as numpy.sign."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return x
 
 
 @njit(cache=True)
