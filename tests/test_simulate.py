@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -206,3 +207,86 @@ def test_reference_is_what_the_controller_sees(pair):
     qd, vd, ad = PaperExp().evaluate(log.t)
     np.testing.assert_allclose(np.array([r.q for r in seen]), qd, atol=1e-15)
     np.testing.assert_allclose(np.array([r.a for r in seen]), ad, atol=1e-15)
+
+
+class Scripted(Controller):
+    """A scripted torque u(k) with a fast law: the simulator's lean loop runs it (no saturation,
+    no disturbance); the Plain subclass below forces the general loop with the same torques."""
+
+    name = "scripted"
+    Params = Params
+
+    def __init__(self, context, script):
+        super().__init__(context, Params())
+        self.script = script  # k -> (n,) torque, or an exception to raise
+        self.k = 0
+
+    def reset(self):
+        self.k = 0
+
+    def _torque(self, k):
+        out = self.script(k)
+        if isinstance(out, Exception):
+            raise out
+        return np.asarray(out, dtype=float)
+
+    def compute_torque(self, t, q, v, ref):
+        self.k += 1
+        return self._torque(self.k - 1)
+
+    def fast_law(self, q_d, v_d, a_d, q, v):
+        u = np.empty(self.n)
+
+        def step(k):
+            u[:] = self._torque(k)
+            return u
+
+        return step, {}
+
+
+class PlainScripted(Scripted):
+    def compute_torque(self, t, q, v, ref):  # overriding it drops the fast law
+        return super().compute_torque(t, q, v, ref)
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["finite", "nan_torque", "divergence_error", "state_blows_up", "nan_at_the_last_sample"],
+)
+def test_the_lean_loop_and_the_general_loop_end_runs_alike(pair, case):
+    from rptc_pin.errors import DivergenceError
+
+    steps = 40
+    scripts = {
+        "finite": lambda k: [5.0 * np.sin(0.3 * k), -3.0],
+        "nan_torque": lambda k: [np.nan, 0.0] if k == 7 else [1.0, 1.0],
+        "divergence_error": lambda k: DivergenceError("scripted overflow") if k == 9 else [0.0, 2.0],
+        "state_blows_up": lambda k: [1e12, 0.0] if k >= 3 else [0.0, 0.0],
+        "nan_at_the_last_sample": lambda k: [np.nan, 0.0] if k == steps else [0.5, 0.5],
+    }
+    ctx = ControllerContext(pair.nominal)
+    logs = [
+        simulate(pair.true, cls(ctx, scripts[case]), PaperExp(), q0=[0.3, -0.2], duration=steps * 1e-3)
+        for cls in (Scripted, PlainScripted)
+    ]
+    lean, general = logs
+    for key in ("diverged", "t_fail", "steps"):
+        assert lean.meta[key] == general.meta[key], key
+    # the reason, with the state's magnitude (3 digits) equal to ABA's rounding
+    number = r"\d+(?:\.\d+)?(?:e[-+]\d+)?"
+    reasons = (lean.meta["reason"], general.meta["reason"])
+    assert re.sub(number, "#", reasons[0]) == re.sub(number, "#", reasons[1])
+    nums = [[float(x) for x in re.findall(number, r)] for r in reasons]
+    np.testing.assert_allclose(nums[0], nums[1], rtol=1e-2)
+    assert len(lean.t) == len(general.t)
+    # the same torques and states up to the rounding of ABA's two conventions (1e-13 relative)
+    np.testing.assert_allclose(lean.u, general.u, rtol=0, atol=0)
+    np.testing.assert_allclose(lean.q, general.q, rtol=1e-9, atol=1e-12)
+    expect = {
+        "finite": (False, None, steps + 1),
+        "nan_torque": (True, 0.007, 7),
+        "divergence_error": (True, 0.009, 9),
+        "state_blows_up": (True, 0.004, 4),  # the torque of sample 3 drives the state past 1e6
+        "nan_at_the_last_sample": (True, 0.04, steps),
+    }[case]
+    assert (lean.diverged, lean.meta["t_fail"], len(lean.t)) == pytest.approx(expect)
