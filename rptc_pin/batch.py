@@ -335,13 +335,16 @@ def _load_batch_kernels() -> None:
     global _loaded
     if _loaded:
         return
-    # the logs are time-major views (rptc_pin.log.batch_buffer): warm that layout, not C's
-    WB, A, X, UU = np.zeros((1, 4, 3)), np.zeros((1, 1)), batch_buffer(1, 2, 2), batch_buffer(1, 1, 3)
-    rows, out, ok = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(1, dtype=bool)
-    _hold_batch(0, A, np.ones(1), UU, rows, np.zeros((3, 1)), 0, np.zeros((3, 1, 1)), ok)
-    _hold_batch(0, A, np.empty(0), UU, rows, np.empty((0, 1)), 0, np.zeros((3, 1, 1)), ok)
-    _stage_batch(WB, A, 0, 0.5)
-    _final_batch(WB, A, 1.0 / 6.0, X, rows, 1, out)
+    # the logs are time-major views (rptc_pin.log.batch_buffer): numba types them as C-ordered
+    # for B = 1 and as strided ("A") arrays for B ≥ 2 and T ≥ 2, two compiled variants: warm both
+    for B in (1, 2):
+        WB, A, X, UU = np.zeros((B, 4, 3)), np.zeros((B, 1)), batch_buffer(B, 2, 2), batch_buffer(B, 2, 3)
+        rows, out, ok = np.zeros(B, dtype=np.int64), np.zeros(B), np.zeros(B, dtype=bool)
+        TAU = np.zeros((3, B, 1))
+        _hold_batch(0, A, np.ones(1), UU, rows, np.zeros((3, 1)), 0, TAU, ok)
+        _hold_batch(0, A, np.empty(0), UU, rows, np.empty((0, 1)), 0, TAU, ok)
+        _stage_batch(WB, A, 0, 0.5)
+        _final_batch(WB, A, 1.0 / 6.0, X, rows, 1, out)
     _loaded = True
 
 

@@ -210,3 +210,27 @@ def test_a_subclass_overriding_the_law_is_not_bypassed(fig9):
     np.testing.assert_allclose(log.u_cmd[0], 0.5 * ref.u_cmd[0], rtol=1e-12)
     with pytest.raises(SimulationError, match="no batched law"):
         simulate_batch(sc.pair.true, Halved(ctx, params), sc.trajectory, q0=np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("B", [1, 3])
+def test_no_kernel_is_compiled_or_loaded_inside_the_timed_loop(fig9, B):
+    """The warm-ups before the timer cover every type the batched loop passes (time-major logs
+    are strided arrays for B ≥ 2, C-ordered for B = 1): the loop adds no compiled variant."""
+    from rptc_pin import batch as batch_mod
+    from rptc_pin.controllers import rptc as rptc_mod
+
+    cfg, sc = fig9
+    kernels = (
+        batch_mod._hold_batch,
+        batch_mod._stage_batch,
+        batch_mod._final_batch,
+        rptc_mod._step_batch,
+    )
+    ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
+    q_d, v_d, a_d = sc.trajectory.evaluate(np.arange(5) * 1e-3)
+    batch_mod._load_batch_kernels()
+    ctrl.batch_law(q_d, v_d, a_d, B)  # what simulate_batch calls before its timer
+    before = [len(k.overloads) for k in kernels]
+    q0s = np.array([[-2.0, 2.5], [-1.0, 1.0], [0.5, -0.5]])[:B]
+    simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.02)
+    assert [len(k.overloads) for k in kernels] == before

@@ -219,11 +219,13 @@ class RPTC(Controller):
         pool = pin.ModelPool(self._model, max(int(num_threads), 1))
         P, rnea_par, kernel, overflow = self._P, pin.rneaInParallel, _step_batch, self._overflow
         # compile or load the kernel now, for states given as C-ordered (m, n) arrays or as
-        # strided views of wider ones (what rptc_pin.batch passes), on scratch rows and logs
+        # strided views of wider ones (what rptc_pin.batch passes), on scratch rows and logs laid
+        # out as L (numba types a time-major buffer as C-ordered for B = 1, strided for B ≥ 2)
+        Lw = batch_buffer(min(batch, 2), 2, n + 1)  # (T = 1 would be C-ordered for any B)
         for Qw in (np.zeros((1, n)), np.zeros((2, 2, n))[:, 0]):
             m = Qw.shape[0]
             rw, sw = np.zeros(m, dtype=np.int64), np.zeros(m)
-            kernel(0, Qw, Qw, np.zeros((m, n)), R, P, np.zeros((m, n)), rw, batch_buffer(1, 1, n + 1), sw)
+            kernel(0, Qw, Qw, np.zeros((m, n)), R, P, np.zeros((m, n)), rw, Lw, sw)
 
         def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
             m = Q.shape[0]
