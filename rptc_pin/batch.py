@@ -22,7 +22,8 @@ Pinocchio's batched calls take (n, B) column-major arrays: the (B, n) C-ordered 
 are passed as their transposes, which are exactly that, without a copy.
 
 Memory: the logs of a batch hold B·T·5n doubles plus the controller's internals (RPTC: n + 1
-more); split long, wide sweeps into several batches.
+more); split long, wide sweeps into several batches. The B logs returned are read-only views
+of these buffers (no copy): keeping any one of them keeps the whole batch's buffers alive.
 """
 
 from __future__ import annotations
@@ -248,6 +249,7 @@ def _run_batched(
                 ctrl.name,
                 Q0[b],
                 V0[b],
+                copy=False,  # views of the batch's buffers (read-only), no second copy
             )
         )
     return logs

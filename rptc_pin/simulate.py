@@ -385,11 +385,16 @@ def _make_log(
     controller_name: str,
     q0: Any,
     v0: Any,
+    copy: bool = True,
 ) -> SimLog:
     """The :class:`SimLog` of the first ``keep`` samples of one run.
 
-    X holds [q | q̇] and UU [u_cmd | u | clipped] per sample, (T, 2n) and (T, 3n).
+    X holds [q | q̇] and UU [u_cmd | u | clipped] per sample, (T, 2n) and (T, 3n). With
+    ``copy=False`` the log's arrays are (read-only) views of X, UU, the extras and the shared
+    reference: what :mod:`rptc_pin.batch` does, whose B logs would otherwise copy the whole
+    batch's buffers once more.
     """
+    own = (lambda x: x.copy()) if copy else (lambda x: x)
     n = sp.n
     info = dict(meta or {})
     info.update(
@@ -416,21 +421,21 @@ def _make_log(
     )
     stride = 2 * sp.substeps
     d_log = (
-        sp.D_k[: stride * sp.steps + 1 : stride][:keep].copy() if sp.has_d else np.zeros((keep, n))
+        own(sp.D_k[: stride * sp.steps + 1 : stride][:keep]) if sp.has_d else np.zeros((keep, n))
     )
     return SimLog(
-        t=sp.t[:keep].copy(),
-        q=X[:keep, :n].copy(),
-        v=X[:keep, n:].copy(),
-        q_d=sp.q_d[:keep].copy(),
-        v_d=sp.v_d[:keep].copy(),
-        a_d=sp.a_d[:keep].copy(),
-        u=UU[:keep, n : 2 * n].copy(),
-        u_cmd=UU[:keep, :n].copy(),
+        t=own(sp.t[:keep]),
+        q=own(X[:keep, :n]),
+        v=own(X[:keep, n:]),
+        q_d=own(sp.q_d[:keep]),
+        v_d=own(sp.v_d[:keep]),
+        a_d=own(sp.a_d[:keep]),
+        u=own(UU[:keep, n : 2 * n]),
+        u_cmd=own(UU[:keep, :n]),
         saturated=UU[:keep, 2 * n :] != 0.0,
         d=d_log,
         meta=info,
-        extras={name: buf[:keep].copy() for name, buf in extras.items()},
+        extras={name: own(buf[:keep]) for name, buf in extras.items()},
     )
 
 

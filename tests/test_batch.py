@@ -234,3 +234,22 @@ def test_no_kernel_is_compiled_or_loaded_inside_the_timed_loop(fig9, B):
     q0s = np.array([[-2.0, 2.5], [-1.0, 1.0], [0.5, -0.5]])[:B]
     simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.02)
     assert [len(k.overloads) for k in kernels] == before
+
+
+def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
+    from rptc_pin.log import SimLog
+
+    cfg, sc = fig9
+    ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
+    q0s = np.array([[-2.0, 2.5], [-1.0, 1.0]])
+    logs = simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.05)
+    for b, log in enumerate(logs):
+        assert not log.q.flags.writeable and not log.u.flags.writeable
+        with pytest.raises(ValueError):
+            log.q[0, 0] = 1.0
+        path = log.save(tmp_path / f"b{b}.npz")
+        back = SimLog.load(path)
+        for name in ("t", "q", "v", "u", "u_cmd", "saturated", "q_d"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
+        np.testing.assert_array_equal(back.extras["chi"], log.extras["chi"])
+    assert logs[0].q[0].tolist() == q0s[0].tolist() and logs[1].q[0].tolist() == q0s[1].tolist()
