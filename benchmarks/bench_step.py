@@ -262,7 +262,8 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
     from rptc_pin.sweep import sweep
 
     cfg = default_config("panda")
-    rows = []
+    _, sc = scenario("panda", 1.0)
+    rows, floors = [], [floor_us(sc)]
     for _ in range(reps):
         with tempfile.TemporaryDirectory() as tmp:
             res = sweep(
@@ -270,6 +271,7 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
                 plots=False, progress=False, echo=lambda _s: None,
             )  # fmt: skip
         rows.append(res["timing"])
+        floors.append(floor_us(sc))  # the machine's speed drifts: the floor around every sweep
     rates = [r["traj_steps_per_s"] for r in rows]
     return {
         "robot": "panda",
@@ -282,6 +284,11 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
         "steps_per_s_per_worker": float(np.median([r["steps_per_s_per_worker"] for r in rows])),
         "wall_s": float(np.median([r["wall_s"] for r in rows])),
         "setup_s": float(np.median([r["setup_s"] for r in rows])),
+        "floor_us": float(np.median(floors)),
+        "x_own_floor": [
+            rate * 0.5 * (f0 + f1) * 1e-6
+            for rate, f0, f1 in zip(rates, floors[:-1], floors[1:], strict=True)
+        ],
     }
 
 
@@ -445,14 +452,17 @@ def main(argv: list[str] | None = None) -> int:
 
     sw = bench_sweep(128 if quick else 512, 2.0 if quick else 5.0, 1 if quick else 3)
     result["sweep"] = sw
-    sw["x_one_core_floor"] = sw["traj_steps_per_s"] / one_core
+    sw["x_one_core_floor"] = sw["traj_steps_per_s"] * sw["floor_us"] * 1e-6
     log(
         f"\nsweep (rptc-pin sweep panda --run rptc --samples {sw['samples']} --duration "
         f"{sw['duration']:g}; {sw['executor']}, chunks of {sw['batch']}): sweep.json "
         f"traj_steps_per_s {sw['traj_steps_per_s'] / 1e3:.1f} k (median of "
         f"{len(sw['traj_steps_per_s_all'])}: "
         + ", ".join(f"{x / 1e3:.1f}" for x in sw["traj_steps_per_s_all"])
-        + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor; "
+        + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor measured around the sweeps "
+        f"({sw['floor_us']:.1f} µs; per sweep "
+        + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"])
+        + "x); "
         f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
         f"+ setup {sw['setup_s']:.2f} s"
     )
