@@ -253,3 +253,42 @@ def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
             np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
         np.testing.assert_array_equal(back.extras["chi"], log.extras["chi"])
     assert logs[0].q[0].tolist() == q0s[0].tolist() and logs[1].q[0].tolist() == q0s[1].tolist()
+
+
+@pytest.mark.parametrize("saturate", [False, True], ids=["plain", "saturated"])
+def test_rptc_acc_batch_equals_single_runs(saturate):
+    """The acceleration-level RPTC's batched law (nominal terms row by row, the plant's ABA
+    batched) reproduces its single runs; one sample overflows exp(·) at t = 0 and is dropped."""
+    from rptc_pin.config import config_from_dict
+    from rptc_pin.sweep import has_batch_law
+
+    assert has_batch_law("rptc_acc")
+    cfg = config_from_dict(
+        {
+            "robot": "ur5",
+            "duration": 0.3,
+            "t_ss": 0.2,
+            "model": {"uncertainty": 0.2, "seed": 0},
+            "trajectory": {"kind": "sinusoid"},
+            "saturation": "auto" if saturate else False,
+            "runs": [
+                {
+                    "label": "acc",
+                    "controller": "rptc_acc",
+                    "params": {"lam": 60.0, "samples": 100, "r": 1.5},
+                }
+            ],
+        }
+    )
+    sc = build_scenario(cfg, cfg.robots[0])
+    run = cfg.runs[0]
+    q_d0 = sc.trajectory.evaluate(np.zeros(1))[0][0]
+    rng = np.random.default_rng(5)
+    q0s = q_d0 + rng.uniform(-0.3, 0.3, (4, 6))
+    q0s[2] = q_d0 + 40.0  # ½‖e‖² = 4800: exp(S^0.5) ≈ 1e30, beyond the reaching-term limit
+    v0s = rng.uniform(-0.5, 0.5, (4, 6))
+    logs = run_batch(cfg, run, sc, q0s=q0s, v0s=v0s, labels=[f"s{b}" for b in range(4)])
+    assert [log.diverged for log in logs] == [False, False, True, False]
+    assert any(log.saturated.any() for log in logs) == saturate
+    for b, log in enumerate(logs):
+        assert_same_log(log, run_one(cfg, run, sc, label=f"s{b}", q0=q0s[b], v0=v0s[b]))

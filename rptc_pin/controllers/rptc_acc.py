@@ -42,6 +42,7 @@ from numba import njit
 
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
+from ..log import batch_buffer
 from .base import (
     Controller,
     ControllerContext,
@@ -280,6 +281,45 @@ class RPTCAcc(Controller):
             return u
 
         return step, {"chi": L[:, :n], "w": L[:, n : n + 1], "kappa_w": L[:, n + 1 :]}
+
+    def batch_law(
+        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, batch: int, num_threads: int = 1
+    ):
+        """The law for B samples stepped together, for :func:`rptc_pin.batch.simulate_batch`
+        (the protocol of :meth:`rptc_pin.controllers.rptc.RPTC.batch_law`).
+
+        Pinocchio has no batched CRBA or Coriolis matrix, so the nominal terms are computed row by
+        row (three calls per sample, as :meth:`fast_law` makes); the batch still saves the
+        plant's four ABA calls per sample (``abaInParallel``). Each row's torque is what
+        :meth:`fast_law` gives for the same state, to the last bit.
+
+        Args:
+            q_d, v_d, a_d: the reference at every sample, (T, n) each.
+            batch: B, the number of samples (rows of the logs).
+            num_threads: unused (the row loop is serial).
+
+        Returns:
+            ``(step, internals)``: ``step(k, Q, V, rows) -> (U, failed)`` as RPTC's; internals
+            ``"chi"`` (B, T, n), ``"w"`` and ``"kappa_w"`` (B, T, 1).
+        """
+        n = self.n
+        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(batch, R.shape[0], n + 2)  # logged [χ | w | κ_w] per sample and time
+        U, P, S = np.empty((batch, n)), self._P, self._M
+        dynamics, overflow, kernel = self._dynamics, self._overflow, _step  # the dispatcher:
+        # the rows of Q, V and L come as views of the caller's buffers, of varying layout
+
+        def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
+            m = Q.shape[0]
+            failed = []
+            for b in range(m):
+                q, v = Q[b], V[b]
+                status = kernel(k, q, v, *dynamics(q, v), R, P, U[b], L[rows[b]], S)
+                if status != _OK:
+                    failed.append((b, overflow(status)))
+            return U[:m], failed
+
+        return step, {"chi": L[..., :n], "w": L[..., n : n + 1], "kappa_w": L[..., n + 1 :]}
 
     def internals(self) -> dict[str, np.ndarray]:
         """χ of (21), (n,); w of (25), (1,); the robust term's slope κ_w, (1,)."""
