@@ -848,7 +848,7 @@ def sweep(
         echo: where to print notes (default stderr).
         batch: samples per task, stepped together by :func:`rptc_pin.batch.run_batch` (one
             thread per task); the samples still to do are cut into chunks of this size. Default:
-            :data:`DEFAULT_BATCH` when the run's controller has a batched law (RPTC), else 1 (one
+            :data:`DEFAULT_BATCH` when the run's controller has a batched law (rptc, rptc_acc), else 1 (one
             :func:`~rptc_pin.runner.run_one` per task); with the default process pool and no
             explicit ``batch``, chunks are made smaller when there would be fewer chunks than
             processes. The per-sample records do not depend on it (but ``sim_wall_s``, which is
