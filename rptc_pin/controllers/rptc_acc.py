@@ -212,7 +212,7 @@ class RPTCAcc(Controller):
         self.half_kappa = 0.5 * float(p.kappa)
         self.bandwidth = float(p.bandwidth)
         self._P = _pack(self)  # scalar parameters and λ of the compiled law
-        self._M = np.empty((n, n))  # scratch of the law: M̂, then its Cholesky factor
+        self._M = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
         self._last: dict[str, np.ndarray] = {}
 
     def _overflow(self, expo: float) -> DivergenceError:
@@ -362,16 +362,17 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
     (n + 2,); returns _OK or the exponent S^(r−1) of (23) when exp(·) would overflow.
 
     Mu: the nominal CRBA matrix (its upper triangle is used); C: the nominal Coriolis matrix Ĉ;
-    g: ĝ(q); S: (n, n) scratch (M̂, then its Cholesky factor).
+    g: ĝ(q); S: (n + 4, n) scratch: rows 0 … n−1 M̂, then its Cholesky factor; the last four
+    rows the vectors of the law (no allocation per call).
     """
     n = q.shape[0]
     c, alpha, r, hk0 = P[_C], P[_ALPHA], P[_R], P[_HALF_KAPPA]
     unit, hard = P[_UNIT] != 0.0, P[_HARD] != 0.0
     chi = L[:n]
-    nu = np.empty(n)  # q̈_d − λα diag(|e_i|^(α−1)) ė, then ν_a, then ν ("sgn")
-    y = np.empty(n)  # M̂ν_a ("unit")
-    mchi = np.empty(n)  # M̂χ ("unit")
-    z = np.empty(n)
+    nu = S[n]  # q̈_d − λα diag(|e_i|^(α−1)) ė, then ν_a, then ν ("sgn")
+    y = S[n + 1]  # M̂ν_a ("unit")
+    mchi = S[n + 2]  # M̂χ ("unit")
+    z = S[n + 3]  # G⁻¹y ("unit")
     ee = 0.0  # eᵀe
     ede = 0.0  # ėᵀe
     vv = 0.0  # q̇ᵀq̇
