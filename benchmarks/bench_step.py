@@ -38,6 +38,7 @@ from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
 from rptc_pin.runner import build_scenario, initial_state, run_one  # noqa: E402
+from rptc_pin.sweep import DEFAULT_BATCH  # noqa: E402
 
 TABLE1 = {
     "lam": [5.0, 5.0],
@@ -250,12 +251,35 @@ def bench_processes(name: str, B: int, workers: int, reps: int, traj_steps: floa
     }
 
 
+def _bare_batched(args) -> tuple[int, float]:
+    """One process of the ceiling: the Pinocchio calls of ``steps`` batched RPTC steps of B
+    Panda samples (one ``rneaInParallel`` of the nominal model, four ``abaInParallel`` of the
+    true plant, one thread) on fixed random states, nothing else: (trajectory-steps, wall [s])."""
+    B, steps = args
+    _, sc = _worker_scenario("panda", 1.0)
+    m, mn = sc.pair.true, sc.pair.nominal
+    pool, pool_n = pin.ModelPool(m, 1), pin.ModelPool(mn, 1)
+    rng = np.random.default_rng(0)
+    q, v, tau = (np.asfortranarray(rng.uniform(-1, 1, (m.nv, B))) for _ in range(3))
+    a, zero, nle = (np.zeros((m.nv, B), order="F") for _ in range(3))
+    aba, rnea = pin.abaInParallel, pin.rneaInParallel
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        rnea(1, pool_n, q, v, zero, nle)
+        aba(1, pool, q, v, tau, a)
+        aba(1, pool, q, v, tau, a)
+        aba(1, pool, q, v, tau, a)
+        aba(1, pool, q, v, tau, a)
+    return B * steps, time.perf_counter() - t0
+
+
 def bench_sweep(samples: int, duration: float, reps: int) -> dict:
     """``sweep.json``'s ``traj_steps_per_s`` of the real sweep: ``rptc-pin sweep panda --run rptc
     --samples N --duration T`` (default process pool, default chunks), median of ``reps`` sweeps
     into fresh directories. The rate is the sweep's own: wall time from the first chunk submitted
-    to the last record written, pool start-up included, the parent's one-off scenario build
-    (``timing.setup_s``) not."""
+    to the last record written. The one-off start (the parent's scenario build, ``setup_s``,
+    overlapped by the pool's start-up, ``pool_start_s``) is not in it; ``total_s`` is the whole
+    sweep, start to end."""
     import tempfile
 
     from rptc_pin.runner import default_config
@@ -263,15 +287,22 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
 
     cfg = default_config("panda")
     _, sc = scenario("panda", 1.0)
-    rows, floors = [], [floor_us(sc)]
-    for _ in range(reps):
-        with tempfile.TemporaryDirectory() as tmp:
-            res = sweep(
-                cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep", run_label="rptc",
-                plots=False, progress=False, echo=lambda _s: None,
-            )  # fmt: skip
-        rows.append(res["timing"])
-        floors.append(floor_us(sc))  # the machine's speed drifts: the floor around every sweep
+    rows, floors, ceilings = [], [floor_us(sc)], []
+    workers = os.cpu_count() or 1
+    with cf.ProcessPoolExecutor(workers) as ex:
+        list(ex.map(_bare_batched, [(2, 2)] * workers))  # start-up
+        for _ in range(reps):
+            with tempfile.TemporaryDirectory() as tmp:
+                res = sweep(
+                    cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep",
+                    run_label="rptc", plots=False, progress=False, echo=lambda _s: None,
+                )  # fmt: skip
+            rows.append(res["timing"])
+            # the ceiling right after: the same Pinocchio calls, batched, on every core, alone
+            t0 = time.perf_counter()
+            done = list(ex.map(_bare_batched, [(DEFAULT_BATCH, 1000)] * workers))
+            ceilings.append(sum(d[0] for d in done) / (time.perf_counter() - t0))
+            floors.append(floor_us(sc))  # the machine's speed drifts: the floor around every sweep
     rates = [r["traj_steps_per_s"] for r in rows]
     return {
         "robot": "panda",
@@ -284,11 +315,20 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
         "steps_per_s_per_worker": float(np.median([r["steps_per_s_per_worker"] for r in rows])),
         "wall_s": float(np.median([r["wall_s"] for r in rows])),
         "setup_s": float(np.median([r["setup_s"] for r in rows])),
+        "pool_start_s": float(np.median([r["pool_start_s"] for r in rows])),
+        "total_s": float(np.median([r["total_s"] for r in rows])),
+        "traj_steps_per_s_total": float(np.median([r["steps"] / r["total_s"] for r in rows])),
         "floor_us": float(np.median(floors)),
         "x_own_floor": [
             rate * 0.5 * (f0 + f1) * 1e-6
             for rate, f0, f1 in zip(rates, floors[:-1], floors[1:], strict=True)
         ],
+        "ceiling_traj_steps_per_s": ceilings,
+        "ceiling_x_own_floor": [
+            c * 0.5 * (f0 + f1) * 1e-6
+            for c, f0, f1 in zip(ceilings, floors[:-1], floors[1:], strict=True)
+        ],
+        "x_ceiling": [rate / c for rate, c in zip(rates, ceilings, strict=True)],
     }
 
 
@@ -464,7 +504,15 @@ def main(argv: list[str] | None = None) -> int:
         + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"])
         + "x); "
         f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
-        f"+ setup {sw['setup_s']:.2f} s"
+        f"(whole sweep {sw['total_s']:.1f} s: setup {sw['setup_s']:.2f} s while the pool starts "
+        f"in {sw['pool_start_s']:.2f} s; {sw['traj_steps_per_s_total'] / 1e3:.1f} k over it)\n"
+        "ceiling (the same Pinocchio calls batched, alone, on every core, after each sweep): "
+        + ", ".join(f"{x / 1e3:.1f}" for x in sw["ceiling_traj_steps_per_s"])
+        + " k = "
+        + ", ".join(f"{x:.2f}" for x in sw["ceiling_x_own_floor"])
+        + "x the floor; the sweep reaches "
+        + ", ".join(f"{x:.0%}" for x in sw["x_ceiling"])
+        + " of it"
     )
 
     result["scaling_dof"] = []

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,11 @@ def batch_buffer(batch: int, T: int, m: int) -> np.ndarray:
     return np.full((T, batch, m), np.nan).transpose(1, 0, 2)
 
 
+def _frozen(x: np.ndarray) -> np.ndarray:
+    x.setflags(write=False)
+    return x
+
+
 @dataclass(frozen=True, eq=False)
 class SimLog:
     """One closed-loop run. Arrays are read-only; see the module docstring for shapes."""
@@ -75,15 +81,15 @@ class SimLog:
         for arr in self.extras.values():
             arr.setflags(write=False)
 
-    @property
+    @cached_property
     def e(self) -> np.ndarray:
-        """Position error e = q − q_d, eq. (5), (T, n) [rad]."""
-        return self.q - self.q_d
+        """Position error e = q − q_d, eq. (5), (T, n) [rad] (computed once, read-only)."""
+        return _frozen(self.q - self.q_d)
 
-    @property
+    @cached_property
     def e_dot(self) -> np.ndarray:
-        """Velocity error ė = q̇ − q̇_d, eq. (5), (T, n) [rad/s]."""
-        return self.v - self.v_d
+        """Velocity error ė = q̇ − q̇_d, eq. (5), (T, n) [rad/s] (computed once, read-only)."""
+        return _frozen(self.v - self.v_d)
 
     @property
     def n(self) -> int:

@@ -52,16 +52,21 @@ def settling_time(log: SimLog, threshold: float) -> float | None:
     """
     if log.diverged or len(log.t) == 0:
         return None
-    err = max_over_joints(np.abs(log.e))  # (T,)
+    return _settled(log.t, np.abs(by_joint(log.e)).max(axis=0), threshold)
+
+
+def _settled(t: np.ndarray, err: np.ndarray, threshold: float) -> float | None:
+    """settling_time of the (T,) error max_i |e_i| sampled at t."""
     above = np.nonzero(~(err < threshold))[0]
     if len(above) == 0:
-        return float(log.t[0])
+        return float(t[0])
     k = int(above[-1]) + 1
-    return round(float(log.t[k]), 9) if k < len(log.t) else None  # t = k·dt, rounded to 1 ns
+    return round(float(t[k]), 9) if k < len(t) else None  # t = k·dt, rounded to 1 ns
 
 
-def _window(log: SimLog, t_ss: float) -> np.ndarray:
-    return log.t >= t_ss - 1e-12
+def _window_start(log: SimLog, t_ss: float) -> int:
+    """Index of the first sample of the steady-state window t ≥ t_ss (t is increasing)."""
+    return int(np.searchsorted(log.t, t_ss - 1e-12, side="left"))
 
 
 def steady_state(log: SimLog, t_ss: float = 3.0) -> dict[str, list[float] | None]:
@@ -70,10 +75,17 @@ def steady_state(log: SimLog, t_ss: float = 3.0) -> dict[str, list[float] | None
     Total variation Σ_k |u_i[k+1] − u_i[k]| [N·m] over the window measures chattering.
     Values are ``None`` when the run ended before ``t_ss``.
     """
-    m = _window(log, t_ss)
-    if log.diverged or m.sum() < 2:
+    return _steady_state(log, t_ss, None)
+
+
+def _steady_state(log: SimLog, t_ss: float, E: np.ndarray | None) -> dict[str, list[float] | None]:
+    """steady_state, given E = by_joint(log.e) when the caller has it."""
+    k0 = _window_start(log, t_ss)
+    if log.diverged or len(log.t) - k0 < 2:
         return {"rms_error_ss": None, "max_abs_error_ss": None, "rms_velocity_error_ss": None, "torque_tv_ss": None}
-    e, ed, u = by_joint(log.e[m]), by_joint(log.e_dot[m]), by_joint(log.u[m])  # (n, T_ss) each
+    E = by_joint(log.e) if E is None else E
+    # (n, T_ss) views of C-ordered (n, T) rows: the reductions run along contiguous rows
+    e, ed, u = E[:, k0:], by_joint(log.e_dot[k0:]), by_joint(log.u[k0:])
     return {
         "rms_error_ss": np.sqrt(np.mean(e**2, axis=1)).tolist(),
         "max_abs_error_ss": np.max(np.abs(e), axis=1).tolist(),
@@ -103,9 +115,14 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
         "label": meta.get("label", ""),
         "robot": meta.get("robot", ""),
         "controller": meta.get("controller", ""),
-        "settling_time": {f"{th:g}": settling_time(log, th) for th in SETTLING_THRESHOLDS},
     }
-    out.update(steady_state(log, t_ss))
+    E = by_joint(log.e) if len(log.t) else None  # (n, T), shared by the metrics below
+    if log.diverged or E is None:
+        out["settling_time"] = {f"{th:g}": None for th in SETTLING_THRESHOLDS}
+    else:
+        err = np.abs(E).max(axis=0)  # (T,) max_i |e_i|
+        out["settling_time"] = {f"{th:g}": _settled(log.t, err, th) for th in SETTLING_THRESHOLDS}
+    out.update(_steady_state(log, t_ss, E))
     out.update(
         {
             "max_abs_torque": max_abs_torque(log),

@@ -758,6 +758,24 @@ def _pool_context():
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+def _worker_init(controller: str) -> None:
+    """Start-up of a process of the default pool: import the simulator and load the compiled
+    kernels its chunks will call (numba's cache), which the first chunk would otherwise load
+    inside the measured run. The pool is started before the parent builds the scenario, so this
+    overlaps that build (``timing.pool_start_s`` in sweep.json)."""
+    from .batch import _load_batch_kernels
+
+    _load_batch_kernels()
+    if controller == "rptc":
+        from .controllers.rptc import load_batch_kernel
+
+        load_batch_kernel()
+
+
+def _worker_ready() -> int:
+    return os.getpid()
+
+
 def _chunks(tasks: Sequence[SweepTask], size: int) -> list[list[SweepTask]]:
     """Consecutive chunks of ``size`` tasks (the last one may be shorter)."""
     return [list(tasks[i : i + size]) for i in range(0, len(tasks), size)]
@@ -918,24 +936,43 @@ def sweep(
     if resumed:
         echo(f"rptc-pin: resuming {out_dir}: {resumed}/{samples} samples already done")
 
-    # the scenario (URDF, model pair, sampled bounds) once, here, for every worker (SweepTask)
-    t_setup = time.perf_counter()
-    scenario = build_scenario(cfg, spec) if todo else None
-    setup_s = time.perf_counter() - t_setup
-    tasks = make_tasks(
-        cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb, scenario=scenario
-    )
     size = batch if batch is not None else (DEFAULT_BATCH if has_batch_law(run.controller) else 1)
     own_pool = None
     nproc = 1
-    if executor is None and len(tasks) > 1 and (workers is None or workers > 1):
-        nproc = min(workers or os.cpu_count() or 1, len(tasks))
+    ready: list[cf.Future] = []
+    t_start = time.perf_counter()
+    if executor is None and len(todo) > 1 and (workers is None or workers > 1):
+        nproc = min(workers or os.cpu_count() or 1, len(todo))
         if batch is None and size > 1:  # no fewer chunks than processes
-            size = max(1, min(size, -(-len(tasks) // nproc)))
-        nproc = min(nproc, -(-len(tasks) // size))
+            size = max(1, min(size, -(-len(todo) // nproc)))
+        nproc = min(nproc, -(-len(todo) // size))
         if nproc > 1:
-            own_pool = cf.ProcessPoolExecutor(max_workers=nproc, mp_context=_pool_context())
+            # started now: the workers import and load their kernels while the scenario is built
+            own_pool = cf.ProcessPoolExecutor(
+                max_workers=nproc,
+                mp_context=_pool_context(),
+                initializer=_worker_init,
+                initargs=(run.controller,),
+            )
+            ready = [own_pool.submit(_worker_ready) for _ in range(nproc)]
             executor_name = executor_name or f"ProcessPoolExecutor({nproc})"
+    try:
+        # the scenario (URDF, model pair, sampled bounds) once, here, for every worker (SweepTask)
+        t_setup = time.perf_counter()
+        scenario = build_scenario(cfg, spec) if todo else None
+        setup_s = time.perf_counter() - t_setup
+        for f in ready:
+            f.result()  # a worker that cannot start fails here, before any chunk
+    except BaseException as exc:
+        if own_pool is not None:
+            own_pool.shutdown(wait=False, cancel_futures=True)
+        if isinstance(exc, cf.BrokenExecutor):
+            raise SimulationError(f"a worker process of the sweep could not start: {exc}") from None
+        raise
+    pool_start_s = time.perf_counter() - t_start if ready else None
+    tasks = make_tasks(
+        cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb, scenario=scenario
+    )
     chunks = _chunks(tasks, size)
     ex = executor if executor is not None else own_pool
     executor_name = executor_name or ("serial" if ex is None else type(ex).__name__)
@@ -966,7 +1003,14 @@ def sweep(
                 if rec["diverged"]:
                     bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")
 
-            _execute(chunks, ex, window, on_done)
+            try:
+                _execute(chunks, ex, window, on_done)
+            except cf.BrokenExecutor as exc:
+                raise SimulationError(
+                    f"a worker process died during the sweep ({exc}; killed, out of memory?); "
+                    f"the {len(new)} records it completed are kept in '{samples_path}': "
+                    "run the same sweep again to resume"
+                ) from None
         ok = True
     finally:
         wall = time.perf_counter() - t0
@@ -1006,7 +1050,9 @@ def sweep(
             "batch": size,
             "chunks": len(chunks),
             "setup_s": setup_s,
+            "pool_start_s": pool_start_s,
             "wall_s": wall,
+            "total_s": time.perf_counter() - t_start,
             "steps": steps_now,
             "traj_steps_per_s": steps_now / wall if new and wall > 0 else None,
             "steps_per_s_per_worker": steps_now / sim_wall if sim_wall > 0 else None,

@@ -16,13 +16,14 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rptc_pin.config import load_config
-from rptc_pin.errors import ConfigError, ResultError
+from rptc_pin.errors import ConfigError, ResultError, SimulationError
 from rptc_pin.sweep import (
     SAMPLES_FILE,
     add_sweep_parser,
@@ -130,6 +131,11 @@ def test_process_pool_gives_the_serial_results(cfg, serial, tmp_path):
     assert result["timing"]["executor"] == "ProcessPoolExecutor(2)"
     assert _per_sample(result) == _per_sample(serial[1])
     assert _summary(result) == _summary(serial[1])
+    # the pool started before the scenario build (overlapping it) and is timed apart from the rate
+    t = result["timing"]
+    assert 0 < t["pool_start_s"] < t["total_s"] and 0 < t["wall_s"] < t["total_s"]
+    assert t["setup_s"] < t["total_s"]
+    assert serial[1]["timing"]["pool_start_s"] is None
 
 
 @pytest.mark.slow
@@ -159,15 +165,16 @@ def test_dask_local_cluster_gives_the_serial_results(serial, tmp_path, capsys):
 class _CrashAfter(cf.Executor):
     """Runs the first ``k`` tasks, then every later one fails: a sweep that dies midway."""
 
-    def __init__(self, k: int) -> None:
+    def __init__(self, k: int, error: BaseException | None = None) -> None:
         self.k = k
         self.submitted = 0
+        self.error = error or RuntimeError("simulated crash")
 
     def submit(self, fn, /, *args, **kwargs):
         f: cf.Future = cf.Future()
         self.submitted += 1
         if self.submitted > self.k:
-            f.set_exception(RuntimeError("simulated crash"))
+            f.set_exception(self.error)
         else:
             f.set_result(fn(*args, **kwargs))
         return f
@@ -192,6 +199,17 @@ def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
     again = sweep(cfg, samples=N, out_dir=out, workers=1, duration=DURATION, plots=False)
     assert again["timing"]["samples_run"] == 0 and again["traj_steps_per_s"] is None
     assert _per_sample(again) == _per_sample(serial[1])
+
+
+def test_a_dead_worker_is_a_one_line_error_and_keeps_the_records(cfg, tmp_path):
+    out = tmp_path / "broken"
+    broken = BrokenProcessPool("A process in the process pool was terminated abruptly")
+    with pytest.raises(SimulationError, match=r"worker process died .* the 2 records .* resume"):
+        sweep(
+            cfg, samples=N, out_dir=out, executor=_CrashAfter(2, broken), duration=DURATION,
+            plots=False, batch=1,
+        )  # fmt: skip
+    assert len((out / SAMPLES_FILE).read_text().splitlines()) == 2
 
 
 def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):

@@ -218,14 +218,7 @@ class RPTC(Controller):
         Z = np.zeros((batch, n))  # q̈ = 0
         pool = pin.ModelPool(self._model, max(int(num_threads), 1))
         P, rnea_par, kernel, overflow = self._P, pin.rneaInParallel, _step_batch, self._overflow
-        # compile or load the kernel now, for states given as C-ordered (m, n) arrays or as
-        # strided views of wider ones (what rptc_pin.batch passes), on scratch rows and logs laid
-        # out as L (numba types a time-major buffer as C-ordered for B = 1, strided for B ≥ 2)
-        Lw = batch_buffer(min(batch, 2), 2, n + 1)  # (T = 1 would be C-ordered for any B)
-        for Qw in (np.zeros((1, n)), np.zeros((2, 2, n))[:, 0]):
-            m = Qw.shape[0]
-            rw, sw = np.zeros(m, dtype=np.int64), np.zeros(m)
-            kernel(0, Qw, Qw, np.zeros((m, n)), R, P, np.zeros((m, n)), rw, Lw, sw)
+        load_batch_kernel(batch)  # compiled or loaded now, not in the loop
 
         def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
             m = Q.shape[0]
@@ -345,6 +338,18 @@ def _step(k, q, v, nle, R, P, u, L) -> float:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); [χ | w] into L[k]."""
     n = q.shape[0]
     return _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
+
+
+def load_batch_kernel(batch: int = 2) -> None:
+    """Compile or load the kernel of :meth:`RPTC.batch_law` for a batch of ``batch`` samples
+    (nothing runs): for states given as C-ordered (m, n) arrays or as strided views of wider ones
+    (what :mod:`rptc_pin.batch` passes), on logs laid out as batch_law's (numba types a
+    time-major buffer as C-ordered for B = 1 and as strided for B ≥ 2). Sweep workers call it
+    when they start (:func:`rptc_pin.sweep.sweep`), so their first chunk does not pay it."""
+    L = batch_buffer(min(batch, 2), 2, 2)  # (T = 1 would be C-ordered for any B)
+    M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
+    for Q in (np.zeros((1, 1)), np.zeros((2, 2, 1))[:, 0]):
+        entry_point(_step_batch, 0, Q, Q, M, M, status, M, rows, L, status)
 
 
 @njit(cache=True)
