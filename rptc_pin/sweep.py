@@ -10,6 +10,12 @@ Data flow (the same as ``run``, repeated per sample)::
     → DIR/sweep.json (fractions settled by Tc, settling-time statistics, correlation with the
       initial error, worst cases, traj_steps_per_s) and two figures
 
+``traj_steps_per_s`` is the simulated 1-ms steps of the samples run now over the wall time from
+the first chunk submitted to the last record written. The one-off start is timed apart in
+``timing``: ``setup_s`` (the parent's scenario build) and, for the default process pool, which is
+started before that build so that its workers import the simulator and load their compiled
+kernels meanwhile, ``pool_start_s``; ``total_s`` is the whole sweep, start to end.
+
 Sample i's initial state depends on (seed, i) alone: q0 is uniform in the robot's joint limits
 and v0 uniform in the velocity box [−v_box, v_box] [rad/s], both drawn from
 ``numpy.random.default_rng([seed, i])`` (q0 first, so a sweep with ``v_box = 0`` starts from the
