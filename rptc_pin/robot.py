@@ -10,7 +10,10 @@ or by a path to a URDF file. Loading does, in order:
 3. build the Pinocchio model (fixed base), apply joint armature from an SRDF ``rotor_params``
    entry when there is one, set gravity;
 4. lock the extra joints (gripper fingers by default, or the ones named) at their reference
-   value with :func:`pinocchio.buildReducedModel`.
+   value with :func:`pinocchio.buildReducedModel`;
+5. give every kept joint a finite position range for sampling: the URDF's, or one turn for a
+   revolute joint whose URDF range is missing or empty (lower = upper); a prismatic joint without
+   one is a :class:`RobotLoadError` (there is no natural range in metres: give it, or lock it).
 
 The result is a frozen :class:`Robot`. Its Pinocchio model is never modified by rptc-pin:
 perturbations (:mod:`rptc_pin.model_pair`) build new models.
@@ -417,6 +420,12 @@ def load_robot(
     upper = model.upperPositionLimit.copy()
     for i, n in enumerate(kept):
         if n in continuous or not (np.isfinite(lower[i]) and np.isfinite(upper[i])) or lower[i] == upper[i]:
+            if parsed_joints[n].type == "prismatic":  # no "one turn" for a slider: its range is needed
+                raise RobotLoadError(
+                    f"{label}: prismatic joint '{n}' has no position range in the URDF "
+                    f"(lower = {lower[i]:g}, upper = {upper[i]:g}): give <limit lower=... upper=...> [m], "
+                    "which the bounds of M^-1 and the sampled states need, or lock the joint"
+                )
             lower[i], upper[i] = -_PI, _PI  # one turn
     arrays = {
         "lower": lower,

@@ -250,6 +250,25 @@ def test_lock_joints_by_name(tmp_path):
     np.testing.assert_allclose(Mr, Mf[np.ix_([0, 2], [0, 2])], atol=1e-12)
 
 
+def test_prismatic_joint_without_a_range_is_an_error_unless_locked(tmp_path):
+    # a revolute joint without a range gets one turn; a slider has no such default [m]
+    path = _write(
+        tmp_path,
+        _urdf(
+            [
+                ("j1", "revolute", '<limit effort="5" velocity="1"/>'),  # lower = upper = 0
+                ("slide", "prismatic", '<limit effort="5" velocity="1"/>'),
+            ]
+        ),
+    )
+    with pytest.raises(RobotLoadError, match=r"prismatic joint 'slide' has no position range") as e:
+        load_robot(path, lock_joints=())
+    assert "\n" not in str(e.value)
+    r = load_robot(path, lock_joints=["slide"])
+    np.testing.assert_allclose(r.lower, [-PI], atol=1e-15)
+    np.testing.assert_allclose(r.upper, [PI], atol=1e-15)
+
+
 def test_lock_unknown_or_all_joints_errors(tmp_path):
     path = _write(
         tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))])
