@@ -1209,6 +1209,7 @@ def print_verdict(result: dict[str, Any]) -> None:
     print(
         f"{t['samples_run']} run now, {t['samples_resumed']} resumed; {t['executor']}, "
         f"{t['wall_s']:.1f} s" + ("" if rate is None else f", {rate:.0f} trajectory steps/s")
+        + ("" if t.get("total_s") is None else f" ({t['total_s']:.1f} s with the start-up)")
     )
     print(
         "settling times in s: max_i |e_i| [rad] (e) or max_i |χ_i| of eq. (21) (χ) below the "
