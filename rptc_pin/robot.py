@@ -21,7 +21,10 @@ perturbations (:mod:`rptc_pin.model_pair`) build new models.
 
 from __future__ import annotations
 
+import contextlib
 import re
+import signal
+import threading
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -202,6 +205,27 @@ class Robot:
         return geom
 
 
+@contextlib.contextmanager
+def _ctrl_c_deferred():
+    """Hold back a Ctrl-C (SIGINT) until the block ends, then raise KeyboardInterrupt.
+
+    yourdfpy imports trimesh, whose optional imports sit in ``except BaseException`` clauses
+    (over a hundred of them): a Ctrl-C during that import (≈ 1 s) was swallowed there and the
+    command went on as if nothing had happened. Outside the main thread (no signal handlers
+    there) the block just runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+    if hit:
+        raise KeyboardInterrupt
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -344,14 +368,15 @@ def load_robot(
         raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
 
     # yourdfpy parses the URDF into its data model: a structural check (links, joints, parents).
-    import yourdfpy
+    with _ctrl_c_deferred():
+        import yourdfpy
 
-    try:
-        parsed = yourdfpy.URDF.load(
-            str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-        )
-    except Exception as exc:
-        raise RobotLoadError(f"{label}: invalid URDF: {_one_line(exc)}") from None
+        try:
+            parsed = yourdfpy.URDF.load(
+                str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+            )
+        except Exception as exc:
+            raise RobotLoadError(f"{label}: invalid URDF: {_one_line(exc)}") from None
     link_names = {lk.name for lk in parsed.robot.links}
     for j in parsed.robot.joints:
         for end in (j.parent, j.child):

@@ -38,6 +38,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -764,11 +765,31 @@ def _pool_context():
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop a process pool now: cancel the chunks not started and terminate its workers (a
+    chunk they were running is lost; every record of a completed chunk is already on disk).
+    Without this, ``shutdown(wait=False)`` lets the workers finish the chunks already queued to
+    them, and the interpreter waits for that at exit: seconds after a Ctrl-C."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python ≥ 3.14
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # before: no public API
+    pool.shutdown(wait=False, cancel_futures=True)
+    if terminate is not None:
+        terminate()
+        return
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+
+
 def _worker_init(controller: str) -> None:
     """Start-up of a process of the default pool: import the simulator and load the compiled
     kernels its chunks will call (numba's cache), which the first chunk would otherwise load
     inside the measured run. The pool is started before the parent builds the scenario, so this
-    overlaps that build (``timing.pool_start_s`` in sweep.json)."""
+    overlaps that build (``timing.pool_start_s`` in sweep.json).
+
+    A worker ignores Ctrl-C (SIGINT): the terminal sends it to the whole process group, and the
+    parent answers it by stopping the pool (:func:`_stop_pool`) after saving what completed."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from .batch import _load_batch_kernels
 
     _load_batch_kernels()
@@ -971,7 +992,7 @@ def sweep(
             f.result()  # a worker that cannot start fails here, before any chunk
     except BaseException as exc:
         if own_pool is not None:
-            own_pool.shutdown(wait=False, cancel_futures=True)
+            _stop_pool(own_pool)
         if isinstance(exc, cf.BrokenExecutor):
             raise SimulationError(f"a worker process of the sweep could not start: {exc}") from None
         raise
@@ -1022,7 +1043,10 @@ def sweep(
         wall = time.perf_counter() - t0
         bar.close()
         if own_pool is not None:
-            own_pool.shutdown(wait=ok, cancel_futures=True)
+            if ok:
+                own_pool.shutdown(wait=True)
+            else:  # Ctrl-C or an error: what completed is on disk; the running chunks are lost
+                _stop_pool(own_pool)
 
     recs = [done[i] for i in range(samples)]
     steps_now = sum(int(r["steps"] or 0) for r in new)
@@ -1259,6 +1283,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             executor_name=name,
             batch=args.batch,
         )
+    except KeyboardInterrupt:
+        path = out / SAMPLES_FILE
+        kept = sum(1 for _ in open(path, encoding="utf-8")) if path.exists() else 0
+        print(
+            f"rptc-pin: interrupted; {kept} finished sample(s) are kept in '{path}': "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         if client is not None:
             client.close()

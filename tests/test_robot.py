@@ -6,6 +6,8 @@ ElementTree, and the model's dynamics are compared with what the URDF says.
 
 from __future__ import annotations
 
+import os
+import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -267,6 +269,34 @@ def test_prismatic_joint_without_a_range_is_an_error_unless_locked(tmp_path):
     r = load_robot(path, lock_joints=["slide"])
     np.testing.assert_allclose(r.lower, [-PI], atol=1e-15)
     np.testing.assert_allclose(r.upper, [PI], atol=1e-15)
+
+
+def test_a_ctrl_c_while_yourdfpy_loads_is_raised_after_it_not_swallowed(tmp_path, monkeypatch):
+    # trimesh (imported by yourdfpy) catches BaseException around its optional imports, which
+    # used to eat a Ctrl-C: stand in for that with a loader that swallows KeyboardInterrupt
+    import signal
+
+    import yourdfpy
+
+    from rptc_pin import robot as robot_mod
+
+    real_load = yourdfpy.URDF.load
+    seen = []
+
+    def swallowing_load(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # the user's Ctrl-C, during the load
+            time.sleep(0.05)
+        except BaseException as exc:  # noqa: BLE001 - what trimesh does
+            seen.append(type(exc).__name__)
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(yourdfpy.URDF, "load", staticmethod(swallowing_load))
+    path = _write(tmp_path, _urdf([("j1", "revolute", _lim(-1, 1))]))
+    with pytest.raises(KeyboardInterrupt):
+        robot_mod.load_robot(path)
+    assert seen == []  # held back during the load, raised after it
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
 
 
 def test_lock_unknown_or_all_joints_errors(tmp_path):

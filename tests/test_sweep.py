@@ -236,6 +236,39 @@ def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
     assert _summary(result) == _summary(serial[1])
 
 
+def test_ctrl_c_keeps_the_finished_samples_and_says_how_to_resume(tmp_path):
+    # the default process pool (2 workers), chunks of one so that records land early
+    out = tmp_path / "interrupted"
+    cmd = [sys.executable, "-m", "rptc_pin.cli", "sweep", str(CONFIG), "--samples", "40", "--duration",
+           str(DURATION), "--batch", "1", "--out", str(out), "--no-plots"]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )  # its own process group: a Ctrl-C in a terminal reaches the parent and its workers
+    path = out / SAMPLES_FILE
+    deadline = time.monotonic() + 60.0
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if path.exists() and len(path.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    k = len(path.read_text().splitlines())
+    assert proc.returncode == 130
+    lines = [ln for ln in err.decode().splitlines() if ln.strip()]
+    assert lines[-1] == (
+        f"rptc-pin: interrupted; {k} finished sample(s) are kept in '{path}': "
+        "run the same command again to resume"
+    ), err.decode()
+    assert "Traceback" not in err.decode()
+    assert 2 <= k < 40
+
+
 N7 = 7  # with batch = 3: chunks of 3, 3 and 1 (a partial last chunk, run by run_one)
 
 
