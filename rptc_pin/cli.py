@@ -10,8 +10,6 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
 from .errors import RptcError
 
 __all__ = ["main"]
@@ -33,6 +31,8 @@ def _fmt_vec(v, digits: int = 4) -> str:
 
 @_command("info")
 def _cmd_info(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .robot import load_robot
 
     robot = load_robot(args.robot, lock_joints=_lock_arg(args))
@@ -278,11 +278,12 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rptc-pin`` console script."""
-    args = _parser().parse_args(argv)
-    import matplotlib
-
-    matplotlib.use("Agg")  # the CLI only writes figures to files
     try:
+        # inside the handlers: building the parser imports the heavy modules (a Ctrl-C there too)
+        args = _parser().parse_args(argv)
+        import matplotlib
+
+        matplotlib.use("Agg")  # the CLI only writes figures to files
         return _COMMANDS[args.command](args)
     except RptcError as exc:
         print(f"rptc-pin: error: {exc}", file=sys.stderr)

@@ -12,3 +12,21 @@ def test_bounds_json_has_the_documented_keys(capsys):
         assert key in d
     assert abs(d["M0"] - 2.0 / (d["gamma1"] + d["gamma2"])) < 1e-12
     assert abs(d["gamma1"] - 0.0883) < 5e-4 and abs(d["gamma2"] - 0.1970) < 5e-4
+
+
+def test_the_package_exports_resolve_and_the_cli_module_imports_light():
+    # every public name resolves on first use (rptc_pin/__init__.py imports them lazily) ...
+    import subprocess
+    import sys
+
+    import rptc_pin
+
+    assert set(rptc_pin.__all__) == set(rptc_pin._EXPORTS) | {"__version__"}
+    for name in rptc_pin.__all__:
+        assert getattr(rptc_pin, name) is not None, name
+    assert rptc_pin.simulate is __import__("rptc_pin.simulate", fromlist=["simulate"]).simulate
+    # ... and the console script's module does not load numba or Pinocchio before main() runs,
+    # so that a Ctrl-C while they load reaches main()'s handler (one line, exit code 130)
+    code = "import sys, rptc_pin.cli; print(sorted({'numba', 'pinocchio', 'numpy'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
