@@ -212,19 +212,25 @@ def test_a_dead_worker_is_a_one_line_error_and_keeps_the_records(cfg, tmp_path):
     assert len((out / SAMPLES_FILE).read_text().splitlines()) == 2
 
 
+def _wait_for_records(proc: subprocess.Popen, path: Path, k: int, timeout: float = 60.0) -> None:
+    """Wait until the sweep running in ``proc`` has written ``k`` records to ``path``; it must
+    still be running then."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.exists() and len(path.read_text().splitlines()) >= k:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.stderr.read().decode()
+
+
 def test_resume_after_sigkill_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "rptc_pin.cli", "sweep", str(CONFIG), "--samples", str(N), "--duration",
            str(DURATION), "--workers", "1", "--batch", "1", "--out", str(out), "--no-plots"]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = out / SAMPLES_FILE
-    deadline = time.monotonic() + 60.0
     try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if path.exists() and len(path.read_text().splitlines()) >= 2:
-                break
-            time.sleep(0.02)
-        assert proc.poll() is None, proc.stderr.read().decode()
+        _wait_for_records(proc, path, 2)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
@@ -245,13 +251,8 @@ def test_ctrl_c_keeps_the_finished_samples_and_says_how_to_resume(tmp_path):
         cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
     )  # its own process group: a Ctrl-C in a terminal reaches the parent and its workers
     path = out / SAMPLES_FILE
-    deadline = time.monotonic() + 60.0
     try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if path.exists() and len(path.read_text().splitlines()) >= 2:
-                break
-            time.sleep(0.02)
-        assert proc.poll() is None, proc.stderr.read().decode()
+        _wait_for_records(proc, path, 2)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
