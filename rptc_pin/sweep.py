@@ -766,19 +766,22 @@ def _pool_context():
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
-    """Stop a process pool now: cancel the chunks not started and terminate its workers (a
-    chunk they were running is lost; every record of a completed chunk is already on disk).
-    Without this, ``shutdown(wait=False)`` lets the workers finish the chunks already queued to
-    them, and the interpreter waits for that at exit: seconds after a Ctrl-C."""
+    """Stop a process pool now: terminate its workers (a chunk they were running is lost; every
+    record of a completed chunk is already on disk) and wait for its manager thread, which then
+    fails the chunks not started (BrokenProcessPool) and releases the queue's pipe.
+
+    ``shutdown(wait=False)`` alone lets the workers finish the chunks already queued to them and
+    the interpreter wait for that at exit (seconds after a Ctrl-C); cancelling the futures
+    before terminating the workers makes Python 3.11's pool raise InvalidStateError in its
+    thread; neither happens in this order."""
     terminate = getattr(pool, "terminate_workers", None)  # Python ≥ 3.14
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # before: no public API
-    pool.shutdown(wait=False, cancel_futures=True)
     if terminate is not None:
         terminate()
-        return
-    for proc in procs:
-        if proc.is_alive():
-            proc.terminate()
+    else:  # before 3.14 there is no public way to reach the workers
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.terminate()
+    pool.shutdown(wait=True)
 
 
 def _worker_init(controller: str) -> None:
@@ -813,10 +816,13 @@ def _execute(
     executor: cf.Executor | None,
     window: int,
     on_done: Callable[[dict[str, Any]], None],
+    *,
+    cancel: bool = True,
 ) -> None:
     """Run chunks of tasks (serially when executor is None), calling on_done for each record of
     a chunk as the chunk completes; keeps at most ``window`` chunks in flight. Every record that
-    completed is passed to on_done before a failure is re-raised."""
+    completed is passed to on_done before a failure is re-raised; the chunks still in flight
+    are then cancelled, unless ``cancel`` is False (the caller stops the executor itself)."""
     if executor is None:
         for c in chunks:
             for rec in run_chunk(c):
@@ -850,8 +856,9 @@ def _execute(
                 raise error
             fill()
     finally:
-        for f in pending:
-            f.cancel()
+        if cancel:
+            for f in pending:
+                f.cancel()
 
 
 def sweep(
@@ -1031,7 +1038,7 @@ def sweep(
                     bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")
 
             try:
-                _execute(chunks, ex, window, on_done)
+                _execute(chunks, ex, window, on_done, cancel=own_pool is None)
             except cf.BrokenExecutor as exc:
                 raise SimulationError(
                     f"a worker process died during the sweep ({exc}; killed, out of memory?); "
