@@ -793,13 +793,17 @@ def _worker_init(controller: str) -> None:
     A worker ignores Ctrl-C (SIGINT): the terminal sends it to the whole process group, and the
     parent answers it by stopping the pool (:func:`_stop_pool`) after saving what completed."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from .batch import _load_batch_kernels
+    try:
+        from .batch import _load_batch_kernels
 
-    _load_batch_kernels()
-    if controller == "rptc":
-        from .controllers.rptc import load_batch_kernel
+        _load_batch_kernels()
+        if controller == "rptc":
+            from .controllers.rptc import load_batch_kernel
 
-        load_batch_kernel()
+            load_batch_kernel()
+    except Exception:  # noqa: BLE001 - only a warm-up: a real fault fails the first chunk, with its message
+        # (raising here would break the pool and print the initializer's traceback instead)
+        pass
 
 
 def _worker_ready() -> int:
