@@ -1296,7 +1296,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         path = out / SAMPLES_FILE
-        kept = sum(1 for _ in open(path, encoding="utf-8")) if path.exists() else 0
+        kept = 0
+        if path.exists():
+            with open(path, encoding="utf-8") as fh:
+                kept = sum(1 for line in fh if line.endswith("\n"))  # whole lines: records kept
         print(
             f"rptc-pin: interrupted; {kept} finished sample(s) are kept in '{path}': "
             "run the same command again to resume",
