@@ -293,7 +293,7 @@ def run_batch(
         ``run_one(cfg, run, sc, label=labels[b], q0=q0s[b], v0=v0s[b], duration=duration)``.
     """
     from .controllers import make_controller
-    from .runner import build_controller, initial_state
+    from .runner import build_controller, initial_state, simulation_settings
 
     Q0 = np.atleast_2d(np.asarray(q0s, dtype=float))
     B = Q0.shape[0]
@@ -312,19 +312,9 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate_batch(
-        sc.pair.true,
-        controllers,
-        sc.trajectory,
-        q0=Q0,
-        v0=V0,
-        duration=duration or cfg.duration,
-        dt=cfg.dt,
-        substeps=cfg.substeps,
-        disturbance=sc.disturbance,
-        effort_limit=sc.effort_limit,
-        meta=metas,
-        num_threads=num_threads,
-    )
+        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+    )  # fmt: skip
 
 
 # --- the kernels of rptc_pin.simulate, row by row ---------------------------------------------

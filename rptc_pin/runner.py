@@ -143,18 +143,22 @@ def run_one(
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
     return simulate(
-        sc.pair.true,
-        controller,
-        sc.trajectory,
-        q0=q0,
-        v0=v0,
-        duration=duration or cfg.duration,
-        dt=cfg.dt,
-        substeps=cfg.substeps,
-        disturbance=sc.disturbance,
-        effort_limit=sc.effort_limit,
-        meta=meta,
-    )
+        sc.pair.true, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
+        **simulation_settings(cfg, sc, duration),
+    )  # fmt: skip
+
+
+def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
+    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate` and
+    :func:`rptc_pin.batch.simulate_batch` alike): duration [s] (default ``cfg.duration``), dt
+    [s], RK4 substeps, the disturbance and the effort limits."""
+    return {
+        "duration": duration or cfg.duration,
+        "dt": cfg.dt,
+        "substeps": cfg.substeps,
+        "disturbance": sc.disturbance,
+        "effort_limit": sc.effort_limit,
+    }
 
 
 #: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).

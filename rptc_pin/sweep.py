@@ -229,6 +229,12 @@ def _cached_scenario(task: SweepTask) -> Scenario:
     return sc
 
 
+def _task_run(task: SweepTask) -> tuple[Config, Scenario, RunSpec]:
+    """The config, scenario and run that ``task`` is a sample of."""
+    cfg = task.cfg
+    return cfg, _cached_scenario(task), next(r for r in cfg.runs if r.label == task.run_label)
+
+
 def _stays_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None:
     """First time after which x stays below threshold (as :func:`metrics.settling_time`)."""
     if len(t) == 0:
@@ -250,9 +256,7 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
     eq. (23), at t = 0, and the times after which max_i |χ_i| (χ of eq. (21)) and V stay below
     each threshold (``chi_settling_time``, ``V_settling_time``; None = never).
     """
-    cfg = task.cfg
-    sc = _cached_scenario(task)
-    run = next(r for r in cfg.runs if r.label == task.run_label)
+    cfg, sc, run = _task_run(task)
     log = run_one(
         cfg,
         run,
@@ -278,10 +282,7 @@ def run_chunk(tasks: Sequence[SweepTask]) -> list[dict[str, Any]]:
         return [run_sample(tasks[0])]
     from .batch import run_batch
 
-    first = tasks[0]
-    cfg = first.cfg
-    sc = _cached_scenario(first)
-    run = next(r for r in cfg.runs if r.label == first.run_label)
+    cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
     logs = run_batch(
         cfg,
         run,
