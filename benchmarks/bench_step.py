@@ -33,12 +33,12 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rptc_pin._sweep.plan import DEFAULT_BATCH  # noqa: E402
 from rptc_pin.batch import default_threads, run_batch  # noqa: E402
 from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
 from rptc_pin.runner import build_scenario, initial_state, run_one  # noqa: E402
-from rptc_pin.sweep import DEFAULT_BATCH  # noqa: E402
 
 TABLE1 = {
     "lam": [5.0, 5.0],
@@ -282,8 +282,8 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
     sweep, start to end."""
     import tempfile
 
+    from rptc_pin import sweep
     from rptc_pin.runner import default_config
-    from rptc_pin.sweep import sweep
 
     cfg = default_config("panda")
     _, sc = scenario("panda", 1.0)

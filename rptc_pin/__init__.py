@@ -49,6 +49,8 @@ _EXPORTS = {
     "run_config": "runner",
     "run_one": "runner",
     "simulate": "simulate",
+    "sweep": "_sweep.sweep",
+    "export_html": "playback",
 }
 
 __all__ = [
@@ -73,6 +75,7 @@ __all__ = [
     "compute_bounds",
     "compute_metrics",
     "config_from_dict",
+    "export_html",
     "load_config",
     "load_robot",
     "make_controller",
@@ -83,6 +86,7 @@ __all__ = [
     "scale_model",
     "simulate",
     "simulate_batch",
+    "sweep",
 ]
 
 
@@ -117,6 +121,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
+    from ._sweep.sweep import sweep
     from .batch import run_batch, simulate_batch
     from .bounds import InertiaBounds, compute_bounds
     from .config import Config, config_from_dict, load_config
@@ -133,6 +138,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
     from .log import SimLog
     from .metrics import compute_metrics
     from .model_pair import ModelPair, make_model_pair, scale_model
+    from .playback import export_html
     from .robot import Robot, bundled_robot_names, load_robot
     from .runner import run_config, run_one
     from .simulate import simulate

@@ -10,7 +10,7 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 
-from .errors import RptcError
+from .errors import ConfigError, RptcError
 
 __all__ = ["main"]
 
@@ -212,6 +212,80 @@ def _cmd_export_html(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- sweep
+
+
+def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``rptc-pin sweep`` to an argparse sub-parser collection; returns the sub-parser."""
+    from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX
+
+    sp = subparsers.add_parser(
+        "sweep", help="run one run of a config from N random initial states (process pool or Dask)"
+    )
+    sp.add_argument("target", metavar="CONFIG_OR_ROBOT",
+                    help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)")
+    sp.add_argument("--samples", type=int, required=True, metavar="N", help="number of initial states")
+    sp.add_argument("--run", default=None, metavar="LABEL", help="which run of the config (default the first)")
+    sp.add_argument("--workers", type=int, default=None, metavar="W",
+                    help="processes of the local pool (default: all CPUs; 1 = serial in this process)")
+    sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run on an existing Dask cluster, e.g. tcp://host:8786 (pip install rptc-pin[dask])")
+    sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
+    sp.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the initial states (default 0)")
+    sp.add_argument("--out", default=None, metavar="DIR",
+                    help="result directory (default results/<config>-sweep-<run>/); rerun to resume")
+    sp.add_argument("--velocity-box", type=float, default=DEFAULT_VELOCITY_BOX, metavar="V",
+                    help=f"v0 uniform in [-V, V] rad/s (default {DEFAULT_VELOCITY_BOX:g}; 0 = at rest)")
+    sp.add_argument("--batch", type=int, default=None, metavar="B",
+                    help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
+                    "has a batched law, e.g. rptc, else 1; results do not depend on it)")
+    sp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    return sp
+
+
+@_command("sweep")
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``rptc-pin sweep``: resolve the config as ``run`` does, sweep, print the verdict."""
+    from pathlib import Path
+
+    from ._sweep import store
+    from ._sweep.executors import dask_executor
+    from ._sweep.plan import pick_run
+    from ._sweep.summary import verdict_lines
+    from ._sweep.sweep import sweep
+    from .budget import check_samples
+
+    if args.samples < 1:
+        raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
+    check_samples(args.samples)
+    cfg = _resolve_config(args.target, args.duration)
+    run = pick_run(cfg, args.run)
+    out = Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-{run.label}"
+    client = executor = name = None
+    if args.scheduler:
+        if args.workers is not None:
+            print("rptc-pin: note: --workers is ignored with --scheduler (the cluster has its own)", file=sys.stderr)
+        client, executor = dask_executor(args.scheduler)
+        name = f"dask {args.scheduler}"
+    print(f"rptc-pin: sweep {cfg.name}/{run.label}: {args.samples} initial states → {out}", file=sys.stderr)
+    try:
+        result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
+                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, plots=not args.no_plots,
+                       executor_name=name, batch=args.batch)  # fmt: skip
+    except KeyboardInterrupt as exc:
+        path = out / store.SAMPLES_FILE
+        print(f"rptc-pin: {_interruption(exc)}; {store.count_records(path)} finished sample(s) are kept in "
+              f"'{path}': run the same command again to resume", file=sys.stderr)  # fmt: skip
+        return _exit_code(exc)
+    finally:
+        if client is not None:
+            client.close()
+    print("\n".join(verdict_lines(result)))
+    print(f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
+          + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}") + ")")
+    return 0
+
+
 def _lock_arg(args: argparse.Namespace):
     if getattr(args, "lock", None) is None:
         return None
@@ -269,17 +343,65 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
 
-    from .sweep import add_sweep_parser, cmd_sweep
-
     add_sweep_parser(sub)
-    _COMMANDS["sweep"] = cmd_sweep
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread like Ctrl-C's KeyboardInterrupt, so that every
+    command stops the same way: what completed is kept, workers and servers are stopped, one
+    line is printed, and the exit code is 128 + the signal number (143, 129; Ctrl-C: 130)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame) -> None:
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # one is enough: the clean-up must not be cut short
+        signal.signal(sig, signal.SIG_IGN)
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP raise :class:`Terminated` (where they have their default action);
+    returns the previous handlers, which ``main`` puts back when it returns."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is signal.SIG_DFL:
+            old[sig] = signal.signal(sig, _on_signal)
+    return old
+
+
+def _interruption(exc: BaseException) -> str:
+    """How a command was stopped, in words: "interrupted" (Ctrl-C) or "terminated by SIGTERM"."""
+    if isinstance(exc, Terminated):
+        import signal
+
+        return f"terminated by {signal.Signals(exc.signum).name}"
+    return "interrupted"
+
+
+def _exit_code(exc: BaseException) -> int:
+    return 128 + exc.signum if isinstance(exc, Terminated) else 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rptc-pin`` console script."""
+    """Entry point of the ``rptc-pin`` console script.
+
+    Exit codes: 0 success, 1 ``run --strict`` with a diverged run, 2 an error (one line on
+    stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
+    """
+    previous = _install_signal_handlers()
     try:
-        # inside the handlers: building the parser imports the heavy modules (a Ctrl-C there too)
+        # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)
         args = _parser().parse_args(argv)
         import matplotlib
 
@@ -288,11 +410,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RptcError as exc:
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("rptc-pin: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"rptc-pin: {_interruption(exc)}", file=sys.stderr)
+        return _exit_code(exc)
     except BrokenPipeError:
         return 0
+    finally:
+        import signal
+
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

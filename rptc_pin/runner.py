@@ -10,8 +10,6 @@ Everything a run writes goes into one result directory; ``metrics.json`` is rewr
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -24,10 +22,10 @@ from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import make_disturbance
 from .errors import ResultError
-from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
+from .outdir import write_json
 from .robot import Robot
 from .simulate import simulate
 from .trajectories import make_trajectory
@@ -169,13 +167,6 @@ def _bundled() -> set[str]:
     from .robot import BUNDLED_ROBOTS
 
     return set(BUNDLED_ROBOTS)
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=json_default) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:

@@ -259,8 +259,8 @@ def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
 def test_rptc_acc_batch_equals_single_runs(saturate):
     """The acceleration-level RPTC's batched law (nominal terms row by row, the plant's ABA
     batched) reproduces its single runs; one sample overflows exp(·) at t = 0 and is dropped."""
+    from rptc_pin._sweep.plan import has_batch_law
     from rptc_pin.config import config_from_dict
-    from rptc_pin.sweep import has_batch_law
 
     assert has_batch_law("rptc_acc")
     cfg = config_from_dict(

@@ -27,6 +27,7 @@ from test_playback import write_result_dir
 from rptc_pin import playback
 from rptc_pin.errors import ConfigError, ResultError, RptcError
 from rptc_pin.log import SimLog
+from rptc_pin.playback import live
 
 
 @pytest.fixture(scope="module")
@@ -43,14 +44,14 @@ def servers(monkeypatch):
     """Every meshcat server that play() starts, with the addresses it listened on."""
     started = []
 
-    class Recorded(playback._Server):
+    class Recorded(live._Server):
         def __init__(self):
             super().__init__()
             ports = {int(u.rsplit(":", 1)[1].split("/")[0]) for u in (self.zmq_url, self.web_url)}
             self.listening = {p: listen_addresses(p) for p in ports}
             started.append(self)
 
-    monkeypatch.setattr(playback, "_Server", Recorded)
+    monkeypatch.setattr(live, "_Server", Recorded)
     return started
 
 
@@ -209,7 +210,7 @@ def test_play_user_errors(tmp_path, paper_dir, servers, monkeypatch):
     with pytest.raises(ConfigError, match="speed must be > 0"):
         playback.play(paper_dir, speed=0)
     assert servers == []  # nothing was started for a bad request
-    monkeypatch.setattr(playback, "_SERVER_TIMEOUT", 0.3)
+    monkeypatch.setattr(live, "_SERVER_TIMEOUT", 0.3)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         free = s.getsockname()[1]

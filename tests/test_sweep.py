@@ -6,7 +6,6 @@ fast; the 200-sample verdict itself is in docs/sweep-verdict.md.
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures as cf
 import dataclasses
 import json
@@ -22,16 +21,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rptc_pin import sweep
+from rptc_pin._sweep.plan import sample_state
+from rptc_pin._sweep.store import SAMPLES_FILE
+from rptc_pin._sweep.summary import summarize
+from rptc_pin.cli import main
 from rptc_pin.config import load_config
 from rptc_pin.errors import ConfigError, ResultError, SimulationError
-from rptc_pin.sweep import (
-    SAMPLES_FILE,
-    add_sweep_parser,
-    cmd_sweep,
-    sample_state,
-    summarize,
-    sweep,
-)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "paper_fig11.toml"
@@ -146,14 +142,9 @@ def test_dask_local_cluster_gives_the_serial_results(serial, tmp_path, capsys):
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
-        p = argparse.ArgumentParser()
-        add_sweep_parser(p.add_subparsers())
-        args = p.parse_args(
-            ["sweep", str(CONFIG), "--samples", str(N), "--duration", str(DURATION), "--seed", "0",
-             "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask"),
-             "--no-plots"]
-        )  # fmt: skip
-        assert cmd_sweep(args) == 0
+        argv = ["sweep", str(CONFIG), "--samples", str(N), "--duration", str(DURATION), "--seed", "0",
+                "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "dask"), "--no-plots"]  # fmt: skip
+        assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "verdict" in printed and "0.001 rad" in printed
     result = json.loads((tmp_path / "dask" / "sweep.json").read_text())
@@ -182,7 +173,7 @@ class _CrashAfter(cf.Executor):
 
 def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_path):
     out = tmp_path / "crash"
-    with pytest.raises(RuntimeError, match="simulated crash"):
+    with pytest.raises(SimulationError, match=r"executor failed .*simulated crash.* records completed are kept"):
         sweep(
             cfg, samples=N, out_dir=out, executor=_CrashAfter(2), duration=DURATION, plots=False,
             batch=1,
@@ -305,7 +296,7 @@ def test_batched_chunks_give_the_unbatched_records(cfg, serial7, tmp_path):
 
 
 def test_default_batch_follows_the_batched_law():
-    from rptc_pin.sweep import DEFAULT_BATCH, has_batch_law
+    from rptc_pin._sweep.plan import DEFAULT_BATCH, has_batch_law
 
     assert DEFAULT_BATCH == 64
     assert has_batch_law("rptc")
@@ -315,7 +306,7 @@ def test_default_batch_follows_the_batched_law():
 def test_resume_after_a_crash_with_chunks(cfg, serial7, tmp_path):
     """Records are written per chunk; a rerun skips the done samples and re-chunks the rest."""
     out = tmp_path / "crash3"
-    with pytest.raises(RuntimeError, match="simulated crash"):
+    with pytest.raises(SimulationError, match=r"executor failed .*simulated crash.* records completed are kept"):
         sweep(
             cfg, samples=N7, out_dir=out, executor=_CrashAfter(1), duration=DURATION,
             plots=False, batch=3,
@@ -371,9 +362,10 @@ def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
 
     import pinocchio as pin
 
+    from rptc_pin._sweep.plan import make_tasks
+    from rptc_pin._sweep.worker import run_chunk
     from rptc_pin.robot import load_robot
     from rptc_pin.runner import build_scenario
-    from rptc_pin.sweep import make_tasks, run_chunk
 
     short = cfg.with_duration(1.0)
     run, spec = short.runs[0], short.robots[0]

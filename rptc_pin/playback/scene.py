@@ -1,7 +1,7 @@
-"""Playback of a result directory in meshcat: live through a server, or as one HTML file.
+"""The playback scene of a result directory, shared by the live viewer and the HTML export.
 
-A result directory (written by ``rptc-pin run``) holds ``metrics.json`` and one log
-``<label>.npz`` per run. Both entry points show the chosen runs together:
+Loading: ``metrics.json`` and the chosen ``<label>.npz`` logs become runs, grouped by robot
+(each robot loaded once). The scene:
 
 * every run gets its own copy of its robot under the meshcat node ``rptc/<label>``, drawn by
   Pinocchio's :class:`~pinocchio.visualize.MeshcatVisualizer` (visual geometry only: meshes,
@@ -17,27 +17,12 @@ A result directory (written by ``rptc-pin run``) holds ``metrics.json`` and one 
 The end effector is the last frame attached to the last joint (``panda_hand_tcp``,
 ``tool0``); when that frame is the bare body frame at the joint (``paper_2dof``'s ``link2``),
 the centre of mass of the last link is traced instead (the tip mass of ``paper_2dof``).
-
-:func:`play` streams the logged motion to a meshcat server in real time (or ``speed`` times
-faster), decimated to ``fps`` frames per second. :func:`export_html` records the same scene and
-the whole motion as a meshcat animation and writes one HTML file that opens from ``file://``
-with no server and no network (see :mod:`rptc_pin.html_export`).
-
-With the environment variable ``RPTC_HEADLESS=1`` nothing opens a browser or waits for one.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
-import os
 import re
-import selectors
-import subprocess
-import sys
-import time
-import webbrowser
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,17 +31,26 @@ import meshcat
 import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
-import zmq
-from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 from pinocchio.visualize import meshcat_visualizer as _pin_mv
 
-from .errors import ConfigError, ResultError, RptcError
-from .html_export import LegendEntry, RecordingWindow
-from .log import SimLog
-from .robot import Robot, load_robot
+from ..errors import ResultError
+from ..html_export import LegendEntry
+from ..log import SimLog
+from ..robot import Robot, load_robot
 
-__all__ = ["export_html", "play"]
+__all__ = [
+    "DESIRED_COLOR",
+    "GHOST_OPACITY",
+    "PALETTE",
+    "TRACE_POINTS",
+    "Scene",
+    "build_scene",
+    "group_runs",
+    "legend",
+    "load_runs",
+    "one_line",
+]
 
 #: Run colours, in run order (0xRRGGBB; matplotlib's tab10).
 PALETTE = (0x1F77B4, 0xD62728, 0x2CA02C, 0x9467BD, 0xFF7F0E, 0x8C564B, 0xE377C2, 0x17BECF)
@@ -66,7 +60,6 @@ TRACE_POINTS = 2000  # at most this many points per end-effector line
 _BACKGROUND = ([0.98, 0.98, 0.99], [0.72, 0.76, 0.82])  # top, bottom RGB in [0, 1]
 _VFOV = np.deg2rad(75.0)  # meshcat's default camera
 _ASPECT = 4.0 / 3.0  # the view is framed for this width/height ratio
-_SERVER_TIMEOUT = 20.0  # [s] to start or reach a meshcat server
 
 
 # --------------------------------------------------------------------------- result loading
@@ -106,7 +99,7 @@ class _Group:
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [m] layout shift
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
@@ -126,7 +119,7 @@ def _finite_prefix(*arrays: np.ndarray) -> int:
     return len(ok) if ok.all() else int(np.argmin(ok))
 
 
-def _load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[_Run]:
+def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[_Run]:
     """Read ``metrics.json`` and the chosen logs of a result directory."""
     d = Path(result_dir)
     if not d.exists():
@@ -139,7 +132,7 @@ def _load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list
     try:
         metrics = json.loads(mpath.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ResultError(f"'{mpath}' is unreadable: {_one_line(exc)}") from None
+        raise ResultError(f"'{mpath}' is unreadable: {one_line(exc)}") from None
     entries = metrics.get("runs") if isinstance(metrics, dict) else None
     if not isinstance(entries, list):
         raise ResultError(f"'{mpath}' has no list of runs")
@@ -202,7 +195,7 @@ def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
     return fid, np.zeros(3)
 
 
-def _group_runs(runs: list[_Run]) -> list[_Group]:
+def group_runs(runs: list[_Run]) -> list[_Group]:
     """Load each robot once and group the runs by robot, in order of first appearance."""
     groups: dict[tuple, _Group] = {}
     for run in runs:
@@ -413,7 +406,7 @@ class _RunVisualizer(MeshcatVisualizer):
 
 
 @dataclass
-class _Scene:
+class Scene:
     groups: list[_Group]
     visualizers: dict[str, _RunVisualizer]  # by run label
 
@@ -425,7 +418,7 @@ def _line(points: np.ndarray, color: int) -> mg.Line:
     )
 
 
-def _build_scene(vis: meshcat.Visualizer, groups: list[_Group], recorder=None) -> _Scene:
+def build_scene(vis: meshcat.Visualizer, groups: list[_Group], recorder=None) -> Scene:
     """Create every object: robots, traces, desired paths, camera. Nothing moves yet."""
     vis["rptc"].delete()
     view = _layout(groups)
@@ -461,10 +454,10 @@ def _build_scene(vis: meshcat.Visualizer, groups: list[_Group], recorder=None) -
                 node = f"rptc/desired/{run.node.split('/', 1)[1]}"
                 vis[node].set_object(_line(_tool_positions(g, run.q_d[idx]), DESIRED_COLOR))
                 vis[node].set_transform(_translation(g.offset))
-    return _Scene(groups, visualizers)
+    return Scene(groups, visualizers)
 
 
-def _legend(groups: list[_Group]) -> tuple[list[LegendEntry], list[str]]:
+def legend(groups: list[_Group]) -> tuple[list[LegendEntry], list[str]]:
     entries, notes = [], []
     for g in groups:
         for i, run in enumerate(g.runs):
@@ -474,348 +467,3 @@ def _legend(groups: list[_Group]) -> tuple[list[LegendEntry], list[str]]:
     if len(groups) > 1:
         notes.append("robots side by side: " + ", ".join(g.robot.name for g in groups))
     return entries, notes
-
-
-# --------------------------------------------------------------------------- offline export
-
-
-def _frames(duration: float, fps: float) -> list[float]:
-    """Animation frames 0, 1, 2, … (time = frame / fps) and a last one at the duration."""
-    n = int(np.floor(duration * fps + 1e-9))
-    frames: list[float] = list(range(n + 1))
-    if duration * fps - n > 1e-6:
-        frames.append(duration * fps)
-    return frames
-
-
-def _record_animation(vis: meshcat.Visualizer, scene: _Scene, fps: float) -> Animation:
-    """Key every visual of every run at each frame (time = frame / fps)."""
-    anim = Animation(default_framerate=fps)
-    for g in scene.groups:
-        model, geoms = g.robot.model, g.visual_model
-        for run in g.runs:
-            viz = scene.visualizers[run.label]
-            data, gdata = model.createData(), geoms.createData()
-            names = [
-                viz.getViewerNodeName(o, pin.GeometryType.VISUAL) for o in geoms.geometryObjects
-            ]
-            frames = _frames(run.duration, fps)
-            Q = run.q_at(np.array(frames, dtype=float) / fps)  # (F, n)
-            for k, q in zip(frames, Q, strict=True):
-                pin.forwardKinematics(model, data, q)
-                pin.updateGeometryPlacements(model, data, geoms, gdata)
-                frame = anim.at_frame(vis, k)
-                for gid, name in enumerate(names):
-                    # What AnimationFrameVisualizer.set_transform keys, from the unscaled
-                    # pose (the mesh scale set by display() stays): position and quaternion
-                    # [x, y, z, w].
-                    M = gdata.oMg[gid]
-                    node = frame[name]
-                    node.set_property("position", "vector3", M.translation.tolist())
-                    quat = pin.Quaternion(M.rotation).coeffs().tolist()
-                    node.set_property("quaternion", "quaternion", quat)
-    return anim
-
-
-def export_html(
-    result_dir: str | Path,
-    runs: Sequence[str] | None = None,
-    out: str | Path | None = None,
-    fps: float = 30,
-) -> Path:
-    """Write the runs' playback as one self-contained HTML file (no server, no network).
-
-    The file holds meshcat's viewer, every robot's meshes (each mesh once, however many runs
-    show it), the end-effector traces and desired paths, and a meshcat animation of the
-    whole motion at its real duration, ``fps`` frames per second (the viewer's Animations
-    panel plays, pauses and scrubs it). Runs on different robots are laid out side by side.
-
-    Args:
-        result_dir: a result directory (``metrics.json`` and ``<label>.npz`` per run).
-        runs: labels of the runs to show, in this order; default all, in metrics order.
-        out: the file to write; default ``<result_dir>/playback.html``.
-        fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
-
-    Returns:
-        The path written.
-
-    Raises:
-        ResultError: the directory, its metrics.json or a log is missing or unreadable, or a
-            run label is unknown.
-        RobotLoadError: a run's robot cannot be loaded.
-        ConfigError: ``fps`` is out of range.
-    """
-    if not (np.isfinite(fps) and 1 <= fps <= 120):
-        raise ConfigError(f"fps must be in [1, 120], got {fps}")
-    groups = _group_runs(_load_runs(result_dir, runs))
-    recorder = RecordingWindow(title=f"rptc-pin playback: {Path(result_dir).resolve().name}")
-    recorder.legend, recorder.notes = _legend(groups)
-    with contextlib.redirect_stdout(io.StringIO()):
-        vis = meshcat.Visualizer(window=recorder)
-    scene = _build_scene(vis, groups, recorder)
-    vis.set_animation(_record_animation(vis, scene, float(fps)), play=True, repetitions=1)
-    path = Path(out) if out is not None else Path(result_dir) / "playback.html"
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(vis.static_html(), encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ResultError(f"cannot write '{path}': {_one_line(exc)}") from None
-    return path
-
-
-# --------------------------------------------------------------------------- live playback
-
-# The meshcat server of meshcat 0.3.2, with three changes: its web server listens on the
-# loopback interface only (meshcat-server listens on every interface); its reply to "wait"
-# goes through the ZMQ stream (meshcat sends it on the raw socket from a timer, which can
-# swallow the next request's edge-triggered event and stall the server for good); a browser
-# that has just closed is dropped instead of raising inside the command handler. It exits
-# by itself when the process that started it dies, however that dies.
-_SERVER_CODE = """
-import os, sys, threading, time
-import tornado.web
-from tornado.websocket import WebSocketClosedError
-from meshcat.servers import zmqserver
-
-_listen = tornado.web.Application.listen
-def _loopback_listen(self, port, address="127.0.0.1", **kwargs):
-    return _listen(self, port, address=address, **kwargs)
-tornado.web.Application.listen = _loopback_listen
-
-def _wait_for_websockets(self):
-    if self.websocket_pool:
-        self.zmq_stream.send(b"ok")
-    else:
-        self.ioloop.call_later(0.1, self.wait_for_websockets)
-zmqserver.ZMQWebSocketBridge.wait_for_websockets = _wait_for_websockets
-
-def _forward_to_websockets(self, frames):
-    for websocket in list(self.websocket_pool):
-        try:
-            websocket.write_message(frames[2], binary=True)
-        except WebSocketClosedError:
-            self.websocket_pool.discard(websocket)
-zmqserver.ZMQWebSocketBridge.forward_to_websockets = _forward_to_websockets
-
-_parent = os.getppid()
-def _watch_parent():
-    while os.getppid() == _parent:
-        time.sleep(0.5)
-    os._exit(0)
-threading.Thread(target=_watch_parent, daemon=True).start()
-
-sys.argv = ["meshcat-server"]
-zmqserver.main()
-"""
-
-
-class _Server:
-    """A meshcat server subprocess on 127.0.0.1, started and stopped by rptc-pin."""
-
-    def __init__(self) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_CODE],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            bufsize=0,  # unbuffered: each readline() below matches one select()
-            start_new_session=True,  # Ctrl-C in the terminal reaches us, and we stop it
-        )
-        try:
-            self.zmq_url, self.web_url = self._read_urls()
-        except BaseException:
-            self.stop()
-            raise
-
-    def _read_urls(self) -> tuple[str, str]:
-        found: dict[str, str] = {}
-        deadline = time.monotonic() + _SERVER_TIMEOUT
-        with selectors.DefaultSelector() as sel:
-            sel.register(self.proc.stdout, selectors.EVENT_READ)
-            while len(found) < 2:
-                left = deadline - time.monotonic()
-                if left <= 0 or not sel.select(left):
-                    raise RptcError(
-                        f"the meshcat server did not start within {_SERVER_TIMEOUT:g} s"
-                    )
-                line = self.proc.stdout.readline().decode("utf-8", "replace").strip()
-                if not line and self.proc.poll() is not None:
-                    raise RptcError(
-                        f"the meshcat server exited at start (code {self.proc.returncode})"
-                    )
-                key, _, value = line.partition("=")
-                if key in ("zmq_url", "web_url"):
-                    found[key] = value
-        return found["zmq_url"], found["web_url"]
-
-    def stop(self) -> None:
-        """Terminate the server and reap it (idempotent)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
-
-
-def _check_server(zmq_url: str) -> None:
-    """Fail fast (instead of hanging) when nothing answers at zmq_url."""
-    sock = zmq.Context.instance().socket(zmq.REQ)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.RCVTIMEO, int(_SERVER_TIMEOUT * 1000))
-    try:
-        sock.connect(zmq_url)
-        sock.send(b"url")
-        sock.recv()
-    except zmq.ZMQError as exc:
-        raise RptcError(f"no meshcat server answers at {zmq_url}: {_one_line(exc)}") from None
-    finally:
-        sock.close()
-
-
-def _wait_for_browser(sock) -> None:
-    """Block until a browser shows the server's page (meshcat's "wait" request)."""
-    sock.send(b"wait")
-    while True:
-        try:
-            sock.recv()  # a REQ socket may retry recv after a timeout
-            return
-        except zmq.Again:
-            continue
-
-
-def _headless() -> bool:
-    return os.environ.get("RPTC_HEADLESS", "").strip().lower() not in ("", "0", "false", "no")
-
-
-def _stream(scene: _Scene, speed: float, fps: float, loop: bool) -> int:
-    """Show the motion in real time × speed; returns the number of frames shown.
-
-    Frame k is due at wall time k / fps after the start and shows log time k·speed / fps;
-    frames that are already late are skipped, so the motion keeps its real pace.
-    """
-    duration = max(run.duration for g in scene.groups for run in g.runs)  # [s]
-    period = 1.0 / fps  # [s] wall time between frames
-    shown = 0
-    while True:
-        start = time.perf_counter()
-        k = 0
-        while True:
-            tau = min(k * period * speed, duration)  # [s] log time
-            for g in scene.groups:
-                for run in g.runs:
-                    scene.visualizers[run.label].display(run.q_at(tau))
-            shown += 1
-            if tau >= duration:
-                break
-            k = max(k + 1, int((time.perf_counter() - start) / period) + 1)
-            time.sleep(max(0.0, start + k * period - time.perf_counter()))
-        if not loop:
-            return shown
-
-
-def play(
-    result_dir: str | Path,
-    runs: Sequence[str] | None = None,
-    speed: float = 1.0,
-    zmq_url: str | None = None,
-    open_browser: bool = False,
-    loop: bool = False,
-    *,
-    fps: float = 30,
-    keep_alive: bool | None = None,
-) -> str:
-    """Play the runs of a result directory in a meshcat viewer, live.
-
-    Starts a meshcat server on 127.0.0.1 (or connects to the one at ``zmq_url``), prints its
-    URL, draws every run's robot (the first run of each robot solid, the others as coloured
-    ghosts), end-effector traces and desired paths, then plays the logged motion in real time
-    × ``speed`` at ``fps`` frames per second.
-
-    Unless ``RPTC_HEADLESS=1``: a server that ``play`` started waits for a browser to connect
-    to the URL before the motion starts (``open_browser`` opens one) and stays up after it until
-    Ctrl-C (see ``keep_alive``); with ``zmq_url`` (your own server, whose page you have open)
-    the motion starts at once. With ``RPTC_HEADLESS=1`` it never opens, waits for or blocks on
-    anything: it plays once (``loop`` is ignored) and stops the server it started.
-
-    Args:
-        result_dir: a result directory (``metrics.json`` and ``<label>.npz`` per run).
-        runs: labels of the runs to show; default all.
-        speed: playback speed, > 0 (1 is real time, 2 twice as fast).
-        zmq_url: a running meshcat server's ZeroMQ URL (``tcp://127.0.0.1:6000``); default
-            start one, and stop it at the end.
-        open_browser: open the viewer in the default web browser.
-        loop: play again and again until Ctrl-C.
-        fps: frames per second sent to the viewer, in [1, 120].
-        keep_alive: keep a server that ``play`` started running after the motion, until
-            Ctrl-C; default True unless headless.
-
-    Returns:
-        The viewer's URL.
-
-    Raises:
-        ResultError: the directory, its metrics.json or a log is missing, or a run label is
-            unknown.
-        RobotLoadError: a run's robot cannot be loaded.
-        ConfigError: ``speed`` or ``fps`` is out of range.
-        RptcError: the meshcat server cannot be started or reached.
-    """
-    if not (np.isfinite(speed) and speed > 0):
-        raise ConfigError(f"speed must be > 0, got {speed}")
-    if not (np.isfinite(fps) and 1 <= fps <= 120):
-        raise ConfigError(f"fps must be in [1, 120], got {fps}")
-    headless = _headless()
-    groups = _group_runs(_load_runs(result_dir, runs))
-
-    server = None
-    vis = None
-    url = ""
-    try:
-        if zmq_url is None:
-            server = _Server()
-            zmq_url = server.zmq_url
-        else:
-            _check_server(zmq_url)
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL its own way
-            vis = meshcat.Visualizer(zmq_url=zmq_url)
-        sock = vis.window.zmq_socket
-        sock.setsockopt(zmq.RCVTIMEO, int(_SERVER_TIMEOUT * 1000))
-        sock.setsockopt(zmq.LINGER, 0)
-        url = vis.url()
-        print(f"meshcat viewer: {url}", flush=True)
-        scene = _build_scene(vis, groups)
-        for g in groups:
-            for i, run in enumerate(g.runs):
-                how = "solid robot" if i == 0 else "ghost"
-                print(f"  {run.label}: {g.robot.name}, {how}, trace #{run.color:06x}", flush=True)
-        if not headless and server is not None:
-            if open_browser:
-                webbrowser.open(url, new=2)
-            print("waiting for a browser to connect (Ctrl-C to stop) ...", flush=True)
-            _wait_for_browser(sock)
-        elif not headless and open_browser:
-            webbrowser.open(url, new=2)
-        _stream(scene, float(speed), float(fps), loop and not headless)
-        if keep_alive is None:
-            keep_alive = not headless
-        if server is not None and keep_alive and not headless:
-            print("playback finished; the viewer stays up until Ctrl-C", flush=True)
-            while server.proc.poll() is None:
-                time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
-    except zmq.Again:
-        raise RptcError(
-            f"the meshcat server at {zmq_url} stopped answering (no reply in {_SERVER_TIMEOUT:g} s)"
-        ) from None
-    finally:
-        if vis is not None:
-            vis.window.zmq_socket.close(linger=0)
-        if server is not None:
-            server.stop()
-    return url

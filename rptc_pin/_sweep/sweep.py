@@ -1,0 +1,330 @@
+"""``sweep()``: one run of a config from N random initial states, through any executor.
+
+Data flow (the same as ``run``, repeated per sample)::
+
+    config, run, seed → plan (initial states (q0, v0)_i, fingerprint) → lock DIR, header, records
+    already there → scenario (built once, here) → chunks of ``batch`` tasks (each carrying the
+    scenario) → executor → worker: run_batch / run_one → compute_metrics → one record per sample
+    → DIR/sweep_samples.jsonl (one line per finished sample, fsync'ed as its chunk completes)
+    → DIR/sweep.json (summary and verdict, pure functions of the records) and two figures
+
+``traj_steps_per_s`` is the simulated 1-ms steps of the samples run now over the wall time from
+the first chunk submitted to the last record written. The one-off start is timed apart in
+``timing``: ``setup_s`` (the parent's scenario build) and, for the default process pool, which is
+started before that build so that its workers import the simulator and load their compiled
+kernels meanwhile, ``pool_start_s``; ``total_s`` is the whole sweep, start to end.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..budget import check_run_size, check_samples
+from ..config import Config, RobotSpec, RunSpec, load_robot_spec
+from ..errors import ConfigError, ResultError, RptcError, SimulationError
+from ..outdir import locked, write_json
+from . import store
+from .executors import execute, start_pool, stop_pool
+from .figures import save_sweep_figures
+from .plan import (
+    DEFAULT_VELOCITY_BOX,
+    chunk_size,
+    chunks,
+    config_digest,
+    fingerprint,
+    make_tasks,
+    pick_robot,
+    pick_run,
+    sample_state,
+    velocity_box_of,
+)
+from .summary import summarize, vbox_text
+
+__all__ = ["sweep"]
+
+#: sweep.json["sweep"]: the header keys that describe the sweep.
+_DESCRIBE = (
+    "config", "source", "config_digest", "fingerprint", "run", "controller", "robot", "seed", "duration",
+    "dt", "t_ss", "velocity_box", "lower", "upper",
+)  # fmt: skip
+
+
+def sweep(
+    cfg: Config,
+    *,
+    samples: int,
+    out_dir: str | Path,
+    run_label: str | None = None,
+    robot: str | None = None,
+    executor: cf.Executor | None = None,
+    workers: int | None = None,
+    seed: int = 0,
+    duration: float | None = None,
+    velocity_box: float | Sequence[float] = DEFAULT_VELOCITY_BOX,
+    progress: bool = True,
+    plots: bool = True,
+    executor_name: str | None = None,
+    echo: Callable[[str], None] | None = None,
+    batch: int | None = None,
+) -> dict[str, Any]:
+    """Run one run of ``cfg`` from ``samples`` random initial states; write and return sweep.json.
+
+    Args:
+        cfg: the validated config.
+        samples: number of initial states N (sample indices 0 … N−1).
+        out_dir: result directory; an existing sweep there with the same settings is resumed.
+        run_label: which run of the config (default the first).
+        robot: which robot when the run has several (default the first).
+        executor: any :class:`concurrent.futures.Executor` (e.g. a Dask client's
+            ``get_executor()``); by default a process pool of ``workers`` processes is made
+            here, or the samples run serially in this process when ``workers == 1``.
+        workers: size of the default process pool (default ``os.cpu_count()``).
+        seed: sweep seed (integer ≥ 0); sample i's state depends on (seed, i) only.
+        duration: override of the run duration [s].
+        velocity_box: half-width of the uniform v0 box, scalar or (n,) [rad/s]; 0 → v0 = 0.
+        progress: show a tqdm bar when stderr is a terminal (never when RPTC_HEADLESS=1).
+        plots: write the two figures.
+        executor_name: how to describe ``executor`` in sweep.json (default its class name).
+        echo: where to print notes (default stderr).
+        batch: samples per task, stepped together by :func:`rptc_pin.batch.run_batch` (one
+            thread per task); the samples still to do are cut into chunks of this size. Default:
+            :data:`DEFAULT_BATCH` when the run's controller has a batched law (rptc, rptc_acc), else 1 (one
+            :func:`~rptc_pin.runner.run_one` per task); with the default process pool and no
+            explicit ``batch``, chunks are made smaller when there would be fewer chunks than
+            processes. The per-sample records do not depend on it (but ``sim_wall_s``, which is
+            the batch's wall time over its size), nor does resuming: a sample's record is
+            written when its chunk completes, and a rerun re-chunks the samples left.
+
+    Returns:
+        The content of DIR/sweep.json.
+
+    Raises:
+        ConfigError: bad samples/seed/velocity box, unknown run or robot, unbounded limits, or a
+            size that cannot fit (see :mod:`rptc_pin.budget`).
+        ResultError: ``out_dir`` holds other results or a sweep with other settings, is in use
+            by another process, or cannot be written.
+        SimulationError: a worker died or the executor failed (the records completed are kept).
+        KeyboardInterrupt: Ctrl-C (the records completed are kept; the pool is stopped).
+    """
+
+    _check_counts(samples=samples, seed=seed, workers=workers, batch=batch)
+    echo = echo or (lambda s: print(s, file=sys.stderr))
+    if duration is not None:
+        cfg = cfg.with_duration(duration)
+    run = pick_run(cfg, run_label)
+    spec = pick_robot(cfg, run, robot)
+    header, limits = _plan(cfg, run, spec, seed, velocity_box, samples, batch)
+    fp = header["fingerprint"]
+    out_dir = Path(out_dir)
+    samples_path = out_dir / store.SAMPLES_FILE
+    with locked(out_dir):
+        store.check_header(out_dir, header)
+        done = store.load_records(samples_path, fp)
+        _check_states(done, samples_path, seed, limits, header["velocity_box"])
+        todo = [i for i in range(samples) if i not in done]
+        if len(done):
+            echo(f"rptc-pin: resuming {out_dir}: {samples - len(todo)}/{samples} samples already done")
+
+        t_start = time.perf_counter()
+        pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch)
+        pool_start_s = time.perf_counter() - t_start if pool is not None else None
+        tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=limits[0], upper=limits[1],
+                           velocity_box=header["velocity_box"], scenario=scenario)  # fmt: skip
+        parts = chunks(tasks, size)
+        ex = executor if executor is not None else pool
+        if executor_name is None:
+            executor_name = "serial" if ex is None else type(ex).__name__
+            executor_name = f"ProcessPoolExecutor({nproc})" if pool is not None else executor_name
+        window = 4 * nproc if executor is None else 1024  # chunks in flight
+
+        t0 = time.perf_counter()
+        new = _run_chunks(parts, ex, pool, window, done, samples_path, fp, desc=f"sweep {cfg.name}/{run.label}",
+                          total=samples, progress=progress, owned=executor is None)  # fmt: skip
+        wall = time.perf_counter() - t0
+
+        recs = [done[i] for i in range(samples)]
+        steps_now = sum(int(r["steps"] or 0) for r in new)
+        sim_wall = sum(float(r["sim_wall_s"] or 0.0) for r in new)
+        rate = steps_now / wall if new and wall > 0 else None
+        result: dict[str, Any] = {
+            "sweep": {k: header[k] for k in _DESCRIBE},
+            "samples": recs,
+            **summarize(recs, tc=header["Tc"]),
+            "traj_steps_per_s": rate,
+            "timing": {
+                "executor": executor_name,
+                "samples_run": len(new),
+                "samples_resumed": samples - len(todo),
+                "batch": size,
+                "chunks": len(parts),
+                "setup_s": setup_s,
+                "pool_start_s": pool_start_s,
+                "wall_s": wall,
+                "total_s": time.perf_counter() - t_start,
+                "steps": steps_now,
+                "traj_steps_per_s": rate,
+                "steps_per_s_per_worker": steps_now / sim_wall if sim_wall > 0 else None,
+            },
+        }
+        write_json(out_dir / store.RESULT_FILE, result)
+        if plots:
+            title = f"{cfg.name}/{run.label}: {samples} initial states, {vbox_text(header['velocity_box'])}"
+            save_sweep_figures(recs, out_dir, tc=header["Tc"], duration=cfg.duration, title=title)
+    return result
+
+
+def _check_counts(*, samples, seed, workers, batch) -> None:
+    for name, value, least in (("samples", samples, 1), ("seed", seed, 0), ("workers", workers, 1),
+                               ("batch", batch, 1)):  # fmt: skip
+        if value is None and name in ("workers", "batch"):
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ConfigError(f"{name} must be an integer ≥ {least}, got {value!r}")
+    check_samples(samples)
+
+
+def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, samples: int, batch: int | None):
+    """The sweep's header (what its samples depend on, with their fingerprint) and the joint
+    limits the initial states are drawn in, after checking that one chunk fits in memory."""
+    rob = load_robot_spec(spec)
+    lower, upper = np.asarray(rob.lower, dtype=float), np.asarray(rob.upper, dtype=float)
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
+    vb = velocity_box_of(velocity_box, rob.n)
+    check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=rob.n,
+                   disturbance=cfg.disturbance.get("kind", "none") != "none",
+                   batch=min(batch or 1, samples))  # fmt: skip
+    header = {
+        "format": store.FORMAT,
+        "rptc_pin_version": __version__,
+        "config": cfg.name,
+        "source": cfg.source,
+        "config_digest": config_digest(cfg),
+        "fingerprint": fingerprint(cfg, run, spec, seed, vb),
+        "run": run.label,
+        "controller": run.controller,
+        "robot": spec.name,
+        "seed": seed,
+        "duration": cfg.duration,
+        "dt": cfg.dt,
+        "t_ss": cfg.t_ss,
+        "velocity_box": vb,
+        "lower": lower.tolist(),
+        "upper": upper.tolist(),
+        "Tc": _tc_of(run),
+    }
+    return header, (lower, upper)
+
+
+def _check_states(done: dict[int, dict], path: Path, seed: int, limits, vb) -> None:
+    """Every record on disk must start where this sweep's seed puts its sample."""
+    for i, rec in done.items():
+        q0, v0 = sample_state(seed, i, limits[0], limits[1], vb)
+        if rec.get("q0") != q0.tolist() or rec.get("v0") != v0.tolist():
+            raise ResultError(
+                f"'{path}': sample {i} does not start where seed {seed} puts it; the file was not written by this sweep"
+            )
+
+
+def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch):
+    """Start the default process pool (unless an executor is given or one process does), then
+    build the scenario here while the workers start. Returns (pool or None, its processes, chunk
+    size, setup_s, scenario or None)."""
+    pool = None
+    ready: list[cf.Future] = []
+    nproc = 1
+    if executor is None and len(todo) > 1 and (workers is None or workers > 1):
+        nproc = min(workers or os.cpu_count() or 1, len(todo))
+    size = chunk_size(batch, controller, len(todo), nproc)
+    nproc = min(nproc, -(-len(todo) // size)) if todo else 1
+    if nproc > 1:  # started now: the workers import and load their kernels while the scenario is built
+        pool, ready = start_pool(nproc, controller)
+    try:
+        from ..runner import build_scenario
+
+        t_setup = time.perf_counter()
+        scenario = build_scenario(cfg, spec) if todo else None  # once, here, for every worker
+        setup_s = time.perf_counter() - t_setup
+        for f in ready:
+            f.result()  # a worker that cannot start fails here, before any chunk
+    except BaseException as exc:
+        if pool is not None:
+            stop_pool(pool)
+        if isinstance(exc, cf.BrokenExecutor):
+            raise SimulationError(f"a worker process of the sweep could not start: {exc}") from None
+        raise
+    return pool, nproc, size, setup_s, scenario
+
+
+def _run_chunks(parts, ex, pool, window, done, samples_path: Path, fp: str, *, desc, total, progress, owned):
+    """Run the chunks, appending each record to the JSONL file as its chunk completes; returns
+    the new records. On any failure the records completed are on disk and the pool is stopped."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, initial=len(done), desc=desc, unit="run", file=sys.stderr,
+               disable=not _show_progress(progress), dynamic_ncols=True)  # fmt: skip
+    new: list[dict[str, Any]] = []
+    ok = False
+    try:
+        with open(samples_path, "a", encoding="utf-8") as fh:
+
+            def on_done(rec: dict[str, Any]) -> None:
+                store.append_record(fh, rec)
+                new.append(rec)
+                done[rec["index"]] = rec
+                bar.update(1)
+                if rec["diverged"]:
+                    bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")
+
+            try:
+                execute(parts, ex, window, on_done, fingerprint=fp, cancel=pool is None)
+            except cf.BrokenExecutor as exc:
+                raise SimulationError(
+                    f"a worker process died during the sweep ({exc}; killed, out of memory?); "
+                    f"the {len(new)} records it completed are kept in '{samples_path}': "
+                    "run the same sweep again to resume"
+                ) from None
+            except (RptcError, KeyboardInterrupt):
+                raise
+            except Exception as exc:
+                if owned:  # our own code failed: the traceback is a bug report
+                    raise
+                msg = " ".join(str(exc).split()) or type(exc).__name__
+                raise SimulationError(
+                    f"the executor failed during the sweep ({type(exc).__name__}: {msg}); "
+                    f"the {len(new)} records completed are kept in '{samples_path}': run the same sweep again "
+                    "to resume"
+                ) from None
+        ok = True
+    finally:
+        bar.close()
+        if pool is not None:
+            if ok:
+                pool.shutdown(wait=True)
+            else:  # Ctrl-C or an error: what completed is on disk; the running chunks are lost
+                stop_pool(pool)
+    return new
+
+
+def _tc_of(run) -> float | None:
+    if "Tc" in run.params:
+        return float(run.params["Tc"])
+    return 1.8 if run.controller.startswith("rptc") else None  # RPTCParams default
+
+
+def _show_progress(progress: bool) -> bool:
+    if not progress or os.environ.get("RPTC_HEADLESS", "") not in ("", "0"):
+        return False
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False

@@ -1,0 +1,249 @@
+"""The worker side of a sweep: run a chunk of samples and turn each log into a JSON record.
+
+A chunk of one is one :func:`~rptc_pin.runner.run_one`; a larger one one
+:func:`~rptc_pin.batch.run_batch` with one thread (the parallelism is across processes), whose
+samples equal their single runs to the last bit. The process-pool start-up
+(:func:`init_pool_worker`) also makes sure that a worker never outlives the sweep that started it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..config import Config, RunSpec
+from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics
+from .plan import SweepTask
+
+if TYPE_CHECKING:
+    from ..runner import Scenario
+
+__all__ = ["init_pool_worker", "run_chunk", "run_sample", "worker_ready"]
+
+KEYS = tuple(f"{th:g}" for th in SETTLING_THRESHOLDS)  # ("0.01", "0.001")
+# metrics of compute_metrics kept per sample (label/robot/controller/t_ss are sweep-wide)
+_METRICS = (
+    "settling_time",
+    "rms_error_ss",
+    "max_abs_error_ss",
+    "rms_velocity_error_ss",
+    "torque_tv_ss",
+    "max_abs_torque",
+    "saturation_fraction",
+    "diverged",
+    "t_fail",
+    "reason",
+    "sim_wall_s",
+    "steps",
+)
+
+#: Scenarios used in this process, by :func:`plan.scenario_key` (a worker builds each at most once).
+_SCENARIOS: dict[str, Scenario] = {}
+_MAX_CACHED = 4
+
+
+def _cached_scenario(task: SweepTask) -> Scenario:
+    if task.scenario is not None:
+        return task.scenario
+    sc = _SCENARIOS.get(task.key)
+    if sc is None:
+        from ..runner import build_scenario
+
+        sc = build_scenario(task.cfg, task.robot)
+        while len(_SCENARIOS) >= _MAX_CACHED:
+            _SCENARIOS.pop(next(iter(_SCENARIOS)))
+        _SCENARIOS[task.key] = sc
+    return sc
+
+
+def _task_run(task: SweepTask) -> tuple[Config, Scenario, RunSpec]:
+    """The config, scenario and run that ``task`` is a sample of."""
+    cfg = task.cfg
+    return cfg, _cached_scenario(task), next(r for r in cfg.runs if r.label == task.run_label)
+
+
+def _stays_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None:
+    """First time after which x stays below threshold (as :func:`metrics.settling_time`)."""
+    if len(t) == 0:
+        return None
+    above = np.nonzero(~(x < threshold))[0]
+    if len(above) == 0:
+        return float(t[0])
+    k = int(above[-1]) + 1
+    return float(t[k]) if k < len(t) else None
+
+
+def run_sample(task: SweepTask, fingerprint: str | None = None) -> dict[str, Any]:
+    """Run one sample and return its JSON-ready record (the function the executor calls for
+    chunks of one sample; :func:`run_chunk` for larger ones).
+
+    The record holds the sweep's ``fingerprint``, the initial state, the initial errors
+    e(0) = q0 − q_d(0) and ė(0) = v0 − q̇_d(0) with their norms, the metrics of
+    :func:`~rptc_pin.metrics.compute_metrics` and, for controllers that log χ (RPTC):
+    V = Σ|χ_i| + ½|e|², the argument of exp(·) in eq. (23), at t = 0, and the times after which
+    max_i |χ_i| (χ of eq. (21)) and V stay below each threshold (``chi_settling_time``,
+    ``V_settling_time``; None = never).
+    """
+    from ..runner import run_one
+
+    cfg, sc, run = _task_run(task)
+    log = run_one(
+        cfg, run, sc, label=_label(run, task), q0=np.array(task.q0), v0=np.array(task.v0), duration=cfg.duration
+    )
+    return _record(task, sc, log, fingerprint)
+
+
+def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> list[dict[str, Any]]:
+    """Run a chunk of samples of one sweep together and return their records, in order.
+
+    A chunk of one is :func:`run_sample`; a larger one goes through
+    :func:`rptc_pin.batch.run_batch` with one thread, whose samples equal their single runs to
+    the last bit, so the records are those of :func:`run_sample` (only ``sim_wall_s`` differs:
+    the batch's wall time divided by its size).
+    """
+    tasks = list(tasks)
+    if len(tasks) == 1:
+        return [run_sample(tasks[0], fingerprint)]
+    from ..batch import run_batch
+
+    cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
+    logs = run_batch(
+        cfg,
+        run,
+        sc,
+        q0s=np.array([t.q0 for t in tasks]),
+        v0s=np.array([t.v0 for t in tasks]),
+        labels=[_label(run, t) for t in tasks],
+        duration=cfg.duration,
+        num_threads=1,
+    )
+    return [_record(t, sc, log, fingerprint) for t, log in zip(tasks, logs, strict=True)]
+
+
+def _label(run: RunSpec, task: SweepTask) -> str:
+    return f"{run.label}[{task.index}]"
+
+
+def _record(task: SweepTask, sc: Scenario, log, fingerprint: str | None) -> dict[str, Any]:
+    """The JSON-ready record of sample ``task`` from its log (see :func:`run_sample`)."""
+    cfg = task.cfg
+    q0 = np.array(task.q0)
+    v0 = np.array(task.v0)
+    met = compute_metrics(log, cfg.t_ss)
+    q_d0, v_d0, _ = sc.trajectory.evaluate(np.zeros(1))
+    e0 = q0 - q_d0[0]  # (n,) [rad]
+    ed0 = v0 - v_d0[0]  # (n,) [rad/s]
+    rec: dict[str, Any] = {
+        "index": task.index,
+        "fingerprint": fingerprint,
+        "q0": list(task.q0),
+        "v0": list(task.v0),
+        "e0": e0.tolist(),
+        "e_dot0": ed0.tolist(),
+        "initial_error_norm": float(np.linalg.norm(e0)),
+        "initial_velocity_error_norm": float(np.linalg.norm(ed0)),
+        "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
+    }
+    rec.update({k: met[k] for k in _METRICS})
+    chi = log.extras.get("chi")
+    if chi is not None and len(chi):
+        chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint
+        V = chi_j.sum(axis=0) + 0.5 * (by_joint(log.e) ** 2).sum(axis=0)  # (T,)
+        chi_max = chi_j.max(axis=0)  # (T,)
+        rec["V0"] = float(V[0])
+        for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
+            rec[name] = {
+                k: (None if log.diverged else _stays_below(log.t, x, th))
+                for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)
+            }
+    else:
+        rec["V0"] = None
+        rec["chi_settling_time"] = {k: None for k in KEYS}
+        rec["V_settling_time"] = {k: None for k in KEYS}
+    return rec
+
+
+# ---------------------------------------------------------------------------------------------
+# process-pool workers
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux ``prctl``; a no-op
+    elsewhere). A pool worker's parent is the forkserver, which exits as soon as the sweep's
+    process is gone, however that went (SIGKILL included)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the watch thread below still ends us
+        pass
+
+
+def _watch(pids: tuple[int, ...]) -> None:
+    """Exit this process as soon as one of ``pids`` (its parent, the sweep's process) is gone."""
+    while True:
+        for pid in pids:
+            if not _alive(pid):
+                os._exit(1)
+        time.sleep(0.5)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:  # a zombie (dead, not yet reaped) is gone too
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
+def init_pool_worker(controller: str, sweep_pid: int) -> None:
+    """Start-up of a process of the default pool.
+
+    * It cannot outlive the sweep: the kernel kills it when its parent (the forkserver) dies,
+      and a watch thread ends it when the sweep's process ``sweep_pid`` or its parent is gone.
+    * It ignores Ctrl-C (SIGINT), SIGTERM and SIGHUP: a terminal sends them to the whole
+      process group, and the sweep answers them by stopping the pool (SIGKILL) after saving
+      what completed.
+    * It imports the simulator and loads the compiled kernels its chunks will call (numba's
+      cache), which the first chunk would otherwise load inside the measured run. The pool is
+      started before the parent builds the scenario, so this overlaps that build.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
+    parent = os.getppid()
+    _die_with_parent()
+    threading.Thread(target=_watch, args=((parent, sweep_pid),), daemon=True, name="rptc-watch").start()
+    if not _alive(parent):  # it died before the kernel was told
+        os._exit(1)
+    try:
+        from ..batch import _load_batch_kernels
+
+        _load_batch_kernels()
+        if controller == "rptc":
+            from ..controllers.rptc import load_batch_kernel
+
+            load_batch_kernel()
+    except Exception:  # noqa: BLE001 - only a warm-up: a real fault fails the first chunk, with its message
+        # (raising here would break the pool and print the initializer's traceback instead)
+        pass
+
+
+def worker_ready() -> int:
+    """A no-op task: the pool has started once every process has answered it."""
+    return os.getpid()
