@@ -129,6 +129,7 @@ def _resolve_config(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
+    from .budget import check_run_size
     from .config import bundled_config_dir, load_config
     from .runner import default_config
 
@@ -138,7 +139,11 @@ def _resolve_config(target: str, duration: float | None):
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
         cfg = load_config(bundled) if bundled.exists() else default_config(target)
-    return cfg.with_duration(duration) if duration is not None else cfg
+    cfg = cfg.with_duration(duration) if duration is not None else cfg
+    # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
+    check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
+                   disturbance=cfg.disturbance.get("kind", "none") != "none")  # fmt: skip
+    return cfg
 
 
 def _peak(v) -> str:
@@ -174,20 +179,21 @@ def print_summary(result: dict) -> None:
 
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .outdir import locked
+    from .report import write_report
     from .runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration)
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
-    print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
-    result = run_config(cfg, out, plots=not args.no_plots)
-    from .report import write_report
+    with locked(out):  # one writer: a second run into the same folder fails at once
+        print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
+        result = run_config(cfg, out, plots=not args.no_plots)
+        write_report(result, out)
+        if args.html:
+            from .playback import export_html
 
-    write_report(result, out)
-    if args.html:
-        from .playback import export_html
-
-        path = export_html(out)
-        print(f"rptc-pin: playback written to {path}", file=sys.stderr)
+            path = export_html(out)
+            print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
     print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
           + ("" if args.no_plots else ", figures *.png") + ")")
@@ -265,9 +271,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.scheduler:
         if args.workers is not None:
             print("rptc-pin: note: --workers is ignored with --scheduler (the cluster has its own)", file=sys.stderr)
-        client, executor = dask_executor(args.scheduler)
+        client, executor = dask_executor(args.scheduler, quiet=True)
         name = f"dask {args.scheduler}"
-    print(f"rptc-pin: sweep {cfg.name}/{run.label}: {args.samples} initial states → {out}", file=sys.stderr)
     try:
         result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
                        seed=args.seed, out_dir=out, velocity_box=args.velocity_box, plots=not args.no_plots,

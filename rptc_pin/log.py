@@ -26,6 +26,8 @@ A diverged run keeps the samples up to the last finite one; ``meta["diverged"]``
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -108,13 +110,14 @@ class SimLog:
 
     def save(self, path: str | Path) -> Path:
         """Write the log to ``path`` (``.npz``); the file is written whole or not at all."""
+        from .outdir import atomic_write
+
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays.update({f"extra__{k}": v for k, v in self.extras.items()})
         arrays["meta_json"] = np.array(json.dumps(self.meta, default=json_default))
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+        with atomic_write(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
         return path
 
     @classmethod
@@ -128,7 +131,8 @@ class SimLog:
                 arrays = {name: np.array(z[name]) for name in _ARRAYS}
                 extras = {k[len("extra__"):]: np.array(z[k]) for k in z.files if k.startswith("extra__")}
                 meta = json.loads(str(z["meta_json"]))
-        except (KeyError, ValueError, OSError) as exc:
-            raise ResultError(f"log '{path}' is not an rptc-pin log: {exc}") from None
+        except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            raise ResultError(f"log '{path}' is not an rptc-pin log (truncated or corrupt?): {msg}") from None
         return cls(**arrays, meta=meta, extras=extras)
 

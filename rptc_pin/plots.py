@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .log import SimLog
+from .outdir import atomic_write
 
 __all__ = ["plot_errors", "plot_torques", "plot_tracking", "save_figures"]
 
@@ -104,7 +105,8 @@ def save_figures(logs: Sequence[SimLog], out_dir: Path, *, t_ss: float = 3.0, pr
 
     def _save(fig, name: str) -> None:
         path = out_dir / f"{prefix}{name}.png"
-        fig.savefig(path, dpi=110)
+        with atomic_write(path, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=110)
         plt.close(fig)
         written.append(path)
 

@@ -333,7 +333,8 @@ def write_report(result: Mapping[str, Any], out_dir: str | Path) -> Path:
             robots.append(k)
     text = render_report(result, _find_figures(out_dir, robots))
     path = out_dir / "report.md"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    from .outdir import atomic_write
+
+    with atomic_write(path) as fh:
+        fh.write(text)
     return path

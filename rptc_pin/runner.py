@@ -25,7 +25,7 @@ from .errors import ResultError
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
-from .outdir import write_json
+from .outdir import check_writable, is_empty, locked, write_json
 from .robot import Robot
 from .simulate import simulate
 from .trajectories import make_trajectory
@@ -173,21 +173,22 @@ def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, r
     """The result directory: ``--out`` as given, or ``results/<name>/`` (never silently overwritten).
 
     An explicit ``out`` that already holds results needs ``force``; the default location gets
-    a numbered suffix (``results/<name>-2/``) instead of overwriting.
+    a numbered suffix (``results/<name>-2/``) instead of overwriting. The folder is created and
+    checked for writability here, before any work (ResultError otherwise).
     """
     if out is not None:
         path = Path(out)
-        if path.exists() and any(path.iterdir()) and not force:
+        if path.exists() and not path.is_dir():
+            raise ResultError(f"--out '{path}' is a file, not a folder")
+        if not is_empty(path) and not force:
             raise ResultError(f"'{path}' already holds results; choose another --out or pass --force")
-        path.mkdir(parents=True, exist_ok=True)
-        return path
+        return check_writable(path)
     path = root / name
     k = 2
-    while path.exists() and any(path.iterdir()):
+    while path.exists() and not (path.is_dir() and is_empty(path)):
         path = root / f"{name}-{k}"
         k += 1
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return check_writable(path)
 
 
 def run_config(
@@ -200,11 +201,14 @@ def run_config(
     """Run every run of ``cfg``; write logs, ``metrics.json`` and figures into ``out_dir``.
 
     Returns the ``metrics.json`` content. Runs that diverge are flagged and saved; the other
-    runs still run.
+    runs still run. ``out_dir`` is locked meanwhile (:func:`rptc_pin.outdir.locked`): another
+    process that wants to write there gets a one-line ResultError.
     """
-    echo = echo or (lambda s: print(s, file=sys.stderr))
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    with locked(out_dir):
+        return _run_all(cfg, Path(out_dir), plots=plots, echo=echo or (lambda s: print(s, file=sys.stderr)))
+
+
+def _run_all(cfg: Config, out_dir: Path, *, plots: bool, echo: Callable[[str], None]) -> dict[str, Any]:
     multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
     scenarios: dict[RobotSpec, Scenario] = {}
     result: dict[str, Any] = {"config": cfg.to_dict(), "bounds": {}, "model_pair": {}, "runs": []}

@@ -124,8 +124,11 @@ def _check_address(address: str) -> None:
         )
 
 
-def dask_executor(address: str, *, timeout: float = 10.0):
+def dask_executor(address: str, *, timeout: float = 10.0, quiet: bool = False):
     """A client of the Dask scheduler at ``address`` and its executor.
+
+    With ``quiet``, Dask's and tornado's own log records (reconnection attempts, their
+    tracebacks) are silenced: the caller reports a lost scheduler itself, in one line (the CLI does).
 
     Raises:
         SimulationError: Dask is not installed, the address is malformed, or nothing answers.
@@ -135,6 +138,12 @@ def dask_executor(address: str, *, timeout: float = 10.0):
         import distributed
     except ImportError:
         raise SimulationError("--scheduler needs Dask's distributed: pip install rptc-pin[dask]") from None
+    if quiet:
+        import logging
+
+        for name in ["distributed", "tornado", *logging.root.manager.loggerDict]:
+            if name.split(".")[0] in ("distributed", "tornado"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     try:
         client = distributed.Client(address, timeout=f"{timeout:g}s")
     except Exception as exc:  # noqa: BLE001 - Dask raises OSError, TimeoutError, ValueError, ...

@@ -131,6 +131,7 @@ def sweep(
         done = store.load_records(samples_path, fp)
         _check_states(done, samples_path, seed, limits, header["velocity_box"])
         todo = [i for i in range(samples) if i not in done]
+        echo(f"rptc-pin: sweep {cfg.name}/{run.label}: {samples} initial states → {out_dir}")
         if len(done):
             echo(f"rptc-pin: resuming {out_dir}: {samples - len(todo)}/{samples} samples already done")
 
@@ -298,9 +299,9 @@ def _run_chunks(parts, ex, pool, window, done, samples_path: Path, fp: str, *, d
             except Exception as exc:
                 if owned:  # our own code failed: the traceback is a bug report
                     raise
-                msg = " ".join(str(exc).split()) or type(exc).__name__
+                msg, kind = " ".join(str(exc).split()), type(exc).__name__
                 raise SimulationError(
-                    f"the executor failed during the sweep ({type(exc).__name__}: {msg}); "
+                    f"the executor failed during the sweep ({kind if msg in ('', kind) else f'{kind}: {msg}'}); "
                     f"the {len(new)} records completed are kept in '{samples_path}': run the same sweep again "
                     "to resume"
                 ) from None
