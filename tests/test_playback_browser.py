@@ -1,12 +1,13 @@
 """The exported playback page in a real browser: headless Chromium, WebGL through SwiftShader.
 
-Each page is opened from ``file://`` with the network features of Chromium turned off; the
-test takes a screenshot and reads the browser's console log (``--enable-logging=stderr``):
+Each page is opened from ``file://`` with the network features of Chromium turned off, and
+driven through the DevTools protocol (``--remote-debugging-pipe``): the test waits for the
+page's own marker, not for a time budget, so that it holds on a loaded machine:
 
-* the page's own boot script logs ``RPTC-PLAYBACK-READY … remote_loads=0`` once the scene is
-  drawn (so a missing line means the log scan itself would be blind: the test fails), any
-  uncaught error shows as ``Uncaught …`` (Chromium's wording) and ``RPTC-PLAYBACK-ERROR``, and
-  every ``console.error`` is tagged ``RPTC-CONSOLE-ERROR``;
+* the page's boot script logs ``RPTC-PLAYBACK-READY … remote_loads=0`` once the scene is
+  drawn (so a missing line means the log scan itself would be blind: the test fails); the
+  screenshot is taken after that line. Any uncaught error shows as ``Uncaught …`` and
+  ``RPTC-PLAYBACK-ERROR``, and every ``console.error`` is tagged ``RPTC-CONSOLE-ERROR``;
 * the screenshot is compared with that of the same page with the robots removed (same camera,
   grid and background): the robot must change a good share of the pixels, spread over the
   view, and its solid parts (not only the 1-pixel lines) must show in their colours.
@@ -17,9 +18,14 @@ Chromium is required: without it the test fails (it is not skipped). Debian's pa
 
 from __future__ import annotations
 
+import base64
+import contextlib
+import json
 import os
+import select
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import matplotlib.image
@@ -49,12 +55,19 @@ CHROMIUM_FLAGS = (
     "--no-first-run",
     "--hide-scrollbars",
     "--mute-audio",
-    "--enable-logging=stderr",
-    "--v=0",
     "--window-size=800,600",
-    "--virtual-time-budget=100",  # [ms] of page time: a few frames after load
+    "--remote-debugging-pipe",  # the DevTools protocol on fds 3 (in) and 4 (out)
 )
-TIMEOUT = 120  # [s] per browser run
+# Pause the animation at t = 0 and resolve once that frame is drawn (two animation frames).
+FIRST_FRAME_JS = """
+new Promise(function (done) {
+  var a = window.viewer.animator;
+  if (a) { a.pause(); a.seek(0); }
+  window.viewer.set_dirty();
+  requestAnimationFrame(function () { requestAnimationFrame(function () { done(true); }); });
+})
+"""
+TIMEOUT = 180  # [s] per page, until its ready marker: generous, it is a deadline, not a wait
 LEGEND = (slice(0, 150), slice(0, 320))  # rows, columns of the legend box (masked)
 
 
@@ -83,43 +96,133 @@ def empty_twin(page: Path, out: Path) -> Path:
     return out
 
 
-def screenshots(chromium: str, pages: dict[str, Path], tmp: Path) -> dict[str, tuple]:
-    """Open every page in its own headless Chromium, in parallel: {name: (image, log)}."""
-    procs = {}
-    env = dict(os.environ, LANG="C")
-    for name, page in pages.items():
-        png = tmp / f"{name}.png"
-        cmd = [
-            chromium,
-            *CHROMIUM_FLAGS,
-            f"--user-data-dir={tmp / ('profile-' + name)}",
-            f"--screenshot={png}",
-            page.resolve().as_uri(),
-        ]
-        procs[name] = (
-            subprocess.Popen(
-                cmd,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-                errors="replace",
-                env=env,
-            ),
-            png,
-        )
-    out = {}
-    for name, (proc, png) in procs.items():
+class DevTools:
+    """A minimal client of Chromium's DevTools protocol over ``--remote-debugging-pipe``
+    (NUL-terminated JSON messages; fd 3 carries commands to the browser, fd 4 its replies)."""
+
+    def __init__(self, chromium: str, profile: Path) -> None:
+        to_browser_r, self._w = os.pipe()
+        self._r, from_browser_w = os.pipe()
+
+        def fds() -> None:  # in the child: the pipes on fds 3 and 4 (inheritable; the others
+            os.dup2(to_browser_r, 3)  # are close-on-exec, as every fd Python opens)
+            os.dup2(from_browser_w, 4)
+
+        self.proc = subprocess.Popen(
+            [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "about:blank"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            preexec_fn=fds, close_fds=False, env=dict(os.environ, LANG="C"),
+        )  # fmt: skip
+        os.close(to_browser_r)
+        os.close(from_browser_w)
+        self._buf = b""
+        self._id = 0
+        self.events: list[dict] = []
+
+    def _message(self, deadline: float) -> dict:
+        while b"\0" not in self._buf:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                raise TimeoutError("no message from chromium")
+            chunk = os.read(self._r, 1 << 20)
+            if not chunk:
+                raise RuntimeError("chromium closed the DevTools pipe")
+            self._buf += chunk
+        raw, self._buf = self._buf.split(b"\0", 1)
+        return json.loads(raw)
+
+    def call(self, method: str, params: dict | None = None, session: str | None = None,
+             timeout: float = TIMEOUT) -> dict:  # fmt: skip
+        self._id += 1
+        msg = {"id": self._id, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            reply = self._message(deadline)
+            if reply.get("id") == self._id:
+                assert "error" not in reply, (method, reply["error"])
+                return reply.get("result", {})
+            self.events.append(reply)
+
+    def wait_event(self, accept, timeout: float = TIMEOUT) -> dict:
+        """The first event (seen or to come) for which ``accept(event)`` is true."""
+        for e in self.events:
+            if accept(e):
+                return e
+        deadline = time.monotonic() + timeout
+        while True:
+            e = self._message(deadline)
+            self.events.append(e)
+            if accept(e):
+                return e
+
+    def close(self) -> str:
+        """Stop the browser; returns its stderr."""
+        with contextlib.suppress(OSError):
+            os.close(self._w)
+        os.close(self._r)
+        self.proc.terminate()
         try:
-            log, _ = proc.communicate(timeout=TIMEOUT)
+            _, err = self.proc.communicate(timeout=30)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            log, _ = proc.communicate()
-            pytest.fail(f"chromium did not finish {name} within {TIMEOUT} s:\n{log[-3000:]}")
-        assert proc.returncode == 0, f"chromium failed on {name}:\n{log[-3000:]}"
-        assert png.exists(), f"chromium wrote no screenshot of {name}:\n{log[-3000:]}"
-        out[name] = (matplotlib.image.imread(png)[..., :3], log)
-    return out
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return err.decode(errors="replace")
+
+
+def _console_lines(events: list[dict]) -> list[str]:
+    """The page's console and uncaught errors as ``:CONSOLE`` lines (Chromium's log wording)."""
+    lines = []
+    for e in events:
+        if e.get("method") == "Runtime.consoleAPICalled":
+            args = e["params"]["args"]
+            lines.append(":CONSOLE " + " ".join(str(a.get("value", a.get("description", ""))) for a in args))
+        elif e.get("method") == "Runtime.exceptionThrown":
+            d = e["params"]["exceptionDetails"]
+            lines.append(":CONSOLE Uncaught " + str(d.get("exception", {}).get("description", d.get("text"))))
+    return lines
+
+
+def _is_ready(e: dict) -> bool:
+    if e.get("method") == "Runtime.exceptionThrown":
+        return True  # fail fast: the marker will not come
+    if e.get("method") != "Runtime.consoleAPICalled":
+        return False
+    return any("RPTC-PLAYBACK-READY" in str(a.get("value", "")) for a in e["params"]["args"])
+
+
+def screenshot(chromium: str, page: Path, tmp: Path, name: str) -> tuple[np.ndarray, str]:
+    """Open ``page``, wait for its ready marker, take a screenshot: (image (H, W, 3), console log)."""
+    cdp = DevTools(chromium, tmp / f"profile-{name}")
+    try:
+        target = cdp.call("Target.createTarget", {"url": "about:blank"})["targetId"]
+        session = cdp.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+        cdp.call("Emulation.setDeviceMetricsOverride",
+                 {"width": 800, "height": 600, "deviceScaleFactor": 1, "mobile": False}, session)  # fmt: skip
+        cdp.call("Runtime.enable", {}, session)
+        cdp.call("Page.enable", {}, session)
+        cdp.call("Page.navigate", {"url": page.resolve().as_uri()}, session)
+        try:
+            cdp.wait_event(_is_ready)
+        except TimeoutError:
+            pytest.fail(f"{name}: no ready marker within {TIMEOUT} s:\n" + "\n".join(_console_lines(cdp.events)))
+        # the animation plays on in real time: show its first frame, whatever the machine's load
+        cdp.call("Runtime.evaluate", {"expression": FIRST_FRAME_JS, "awaitPromise": True}, session)
+        png = base64.b64decode(cdp.call("Page.captureScreenshot", {"format": "png"}, session)["data"])
+    finally:
+        err = cdp.close()
+    path = tmp / f"{name}.png"
+    path.write_bytes(png)
+    log = "\n".join(_console_lines(cdp.events))
+    assert png, f"chromium took no screenshot of {name}:\n{err[-3000:]}"
+    return matplotlib.image.imread(path)[..., :3], log
+
+
+def screenshots(chromium: str, pages: dict[str, Path], tmp: Path) -> dict[str, tuple]:
+    """Every page in its own headless Chromium, one after the other: {name: (image, log)}."""
+    return {name: screenshot(chromium, page, tmp, name) for name, page in pages.items()}
 
 
 def console(log: str) -> list[str]:
