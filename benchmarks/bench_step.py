@@ -9,7 +9,7 @@ their ratio (median over repetitions). The floor is what no Python simulator can
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step), called back to back on preallocated arrays. Then the batched throughput
 (``rptc_pin.batch.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
-the throughput of a real Panda sweep (``rptc_pin.sweep.sweep``, its own ``traj_steps_per_s``),
+the throughput of a real Panda sweep (``rptc_pin.sweep``, its own ``traj_steps_per_s``),
 the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
 
 The machine may be shared: each number is a median over repetitions, the floor is re-measured

@@ -123,64 +123,86 @@ def sweep(
     run = pick_run(cfg, run_label)
     spec = pick_robot(cfg, run, robot)
     header, limits = _plan(cfg, run, spec, seed, velocity_box, samples, batch)
-    fp = header["fingerprint"]
     out_dir = Path(out_dir)
-    samples_path = out_dir / store.SAMPLES_FILE
     with locked(out_dir):
-        store.check_header(out_dir, header)
-        done = store.load_records(samples_path, fp)
-        _check_states(done, samples_path, seed, limits, header["velocity_box"])
+        done = _resume(out_dir, header, limits, samples, echo)
         todo = [i for i in range(samples) if i not in done]
-        echo(f"rptc-pin: sweep {cfg.name}/{run.label}: {samples} initial states → {out_dir}")
-        if len(done):
-            echo(f"rptc-pin: resuming {out_dir}: {samples - len(todo)}/{samples} samples already done")
-
         t_start = time.perf_counter()
         pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch)
-        pool_start_s = time.perf_counter() - t_start if pool is not None else None
+        timing = {"setup_s": setup_s, "pool_start_s": time.perf_counter() - t_start if pool is not None else None}
         tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=limits[0], upper=limits[1],
                            velocity_box=header["velocity_box"], scenario=scenario)  # fmt: skip
         parts = chunks(tasks, size)
         ex = executor if executor is not None else pool
-        if executor_name is None:
-            executor_name = "serial" if ex is None else type(ex).__name__
-            executor_name = f"ProcessPoolExecutor({nproc})" if pool is not None else executor_name
-        window = 4 * nproc if executor is None else 1024  # chunks in flight
-
         t0 = time.perf_counter()
-        new = _run_chunks(parts, ex, pool, window, done, samples_path, fp, desc=f"sweep {cfg.name}/{run.label}",
+        new = _run_chunks(parts, ex, pool, 4 * nproc if executor is None else 1024, samples - len(todo),
+                          out_dir / store.SAMPLES_FILE, header["fingerprint"], desc=f"sweep {cfg.name}/{run.label}",
                           total=samples, progress=progress, owned=executor is None)  # fmt: skip
-        wall = time.perf_counter() - t0
-
-        recs = [done[i] for i in range(samples)]
-        steps_now = sum(int(r["steps"] or 0) for r in new)
-        sim_wall = sum(float(r["sim_wall_s"] or 0.0) for r in new)
-        rate = steps_now / wall if new and wall > 0 else None
-        result: dict[str, Any] = {
-            "sweep": {k: header[k] for k in _DESCRIBE},
-            "samples": recs,
-            **summarize(recs, tc=header["Tc"]),
-            "traj_steps_per_s": rate,
-            "timing": {
-                "executor": executor_name,
-                "samples_run": len(new),
-                "samples_resumed": samples - len(todo),
-                "batch": size,
-                "chunks": len(parts),
-                "setup_s": setup_s,
-                "pool_start_s": pool_start_s,
-                "wall_s": wall,
-                "total_s": time.perf_counter() - t_start,
-                "steps": steps_now,
-                "traj_steps_per_s": rate,
-                "steps_per_s_per_worker": steps_now / sim_wall if sim_wall > 0 else None,
-            },
-        }
+        timing.update(
+            executor=executor_name or _describe(ex, nproc),
+            batch=size, chunks=len(parts), wall_s=time.perf_counter() - t0, total_s=time.perf_counter() - t_start,
+        )  # fmt: skip
+        by_index = {**done, **{r["index"]: r for r in new}}
+        recs = [by_index[i] for i in range(samples)]
+        result = _result(header, recs, new, timing)
         write_json(out_dir / store.RESULT_FILE, result)
         if plots:
             title = f"{cfg.name}/{run.label}: {samples} initial states, {vbox_text(header['velocity_box'])}"
             save_sweep_figures(recs, out_dir, tc=header["Tc"], duration=cfg.duration, title=title)
     return result
+
+
+def _describe(ex, nproc: int) -> str:
+    if ex is None:
+        return "serial"
+    return f"ProcessPoolExecutor({nproc})" if isinstance(ex, cf.ProcessPoolExecutor) else type(ex).__name__
+
+
+def _resume(out_dir: Path, header: dict[str, Any], limits, samples: int, echo) -> dict[int, dict[str, Any]]:
+    """Write or check the header, and return the records of this sweep already on disk (every
+    one starting where this sweep's seed puts its sample)."""
+    store.check_header(out_dir, header)
+    path = out_dir / store.SAMPLES_FILE
+    done = store.load_records(path, header["fingerprint"])
+    for i, rec in done.items():
+        q0, v0 = sample_state(header["seed"], i, limits[0], limits[1], header["velocity_box"])
+        if rec.get("q0") != q0.tolist() or rec.get("v0") != v0.tolist():
+            raise ResultError(
+                f"'{path}': sample {i} does not start where seed {header['seed']} puts it; "
+                "the file was not written by this sweep"
+            )
+    echo(f"rptc-pin: sweep {header['config']}/{header['run']}: {samples} initial states → {out_dir}")
+    if done:
+        echo(f"rptc-pin: resuming {out_dir}: {sum(i < samples for i in done)}/{samples} samples already done")
+    return done
+
+
+def _result(header: dict[str, Any], recs: list[dict], new: list[dict], timing: dict[str, Any]) -> dict[str, Any]:
+    """The content of sweep.json: the sweep, its records, their summary and the timing."""
+    steps_now = sum(int(r["steps"] or 0) for r in new)
+    sim_wall = sum(float(r["sim_wall_s"] or 0.0) for r in new)
+    wall = timing["wall_s"]
+    rate = steps_now / wall if new and wall > 0 else None
+    return {
+        "sweep": {k: header[k] for k in _DESCRIBE},
+        "samples": recs,
+        **summarize(recs, tc=header["Tc"]),
+        "traj_steps_per_s": rate,
+        "timing": {
+            "executor": timing["executor"],
+            "samples_run": len(new),
+            "samples_resumed": len(recs) - len(new),
+            "batch": timing["batch"],
+            "chunks": timing["chunks"],
+            "setup_s": timing["setup_s"],
+            "pool_start_s": timing["pool_start_s"],
+            "wall_s": wall,
+            "total_s": timing["total_s"],
+            "steps": steps_now,
+            "traj_steps_per_s": rate,
+            "steps_per_s_per_worker": steps_now / sim_wall if sim_wall > 0 else None,
+        },
+    }
 
 
 def _check_counts(*, samples, seed, workers, batch) -> None:
@@ -226,16 +248,6 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
     return header, (lower, upper)
 
 
-def _check_states(done: dict[int, dict], path: Path, seed: int, limits, vb) -> None:
-    """Every record on disk must start where this sweep's seed puts its sample."""
-    for i, rec in done.items():
-        q0, v0 = sample_state(seed, i, limits[0], limits[1], vb)
-        if rec.get("q0") != q0.tolist() or rec.get("v0") != v0.tolist():
-            raise ResultError(
-                f"'{path}': sample {i} does not start where seed {seed} puts it; the file was not written by this sweep"
-            )
-
-
 def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch):
     """Start the default process pool (unless an executor is given or one process does), then
     build the scenario here while the workers start. Returns (pool or None, its processes, chunk
@@ -266,12 +278,12 @@ def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch
     return pool, nproc, size, setup_s, scenario
 
 
-def _run_chunks(parts, ex, pool, window, done, samples_path: Path, fp: str, *, desc, total, progress, owned):
+def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: str, *, desc, total, progress, owned):
     """Run the chunks, appending each record to the JSONL file as its chunk completes; returns
     the new records. On any failure the records completed are on disk and the pool is stopped."""
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=total, initial=len(done), desc=desc, unit="run", file=sys.stderr,
+    bar = tqdm(total=total, initial=resumed, desc=desc, unit="run", file=sys.stderr,
                disable=not _show_progress(progress), dynamic_ncols=True)  # fmt: skip
     new: list[dict[str, Any]] = []
     ok = False
@@ -281,7 +293,6 @@ def _run_chunks(parts, ex, pool, window, done, samples_path: Path, fp: str, *, d
             def on_done(rec: dict[str, Any]) -> None:
                 store.append_record(fh, rec)
                 new.append(rec)
-                done[rec["index"]] = rec
                 bar.update(1)
                 if rec["diverged"]:
                     bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")

@@ -345,7 +345,7 @@ def load_batch_kernel(batch: int = 2) -> None:
     (nothing runs): for states given as C-ordered (m, n) arrays or as strided views of wider ones
     (what :mod:`rptc_pin.batch` passes), on logs laid out as batch_law's (numba types a
     time-major buffer as C-ordered for B = 1 and as strided for B ≥ 2). Sweep workers call it
-    when they start (:func:`rptc_pin.sweep.sweep`), so their first chunk does not pay it."""
+    when they start (:func:`rptc_pin.sweep`), so their first chunk does not pay it."""
     L = batch_buffer(min(batch, 2), 2, 2)  # (T = 1 would be C-ordered for any B)
     M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
     for Q in (np.zeros((1, 1)), np.zeros((2, 2, 1))[:, 0]):
