@@ -221,6 +221,21 @@ def _cmd_export_html(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- sweep
 
 
+def _count(text: str) -> int:
+    """An integer option that may be written as ``1e9`` (its value must be integral)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not x.is_integer():
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
+    return int(x)
+
+
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``rptc-pin sweep`` to an argparse sub-parser collection; returns the sub-parser."""
     from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX
@@ -230,19 +245,19 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     )
     sp.add_argument("target", metavar="CONFIG_OR_ROBOT",
                     help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)")
-    sp.add_argument("--samples", type=int, required=True, metavar="N", help="number of initial states")
+    sp.add_argument("--samples", type=_count, required=True, metavar="N", help="number of initial states")
     sp.add_argument("--run", default=None, metavar="LABEL", help="which run of the config (default the first)")
-    sp.add_argument("--workers", type=int, default=None, metavar="W",
+    sp.add_argument("--workers", type=_count, default=None, metavar="W",
                     help="processes of the local pool (default: all CPUs; 1 = serial in this process)")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run on an existing Dask cluster, e.g. tcp://host:8786 (pip install rptc-pin[dask])")
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
-    sp.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the initial states (default 0)")
+    sp.add_argument("--seed", type=_count, default=0, metavar="S", help="seed of the initial states (default 0)")
     sp.add_argument("--out", default=None, metavar="DIR",
                     help="result directory (default results/<config>-sweep-<run>/); rerun to resume")
     sp.add_argument("--velocity-box", type=float, default=DEFAULT_VELOCITY_BOX, metavar="V",
                     help=f"v0 uniform in [-V, V] rad/s (default {DEFAULT_VELOCITY_BOX:g}; 0 = at rest)")
-    sp.add_argument("--batch", type=int, default=None, metavar="B",
+    sp.add_argument("--batch", type=_count, default=None, metavar="B",
                     help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
                     "has a batched law, e.g. rptc, else 1; results do not depend on it)")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -314,8 +329,8 @@ def _parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bounds", help="sample the bounds γ1, γ2 of M⁻¹ and M0, σ of eqs. (14)-(17)")
     robot_args(sp)
-    sp.add_argument("--samples", type=int, default=20000, help="uniform postures (default 20000)")
-    sp.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    sp.add_argument("--samples", type=_count, default=20000, help="uniform postures (default 20000)")
+    sp.add_argument("--seed", type=_count, default=0, help="sampler seed (default 0)")
     sp.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
                     help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)")
     sp.add_argument("--uncertainty", type=float, default=0.0, metavar="P",

@@ -259,7 +259,7 @@ def test_a_run_leaves_no_temporary_file(tmp_path, capsys):
         (["run", str(CONFIG), "--duration", "1e9"], "RK4 steps per run"),
         (["run", str(CONFIG), "--duration", "9e6"], "needs about"),  # 9e9 samples: > 1 TB
         (["run", str(CONFIG), "--duration", "0.0005"], "shorter than dt"),
-        (["sweep", str(CONFIG), "--samples", "1000000000", "--duration", "1"], "records"),
+        (["sweep", str(CONFIG), "--samples", "1e9", "--duration", "1"], "records"),
         (["sweep", str(CONFIG), "--samples", "4", "--duration", "1e9"], "RK4 steps per run"),
         (["sweep", str(CONFIG), "--samples", "4", "--duration", "0.0005"], "shorter than dt"),
     ],
