@@ -30,6 +30,7 @@ __all__ = ["LOCK_FILE", "atomic_write", "check_writable", "is_empty", "locked", 
 
 LOCK_FILE = ".rptc-pin.lock"
 
+_NO_LOCKS = (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL)
 _HELD: dict[str, list] = {}  # resolved folder -> [open lock file, depth]
 
 
@@ -91,12 +92,13 @@ def locked(path: str | Path) -> Iterator[Path]:
     try:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:
-        fh.close()
-        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-            raise ResultError(
-                f"'{path}' is in use by another rptc-pin process; wait for it to finish or choose another --out"
-            ) from None
-        raise ResultError(f"cannot lock '{path}': {_one_line(exc)}") from None
+        if exc.errno not in _NO_LOCKS:  # a file system without locks (some NFS): go on unlocked
+            fh.close()
+            if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise ResultError(
+                    f"'{path}' is in use by another rptc-pin process; wait for it to finish or choose another --out"
+                ) from None
+            raise ResultError(f"cannot lock '{path}': {_one_line(exc)}") from None
     _HELD[key] = [fh, 1]
     try:
         yield path
