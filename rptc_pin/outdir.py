@@ -6,6 +6,7 @@
   one's. The lock is released by the kernel when the process ends, however it ends; the lock
   file itself stays (an empty file; deleting it would let two processes lock two inodes).
   Within one process the lock is re-entrant (``run`` locks, then its report and HTML export).
+  On a file system without locks (some NFS mounts) the folder is used unlocked.
 * :func:`atomic_write` writes a file through a temporary sibling and ``os.replace``: readers
   see the old file or the new one, never half of one, and a failure (full disk, Ctrl-C) leaves
   no temporary file behind.
