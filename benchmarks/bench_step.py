@@ -8,7 +8,7 @@ Per robot (paper_2dof, ur5, panda): µs per control step of the real simulator
 their ratio (median over repetitions). The floor is what no Python simulator can beat: one
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step), called back to back on preallocated arrays. Then the batched throughput
-(``rptc_pin.batch.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
+(``rptc_pin.runner.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
 the throughput of a real Panda sweep (``rptc_pin.sweep.sweep``, its own ``traj_steps_per_s``),
 the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
 
@@ -33,11 +33,11 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin.batch import default_threads, run_batch  # noqa: E402
+from rptc_pin._simulate import default_threads  # noqa: E402
 from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
-from rptc_pin.runner import build_scenario, initial_state, run_one  # noqa: E402
+from rptc_pin.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
 from rptc_pin.sweep import DEFAULT_BATCH  # noqa: E402
 
 TABLE1 = {

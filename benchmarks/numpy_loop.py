@@ -2,7 +2,7 @@
 
     python benchmarks/numpy_loop.py
 
-Not used by rptc-pin. Same closed loop as :func:`rptc_pin.simulate.simulate` for RPTC (RK4,
+Not used by rptc-pin. Same closed loop as :func:`rptc_pin.simulate` for RPTC (RK4,
 zero-order hold, saturation as in the benchmark scenarios, no disturbance; q, q̇, u logged), but
 every piece of elementwise work is numpy on preallocated buffers with ``out=`` (no allocation
 beyond what Pinocchio returns): the RK4 stage states are rows of one (4, 3n) array
@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_step import floor_us, scenario  # noqa: E402
 
+from rptc_pin import simulate  # noqa: E402
 from rptc_pin.controllers import ControllerContext, make_controller  # noqa: E402
 from rptc_pin.runner import initial_state  # noqa: E402
-from rptc_pin.simulate import simulate  # noqa: E402
 
 
 def numpy_loop(plant, ctrl, q_d, v_d, a_d, q0, v0, dt, lim=None):

@@ -9,18 +9,14 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import sys
-import types
 from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
 # name -> submodule: imported when first used (PEP 562), so that ``import rptc_pin.cli`` (the
 # console script) is light and a Ctrl-C while the heavy modules load (numba, Pinocchio) reaches
-# the CLI's handler instead of printing a traceback
+# the CLI's handler instead of printing a traceback. (``sweep`` joins when the sweep package lands.)
 _EXPORTS = {
-    "run_batch": "batch",
-    "simulate_batch": "batch",
     "InertiaBounds": "bounds",
     "compute_bounds": "bounds",
     "Config": "config",
@@ -31,6 +27,15 @@ _EXPORTS = {
     "ControllerContext": "controllers",
     "Reference": "controllers",
     "make_controller": "controllers",
+    "CompiledLaw": "controllers.base",
+    "SampledReference": "controllers.base",
+    "StateViews": "controllers.base",
+    "BandLimitedNoise": "disturbances",
+    "Disturbance": "disturbances",
+    "NoDisturbance": "disturbances",
+    "PaperDisturbance": "disturbances",
+    "Sinusoids": "disturbances",
+    "make_disturbance": "disturbances",
     "BoundsError": "errors",
     "ConfigError": "errors",
     "DivergenceError": "errors",
@@ -43,21 +48,39 @@ _EXPORTS = {
     "ModelPair": "model_pair",
     "make_model_pair": "model_pair",
     "scale_model": "model_pair",
+    "export_html": "playback",
     "Robot": "robot",
     "bundled_robot_names": "robot",
     "load_robot": "robot",
+    "run_batch": "runner",
     "run_config": "runner",
     "run_one": "runner",
-    "simulate": "simulate",
+    "simulate": "_simulate",
+    "PaperExp": "trajectories",
+    "PaperSine": "trajectories",
+    "PointToPoint": "trajectories",
+    "Sinusoid": "trajectories",
+    "Trajectory": "trajectories",
+    "make_trajectory": "trajectories",
 }
 
 __all__ = [
-    "CONTROLLERS",
     "BoundsError",
+    "CONTROLLERS",
+    "CompiledLaw",
     "Config",
     "ConfigError",
     "Controller",
     "ControllerContext",
+    "BandLimitedNoise",
+    "Disturbance",
+    "NoDisturbance",
+    "PaperDisturbance",
+    "PaperExp",
+    "PaperSine",
+    "PointToPoint",
+    "Sinusoid",
+    "Sinusoids",
     "DivergenceError",
     "InertiaBounds",
     "ModelPair",
@@ -66,39 +89,29 @@ __all__ = [
     "Robot",
     "RobotLoadError",
     "RptcError",
+    "SampledReference",
     "SimLog",
     "SimulationError",
+    "StateViews",
+    "Trajectory",
     "__version__",
     "bundled_robot_names",
     "compute_bounds",
     "compute_metrics",
     "config_from_dict",
+    "export_html",
     "load_config",
     "load_robot",
     "make_controller",
+    "make_disturbance",
     "make_model_pair",
+    "make_trajectory",
     "run_batch",
     "run_config",
     "run_one",
     "scale_model",
     "simulate",
-    "simulate_batch",
 ]
-
-
-class _Package(types.ModuleType):
-    """This package's module type. An exported name that is also a submodule's (``simulate``)
-    stays the export: importing the submodule rptc_pin.simulate would otherwise rebind
-    ``rptc_pin.simulate`` to the module (the eager ``from .simulate import simulate`` used to
-    win by running after it)."""
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in _EXPORTS and isinstance(value, types.ModuleType):
-            return  # the export is found by __getattr__ below
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str):
@@ -117,10 +130,19 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
-    from .batch import run_batch, simulate_batch
+    from ._simulate import simulate
     from .bounds import InertiaBounds, compute_bounds
     from .config import Config, config_from_dict, load_config
     from .controllers import CONTROLLERS, Controller, ControllerContext, Reference, make_controller
+    from .controllers.base import CompiledLaw, SampledReference, StateViews
+    from .disturbances import (
+        BandLimitedNoise,
+        Disturbance,
+        NoDisturbance,
+        PaperDisturbance,
+        Sinusoids,
+        make_disturbance,
+    )
     from .errors import (
         BoundsError,
         ConfigError,
@@ -133,6 +155,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
     from .log import SimLog
     from .metrics import compute_metrics
     from .model_pair import ModelPair, make_model_pair, scale_model
+    from .playback import export_html
     from .robot import Robot, bundled_robot_names, load_robot
-    from .runner import run_config, run_one
-    from .simulate import simulate
+    from .runner import run_batch, run_config, run_one
+    from .trajectories import PaperExp, PaperSine, PointToPoint, Sinusoid, Trajectory, make_trajectory

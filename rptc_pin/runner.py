@@ -13,23 +13,23 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._simulate import simulate
 from .bounds import InertiaBounds, compute_bounds
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import make_disturbance
-from .errors import ResultError
+from .errors import ResultError, SimulationError
 from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
-from .simulate import simulate
 from .trajectories import make_trajectory
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "build_scenario",
     "default_config",
     "prepare_out_dir",
+    "run_batch",
     "run_config",
     "run_one",
     "write_json",
@@ -149,9 +150,9 @@ def run_one(
 
 
 def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
-    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate` and
-    :func:`rptc_pin.batch.simulate_batch` alike): duration [s] (default ``cfg.duration``), dt
-    [s], RK4 substeps, the disturbance and the effort limits."""
+    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
+    initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
+    disturbance and the effort limits."""
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
@@ -159,6 +160,54 @@ def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
     }
+
+
+def run_batch(
+    cfg: Config,
+    run: RunSpec,
+    sc: Scenario,
+    *,
+    q0s: np.ndarray,
+    v0s: np.ndarray | None = None,
+    labels: Sequence[str] | None = None,
+    duration: float | None = None,
+    num_threads: int | None = None,
+) -> list[SimLog]:
+    """:func:`run_one` for B initial states of one run, stepped together.
+
+    Args:
+        cfg: the :class:`~rptc_pin.config.Config`.
+        run: the :class:`~rptc_pin.config.RunSpec` (controller and parameters).
+        sc: the :class:`Scenario` of the robot.
+        q0s, v0s: initial states, (B, n) [rad] and (B, n) [rad/s] (v0s defaults to the run's v0).
+        labels: one label per sample (default ``<run label>-<b>``).
+        duration: overrides ``cfg.duration``.
+        num_threads: threads of Pinocchio's batched calls (default: the usable cores).
+
+    Returns:
+        B logs with the meta of ``run_one`` (plus ``meta["batch"]``); sample b equals
+        ``run_one(cfg, run, sc, label=labels[b], q0=q0s[b], v0=v0s[b], duration=duration)``.
+    """
+    Q0 = np.atleast_2d(np.asarray(q0s, dtype=float))
+    B = Q0.shape[0]
+    if v0s is None:
+        V0 = np.tile(initial_state(run, sc)[1], (B, 1))
+    else:
+        V0 = np.atleast_2d(np.asarray(v0s, dtype=float))
+    labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
+    if len(labels) != B:
+        raise SimulationError(f"{len(labels)} labels for {B} initial states")
+    first, base = build_controller(run, sc)  # exactly what run_one builds
+    if type(first).has_batched_law():
+        controllers: Controller | list[Controller] = first
+    else:
+        ctx, params = first.context, run.params_for(sc.robot.name)
+        controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
+    metas = [{"label": lab, **base} for lab in labels]
+    return simulate(
+        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+    )  # fmt: skip
 
 
 #: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).

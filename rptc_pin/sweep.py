@@ -273,14 +273,14 @@ def run_chunk(tasks: Sequence[SweepTask]) -> list[dict[str, Any]]:
     """Run a chunk of samples of one sweep together and return their records, in order.
 
     A chunk of one is :func:`run_sample`; a larger one goes through
-    :func:`rptc_pin.batch.run_batch` with one thread (the parallelism is across processes),
+    :func:`rptc_pin.runner.run_batch` with one thread (the parallelism is across processes),
     whose samples equal their single runs to the last bit, so the records are those of
     :func:`run_sample` (only ``sim_wall_s`` differs: the batch's wall time divided by its size).
     """
     tasks = list(tasks)
     if len(tasks) == 1:
         return [run_sample(tasks[0])]
-    from .batch import run_batch
+    from .runner import run_batch
 
     cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
     logs = run_batch(
@@ -339,16 +339,13 @@ def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
 
 
 def has_batch_law(controller: str) -> bool:
-    """Whether the controller registered as ``controller`` has a batched law that
-    :func:`rptc_pin.batch.run_batch` uses (as :func:`rptc_pin.simulate._fast_path`, on the
-    class): only then do chunks of more than one sample run faster than single runs."""
+    """Whether the controller registered as ``controller`` has a batched compiled law
+    (:meth:`~rptc_pin.controllers.base.Controller.has_batched_law`): only then do chunks of more
+    than one sample run faster than single runs."""
     from .controllers import CONTROLLERS
 
     cls = CONTROLLERS.get(controller)
-    if cls is None or not callable(getattr(cls, "batch_law", None)):
-        return False
-    owner = next((c for c in cls.__mro__ if "batch_law" in c.__dict__), None)
-    return owner is not None and cls.compute_torque is owner.compute_torque
+    return cls is not None and cls.has_batched_law()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -795,9 +792,9 @@ def _worker_init(controller: str) -> None:
     parent answers it by stopping the pool (:func:`_stop_pool`) after saving what completed."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        from .batch import _load_batch_kernels
+        from ._simulate import load_kernels
 
-        _load_batch_kernels()
+        load_kernels()
         if controller == "rptc":
             from .controllers.rptc import load_batch_kernel
 
@@ -903,7 +900,7 @@ def sweep(
         plots: write the two figures.
         executor_name: how to describe ``executor`` in sweep.json (default its class name).
         echo: where to print notes (default stderr).
-        batch: samples per task, stepped together by :func:`rptc_pin.batch.run_batch` (one
+        batch: samples per task, stepped together by :func:`rptc_pin.runner.run_batch` (one
             thread per task); the samples still to do are cut into chunks of this size. Default:
             :data:`DEFAULT_BATCH` when the run's controller has a batched law (rptc, rptc_acc), else 1 (one
             :func:`~rptc_pin.runner.run_one` per task); with the default process pool and no

@@ -1,8 +1,8 @@
-"""Batched runs (rptc_pin.batch) reproduce single runs (rptc_pin.simulate) sample by sample.
+"""Batched runs (``simulate`` with q0 (B, n), ``run_batch``) reproduce single runs sample by sample.
 
-The reference is B independent calls of the single-run code path (``run_one`` /
-``simulate``). Tolerance 1e-10 absolute on every logged array (the design makes them equal to
-the last bit: same kernels per row, ABA in the WORLD convention in both, rnea in both), and the
+The reference is B independent single runs (``run_one`` / ``simulate`` with q0 (n,)).
+Tolerance 1e-10 absolute on every logged array (the design makes them equal to the last bit:
+one loop, the same kernels per row, ABA in the WORLD convention in both, rnea in both), and the
 meta must be identical except the wall time and the batch's own entry.
 """
 
@@ -11,14 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin.batch import run_batch, simulate_batch
+from rptc_pin import simulate
 from rptc_pin.config import load_config
 from rptc_pin.controllers import ControllerContext, Reference, make_controller
+from rptc_pin.controllers.base import Controller, Params, SampledReference, StateViews
 from rptc_pin.controllers.pd_gravity import PDGravity, PDGravityParams
 from rptc_pin.disturbances import PaperDisturbance
 from rptc_pin.errors import SimulationError
-from rptc_pin.runner import build_scenario, run_one
-from rptc_pin.simulate import simulate
+from rptc_pin.runner import build_scenario, run_batch, run_one
 
 TOL = 1e-10
 ARRAYS = ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d")
@@ -87,9 +87,7 @@ def test_a_state_beyond_the_limit_stops_only_its_sample(fig9):
     q0s = np.array([[-2.0, 2.5], [0.5, 0.5], [1.0, 1.0]])
     v0s = np.array([[0.0, 0.0], [3e6, 0.0], [0.0, 0.0]])  # |q̇| > STATE_LIMIT after one step
     make = lambda: PDGravity(_context(sc), PDGravityParams(kp=100.0, kd=10.0))  # noqa: E731
-    logs = simulate_batch(
-        sc.pair.true, [make() for _ in range(3)], sc.trajectory, q0=q0s, v0=v0s, duration=0.1
-    )
+    logs = simulate(sc.pair.true, [make() for _ in range(3)], sc.trajectory, q0=q0s, v0=v0s, duration=0.1)
     assert [log.diverged for log in logs] == [False, True, False]
     assert logs[1].meta["reason"].startswith("state")
     assert logs[1].meta["t_fail"] == pytest.approx(1e-3)
@@ -111,8 +109,7 @@ def _context(sc):
     ids=["1-thread", "2-threads", "plain"],
 )
 def test_saturation_disturbance_substeps_and_threads(fig9, threads, plain):
-    """Two RK4 steps per sample, with saturation and the paper's d_r or without either (the
-    single run's shortcut for u as the torque of every stage; the batch always holds)."""
+    """Two RK4 steps per sample, with saturation and the paper's d_r or without either."""
     cfg, sc = fig9
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
     kw = dict(
@@ -124,7 +121,7 @@ def test_saturation_disturbance_substeps_and_threads(fig9, threads, plain):
         meta={"label": "x"},
     )
     q0s = np.array([[-2.0, 2.5], [0.3, -1.0], [1.5, 1.8]])
-    logs = simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, num_threads=threads, **kw)
+    logs = simulate(sc.pair.true, ctrl, sc.trajectory, q0=q0s, num_threads=threads, **kw)
     assert any(log.saturated.any() for log in logs) != plain
     for b, log in enumerate(logs):
         single = make_controller("rptc", _context(sc), cfg.runs[0].params)
@@ -132,7 +129,8 @@ def test_saturation_disturbance_substeps_and_threads(fig9, threads, plain):
 
 
 def test_per_sample_controllers_through_compute_torque(fig9):
-    """A list of controllers (one per sample) runs as single runs, with or without a fast law."""
+    """A list of controllers (one per sample) runs through compute_torque, with or without a
+    compiled law, and gives the single runs."""
     cfg, sc = fig9
     q0s = np.array([[-2.0, 2.5], [0.5, -1.5]])
     kw = dict(duration=0.2, effort_limit=np.array([80.0, 80.0]))
@@ -140,39 +138,47 @@ def test_per_sample_controllers_through_compute_torque(fig9):
         lambda: make_controller("rptc", _context(sc), cfg.runs[0].params),
         lambda: PDGravity(_context(sc), PDGravityParams(kp=100.0, kd=10.0)),
     ):
-        logs = simulate_batch(sc.pair.true, [make(), make()], sc.trajectory, q0=q0s, **kw)
+        logs = simulate(sc.pair.true, [make(), make()], sc.trajectory, q0=q0s, **kw)
         for b, log in enumerate(logs):
             assert_same_log(log, simulate(sc.pair.true, make(), sc.trajectory, q0=q0s[b], **kw))
 
 
-def test_compute_torque_matches_the_fast_law(fig9):
+def _bind(ctrl, traj, T, B):
+    """ctrl's compiled law for B states on the first T samples of traj, and its state buffers."""
+    t = np.arange(T) * 1e-3
+    ref = SampledReference(t, *traj.evaluate(t))
+    W = np.zeros((B, 4, 2 * ctrl.n))  # as a simulator lays its states out: rows of a wider array
+    views = StateViews(W[:, 0, : ctrl.n], W[:, 0, ctrl.n :], np.arange(B, dtype=np.int64))
+    return ctrl.compiled_law(ref, views), ref, views
+
+
+@pytest.mark.parametrize("B", [1, 3])
+def test_compute_torque_matches_the_compiled_law(fig9, B):
     cfg, sc = fig9
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
-    t = np.arange(5) * 1e-3
-    q_d, v_d, a_d = sc.trajectory.evaluate(t)
-    state = np.zeros((2, 2))  # the bound buffers: rows q and q̇
-    step, internals = ctrl.fast_law(q_d, v_d, a_d, state[0], state[1])
+    law, ref, state = _bind(ctrl, sc.trajectory, 5, B)
     rng = np.random.default_rng(3)
     for k in range(5):
-        q, v = rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 2)
-        state[0], state[1] = q, v
-        u_fast = step(k).copy()
-        u = ctrl.compute_torque(float(t[k]), q, v, Reference(q_d[k], v_d[k], a_d[k]))
-        np.testing.assert_array_equal(u, u_fast)
-        np.testing.assert_array_equal(ctrl.internals()["chi"], internals["chi"][k])
-        np.testing.assert_array_equal(ctrl.internals()["w"], internals["w"][k])
+        state.q[:], state.v[:] = rng.uniform(-2, 2, (B, 2)), rng.uniform(-1, 1, (B, 2))
+        assert law.step(k, B) == 0
+        for b in range(B):
+            u = ctrl.compute_torque(float(ref.t[k]), state.q[b], state.v[b], Reference(ref.q[k], ref.v[k], ref.a[k]))
+            np.testing.assert_array_equal(u, law.torque[b])
+            np.testing.assert_array_equal(ctrl.internals()["chi"], law.internals["chi"][b, k])
+            np.testing.assert_array_equal(ctrl.internals()["w"], law.internals["w"][b, k])
 
 
-def test_the_fast_law_refuses_buffers_its_kernel_would_misread(fig9):
+def test_the_compiled_law_refuses_buffers_its_kernel_would_misread(fig9):
     cfg, sc = fig9
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
-    q_d, v_d, a_d = sc.trajectory.evaluate(np.arange(3) * 1e-3)
-    ok = np.zeros(2)
-    for bad in (np.zeros(4)[::2], np.zeros(2, dtype=np.float32), np.zeros(3), [0.0, 0.0]):
+    t = np.arange(3) * 1e-3
+    ref = SampledReference(t, *sc.trajectory.evaluate(t))
+    ok = np.zeros((1, 2))
+    for bad in (np.zeros((1, 4))[:, ::2], np.zeros((1, 2), dtype=np.float32), np.zeros((1, 3))):
         with pytest.raises(ValueError, match="C-contiguous float64"):
-            ctrl.fast_law(q_d, v_d, a_d, bad, ok)
+            ctrl.compiled_law(ref, StateViews(bad, ok, np.zeros(1, dtype=np.int64)))
         with pytest.raises(ValueError, match="C-contiguous float64"):
-            ctrl.fast_law(q_d, v_d, a_d, ok, bad)
+            ctrl.compiled_law(ref, StateViews(ok, bad, np.zeros(1, dtype=np.int64)))
 
 
 def test_bad_batches_are_rejected(fig9):
@@ -181,17 +187,18 @@ def test_bad_batches_are_rejected(fig9):
     rptc = make_controller("rptc", ctx, cfg.runs[0].params)
     pd = PDGravity(ctx, PDGravityParams())
     with pytest.raises(SimulationError, match="q0 must be"):
-        simulate_batch(sc.pair.true, rptc, sc.trajectory, q0=np.zeros(2))
+        simulate(sc.pair.true, rptc, sc.trajectory, q0=np.zeros((2, 3)))
     with pytest.raises(SimulationError, match="v0 must be"):
-        simulate_batch(sc.pair.true, rptc, sc.trajectory, q0=np.zeros((2, 2)), v0=np.zeros((3, 2)))
-    with pytest.raises(SimulationError, match="no batched law"):
-        simulate_batch(sc.pair.true, pd, sc.trajectory, q0=np.zeros((2, 2)))
-    with pytest.raises(SimulationError, match="1 controllers for 2"):
-        simulate_batch(sc.pair.true, [pd], sc.trajectory, q0=np.zeros((2, 2)))
+        simulate(sc.pair.true, rptc, sc.trajectory, q0=np.zeros((2, 2)), v0=np.zeros((3, 2)))
+    with pytest.raises(SimulationError, match="2 controllers for 3"):
+        simulate(sc.pair.true, [pd, pd], sc.trajectory, q0=np.zeros((3, 2)))
+    with pytest.raises(SimulationError, match="1 meta dicts for 2"):
+        simulate(sc.pair.true, rptc, sc.trajectory, q0=np.zeros((2, 2)), meta=[{}])
 
 
 def test_a_subclass_overriding_the_law_is_not_bypassed(fig9):
-    """The fast paths belong to RPTC's law: a subclass with its own compute_torque is called."""
+    """The compiled law belongs to RPTC's law: a subclass with its own compute_torque is called,
+    single and batched, and its class says it has no batched law."""
     cfg, sc = fig9
     from rptc_pin.controllers.rptc import RPTC
 
@@ -208,32 +215,46 @@ def test_a_subclass_overriding_the_law_is_not_bypassed(fig9):
     assert Halved.calls == 11
     ref = simulate(sc.pair.true, RPTC(ctx, params), sc.trajectory, q0=[-2.0, 2.5], duration=0.01)
     np.testing.assert_allclose(log.u_cmd[0], 0.5 * ref.u_cmd[0], rtol=1e-12)
-    with pytest.raises(SimulationError, match="no batched law"):
-        simulate_batch(sc.pair.true, Halved(ctx, params), sc.trajectory, q0=np.zeros((2, 2)))
+    assert RPTC.has_batched_law() and not Halved.has_batched_law()
+    logs = simulate(sc.pair.true, Halved(ctx, params), sc.trajectory, q0=np.array([[-2.0, 2.5]] * 2), duration=0.01)
+    assert Halved.calls == 11 + 2 * 11
+    np.testing.assert_array_equal(logs[1].u_cmd, log.u_cmd)
 
 
-@pytest.mark.parametrize("B", [1, 3])
-def test_no_kernel_is_compiled_or_loaded_inside_the_timed_loop(fig9, B):
-    """The warm-ups before the timer cover every type the batched loop passes (time-major logs
-    are strided arrays for B ≥ 2, C-ordered for B = 1): the loop adds no compiled variant."""
-    from rptc_pin import batch as batch_mod
-    from rptc_pin.controllers import rptc as rptc_mod
+class Integrating(Controller):
+    """A stateful plain controller: PD plus an integral of the error that it keeps itself."""
 
+    name = "pid"
+    Params = Params
+
+    def __init__(self, context):
+        super().__init__(context, Params())
+        self.z = np.zeros(self.n)
+
+    def reset(self):
+        self.z = np.zeros(self.n)
+
+    def compute_torque(self, t, q, v, ref):
+        e = q - ref.q
+        self.z = self.z + 1e-3 * e  # its own state, advanced once per call
+        return -80.0 * e - 8.0 * (v - ref.v) - 200.0 * self.z
+
+    def internals(self):
+        return {"z": self.z}
+
+
+def test_a_stateful_plain_controller_given_once_runs_batched_like_single_runs(fig9):
+    """A plain controller given once for B states is copied per state: each copy keeps its own
+    integral, so the batch equals B single runs, and the caller's instance is used for row 0."""
     cfg, sc = fig9
-    kernels = (
-        batch_mod._hold_batch,
-        batch_mod._stage_batch,
-        batch_mod._final_batch,
-        rptc_mod._step_batch,
-    )
-    ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
-    q_d, v_d, a_d = sc.trajectory.evaluate(np.arange(5) * 1e-3)
-    batch_mod._load_batch_kernels()
-    ctrl.batch_law(q_d, v_d, a_d, B)  # what simulate_batch calls before its timer
-    before = [len(k.overloads) for k in kernels]
-    q0s = np.array([[-2.0, 2.5], [-1.0, 1.0], [0.5, -0.5]])[:B]
-    simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.02)
-    assert [len(k.overloads) for k in kernels] == before
+    q0s = np.array([[-2.0, 2.5], [0.5, -1.5], [1.0, 1.0]])
+    ctrl = Integrating(_context(sc))
+    logs = simulate(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.3)
+    for b, log in enumerate(logs):
+        single = simulate(sc.pair.true, Integrating(_context(sc)), sc.trajectory, q0=q0s[b], duration=0.3)
+        assert_same_log(log, single)
+        assert np.all(np.isfinite(log.extras["z"])) and np.any(log.extras["z"] != 0.0)
+    np.testing.assert_array_equal(ctrl.z, logs[0].extras["z"][-1])
 
 
 def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
@@ -242,7 +263,7 @@ def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
     cfg, sc = fig9
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
     q0s = np.array([[-2.0, 2.5], [-1.0, 1.0]])
-    logs = simulate_batch(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.05)
+    logs = simulate(sc.pair.true, ctrl, sc.trajectory, q0=q0s, duration=0.05)
     for b, log in enumerate(logs):
         assert not log.q.flags.writeable and not log.u.flags.writeable
         with pytest.raises(ValueError):

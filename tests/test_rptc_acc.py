@@ -17,7 +17,7 @@ import scipy.linalg as sla
 
 from rptc_pin.bounds import mass_matrices, sample_postures
 from rptc_pin.controllers import CONTROLLERS
-from rptc_pin.controllers.base import ControllerContext, Reference
+from rptc_pin.controllers.base import ControllerContext, Reference, SampledReference, StateViews
 from rptc_pin.controllers.rptc_acc import RPTCAcc, RPTCAccParams
 from rptc_pin.errors import ConfigError
 from rptc_pin.mismatch import (
@@ -143,9 +143,10 @@ def test_torque_at_fixed_states_equals_hand_computation(panda_robot, rng, robust
 
 @pytest.mark.parametrize("sign", ["smooth", "hard"])
 @pytest.mark.parametrize("robust", ["unit", "sgn"])
-def test_fast_law_equals_compute_torque_to_the_bit(ur5_robot, rng, robust, sign):
-    """The simulator's fast path (the law bound to the reference and the state buffers) and the
-    plain interface run the same compiled law: the same torques and internals, bit for bit."""
+def test_compiled_law_equals_compute_torque_to_the_bit(ur5_robot, rng, robust, sign):
+    """The simulator's fast path (the law bound to the reference and the state buffers, one
+    state and three) and the plain interface run the same compiled law: the same torques and
+    internals, bit for bit."""
     fixed = dict(sigma=0.2, inertia_scale=0.96, inertia_ref=3.0, a0=4.0, a1=0.5)
     ctrl = RPTCAcc(
         ControllerContext(nominal=ur5_robot.model),
@@ -153,17 +154,21 @@ def test_fast_law_equals_compute_torque_to_the_bit(ur5_robot, rng, robust, sign)
     )
     T = 6
     q_d, v_d, a_d = rng.uniform(-1, 1, (T, 6)), rng.normal(size=(T, 6)), rng.normal(size=(T, 6))
-    state = np.zeros((2, 6))
-    step, internals = ctrl.fast_law(q_d, v_d, a_d, state[0], state[1])
-    for k in range(T):
-        state[0], state[1] = q_d[k] + rng.normal(scale=0.05, size=6), rng.normal(size=6)
-        u_fast = step(k).copy()
-        u = ctrl.compute_torque(0.0, state[0].copy(), state[1].copy(), Reference(q_d[k], v_d[k], a_d[k]))
-        np.testing.assert_array_equal(u, u_fast)
-        for name in ("chi", "w", "kappa_w"):
-            np.testing.assert_array_equal(ctrl.internals()[name], internals[name][k])
+    ref = SampledReference(np.arange(T) * 1e-3, q_d, v_d, a_d)
+    for B in (1, 3):
+        W = np.zeros((B, 2, 6))  # rows q, q̇ per state
+        law = ctrl.compiled_law(ref, StateViews(W[:, 0], W[:, 1], np.arange(B, dtype=np.int64)))
+        for k in range(T):
+            W[:, 0], W[:, 1] = q_d[k] + rng.normal(scale=0.05, size=(B, 6)), rng.normal(size=(B, 6))
+            assert law.step(k, B) == 0
+            for b in range(B):
+                u = ctrl.compute_torque(0.0, W[b, 0].copy(), W[b, 1].copy(), Reference(q_d[k], v_d[k], a_d[k]))
+                np.testing.assert_array_equal(u, law.torque[b])
+                for name in ("chi", "w", "kappa_w"):
+                    np.testing.assert_array_equal(ctrl.internals()[name], law.internals[name][b, k])
+    bad = np.zeros((1, 12))[:, ::2]
     with pytest.raises(ValueError, match="C-contiguous float64"):
-        ctrl.fast_law(q_d, v_d, a_d, np.zeros(12)[::2], state[1])
+        ctrl.compiled_law(ref, StateViews(bad, np.zeros((1, 6)), np.zeros(1, dtype=np.int64)))
 
 
 @pytest.mark.parametrize("robust", ["unit", "sgn"])
@@ -178,17 +183,17 @@ def test_exp_overflow_is_a_divergence_error_on_both_paths(paper_robot, robust):
     q, z = np.array([40.0, -40.0]), np.zeros(2)
     with pytest.raises(DivergenceError, match=r"exp\(·\) of eq. \(23\) overflows"):
         ctrl.compute_torque(0.0, q, z, Reference(z, z, z))
-    state = np.array([q, z])
-    step, _ = ctrl.fast_law(z[None], z[None], z[None], state[0], state[1])
+    state = StateViews(q[None].copy(), z[None].copy(), np.zeros(1, dtype=np.int64))
+    law = ctrl.compiled_law(SampledReference(np.zeros(1), z[None], z[None], z[None]), state)
+    assert law.step(0, 1) == 1
     with pytest.raises(DivergenceError, match=r"exp\(·\) of eq. \(23\) overflows"):
-        step(0)
+        raise law.failure(0)
 
 
 def test_closed_loop_fast_path_matches_the_plain_interface(ur5_robot):
-    """simulate() takes the fast path for rptc_acc; a subclass that overrides compute_torque
-    (same law) is run through the plain interface, with ABA in the other convention: the two
-    logs agree far below the controller's own precision."""
-    from rptc_pin.simulate import simulate
+    """simulate() takes the compiled law for rptc_acc; a subclass that overrides compute_torque
+    (same law) is run through the plain interface: one loop, the same logs to the bit."""
+    from rptc_pin import simulate
     from rptc_pin.trajectories import make_trajectory
 
     class Plain(RPTCAcc):
@@ -204,9 +209,9 @@ def test_closed_loop_fast_path_matches_the_plain_interface(ur5_robot):
         for cls in (RPTCAcc, Plain)
     ]
     assert not logs[0].diverged and not logs[1].diverged
-    np.testing.assert_allclose(logs[0].q, logs[1].q, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(logs[0].u, logs[1].u, rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(logs[0].extras["chi"], logs[1].extras["chi"], rtol=0, atol=1e-8)
+    for name in ("q", "v", "u"):
+        np.testing.assert_array_equal(getattr(logs[0], name), getattr(logs[1], name), err_msg=name)
+    np.testing.assert_array_equal(logs[0].extras["chi"], logs[1].extras["chi"])
 
 
 def test_mdot_is_c_plus_ct(ur5_robot, rng):

@@ -3,21 +3,20 @@
 from __future__ import annotations
 
 import json
-import re
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from rptc_pin.controllers.base import Controller, ControllerContext, Params, Reference
+from rptc_pin import simulate
+from rptc_pin.controllers.base import CompiledLaw, Controller, ControllerContext, Params, Reference
 from rptc_pin.controllers.rptc import RPTC, RPTCParams
 from rptc_pin.disturbances import PaperDisturbance
 from rptc_pin.errors import SimulationError
 from rptc_pin.log import SimLog
 from rptc_pin.metrics import compute_metrics
 from rptc_pin.model_pair import make_model_pair
-from rptc_pin.simulate import simulate
 from rptc_pin.trajectories import PaperExp
 
 PAPER = dict(lam=[5.0, 5.0], alpha=1.1, r=1.2, Tc=1.8, a0=12.0, a1=2.8, kappa=100.0, gamma1=0.09, gamma2=0.2)
@@ -210,8 +209,8 @@ def test_reference_is_what_the_controller_sees(pair):
 
 
 class Scripted(Controller):
-    """A scripted torque u(k) with a fast law: the simulator's lean loop runs it (no saturation,
-    no disturbance); the Plain subclass below forces the general loop with the same torques."""
+    """A scripted torque u(k) with a compiled law (one state); the Plain subclass below is run
+    through compute_torque with the same torques."""
 
     name = "scripted"
     Params = Params
@@ -234,18 +233,25 @@ class Scripted(Controller):
         self.k += 1
         return self._torque(self.k - 1)
 
-    def fast_law(self, q_d, v_d, a_d, q, v):
-        u = np.empty(self.n)
+    def compiled_law(self, reference, state):
+        if type(self).compute_torque is not Scripted.compute_torque or state.q.shape[0] != 1:
+            return None
+        U = np.empty((1, self.n))
+        error = [None]
 
-        def step(k):
-            u[:] = self._torque(k)
-            return u
+        def step(k, m):
+            try:
+                U[0] = self._torque(k)
+            except Exception as exc:  # noqa: BLE001 - the scripted DivergenceError
+                error[0] = exc
+                return 1
+            return 0
 
-        return step, {}
+        return CompiledLaw(step=step, torque=U, failure=lambda i: error[i])
 
 
 class PlainScripted(Scripted):
-    def compute_torque(self, t, q, v, ref):  # overriding it drops the fast law
+    def compute_torque(self, t, q, v, ref):  # overriding it drops the compiled law
         return super().compute_torque(t, q, v, ref)
 
 
@@ -253,7 +259,7 @@ class PlainScripted(Scripted):
     "case",
     ["finite", "nan_torque", "divergence_error", "state_blows_up", "nan_at_the_last_sample"],
 )
-def test_the_lean_loop_and_the_general_loop_end_runs_alike(pair, case):
+def test_a_compiled_law_and_the_plain_interface_end_runs_alike(pair, case):
     from rptc_pin.errors import DivergenceError
 
     steps = 40
@@ -269,19 +275,13 @@ def test_the_lean_loop_and_the_general_loop_end_runs_alike(pair, case):
         simulate(pair.true, cls(ctx, scripts[case]), PaperExp(), q0=[0.3, -0.2], duration=steps * 1e-3)
         for cls in (Scripted, PlainScripted)
     ]
-    lean, general = logs
-    for key in ("diverged", "t_fail", "steps"):
-        assert lean.meta[key] == general.meta[key], key
-    # the reason, with the state's magnitude (3 digits) equal to ABA's rounding
-    number = r"\d+(?:\.\d+)?(?:e[-+]\d+)?"
-    reasons = (lean.meta["reason"], general.meta["reason"])
-    assert re.sub(number, "#", reasons[0]) == re.sub(number, "#", reasons[1])
-    nums = [[float(x) for x in re.findall(number, r)] for r in reasons]
-    np.testing.assert_allclose(nums[0], nums[1], rtol=1e-2)
-    assert len(lean.t) == len(general.t)
-    # the same torques and states up to the rounding of ABA's two conventions (1e-13 relative)
-    np.testing.assert_allclose(lean.u, general.u, rtol=0, atol=0)
-    np.testing.assert_allclose(lean.q, general.q, rtol=1e-9, atol=1e-12)
+    compiled, plain = logs
+    for key in ("diverged", "t_fail", "steps", "reason"):
+        assert compiled.meta[key] == plain.meta[key], key
+    assert len(compiled.t) == len(plain.t)
+    # one loop, one ABA convention: the same torques and states to the bit
+    np.testing.assert_array_equal(compiled.u, plain.u)
+    np.testing.assert_array_equal(compiled.q, plain.q)
     expect = {
         "finite": (False, None, steps + 1),
         "nan_torque": (True, 0.007, 7),
@@ -289,4 +289,23 @@ def test_the_lean_loop_and_the_general_loop_end_runs_alike(pair, case):
         "state_blows_up": (True, 0.004, 4),  # the torque of sample 3 drives the state past 1e6
         "nan_at_the_last_sample": (True, 0.04, steps),
     }[case]
-    assert (lean.diverged, lean.meta["t_fail"], len(lean.t)) == pytest.approx(expect)
+    assert (compiled.diverged, compiled.meta["t_fail"], len(compiled.t)) == pytest.approx(expect)
+    if case == "divergence_error":
+        assert compiled.meta["reason"] == "scripted overflow"
+
+
+def test_a_plain_controller_returning_a_wrong_shape_is_a_one_line_error(pair):
+    class Wrong(Recorder):
+        def compute_torque(self, t, q, v, ref):
+            return np.zeros(3)
+
+    with pytest.raises(SimulationError, match=r"returned a torque of shape \(3,\), expected \(2,\)"):
+        simulate(pair.true, Wrong(ControllerContext(pair.nominal)), PaperExp(), q0=[0.0, 0.0], duration=0.01)
+
+
+def test_the_log_records_the_controllers_predefined_time(pair):
+    rptc = RPTC(ControllerContext(pair.nominal), RPTCParams(**{**PAPER, "Tc": 1.3}))
+    log = simulate(pair.true, rptc, PaperExp(), q0=[-2.0, 2.5], duration=0.01)
+    assert log.meta["Tc"] == 1.3
+    log = simulate(pair.true, Recorder(ControllerContext(pair.nominal)), PaperExp(), q0=[0.0, 0.0], duration=0.01)
+    assert log.meta["Tc"] is None

@@ -24,7 +24,9 @@ def test_the_package_exports_resolve_and_the_cli_module_imports_light():
     assert set(rptc_pin.__all__) == set(rptc_pin._EXPORTS) | {"__version__"}
     for name in rptc_pin.__all__:
         assert getattr(rptc_pin, name) is not None, name
-    assert rptc_pin.simulate is __import__("rptc_pin.simulate", fromlist=["simulate"]).simulate
+    from rptc_pin._simulate import simulate
+
+    assert rptc_pin.simulate is simulate and callable(rptc_pin.simulate)
     # ... and the console script's module does not load numba or Pinocchio before main() runs,
     # so that a Ctrl-C while they load reaches main()'s handler (one line, exit code 130)
     code = "import sys, rptc_pin.cli; print(sorted({'numba', 'pinocchio', 'numpy'} & set(sys.modules)))"

@@ -1,9 +1,30 @@
-"""The controller interface: one method, ``compute_torque(t, q, v, ref) -> tau``.
+"""The controller interface: one required method, ``compute_torque(t, q, v, ref) -> tau``.
 
 A controller is built from the *nominal* model (what it believes), its parameters and, where it
-needs them, the bounds of M⁻¹. It never sees the true plant: only :func:`rptc_pin.simulate.simulate`
+needs them, the bounds of M⁻¹. It never sees the true plant: only :func:`rptc_pin.simulate`
 does. Parameters are frozen, keyword-only dataclasses validated on construction; unknown keys
 and broken rules raise :class:`~rptc_pin.errors.ConfigError` naming the key and the rule.
+
+What the simulator asks of a controller, and nothing else:
+
+* ``compute_torque(t, q, v, ref)`` — required: the law at one sample, for one state. Any plain
+  Python controller runs with only this, in single and batched runs (the simulator calls it
+  once per running state and sample; one instance per state, so per-run state stays per run).
+* ``reset()`` — optional: forget per-run state before a run.
+* ``internals()`` — optional: signals worth logging after the last ``compute_torque`` (χ, …).
+* ``predefined_time`` — optional: the predefined or prescribed time Tc [s] the law guarantees,
+  None for laws without one; the simulator records it as ``log.meta["Tc"]``.
+* ``compiled_law(reference, state)`` — optional capability, the fast path: the same law bound
+  to the whole sampled reference and to the simulator's state buffers, returned as a
+  :class:`CompiledLaw` (or None: then ``compute_torque`` is called). The simulator then calls
+  ``law.step(k, m)`` once per sample for all running states, with no Python object per state
+  and sample. ``has_batched_law()`` (a classmethod) tells, from the class alone, whether its
+  compiled law steps B > 1 states at once (what makes a batch faster than B single runs; the
+  sweep sizes its chunks by it).
+
+A compiled law must compute what ``compute_torque`` computes (the tests hold RPTC's to the
+bit). A subclass that overrides ``compute_torque`` must not inherit a compiled law of another
+law: the laws below check it explicitly (``type(self).compute_torque is RPTC.compute_torque``).
 
 Adding a controller means adding one file under ``rptc_pin/controllers/`` and one line in the
 registry of ``rptc_pin/controllers/__init__.py``.
@@ -14,7 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -23,9 +44,12 @@ import pinocchio as pin
 from ..errors import ConfigError
 
 __all__ = [
+    "CompiledLaw",
     "Controller",
     "check_state_buffers",
     "ControllerContext",
+    "SampledReference",
+    "StateViews",
     "Params",
     "Reference",
     "joint_vector",
@@ -37,8 +61,9 @@ __all__ = [
 
 
 def check_state_buffers(who: str, n: int, q: Any, v: Any) -> None:
-    """Check the state buffers a simulator binds to a controller's fast law (``fast_law``): (n,)
-    C-contiguous, aligned float64 arrays, the only kind its compiled kernel reads correctly.
+    """Check one state's buffers a simulator binds to a compiled law (``q[0]``, ``v[0]`` of a
+    :class:`StateViews` of one state): (n,) C-contiguous, aligned float64 arrays, the only kind
+    a compiled kernel typed for them reads correctly.
 
     Raises:
         ValueError: naming the buffer and what it must be.
@@ -51,7 +76,7 @@ def check_state_buffers(who: str, n: int, q: Any, v: Any) -> None:
             and x.flags.c_contiguous
             and x.flags.aligned
         ):
-            raise ValueError(f"{who} fast law: {name} must be an ({n},) C-contiguous float64 array")
+            raise ValueError(f"{who} compiled law: {name} must be an ({n},) C-contiguous float64 array")
 
 
 class Reference(NamedTuple):
@@ -60,6 +85,61 @@ class Reference(NamedTuple):
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+
+
+class SampledReference(NamedTuple):
+    """The desired trajectory at every sample of a run, what a compiled law is bound to.
+
+    Attributes:
+        t: sample times, (T,) [s].
+        q, v, a: desired position, velocity, acceleration, (T, n) each, C-contiguous float64.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+
+class StateViews(NamedTuple):
+    """The simulator's state buffers a compiled law reads, for B states stepped together.
+
+    Attributes:
+        q, v: (B, n) float64 views [rad], [rad/s] that the simulator rewrites in place before
+            every ``step``; rows 0 … m−1 are the m states still running (a state that fails is
+            removed and the rows behind it move up). For B = 1, ``q[0]`` and ``v[0]`` are
+            C-contiguous (n,) vectors.
+        rows: (B,) int64, ``rows[i]`` the log row (0 … B−1) of running row i, compacted with
+            q and v. Whatever a law keeps per run (logs, integrator states) it indexes by
+            ``rows[i]``, never by i.
+        num_threads: threads the law may use for batched calls (e.g. ``rneaInParallel``).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    rows: np.ndarray
+    num_threads: int = 1
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CompiledLaw:
+    """A controller's law bound to a sampled reference and to the simulator's state buffers.
+
+    Attributes:
+        step: ``step(k, m) -> failed``: the torques of the m running states at sample k, from
+            the states in the bound :class:`StateViews`, into rows 0 … m−1 of ``torque``;
+            returns how many of them could not be evaluated (0 normally).
+        torque: (B, n) [N·m], the buffer ``step`` writes (running row i in row i).
+        failure: ``failure(i)``, after a ``step`` that returned > 0: the
+            :class:`~rptc_pin.errors.DivergenceError` of running row i, or None if row i is fine.
+        internals: logged signals, name → (B, T, m) array that ``step`` fills at
+            ``[rows[i], k]`` (NaN where never called); the log of run b gets ``internals[name][b]``.
+    """
+
+    step: Callable[[int, int], int]
+    torque: np.ndarray
+    failure: Callable[[int], Any]
+    internals: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,6 +257,30 @@ class Controller(ABC):
     def internals(self) -> dict[str, np.ndarray]:
         """Internal signals of the last :meth:`compute_torque` call worth logging (e.g. χ)."""
         return {}
+
+    @property
+    def predefined_time(self) -> float | None:
+        """The predefined (or prescribed) time Tc [s] the law guarantees, None if it has none.
+
+        The simulator records it as ``log.meta["Tc"]``; metrics, report and plots read it there.
+        """
+        return None
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The optional fast path: this law bound to ``reference`` and to the simulator's
+        ``state`` buffers (see :class:`CompiledLaw`), or None to be called through
+        :meth:`compute_torque`. The base class has none.
+
+        Called once per run, before the timed loop (compile or load kernels here). A law may
+        bind only some batch sizes (e.g. B = 1) and return None for the others.
+        """
+        return None
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """Whether :meth:`compiled_law` of this class binds B > 1 states at once (a batch of
+        this controller is then faster than B single runs). The base class: False."""
+        return False
 
     def reset(self) -> None:  # noqa: B027  (optional hook, not abstract)
         """Forget any internal state before a new run (stateless controllers do nothing)."""

@@ -14,8 +14,9 @@ Sgn is replaced by the smoothed sign (33), (e^{κx} − 1)/(e^{κx} + 1) = tanh(
 ``sign = "hard"``. C0 q̇ + g0 is one ``rnea(q, q̇, 0)`` call of the nominal model (what
 ``nonLinearEffects`` computes; ``rnea`` because its batched twin ``rneaInParallel`` exists). λ is
 a scalar or one gain per joint (Table 1 prints diag{5, 5}). The law itself is one compiled
-kernel (:func:`_law`) shared by :meth:`RPTC.compute_torque`, the simulator's fast path
-(:meth:`RPTC.fast_law`) and batched runs (:meth:`RPTC.batch_law`).
+kernel (:func:`_law`, with the shared pieces of :mod:`._kernels`) called by
+:meth:`RPTC.compute_torque` and by the simulator's fast path (:meth:`RPTC.compiled_law`, single
+and batched runs alike).
 
 The exponent of (23) is checked before exp(·) is taken: above :data:`EXP_LIMIT` the law cannot
 be evaluated in floating point and :class:`~rptc_pin.errors.DivergenceError` is raised, which
@@ -34,23 +35,22 @@ from numba import njit
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
+from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sliding_variable, smooth_sign
 from .base import (
+    CompiledLaw,
     Controller,
     ControllerContext,
     Params,
     Reference,
+    SampledReference,
+    StateViews,
     check_state_buffers,
+    is_number,
     joint_vector,
     require,
 )
 
-__all__ = ["EXP_LIMIT", "REACH_LIMIT", "RPTC", "RPTCParams"]
-
-#: Largest exponent accepted in exp(·) of eq. (23): exp(709.78) is the largest finite double.
-EXP_LIMIT = 700.0
-#: Largest reaching torque M0·exp(·)/((r−1)Tc) of eq. (23) treated as a number rather than an
-#: overflow [N·m]: far beyond any actuator, and beyond what an RK4 step can integrate.
-REACH_LIMIT = 1e9
+__all__ = ["EXP_LIMIT", "REACH_LIMIT", "RPTC", "RPTCParams", "load_batch_kernel"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -81,24 +81,20 @@ class RPTCParams(Params):
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc: lam")
-        require(_num(self.alpha) and self.alpha > 1, f"rptc: alpha must be > 1, got {self.alpha}")
-        require(_num(self.r) and self.r > 1, f"rptc: r must be > 1, got {self.r}")
-        require(_num(self.Tc) and self.Tc > 0, f"rptc: Tc must be > 0, got {self.Tc}")
-        require(_num(self.a0) and self.a0 >= 0, f"rptc: a0 must be ≥ 0, got {self.a0}")
-        require(_num(self.a1) and self.a1 >= 0, f"rptc: a1 must be ≥ 0, got {self.a1}")
-        require(_num(self.kappa) and self.kappa > 0, f"rptc: kappa must be > 0, got {self.kappa}")
+        require(is_number(self.alpha) and self.alpha > 1, f"rptc: alpha must be > 1, got {self.alpha}")
+        require(is_number(self.r) and self.r > 1, f"rptc: r must be > 1, got {self.r}")
+        require(is_number(self.Tc) and self.Tc > 0, f"rptc: Tc must be > 0, got {self.Tc}")
+        require(is_number(self.a0) and self.a0 >= 0, f"rptc: a0 must be ≥ 0, got {self.a0}")
+        require(is_number(self.a1) and self.a1 >= 0, f"rptc: a1 must be ≥ 0, got {self.a1}")
+        require(is_number(self.kappa) and self.kappa > 0, f"rptc: kappa must be > 0, got {self.kappa}")
         require(self.sign in ("smooth", "hard"), f"rptc: sign must be 'smooth' or 'hard', got {self.sign!r}")
         if (self.gamma1 is None) != (self.gamma2 is None):
             raise ConfigError("rptc: give both gamma1 and gamma2, or neither (automatic bounds)")
         if self.gamma1 is not None:
             require(
-                _num(self.gamma1) and _num(self.gamma2) and 0 < self.gamma1 < self.gamma2,
+                is_number(self.gamma1) and is_number(self.gamma2) and 0 < self.gamma1 < self.gamma2,
                 f"rptc: need 0 < gamma1 < gamma2, got gamma1={self.gamma1}, gamma2={self.gamma2}",
             )
-
-
-def _num(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 class RPTC(Controller):
@@ -145,90 +141,77 @@ class RPTC(Controller):
         self._last = {"chi": L[: self.n], "w": L[self.n :]}
         return u
 
-    def fast_law(
-        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q: np.ndarray, v: np.ndarray
-    ):
-        """The law bound to a whole sampled reference and to the state buffers of a simulator,
-        for :func:`rptc_pin.simulate.simulate`.
+    @property
+    def predefined_time(self) -> float:
+        """Tc of eq. (23) [s]."""
+        return self.Tc
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`, whose law is then not this kernel's)."""
+        return cls.compute_torque is RPTC.compute_torque
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers.
 
         Same law, same floating-point results as :meth:`compute_torque`, without the per-step
         conversions: the reference rows are indexed inside the compiled kernel, χ and w are
         written straight into per-run logs, and the kernel is called through its compiled entry
         point (no per-call type dispatch, :func:`rptc_pin._jit.entry_point`), which the fixed
-        types of the bound buffers make safe.
+        types of the bound buffers make safe. One state: one ``rnea`` of the nominal model per
+        sample; B states: C0 q̇ + g0 of all of them is one ``pinocchio.rneaInParallel`` call
+        (q̈ = 0) on a pool of the nominal model, then the kernel runs row by row (each row's
+        torque is the single run's, to the last bit).
 
-        Args:
-            q_d, v_d, a_d: the reference at every sample, (T, n) each.
-            q, v: the simulator's state buffers, (n,) C-contiguous float64 arrays (views are
-                fine) that it rewrites in place before each call of ``step``.
-
-        Returns:
-            ``(step, internals)``: ``step(k) -> u`` is the torque at sample k for the state held
-            in (q, v) at that moment, (n,) [N·m] (a buffer reused by the next call);
-            ``internals`` maps ``"chi"`` to (T, n) and ``"w"`` to (T, 1) arrays that ``step``
-            fills at row k (NaN where never called).
+        Returns None for a subclass that overrides :meth:`compute_torque`.
 
         Raises:
-            ValueError: q or v is not an (n,) C-contiguous float64 array.
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
         """
+        if type(self).compute_torque is not RPTC.compute_torque:
+            return None
         n = self.n
-        check_state_buffers("rptc", n, q, v)
-        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
-        L = np.full((R.shape[0], n + 1), np.nan)  # logged [χ | w] per sample
-        u = np.empty(n)
-        model, data, zero, P = self._model, self._data, self._zero, self._P
-        rnea, overflow = pin.rnea, self._overflow
-        # compiled (first run ever) or loaded now, not inside the timed loop; the types are those
-        # of the bound buffers and of the fresh float64 (n,) vector rnea returns
-        kernel = entry_point(_step, 0, q, v, zero, R, P, u, L)
+        Q, V, rows = state.q, state.v, state.rows
+        B = Q.shape[0]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(B, R.shape[0], n + 1)  # logged [χ | w] per run and sample, (B, T, n + 1)
+        U = np.empty((B, n))  # [N·m]
+        status = np.full(B, _OK)  # per running row: _OK or the exponent of (23) it stopped at
+        P, overflow = self._P, self._overflow
 
-        def step(k: int) -> np.ndarray:
-            status = kernel(k, q, v, rnea(model, data, q, v, zero), R, P, u, L)
-            if status != _OK:
-                raise overflow(status)
-            return u
+        def failure(i: int) -> DivergenceError | None:
+            return None if status[i] == _OK else overflow(float(status[i]))
 
-        return step, {"chi": L[:, :n], "w": L[:, n:]}
+        if B == 1:
+            q, v, u, L0 = Q[0], V[0], U[0], L[0]
+            check_state_buffers("rptc", n, q, v)
+            model, data, zero, rnea = self._model, self._data, self._zero, pin.rnea
+            # compiled (first run ever) or loaded now, not inside the timed loop; the types are
+            # those of the bound buffers and of the fresh float64 (n,) vector rnea returns
+            kernel = entry_point(_step, 0, q, v, zero, R, P, u, L0)
 
-    def batch_law(
-        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, batch: int, num_threads: int = 1
-    ):
-        """The law for B samples stepped together, for :func:`rptc_pin.batch.simulate_batch`.
+            def step(k: int, m: int) -> int:
+                st = kernel(k, q, v, rnea(model, data, q, v, zero), R, P, u, L0)
+                if st != _OK:
+                    status[0] = st
+                    return 1
+                return 0
 
-        C0 q̇ + g0 of all samples is one ``pinocchio.rneaInParallel`` call (q̈ = 0) on a pool of
-        the nominal model, then the compiled law runs row by row: each sample's torque is what
-        :meth:`fast_law` gives for the same state, to the last bit.
+        else:
+            NLE, Z = np.empty((B, n)), np.zeros((B, n))  # C0 q̇ + g0 [N·m]; q̈ = 0
+            threads = max(int(state.num_threads), 1)
+            pool = pin.ModelPool(self._model, threads)
+            rnea_par = pin.rneaInParallel
+            kernel = load_batch_kernel()
 
-        Args:
-            q_d, v_d, a_d: the reference at every sample, (T, n) each (shared by the batch).
-            batch: B, the number of samples (rows of the logs).
-            num_threads: threads of ``rneaInParallel``.
+            def step(k: int, m: int) -> int:
+                q, v, nle = Q[:m], V[:m], NLE[:m]
+                rnea_par(threads, pool, q.T, v.T, Z[:m].T, nle.T)  # (n, m) column-major views
+                return kernel(k, q, v, nle, R, P, U, rows, L, status)
 
-        Returns:
-            ``(step, internals)``: ``step(k, Q, V, rows) -> (U, failed)`` takes the states of the
-            m ≤ B samples still running, (m, n) each (views of any strides), and their log rows
-            ``rows`` (m,) int64; ``U`` (m, n) [N·m] is a reused buffer and ``failed`` lists
-            ``(i, DivergenceError)`` for the rows i whose law could not be evaluated.
-            ``internals`` maps ``"chi"`` to (B, T, n) and ``"w"`` to (B, T, 1) views of the logs.
-        """
-        n = self.n
-        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
-        L = batch_buffer(batch, R.shape[0], n + 1)  # logged [χ | w] per sample and time
-        U, NLE, status = np.empty((batch, n)), np.empty((batch, n)), np.empty(batch)
-        Z = np.zeros((batch, n))  # q̈ = 0
-        pool = pin.ModelPool(self._model, max(int(num_threads), 1))
-        P, rnea_par, kernel, overflow = self._P, pin.rneaInParallel, _step_batch, self._overflow
-        load_batch_kernel(batch)  # compiled or loaded now, not in the loop
-
-        def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
-            m = Q.shape[0]
-            u, nle, st = U[:m], NLE[:m], status[:m]
-            rnea_par(num_threads, pool, Q.T, V.T, Z[:m].T, nle.T)  # (n, m) column-major views
-            if kernel(k, Q, V, nle, R, P, u, rows, L, st) == 0:
-                return u, ()
-            return u, [(i, overflow(float(st[i]))) for i in np.flatnonzero(st != _OK)]
-
-        return step, {"chi": L[..., :n], "w": L[..., n:]}
+        return CompiledLaw(step=step, torque=U, failure=failure, internals={"chi": L[..., :n], "w": L[..., n:]})
 
     def _overflow(self, expo: float) -> DivergenceError:
         """The error of eq. (23) for the exponent ``expo`` the kernel stopped at."""
@@ -250,8 +233,8 @@ class RPTC(Controller):
 
 # --- the law, compiled -------------------------------------------------------------------------
 # One sample of eqs. (20)-(25) as a scalar loop over the joints, compiled by numba (no fast-math:
-# IEEE arithmetic, no reassociation). The single run (RPTC.fast_law), compute_torque and the
-# batched run (rptc_pin.batch) all call this one function, so they agree to the last bit.
+# IEEE arithmetic, no reassociation). compute_torque and the compiled law (one state or many)
+# all call this one function, so they agree to the last bit.
 
 _OK = -1.0  # status of a successful call; any other value is the offending exponent of (23)
 # layout of the parameter vector P of _law: 10 scalars, then λ per joint
@@ -265,16 +248,6 @@ def _pack(c: RPTC) -> np.ndarray:
     P[_UR1_GAIN], P[_HARD] = c.u_r1_gain, float(c.hard)
     P[_LAM:] = c.lam
     return P
-
-
-@njit(cache=True)
-def _sign(x: float) -> float:
-    """sign(x) of eq. (3): −1, 0 or 1 (NaN stays NaN), as numpy.sign."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return x
 
 
 @njit(cache=True)
@@ -295,10 +268,8 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
     for i in range(n):
         e = q[i] - qd[i]  # (5) [rad]
         ed = v[i] - vd[i]  # [rad/s]
-        abs_e = abs(e)
-        pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
         lam = P[_LAM + i]
-        c = ed + lam * (pow_e * abs_e * _sign(e))  # (21): ė + λ Sig^α(e)
+        c, pow_e = sliding_variable(e, ed, lam, alpha)  # (21)
         L[i] = c
         s += abs(c)
         ee += e * e
@@ -307,10 +278,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
         # keep what (23) needs per joint in u: λα|e_i|^(α−1) ė_i, finished below
         u[i] = lam * alpha * pow_e * ed
     s += 0.5 * ee
-    expo = s ** (r - 1.0)
-    if not expo <= EXP_LIMIT:  # also catches NaN
-        return expo
-    reach = math.exp(expo) / ((r - 1.0) * P[_TC])
+    expo, reach = reaching_term(s, r, P[_TC])  # (23), +inf beyond EXP_LIMIT
     if M0 * reach > REACH_LIMIT:
         return expo
     hard = P[_HARD] != 0.0
@@ -318,7 +286,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
     dd = 0.0  # ‖u_r0 − η‖²
     for i in range(n):
         eta = -nle[i] - M0 * ad[i]  # (20) [N·m]
-        sgn = _sign(L[i]) if hard else math.tanh(hk * L[i])  # (3) or (33)
+        sgn = smooth_sign(L[i], hk, hard)  # (3) or (33)
         ur0 = -M0 * (u[i] + sgn * (ede + reach))  # (23)
         d = ur0 - eta
         dd += d * d
@@ -327,8 +295,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
     wk = (P[_A0] + P[_A1] * vv + sigma * math.sqrt(dd)) / (1.0 - sigma)  # (25)
     g = P[_UR1_GAIN] * wk
     for i in range(n):
-        sgn = _sign(L[i]) if hard else math.tanh(hk * L[i])
-        u[i] = u[i] - g * sgn  # u_r1 = −(γ1+γ2)/2·M0 Sgn(χ) w, (24)
+        u[i] = u[i] - g * smooth_sign(L[i], hk, hard)  # u_r1 = −(γ1+γ2)/2·M0 Sgn(χ) w, (24)
     L[n] = wk
     return _OK
 
@@ -340,22 +307,23 @@ def _step(k, q, v, nle, R, P, u, L) -> float:
     return _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
 
 
-def load_batch_kernel(batch: int = 2) -> None:
-    """Compile or load the kernel of :meth:`RPTC.batch_law` for a batch of ``batch`` samples
-    (nothing runs): for states given as C-ordered (m, n) arrays or as strided views of wider ones
-    (what :mod:`rptc_pin.batch` passes), on logs laid out as batch_law's (numba types a
-    time-major buffer as C-ordered for B = 1 and as strided for B ≥ 2). Sweep workers call it
-    when they start (:func:`rptc_pin.sweep.sweep`), so their first chunk does not pay it."""
-    L = batch_buffer(min(batch, 2), 2, 2)  # (T = 1 would be C-ordered for any B)
+def load_batch_kernel():
+    """The compiled entry point of the batched kernel (:func:`_step_batch`), compiled or loaded
+    from numba's cache now, for the arguments :meth:`RPTC.compiled_law` passes: states as strided
+    (m, n) views (any strides: typed as such, which C-ordered arrays also satisfy) and logs as
+    ``batch_buffer`` lays them out. Sweep workers call it when they start, so that their first
+    chunk does not pay it."""
+    L = batch_buffer(2, 2, 2)  # a strided (B, T, m) buffer (T = 1 or B = 1 would be C-ordered)
+    Q = np.zeros((2, 2, 1))[:, 0]  # a strided (m, n) view
     M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
-    for Q in (np.zeros((1, 1)), np.zeros((2, 2, 1))[:, 0]):
-        entry_point(_step_batch, 0, Q, Q, M, M, status, M, rows, L, status)
+    return entry_point(_step_batch, 0, Q, Q, Q, M, status, M, rows, L, status)
 
 
 @njit(cache=True)
 def _step_batch(k, Q, V, NLE, R, P, U, rows, L, status) -> int:
-    """_law at sample k for every row b of (Q, V, NLE, U), (B, n); logs [χ | w] of row b in
-    L[rows[b], k] ((B_all, T, n + 1)) and its status in status[b]; returns how many failed."""
+    """_law at sample k for every row b of (Q, V, NLE), (m, n), torque into U[b]; logs [χ | w]
+    of row b in L[rows[b], k] ((B, T, n + 1)) and its status in status[b]; returns how many
+    failed."""
     n = Q.shape[1]
     qd, vd, ad = R[k, :n], R[k, n : 2 * n], R[k, 2 * n :]
     failed = 0

@@ -43,24 +43,27 @@ from numba import njit
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
+from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sliding_variable, smooth_sign
 from .base import (
+    CompiledLaw,
     Controller,
     ControllerContext,
     Params,
     Reference,
+    SampledReference,
+    StateViews,
     check_state_buffers,
+    is_number,
     joint_vector,
     require,
 )
-from .base import is_number as _num
-from .rptc import EXP_LIMIT, REACH_LIMIT, _sign  # sign(x) of (3), compiled
 
 __all__ = ["RPTCAcc", "RPTCAccParams"]
 
 
 def _opt(x, rule, key: str, what: str) -> None:
     if x is not None:
-        require(_num(x) and rule(x), f"rptc_acc: {key} must be {what}, got {x!r}")
+        require(is_number(x) and rule(x), f"rptc_acc: {key} must be {what}, got {x!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -110,15 +113,15 @@ class RPTCAccParams(Params):
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc_acc: lam")
         require(
-            _num(self.alpha) and self.alpha > 1, f"rptc_acc: alpha must be > 1, got {self.alpha}"
+            is_number(self.alpha) and self.alpha > 1, f"rptc_acc: alpha must be > 1, got {self.alpha}"
         )
-        require(_num(self.r) and self.r > 1, f"rptc_acc: r must be > 1, got {self.r}")
-        require(_num(self.Tc) and self.Tc > 0, f"rptc_acc: Tc must be > 0, got {self.Tc}")
+        require(is_number(self.r) and self.r > 1, f"rptc_acc: r must be > 1, got {self.r}")
+        require(is_number(self.Tc) and self.Tc > 0, f"rptc_acc: Tc must be > 0, got {self.Tc}")
         require(
-            _num(self.kappa) and self.kappa > 0, f"rptc_acc: kappa must be > 0, got {self.kappa}"
+            is_number(self.kappa) and self.kappa > 0, f"rptc_acc: kappa must be > 0, got {self.kappa}"
         )
         require(
-            _num(self.bandwidth) and self.bandwidth >= 0,
+            is_number(self.bandwidth) and self.bandwidth >= 0,
             f"rptc_acc: bandwidth must be ≥ 0, got {self.bandwidth}",
         )
         require(
@@ -130,7 +133,7 @@ class RPTCAccParams(Params):
             f"rptc_acc: sign must be 'smooth' or 'hard', got {self.sign!r}",
         )
         require(
-            _num(self.uncertainty) and 0 <= self.uncertainty < 1,
+            is_number(self.uncertainty) and 0 <= self.uncertainty < 1,
             f"rptc_acc: uncertainty must be in [0, 1), got {self.uncertainty}",
         )
         _opt(self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
@@ -245,81 +248,72 @@ class RPTCAcc(Controller):
         self._last = {"chi": L[:n], "w": L[n : n + 1], "kappa_w": L[n + 1 :]}
         return u
 
-    def fast_law(
-        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, q: np.ndarray, v: np.ndarray
-    ):
-        """The law bound to a sampled reference and to a simulator's state buffers, as
-        :meth:`rptc_pin.controllers.rptc.RPTC.fast_law` (the same protocol, see
-        :func:`rptc_pin.simulate.simulate`); the same floating-point results as
-        :meth:`compute_torque`.
+    @property
+    def predefined_time(self) -> float:
+        """Tc of eq. (23) [s]."""
+        return self.Tc
 
-        Args:
-            q_d, v_d, a_d: the reference at every sample, (T, n) each.
-            q, v: the simulator's state buffers, (n,) C-contiguous float64 arrays.
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`)."""
+        return cls.compute_torque is RPTCAcc.compute_torque
 
-        Returns:
-            ``(step, internals)``: ``step(k) -> u`` (n,) [N·m] for the state in (q, v);
-            ``internals`` maps ``"chi"`` (T, n), ``"w"`` (T, 1), ``"kappa_w"`` (T, 1).
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers (the
+        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`); the same
+        floating-point results as :meth:`compute_torque`.
+
+        Pinocchio has no batched CRBA or Coriolis matrix, so the nominal terms are computed state
+        by state (three calls per state and sample); a batch still saves the plant's ABA calls
+        (``abaInParallel``). Returns None for a subclass that overrides :meth:`compute_torque`.
 
         Raises:
-            ValueError: q or v is not an (n,) C-contiguous float64 array.
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
         """
+        if type(self).compute_torque is not RPTCAcc.compute_torque:
+            return None
         n = self.n
-        check_state_buffers("rptc_acc", n, q, v)
-        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
-        L = np.full((R.shape[0], n + 2), np.nan)  # logged [χ | w | κ_w] per sample
-        u, P, S = np.empty(n), self._P, self._M
-        dynamics, overflow = self._dynamics, self._overflow
-        # compiled or loaded now, for the types of the bound buffers and of what Pinocchio returns
-        kernel = entry_point(_step, 0, q, v, *dynamics(q, v), R, P, u, L, S)
+        Q, V, rows = state.q, state.v, state.rows
+        B = Q.shape[0]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(B, R.shape[0], n + 2)  # logged [χ | w | κ_w] per run and sample
+        U = np.empty((B, n))  # [N·m]
+        status = np.full(B, _OK)  # per running row: _OK or the exponent S^(r−1) it stopped at
+        P, S, dynamics, overflow = self._P, self._M, self._dynamics, self._overflow
 
-        def step(k: int) -> np.ndarray:
-            M, C, g = dynamics(q, v)
-            status = kernel(k, q, v, M, C, g, R, P, u, L, S)
-            if status != _OK:
-                raise overflow(status)
-            return u
+        def failure(i: int) -> DivergenceError | None:
+            return None if status[i] == _OK else overflow(float(status[i]))
 
-        return step, {"chi": L[:, :n], "w": L[:, n : n + 1], "kappa_w": L[:, n + 1 :]}
+        if B == 1:
+            q, v, u, L0 = Q[0], V[0], U[0], L[0]
+            check_state_buffers("rptc_acc", n, q, v)
+            # compiled or loaded now, for the types of the bound buffers and of what Pinocchio returns
+            kernel = entry_point(_step, 0, q, v, *dynamics(q, v), R, P, u, L0, S)
 
-    def batch_law(
-        self, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray, batch: int, num_threads: int = 1
-    ):
-        """The law for B samples stepped together, for :func:`rptc_pin.batch.simulate_batch`
-        (the protocol of :meth:`rptc_pin.controllers.rptc.RPTC.batch_law`).
+            def step(k: int, m: int) -> int:
+                M, C, g = dynamics(q, v)
+                st = kernel(k, q, v, M, C, g, R, P, u, L0, S)
+                if st != _OK:
+                    status[0] = st
+                    return 1
+                return 0
 
-        Pinocchio has no batched CRBA or Coriolis matrix, so the nominal terms are computed row by
-        row (three calls per sample, as :meth:`fast_law` makes); the batch still saves the
-        plant's four ABA calls per sample (``abaInParallel``). Each row's torque is what
-        :meth:`fast_law` gives for the same state, to the last bit.
+        else:
+            kernel = _step  # the dispatcher: rows of Q, V and L are views of varying layout
 
-        Args:
-            q_d, v_d, a_d: the reference at every sample, (T, n) each.
-            batch: B, the number of samples (rows of the logs).
-            num_threads: unused (the row loop is serial).
+            def step(k: int, m: int) -> int:
+                failed = 0
+                for b in range(m):
+                    q, v = Q[b], V[b]
+                    status[b] = st = kernel(k, q, v, *dynamics(q, v), R, P, U[b], L[rows[b]], S)
+                    if st != _OK:
+                        failed += 1
+                return failed
 
-        Returns:
-            ``(step, internals)``: ``step(k, Q, V, rows) -> (U, failed)`` as RPTC's; internals
-            ``"chi"`` (B, T, n), ``"w"`` and ``"kappa_w"`` (B, T, 1).
-        """
-        n = self.n
-        R = np.ascontiguousarray(np.hstack([q_d, v_d, a_d]), dtype=np.float64)  # (T, 3n)
-        L = batch_buffer(batch, R.shape[0], n + 2)  # logged [χ | w | κ_w] per sample and time
-        U, P, S = np.empty((batch, n)), self._P, self._M
-        dynamics, overflow, kernel = self._dynamics, self._overflow, _step  # the dispatcher:
-        # the rows of Q, V and L come as views of the caller's buffers, of varying layout
-
-        def step(k: int, Q: np.ndarray, V: np.ndarray, rows: np.ndarray):
-            m = Q.shape[0]
-            failed = []
-            for b in range(m):
-                q, v = Q[b], V[b]
-                status = kernel(k, q, v, *dynamics(q, v), R, P, U[b], L[rows[b]], S)
-                if status != _OK:
-                    failed.append((b, overflow(status)))
-            return U[:m], failed
-
-        return step, {"chi": L[..., :n], "w": L[..., n : n + 1], "kappa_w": L[..., n + 1 :]}
+        internals = {"chi": L[..., :n], "w": L[..., n : n + 1], "kappa_w": L[..., n + 1 :]}
+        return CompiledLaw(step=step, torque=U, failure=failure, internals=internals)
 
     def internals(self) -> dict[str, np.ndarray]:
         """χ of (21), (n,); w of (25), (1,); the robust term's slope κ_w, (1,)."""
@@ -328,7 +322,7 @@ class RPTCAcc(Controller):
 
 # --- the law, compiled ----------------------------------------------------------------------
 # One sample of the module docstring's law as scalar loops (numba, no fast-math), called by
-# compute_torque and fast_law alike, so the two agree to the last bit.
+# compute_torque and the compiled law alike, so the two agree to the last bit.
 
 _OK = -1.0  # status of a successful call; any other value is the offending exponent S^(r−1)
 # layout of the parameter vector P: 12 scalars, then λ per joint
@@ -379,10 +373,8 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
     for i in range(n):
         e = q[i] - qd[i]  # (5) [rad]
         ed = v[i] - vd[i]  # [rad/s]
-        abs_e = abs(e)
-        pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
         lam = P[_LAM + i]
-        chi[i] = ed + lam * (pow_e * abs_e * _sign(e))  # (21)
+        chi[i], pow_e = sliding_variable(e, ed, lam, alpha)  # (21)
         nu[i] = ad[i] - lam * alpha * pow_e * ed
         ee += e * e
         ede += ed * e
@@ -406,10 +398,7 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
         s = 0.5 * ee
         for i in range(n):
             s += abs(chi[i])
-    expo = s ** (r - 1.0)
-    if not expo <= EXP_LIMIT:  # also NaN
-        return expo
-    reach = math.exp(expo) / ((r - 1.0) * P[_TC])  # [rad/s²]
+    expo, reach = reaching_term(s, r, P[_TC])  # (23) [rad/s²], +inf beyond EXP_LIMIT
     if reach > REACH_LIMIT:
         return expo
     if unit:
@@ -445,7 +434,7 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
     else:
         na = 0.0
         for i in range(n):
-            nu[i] -= (ede + reach) * (_sign(chi[i]) if hard else math.tanh(hk0 * chi[i]))
+            nu[i] -= (ede + reach) * smooth_sign(chi[i], hk0, hard)
             na += nu[i] * nu[i]
         na = math.sqrt(na)  # ‖ν_a‖
     sigma = P[_SIGMA]
@@ -461,7 +450,7 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
             u[i] = y[i] - f * mchi[i] + acc  # M̂ν + Ĉq̇ + ĝ, ν = ν_a − wφ(χ)
     else:
         for i in range(n):
-            nu[i] -= w * (_sign(chi[i]) if hard else math.tanh(hk * chi[i]))  # ν
+            nu[i] -= w * smooth_sign(chi[i], hk, hard)  # ν
         for i in range(n):
             acc = g[i]
             for j in range(n):
