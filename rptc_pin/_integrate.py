@@ -2,12 +2,13 @@
 
 Per sample k (t_k = k·dt), for every running state at once:
 
-1. the law gives the torques u_k of all running states (:class:`~rptc_pin.controllers.base.CompiledLaw`,
-   compiled or the simulator's adapter of plain controllers);
-2. the hold (:func:`_hold`) checks them, logs u_cmd, clips them at the effort limits when
-   saturation is on, logs u and the clipped flags, and hands u to the plant;
-3. the plant advances every running state from t_k to t_k+1 under its held u
-   (:meth:`PlantRun.stepper`) and logs the new state.
+1. the law gives the commanded torques u_cmd of all running states
+   (:class:`~rptc_pin.controllers.base.CompiledLaw`, compiled or the simulator's adapter of
+   plain controllers);
+2. the plant holds each command over [t_k, t_k+1) (zero-order hold): checks it, clips it at
+   the effort limits when saturation is on, logs [u_cmd | u | clipped], and advances the state
+   from t_k to t_k+1 under the applied u (:meth:`PlantRun.stepper`), logging the new state. At
+   the last sample the command is held and logged, nothing is integrated (:meth:`PlantRun.hold`).
 
 A state whose law cannot be evaluated (:class:`~rptc_pin.errors.DivergenceError`), whose torque
 is not finite, or whose |q| or |q̇| passes :data:`STATE_LIMIT` (or turns NaN) stops there: its
@@ -15,19 +16,22 @@ log keeps every sample before the failure, the others go on (its row is removed,
 it move up; ``rows[i]`` always names the log row of running row i).
 
 **The plant seam.** :class:`Plant` is what the simulator needs of the true plant: start B
-states, advance the running ones over one sample under held torques, drop failed ones. Only
+states, advance the running ones over one sample under held commands, drop failed ones. Only
 the simulator calls it. :class:`PinocchioPlant` is the implementation: ``substeps`` classical RK4
-steps of q̈ = ABA(q, q̇, u_k + d(t)) of the true model per sample, with the external torque d(t)
-evaluated in continuous time at every RK4 stage. Everything that acts between the held command
-and the rigid-body dynamics belongs behind this seam (friction, actuator lag, delays, a second
-engine such as MuJoCo): one place, the same loop.
+steps of q̈ = ABA(q, q̇, u + d(t)) of the true model per sample, with the external torque d(t)
+evaluated in continuous time at every RK4 stage. Everything that acts between the commanded
+torque and the rigid-body dynamics belongs behind this seam (saturation is there already;
+friction, actuator lag, delays, a second engine such as MuJoCo): one place, the same loop.
+:func:`hold` is the zero-order hold's compiled kernel, for any plant to reuse.
 
 **How the RK4 plant is built** (``docs/performance.md`` has the measurements): one sample costs
 four ABA calls, ≈ 1–4 µs each from Python, while one numpy operation on a small array costs
 ≈ 0.5–1 µs; so the sample calls nothing but Pinocchio and compiled kernels (numba, no fast-math:
 IEEE arithmetic in the written order) through their compiled entry points
-(:func:`rptc_pin._jit.entry_point`). The RK4 stage states of all B states live in one
-(B, 4, 3n) array whose rows Pinocchio reads as views. One RK4 call sequence serves every B:
+(:func:`rptc_pin._jit.entry_point`), with as few array arguments as possible (unboxing each
+costs about as much as a small kernel's work); without saturation and disturbance the hold's
+check and log ride on the first RK4 stage's kernel. The RK4 stage states of all B states live
+in one (B, 4, 3n) array whose rows Pinocchio reads as views. One RK4 call sequence serves every B:
 for one state, ``pinocchio.aba`` on (n,) views, its q̈ read from the plant data's own ``ddq``
 buffer; for B states, ``pinocchio.abaInParallel`` on (n, m) column-major views. ABA runs in the
 WORLD convention in both, the one ``abaInParallel`` runs, so that a state gives the same bits
@@ -59,6 +63,7 @@ __all__ = [
     "Plant",
     "PlantRun",
     "default_threads",
+    "hold",
     "integrate",
     "load_kernels",
 ]
@@ -84,31 +89,34 @@ class PlantRun(ABC):
     Attributes:
         q, v: (B, n) views of the current states [rad], [rad/s]; rows 0 … m−1 are the running
             states. Laws read them (:class:`~rptc_pin.controllers.base.StateViews`).
-        torque: (B, n) [N·m], the held torque of running row i in row i, written by the
-            simulator's hold before every :meth:`stepper` call.
         d: the external torque at the sample times, (steps + 1, n) [N·m], for the log.
     """
 
     q: np.ndarray
     v: np.ndarray
-    torque: np.ndarray
     d: np.ndarray
 
     @abstractmethod
-    def stepper(self, m: int) -> Callable[[int], int]:
-        """``advance(k) -> beyond`` for the m running rows: their states from t_k to t_k+1 under
-        the held ``torque``, the new state of row i into ``X[rows[i], k + 1]`` and max(|q|, |q̇|)
-        into ``amax[i]`` (the arrays given to :meth:`Plant.start`); returns how many rows are
-        beyond the state limit (or NaN). Made again whenever m changes."""
+    def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+        """``advance(k) -> bad`` for the m running rows: hold the commanded torque of running row
+        i, ``command[i]`` (n,) [N·m], over [t_k, t_k+1) and log it into ``UU[rows[i], k]``
+        (:func:`hold`), advance the state to t_k+1, log it into ``X[rows[i], k + 1]`` (the
+        arrays given to :meth:`Plant.start`). Returns 0, or > 0 when a command is not finite or
+        a state is beyond the state limit (or NaN): the simulator then finds which. Made again
+        whenever m changes."""
+
+    @abstractmethod
+    def hold(self, k: int, m: int, command: np.ndarray) -> int:
+        """The last sample k: hold and log the commands as ``advance`` does, integrate nothing;
+        returns how many are not finite."""
 
     @abstractmethod
     def compact(self, keep: np.ndarray) -> None:
-        """Keep the running rows ``keep`` (ascending indices), moved up to rows 0 … len(keep)−1:
-        their states and their held ``torque`` (a row may be dropped after the hold)."""
+        """Keep the running rows ``keep`` (ascending indices), moved up to rows 0 … len(keep)−1."""
 
 
 class Plant(ABC):
-    """The true plant: what the simulator advances under the controller's held torques."""
+    """The true plant: what the simulator advances under the controller's commands."""
 
     #: Degrees of freedom (velocity dimension).
     n: int
@@ -123,15 +131,18 @@ class Plant(ABC):
         substeps: int,
         steps: int,
         disturbance: Disturbance,
+        effort_limit: np.ndarray,
         X: np.ndarray,
+        UU: np.ndarray,
         rows: np.ndarray,
-        amax: np.ndarray,
         state_limit: float,
         num_threads: int,
     ) -> PlantRun:
         """Start B states (q0, v0: (B, n)) for ``steps`` samples of ``dt`` [s], ``substeps``
-        integration steps each, under the external torque ``disturbance``; the run logs into
-        ``X`` ((B, T, 2n) [q | q̇]) at the log rows ``rows`` and reports into ``amax`` ((B,))."""
+        integration steps each, under the external torque ``disturbance``, with commands clipped
+        at ``effort_limit`` ((n,) [N·m], or empty: no saturation). The run logs into ``X``
+        ((B, T, 2n) [q | q̇]) and ``UU`` ((B, T, 3n) [u_cmd | u | clipped]) at the log rows
+        ``rows`` (compacted by the simulator), and flags states beyond ``state_limit``."""
 
     def describe(self) -> dict[str, Any]:
         """What the log's meta records about the plant."""
@@ -152,14 +163,16 @@ class PinocchioPlant(Plant):
     def describe(self) -> dict[str, Any]:
         return {"engine": "pinocchio", "integrator": "rk4"}
 
-    def start(self, q0, v0, *, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads):
-        return _RK4Run(self.model, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads)
+    def start(self, q0, v0, *, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads):
+        return _RK4Run(
+            self.model, q0, v0, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads
+        )
 
 
 class _RK4Run(PlantRun):
     """B states of a :class:`PinocchioPlant` (see the module docstring)."""
 
-    def __init__(self, model, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads):
+    def __init__(self, model, q0, v0, dt, substeps, steps, disturbance, lim, X, UU, rows, state_limit, num_threads):
         B, n = q0.shape
         self.B, self.n, self.model = B, n, model
         self.h = dt / substeps  # RK4 step [s]
@@ -167,8 +180,8 @@ class _RK4Run(PlantRun):
         self.WB = np.zeros((B, 4, 3 * n))  # per state, RK4 stages j = 0…3, row j = [q_j | q̇_j | q̈_j]
         self.WB[:, 0, :n], self.WB[:, 0, n : 2 * n] = q0, v0  # stage 0 is the state
         self.q, self.v = self.WB[:, 0, :n], self.WB[:, 0, n : 2 * n]
-        self.torque = np.zeros((B, n))  # held torque per running row [N·m]
-        self.X, self.rows, self.amax, self.limit = X, rows, amax, float(state_limit)
+        self.lim = lim
+        self.X, self.UU, self.rows, self.limit = X, UU, rows, float(state_limit)
         self.has_d = not isinstance(disturbance, NoDisturbance)
         # d(t) at every RK4 stage time t_k + j·h/2, j = 0 … 2·substeps·steps, (2·substeps·steps + 1, n)
         stride = 2 * substeps
@@ -178,67 +191,96 @@ class _RK4Run(PlantRun):
         else:
             self.D = np.empty((0, n))
             self.d = np.zeros((steps + 1, n))
-        self.TAU = np.zeros((B, stride + 1, n))  # u + d at the RK4 stage times of one sample
+        # without saturation and disturbance the command itself is the torque of every stage, and
+        # the hold's check and log ride on stage 0 (_first); else the hold runs first (_hold)
+        self.plain = not self.has_d and lim.shape[0] == 0
+        self.applied = np.zeros((B, n))  # the held (clipped) torque per running row [N·m]
+        self.TAU = np.zeros((B, stride + 1, n))  # applied + d at the RK4 stage times of one sample
         self.A = np.zeros((B, n))  # q̈ of one stage, B > 1
         if B == 1:
-            self.data = model.createData()
-            self.ddq = self.data.ddq.reshape(1, n)  # a view of the buffer pinocchio.aba writes q̈ into
+            self.data = model.createData()  # pinocchio.aba writes q̈ into its ddq, read as a view
         else:
             self.threads = max(int(num_threads), 1)
             self.pool = pin.ModelPool(model, self.threads)
         load_kernels()
-        A = self.ddq if B == 1 else self.A
-        # compiled entry points for exactly these buffers' types (every slice [:m] keeps them)
-        self.kernels = (
-            entry_point(_stage, self.WB, A, 0, 0.5),
-            entry_point(_final, self.WB, A, 1.0, X, rows, 0, amax, 1.0),
-            entry_point(_add_disturbance, 0, self.torque, self.D, 0, self.TAU),
-        )
 
-    def stepper(self, m: int) -> Callable[[int], int]:
-        n, h, WB, TAU, U = self.n, self.h, self.WB, self.TAU, self.torque
-        half_h, sixth_h = 0.5 * h, h / 6.0
-        stage, final, add_d = self.kernels
-        X, rows, amax, limit = self.X, self.rows, self.amax, self.limit
-        D, has_d, stride = self.D, self.has_d, 2 * self.substeps
-        if self.B == 1:  # pinocchio.aba on (n,) views, q̈ into data.ddq
-            aba, p1, p2, out, A = pin.aba, self.model, self.data, pin.Convention.WORLD, self.ddq
+    def _bind(self, m: int, command: np.ndarray) -> tuple:
+        """What one sample's call sequence passes, for the m running rows: for one state the
+        row kernels on (n,), (4, 3n) and (T, ·) views and pinocchio.aba; for B states the
+        batched kernels on (m, ·) views and pinocchio.abaInParallel on their (n, m) transposes.
+        Entry points compiled for exactly these types (every slice [:m] keeps them)."""
+        n, WB, TAU, Ua, X, UU = self.n, self.WB, self.TAU, self.applied, self.X, self.UU
+        if self.B == 1:
+            W, A, U, X1, UU1, r = WB[0], self.data.ddq, command[0], X[0], UU[0], 0
+            kernels = (_first1 if self.plain else _first_held1, _stage1, _final1, _hold1, _add_disturbance1)
+            aba = (pin.aba, self.model, self.data, pin.Convention.WORLD)  # q̈ into data.ddq
             qv = [(WB[0, j, :n], WB[0, j, n : 2 * n]) for j in range(4)]
-            u = U[0]
-            stage_tau = [TAU[0, i] for i in range(stride + 1)]
-        else:  # pinocchio.abaInParallel on (n, m) column-major views, q̈ into A
-            A = self.A[:m]
-            aba, p1, p2, out = pin.abaInParallel, self.threads, self.pool, A.T
+            u = U if self.plain else Ua[0]
+            stage_tau = [TAU[0, i] for i in range(TAU.shape[1])]
+            ua, tau = Ua[0], TAU[0]
+        else:
+            W, A, U, X1, UU1, r = WB, self.A[:m], command, X, UU, self.rows
+            kernels = (_first if self.plain else _first_held, _stage, _final, _hold, _add_disturbance)
+            aba = (pin.abaInParallel, self.threads, self.pool, A.T)  # q̈ into A
             qv = [(WB[:m, j, :n].T, WB[:m, j, n : 2 * n].T) for j in range(4)]
-            u = U[:m].T
-            stage_tau = [TAU[:m, i].T for i in range(stride + 1)]
+            u = U[:m].T if self.plain else Ua[:m].T
+            stage_tau = [TAU[:m, i].T for i in range(TAU.shape[1])]
+            ua, tau = Ua, TAU
+        first, stage, final, hold_k, add_d = kernels
+        entries = (
+            entry_point(first, W, A, 0.5, U, UU1, r, 0),
+            entry_point(stage, W, A, 0, 0.5),
+            entry_point(final, W, A, 1.0, X1, r, 0, 1.0),
+            entry_point(hold_k, 0, 0, U, self.lim, UU1, r, ua),
+            entry_point(add_d, 0, ua, self.D, 0, tau),
+        )
+        return W, A, U, X1, UU1, r, ua, tau, aba, qv, u, stage_tau, entries
+
+    def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+        h, lim, D, stride, limit = self.h, self.lim, self.D, 2 * self.substeps, self.limit
+        half_h, sixth_h = 0.5 * h, h / 6.0
+        held, has_d = not self.plain, self.has_d
+        W, A, U, X, UU, rows, ua, tau, (aba, p1, p2, out), qv, u, stage_tau, kernels = self._bind(m, command)
+        first, stage, final, hold_k, add_d = kernels
         (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-        if has_d:  # torques at the stage times t, t + h/2, t + h of each RK4 step
+        if has_d:  # the torques at the stage times t, t + h/2, t + h of each RK4 step
             taus = tuple(tuple(stage_tau[2 * j + i] for i in range(3)) for j in range(self.substeps))
         else:
             taus = ((u, u, u),) * self.substeps
 
+        def rk4(k: int, ta=u, tb=u, tc=u) -> int:
+            """One RK4 step of the sample k, q̈ = ABA(q, q̇, τ) at each stage, with the stage
+            torques ta, tb, tc at t, t + h/2, t + h."""
+            aba(p1, p2, q0, v0, ta, out)
+            bad = first(W, A, half_h, U, UU, rows, k)  # stage 0 (and the plain hold's check and log)
+            aba(p1, p2, q1, v1, tb, out)
+            stage(W, A, 1, half_h)
+            aba(p1, p2, q2, v2, tb, out)
+            stage(W, A, 2, h)
+            aba(p1, p2, q3, v3, tc, out)
+            return bad + final(W, A, sixth_h, X, rows, k + 1, limit)
+
+        if not held and self.substeps == 1:
+            return rk4  # the common case: the command is every stage's torque, one RK4 step
+
         def advance(k: int) -> int:
-            if has_d:
-                add_d(m, U, D, stride * k, TAU)
-            beyond = 0
-            for ta, tb, tc in taus:  # the sample's RK4 steps, q̈ = ABA(q, q̇, τ) of each stage
-                aba(p1, p2, q0, v0, ta, out)
-                stage(WB, A, 0, half_h)
-                aba(p1, p2, q1, v1, tb, out)
-                stage(WB, A, 1, half_h)
-                aba(p1, p2, q2, v2, tb, out)
-                stage(WB, A, 2, h)
-                aba(p1, p2, q3, v3, tc, out)
-                beyond = final(WB, A, sixth_h, X, rows, k + 1, amax, limit)
-            return beyond
+            bad = 0
+            if held:  # check, clip, log; the stage torques with d(t)
+                bad = hold_k(k, m, U, lim, UU, rows, ua)
+                if has_d:
+                    add_d(m, ua, D, stride * k, tau)
+            for ta, tb, tc in taus:  # the sample's RK4 steps
+                bad += rk4(k, ta, tb, tc)
+            return bad
 
         return advance
 
+    def hold(self, k: int, m: int, command: np.ndarray) -> int:
+        _, _, U, _, UU, rows, ua, _, _, _, _, _, kernels = self._bind(m, command)
+        return kernels[3](k, m, U, self.lim, UU, rows, ua)
+
     def compact(self, keep: np.ndarray) -> None:
-        mk = len(keep)
-        self.WB[:mk] = self.WB[keep]
-        self.torque[:mk] = self.torque[keep]  # already held for this sample
+        self.WB[: len(keep)] = self.WB[keep]
 
 
 # --- the loop ----------------------------------------------------------------------------------
@@ -259,10 +301,8 @@ def integrate(
     run: PlantRun,
     *,
     t: np.ndarray,
-    lim: np.ndarray,
-    UU: np.ndarray,
+    X: np.ndarray,
     rows: np.ndarray,
-    amax: np.ndarray,
     state_limit: float = STATE_LIMIT,
 ) -> LoopResult:
     """Step ``law`` and the plant ``run`` together over the samples ``t`` (see the module docstring).
@@ -271,61 +311,64 @@ def integrate(
         law: the law bound to the reference and to ``run``'s state views.
         run: the plant's B states.
         t: (T,) sample times [s].
-        lim: (n,) [N·m] effort limits, or an empty array for no saturation.
-        UU: (B, T, 3n) log of [u_cmd | u | clipped (0/1)].
+        X: (B, T, 2n) the state log the plant writes (read here to name a diverged state).
         rows: (B,) int64 log rows of the running rows (0 … B−1 at the start; compacted here).
-        amax: (B,) the plant's max(|q|, |q̇|) per running row.
-        state_limit: the limit the plant was started with (for the failure reason).
+        state_limit: the limit the plant was started with.
     """
     T = len(t)
     steps = T - 1
     B = rows.shape[0]
     res = LoopResult(B)
-    ok = np.zeros(B, dtype=bool)
-    U, Ua, step, failure = law.torque, run.torque, law.step, law.failure
-    hold = entry_point(_hold, 0, 0, U, lim, UU, rows, Ua, ok)
+    U, step, failure = law.torque, law.step, law.failure
     m = B
-    advance = run.stepper(m)
+    advance = run.stepper(m, U)
 
-    def stop(dead: list[int], m: int, last: int) -> int:
-        """Remove the running rows ``dead`` (their logs end at sample ``last``); the new m."""
-        res.last[rows[dead]] = last
+    def stop(dead: list[int], m: int) -> int:
+        """Remove the running rows ``dead``; the new m."""
         keep = np.setdiff1d(np.arange(m), np.asarray(dead, dtype=np.int64))
         rows[: len(keep)] = rows[keep]
+        U[: len(keep)] = U[keep]  # the commands of this sample, not yet held
         run.compact(keep)
         return len(keep)
+
+    def fail(i: int, k: int, reason: str) -> None:
+        b = rows[i]
+        res.t_fail[b], res.reason[b], res.last[b] = float(t[k]), reason, k - 1
 
     t0 = time.perf_counter()
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # plain Python laws
         for k in range(T):
-            failed = step(k, m)
-            bad = hold(k, m, U, lim, UU, rows, Ua, ok)
-            if failed or bad:
+            if step(k, m):  # some laws could not be evaluated: those runs end before sample k
+                dead = [i for i in range(m) if failure(i) is not None]
+                for i in dead:
+                    fail(i, k, str(failure(i)))
+                m = stop(dead, m)
+                if m == 0:
+                    break
+                advance = run.stepper(m, U)
+            if k == steps:  # the last sample: its command is held and logged, nothing integrated
+                if run.hold(k, m, U):
+                    for i in range(m):
+                        if not np.all(np.isfinite(U[i])):
+                            fail(i, k, _torque_failure(float(t[k])))
+                res.last[[rows[i] for i in range(m) if res.t_fail[rows[i]] is None]] = k
+                break
+            if advance(k):  # a command not finite (ends before k) or a state beyond the limit (at k + 1)
                 dead = []
                 for i in range(m):
-                    exc = failure(i) if failed else None
-                    if exc is not None or not ok[i]:
-                        b = rows[i]
-                        res.t_fail[b] = float(t[k])
-                        res.reason[b] = str(exc) if exc is not None else _torque_failure(float(t[k]))
+                    if not np.all(np.isfinite(U[i])):
+                        fail(i, k, _torque_failure(float(t[k])))
                         dead.append(i)
-                m = stop(dead, m, k - 1)
+                        continue
+                    x = X[rows[i], k + 1]
+                    amax = math.nan if np.isnan(x).any() else float(np.max(np.abs(x)))
+                    if not amax <= state_limit:
+                        fail(i, k + 1, _state_failure(float(t[k + 1]), amax, state_limit))
+                        dead.append(i)
+                m = stop(dead, m)
                 if m == 0:
                     break
-                advance = run.stepper(m)
-            if k == steps:  # the last sample: its torque is logged, nothing is integrated
-                res.last[rows[:m]] = k
-                break
-            if advance(k):
-                dead = [i for i in range(m) if not amax[i] <= state_limit]  # catches NaN too
-                for i in dead:
-                    b = rows[i]
-                    res.t_fail[b] = float(t[k + 1])
-                    res.reason[b] = _state_failure(float(t[k + 1]), float(amax[i]), state_limit)
-                m = stop(dead, m, k)
-                if m == 0:
-                    break
-                advance = run.stepper(m)
+                advance = run.stepper(m, U)
     res.wall = time.perf_counter() - t0
     return res
 
@@ -356,97 +399,166 @@ def load_kernels() -> None:
         return
     for B in (1, 2):
         WB, A, X, UU = np.zeros((B, 4, 3)), np.zeros((B, 1)), batch_buffer(B, 2, 2), batch_buffer(B, 2, 3)
-        rows, amax, ok = np.zeros(B, dtype=np.int64), np.zeros(B), np.zeros(B, dtype=bool)
-        entry_point(_hold, 0, 0, A, np.ones(1), UU, rows, A, ok)
-        entry_point(_hold, 0, 0, A, np.empty(0), UU, rows, A, ok)
+        rows, TAU, D = np.zeros(B, dtype=np.int64), np.zeros((B, 3, 1)), np.zeros((3, 1))
+        for lim in (np.ones(1), np.empty(0)):
+            entry_point(_hold, 0, 0, A, lim, UU, rows, A)
+            entry_point(_hold1, 0, 0, A[0], lim, UU[0], 0, A[0])
+        for first, first1 in ((_first, _first1), (_first_held, _first_held1)):
+            entry_point(first, WB, A, 0.5, A, UU, rows, 0)
+            entry_point(first1, WB[0], A[0], 0.5, A[0], UU[0], 0, 0)
         entry_point(_stage, WB, A, 0, 0.5)
-        entry_point(_final, WB, A, 1.0, X, rows, 0, amax, 1.0)
-        entry_point(_add_disturbance, 0, A, np.zeros((3, 1)), 0, np.zeros((B, 3, 1)))
+        entry_point(_stage1, WB[0], A[0], 0, 0.5)
+        entry_point(_final, WB, A, 1.0, X, rows, 0, 1.0)
+        entry_point(_final1, WB[0], A[0], 1.0, X[0], 0, 0, 1.0)
+        entry_point(_add_disturbance, 0, A, D, 0, TAU)
+        entry_point(_add_disturbance1, 0, A[0], D, 0, TAU[0])
     _loaded = True
 
 
-@njit(cache=True)
-def _hold(k, m, U, lim, UU, rows, Ua, ok) -> int:
-    """The zero-order hold of sample k for the m running rows; returns how many are not finite.
+# Each kernel has a row form (one state: what a single run calls, with the arguments of the old
+# single-run kernels, so no more to unbox) and a batched form that calls the row form for each
+# of the m running rows (the same arithmetic); both forms take the same arguments in the same
+# places, so that the plant's call sequence is written once. ``r`` of a row form is the log row
+# (0: its logs are passed as the run's own (T, ·) rows).
 
-    Row b: ok[b] = u_cmd = U[b] is finite; then UU[rows[b], k] = [u_cmd | u | clipped] with
-    u = clip(u_cmd, −lim, lim) when ``lim`` is not empty (else u = u_cmd), and Ua[b] = u, the
-    torque the plant holds over [t_k, t_k+1).
-    """
-    n = U.shape[1]
+
+@njit(cache=True)
+def _hold1(k, m, u, lim, UU, r, applied) -> int:
+    """The zero-order hold of one command u (n,) at sample k: 1 if it is not finite (nothing
+    written), else 0 with UU[k] = [u_cmd | u | clipped], u = clip(u_cmd, −lim, lim) when ``lim``
+    is not empty (else u = u_cmd), and applied = u."""
+    n = u.shape[0]
+    for i in range(n):
+        if not math.isfinite(u[i]):
+            return 1
     sat = lim.shape[0] > 0
+    for i in range(n):
+        x = u[i]
+        UU[k, i] = x
+        if sat:
+            y = min(max(x, -lim[i]), lim[i])  # as numpy.clip
+            UU[k, 2 * n + i] = 1.0 if y != x else 0.0
+            x = y
+        else:
+            UU[k, 2 * n + i] = 0.0
+        UU[k, n + i] = x
+        applied[i] = x
+    return 0
+
+
+@njit(cache=True)
+def _hold(k, m, U, lim, UU, rows, applied) -> int:
+    """:func:`_hold1` of the m running rows: U[b] (B, n) logged into UU[rows[b]] ((B, T, 3n)),
+    applied[b]; returns how many commands are not finite."""
     bad = 0
     for b in range(m):
-        ok[b] = True
-        for i in range(n):
-            if not math.isfinite(U[b, i]):
-                ok[b] = False
-        if not ok[b]:
-            bad += 1
-            continue
-        log = UU[rows[b], k]
-        for i in range(n):
-            x = U[b, i]
-            log[i] = x
-            if sat:
-                y = min(max(x, -lim[i]), lim[i])  # as numpy.clip
-                log[2 * n + i] = 1.0 if y != x else 0.0
-                x = y
-            else:
-                log[2 * n + i] = 0.0
-            log[n + i] = x
-            Ua[b, i] = x
+        bad += _hold1(k, 1, U[b], lim, UU[rows[b]], 0, applied[b])
     return bad
+
+
+#: The zero-order hold of m commands, a compiled kernel any plant may call:
+#: ``hold(k, m, U, lim, UU, rows, applied) -> number not finite`` (see :func:`_hold`).
+hold = _hold
+
+
+@njit(cache=True)
+def _add_disturbance1(m, ua, D, i0, TAU) -> None:
+    """The torque of every RK4 stage of one sample: TAU[j] = ua + D[i0 + j] (the held torque
+    plus the external torque at the stage times)."""
+    for j in range(TAU.shape[0]):
+        for i in range(ua.shape[0]):
+            TAU[j, i] = ua[i] + D[i0 + j, i]
 
 
 @njit(cache=True)
 def _add_disturbance(m, Ua, D, i0, TAU) -> None:
-    """The torque of every RK4 stage of one sample: TAU[b, j] = Ua[b] + D[i0 + j] (the held
-    torque plus the external torque at the stage times), for the m running rows."""
+    """:func:`_add_disturbance1` of the m running rows (TAU is (B, 2·substeps + 1, n))."""
     for b in range(m):
-        for j in range(TAU.shape[1]):
-            for i in range(Ua.shape[1]):
-                TAU[b, j, i] = Ua[b, i] + D[i0 + j, i]
+        _add_disturbance1(1, Ua[b], D, i0, TAU[b])
+
+
+@njit(cache=True)
+def _stage1(W, a, j, c) -> None:
+    """Store q̈_j = a in W[j] ((4, 3n) rows [q_j | q̇_j | q̈_j]); the state of stage j+1:
+    q_{j+1} = q + c·q̇_j, q̇_{j+1} = q̇ + c·q̈_j."""
+    n = a.shape[0]
+    for i in range(n):
+        W[j, 2 * n + i] = a[i]
+        W[j + 1, i] = W[0, i] + c * W[j, n + i]
+        W[j + 1, n + i] = W[0, n + i] + c * a[i]
 
 
 @njit(cache=True)
 def _stage(WB, A, j, c) -> None:
-    """For every row b of A (the m running rows): store q̈_j = A[b] in WB[b, j] and the state
-    of stage j+1: q_{j+1} = q + c·q̇_j, q̇_{j+1} = q̇ + c·q̈_j."""
-    n = A.shape[1]
+    """:func:`_stage1` of every row b of A (the m running rows), WB (B, 4, 3n)."""
     for b in range(A.shape[0]):
-        W, a = WB[b], A[b]
-        for i in range(n):
-            W[j, 2 * n + i] = a[i]
-            W[j + 1, i] = W[0, i] + c * W[j, n + i]
-            W[j + 1, n + i] = W[0, n + i] + c * a[i]
+        _stage1(WB[b], A[b], j, c)
 
 
 @njit(cache=True)
-def _final(WB, A, sixth_h, X, rows, k, amax, limit) -> int:
-    """The last RK4 stage of every row b of A: the new state into WB[b, 0] and X[rows[b], k],
-    max(|q|, |q̇|) into amax[b] (NaN if any is NaN); returns how many rows are beyond ``limit``.
+def _first1(W, a, c, u, UU, r, k) -> int:
+    """Stage 0 (:func:`_stage1`) of a sample whose command u is the stage torque (no
+    saturation, no disturbance), with the hold's check and log: 1 if u is not finite, else 0
+    with UU[k] = [u | u | 0]."""
+    n = u.shape[0]
+    for i in range(n):
+        if not math.isfinite(u[i]):
+            return 1
+        UU[k, i] = UU[k, n + i] = u[i]
+        UU[k, 2 * n + i] = 0.0
+    _stage1(W, a, 0, c)
+    return 0
+
+
+@njit(cache=True)
+def _first(WB, A, c, U, UU, rows, k) -> int:
+    """:func:`_first1` of every row b of A; returns how many commands are not finite."""
+    bad = 0
+    for b in range(A.shape[0]):
+        bad += _first1(WB[b], A[b], c, U[b], UU[rows[b]], 0, k)
+    return bad
+
+
+@njit(cache=True)
+def _first_held1(W, a, c, u, UU, r, k) -> int:
+    """Stage 0 of a sample whose command was held before (:func:`_hold1`): :func:`_stage1`
+    with the arguments of :func:`_first1`, so that the plant's call sequence is one."""
+    _stage1(W, a, 0, c)
+    return 0
+
+
+@njit(cache=True)
+def _first_held(WB, A, c, U, UU, rows, k) -> int:
+    """:func:`_first_held1` of every row b of A."""
+    _stage(WB, A, 0, c)
+    return 0
+
+
+@njit(cache=True)
+def _final1(W, a, sixth_h, X, r, k, limit) -> int:
+    """The last RK4 stage: the new state into W[0] and X[k]; 1 if max(|q|, |q̇|) is beyond
+    ``limit`` or NaN, else 0.
 
     q ← q + h/6 (q̇ + 2(q̇_2 + q̇_3) + q̇_4),  q̇ ← q̇ + h/6 (q̈_1 + 2(q̈_2 + q̈_3) + q̈_4).
     """
-    n = A.shape[1]
+    n = a.shape[0]
+    out = 0
+    for i in range(n):
+        qi, vi = W[0, i], W[0, n + i]
+        qn = qi + sixth_h * (vi + 2.0 * (W[1, n + i] + W[2, n + i]) + W[3, n + i])
+        vn = vi + sixth_h * (W[0, 2 * n + i] + 2.0 * (W[1, 2 * n + i] + W[2, 2 * n + i]) + a[i])
+        W[0, i], W[0, n + i] = qn, vn
+        X[k, i], X[k, n + i] = qn, vn
+        if not (abs(qn) <= limit and abs(vn) <= limit):  # catches NaN too
+            out = 1
+    return out
+
+
+@njit(cache=True)
+def _final(WB, A, sixth_h, X, rows, k, limit) -> int:
+    """:func:`_final1` of every row b of A (X (B, T, 2n) at the log rows); returns how many
+    rows are beyond ``limit`` or NaN."""
     beyond = 0
     for b in range(A.shape[0]):
-        W, a, x_log = WB[b], A[b], X[rows[b], k]
-        top = 0.0
-        nan = False
-        for i in range(n):
-            qi, vi = W[0, i], W[0, n + i]
-            qn = qi + sixth_h * (vi + 2.0 * (W[1, n + i] + W[2, n + i]) + W[3, n + i])
-            vn = vi + sixth_h * (W[0, 2 * n + i] + 2.0 * (W[1, 2 * n + i] + W[2, 2 * n + i]) + a[i])
-            W[0, i], W[0, n + i] = qn, vn
-            x_log[i], x_log[n + i] = qn, vn
-            for x in (abs(qn), abs(vn)):
-                if x != x:
-                    nan = True
-                elif x > top:
-                    top = x
-        amax[b] = math.nan if nan else top
-        if not amax[b] <= limit:
-            beyond += 1
+        beyond += _final1(WB[b], A[b], sixth_h, X[rows[b]], 0, k, limit)
     return beyond

@@ -101,10 +101,9 @@ def simulate(
     X[:, 0, :n], X[:, 0, n:] = Q0, V0
     UU = batch_buffer(B, T, 3 * n)  # [u_cmd | u | clipped (0/1)], (B, T, 3n)
     rows = np.arange(B, dtype=np.int64)  # log row of each running row
-    amax = np.zeros(B)
     run = plant.start(
-        Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance,
-        X=X, rows=rows, amax=amax, state_limit=STATE_LIMIT, num_threads=threads,
+        Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance, effort_limit=lim,
+        X=X, UU=UU, rows=rows, state_limit=STATE_LIMIT, num_threads=threads,
     )  # fmt: skip
     state = StateViews(run.q, run.v, rows, threads)
 
@@ -115,7 +114,7 @@ def simulate(
         if len(ctrls) < B:
             ctrls = ctrls + [_copy(ctrls[0]) for _ in range(B - 1)]
         law = _python_law(ctrls, ref, state, log_internals)
-    res = integrate(law, run, t=t, lim=lim, UU=UU, rows=rows, amax=amax, state_limit=STATE_LIMIT)
+    res = integrate(law, run, t=t, X=X, rows=rows, state_limit=STATE_LIMIT)
 
     common = {
         "dt": dt,
