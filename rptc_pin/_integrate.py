@@ -202,6 +202,7 @@ class _RK4Run(PlantRun):
         else:
             self.threads = max(int(num_threads), 1)
             self.pool = pin.ModelPool(model, self.threads)
+        self._bound: tuple = (None, None, None)  # (m, command, what _bind gave) of the last stepper
         load_kernels()
 
     def _bind(self, m: int, command: np.ndarray) -> tuple:
@@ -240,7 +241,8 @@ class _RK4Run(PlantRun):
         h, lim, D, stride, limit = self.h, self.lim, self.D, 2 * self.substeps, self.limit
         half_h, sixth_h = 0.5 * h, h / 6.0
         held, has_d = not self.plain, self.has_d
-        W, A, U, X, UU, rows, ua, tau, (aba, p1, p2, out), qv, u, stage_tau, kernels = self._bind(m, command)
+        self._bound = (m, command, self._bind(m, command))
+        W, A, U, X, UU, rows, ua, tau, (aba, p1, p2, out), qv, u, stage_tau, kernels = self._bound[2]
         first, stage, final, hold_k, add_d = kernels
         (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
         if has_d:  # the torques at the stage times t, t + h/2, t + h of each RK4 step
@@ -276,7 +278,10 @@ class _RK4Run(PlantRun):
         return advance
 
     def hold(self, k: int, m: int, command: np.ndarray) -> int:
-        _, _, U, _, UU, rows, ua, _, _, _, _, _, kernels = self._bind(m, command)
+        bm, bc, bound = self._bound  # what the last stepper bound, if it fits
+        if not (bm == m and bc is command):
+            bound = self._bind(m, command)
+        _, _, U, _, UU, rows, ua, _, _, _, _, _, kernels = bound
         return kernels[3](k, m, U, self.lim, UU, rows, ua)
 
     def compact(self, keep: np.ndarray) -> None:
