@@ -301,13 +301,17 @@ class RPTCAcc(Controller):
                 return 0
 
         else:
-            kernel = _step  # the dispatcher: rows of Q, V and L are views of varying layout
+            # the entry point for rows of any strides (q, v, and a run's (T, n + 2) rows of the
+            # time-major log), and for the types of what Pinocchio returns
+            strided = np.zeros(2 * n)[::2]
+            kernel = entry_point(_step, 0, strided, strided, *dynamics(Q[0], V[0]), R, P, U[0], L[0], S)
 
             def step(k: int, m: int) -> int:
                 failed = 0
                 for b in range(m):
                     q, v = Q[b], V[b]
-                    status[b] = st = kernel(k, q, v, *dynamics(q, v), R, P, U[b], L[rows[b]], S)
+                    M, C, g = dynamics(q, v)
+                    status[b] = st = kernel(k, q, v, M, C, g, R, P, U[b], L[rows[b]], S)
                     if st != _OK:
                         failed += 1
                 return failed
