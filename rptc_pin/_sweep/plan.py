@@ -210,16 +210,13 @@ def velocity_box_of(velocity_box, n: int) -> float | list[float]:
 
 
 def has_batch_law(controller: str) -> bool:
-    """Whether the controller registered as ``controller`` has a batched law that
-    :func:`rptc_pin.batch.run_batch` uses (as :func:`rptc_pin.simulate._fast_path`, on the
-    class): only then do chunks of more than one sample run faster than single runs."""
+    """Whether the controller registered as ``controller`` has a batched compiled law
+    (:meth:`~rptc_pin.controllers.base.Controller.has_batched_law`): only then do chunks of more
+    than one sample run faster than single runs."""
     from ..controllers import CONTROLLERS
 
     cls = CONTROLLERS.get(controller)
-    if cls is None or not callable(getattr(cls, "batch_law", None)):
-        return False
-    owner = next((c for c in cls.__mro__ if "batch_law" in c.__dict__), None)
-    return owner is not None and cls.compute_torque is owner.compute_torque
+    return cls is not None and cls.has_batched_law()
 
 
 def chunk_size(batch: int | None, controller: str, todo: int, processes: int) -> int:

@@ -95,7 +95,7 @@ def sweep(
         plots: write the two figures.
         executor_name: how to describe ``executor`` in sweep.json (default its class name).
         echo: where to print notes (default stderr).
-        batch: samples per task, stepped together by :func:`rptc_pin.batch.run_batch` (one
+        batch: samples per task, stepped together by :func:`rptc_pin.runner.run_batch` (one
             thread per task); the samples still to do are cut into chunks of this size. Default:
             :data:`DEFAULT_BATCH` when the run's controller has a batched law (rptc, rptc_acc), else 1 (one
             :func:`~rptc_pin.runner.run_one` per task); with the default process pool and no

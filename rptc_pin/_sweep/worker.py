@@ -1,7 +1,7 @@
 """The worker side of a sweep: run a chunk of samples and turn each log into a JSON record.
 
 A chunk of one is one :func:`~rptc_pin.runner.run_one`; a larger one one
-:func:`~rptc_pin.batch.run_batch` with one thread (the parallelism is across processes), whose
+:func:`~rptc_pin.runner.run_batch` with one thread (the parallelism is across processes), whose
 samples equal their single runs to the last bit. The process-pool start-up
 (:func:`init_pool_worker`) also makes sure that a worker never outlives the sweep that started it.
 """
@@ -104,14 +104,14 @@ def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> lis
     """Run a chunk of samples of one sweep together and return their records, in order.
 
     A chunk of one is :func:`run_sample`; a larger one goes through
-    :func:`rptc_pin.batch.run_batch` with one thread, whose samples equal their single runs to
+    :func:`rptc_pin.runner.run_batch` with one thread, whose samples equal their single runs to
     the last bit, so the records are those of :func:`run_sample` (only ``sim_wall_s`` differs:
     the batch's wall time divided by its size).
     """
     tasks = list(tasks)
     if len(tasks) == 1:
         return [run_sample(tasks[0], fingerprint)]
-    from ..batch import run_batch
+    from ..runner import run_batch
 
     cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
     logs = run_batch(
@@ -232,9 +232,9 @@ def init_pool_worker(controller: str, sweep_pid: int) -> None:
     if not _alive(parent):  # it died before the kernel was told
         os._exit(1)
     try:
-        from ..batch import _load_batch_kernels
+        from .._simulate import load_kernels
 
-        _load_batch_kernels()
+        load_kernels()
         if controller == "rptc":
             from ..controllers.rptc import load_batch_kernel
 
