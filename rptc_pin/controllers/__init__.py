@@ -1,7 +1,10 @@
 """Tracking controllers: one file each, one interface (:class:`~rptc_pin.controllers.base.Controller`).
 
-Adding a controller: write ``rptc_pin/controllers/<name>.py`` with a :class:`Controller`
+Adding a built-in controller: write ``rptc_pin/controllers/<name>.py`` with a :class:`Controller`
 subclass (``name``, ``Params``, ``compute_torque``) and add one line to :data:`CONTROLLERS`.
+A controller outside the package is named by a config as ``"package.module:ClassName"`` or
+``"path/to/file.py:ClassName"`` (:mod:`rptc_pin.controllers.plugin`); :func:`controller_class`
+resolves both kinds of name.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from .base import Controller, ControllerContext, Params, Reference, parse_params
 from .ctc import ComputedTorque
 from .ftsmc import FTSMC
 from .pd_gravity import PDGravity
+from .plugin import is_plugin_spec, load_plugin
 from .prsc import PRSC
 from .psmc import PSMC
 from .rptc import RPTC
@@ -24,6 +28,7 @@ __all__ = [
     "ControllerContext",
     "Params",
     "Reference",
+    "controller_class",
     "make_controller",
 ]
 
@@ -39,11 +44,29 @@ CONTROLLERS: dict[str, type[Controller]] = {
 }
 
 
-def make_controller(name: str, context: ControllerContext, params: Mapping[str, Any] | None = None) -> Controller:
-    """Build the controller registered as ``name`` from a parameter mapping (validated)."""
+def controller_class(spec: str) -> type[Controller]:
+    """The class a run's ``controller`` names: a registry name, or a plug-in spec
+    (``module:Class``, ``/abs/file.py:Class``, see :func:`rptc_pin.controllers.plugin.canonical_spec`).
+
+    Raises:
+        ConfigError: an unknown name, or a plug-in that cannot be loaded (one line).
+    """
     from ..errors import ConfigError
 
-    if name not in CONTROLLERS:
-        raise ConfigError(f"unknown controller {name!r} (known: {', '.join(sorted(CONTROLLERS))})")
-    cls = CONTROLLERS[name]
+    if not isinstance(spec, str):
+        raise ConfigError(f"controller must be a string, got {spec!r}")
+    if is_plugin_spec(spec):
+        return load_plugin(spec)
+    if spec not in CONTROLLERS:
+        raise ConfigError(
+            f"unknown controller {spec!r} (known: {', '.join(sorted(CONTROLLERS))}; "
+            "or a plug-in 'package.module:ClassName' / 'path/to/file.py:ClassName')"
+        )
+    return CONTROLLERS[spec]
+
+
+def make_controller(name: str, context: ControllerContext, params: Mapping[str, Any] | None = None) -> Controller:
+    """Build the controller ``name`` names (registry name or plug-in spec) from a parameter
+    mapping, validated by its ``Params``."""
+    cls = controller_class(name)
     return cls(context, parse_params(cls.Params, params, name))

@@ -20,6 +20,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from ..bounds import InertiaBounds
 from ..errors import ConfigError
 
 __all__ = [
@@ -68,14 +69,26 @@ class ControllerContext:
 
     Attributes:
         nominal: the nominal Pinocchio model (never the true plant).
-        bounds: the :class:`~rptc_pin.bounds.InertiaBounds` of the nominal model, or None.
+        bounds: the :class:`~rptc_pin.bounds.InertiaBounds` of the nominal model (and the
+            uncertainty box it covers), or None; it holds nothing about the true plant.
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
+
+    Raises:
+        TypeError: a field of another type (the context is what a plug-in controller sees).
     """
 
     nominal: pin.Model
-    bounds: Any = None
+    bounds: InertiaBounds | None = None
     effort_limit: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.nominal, pin.Model):
+            raise TypeError(f"ControllerContext.nominal must be a pinocchio.Model, got {type(self.nominal).__name__}")
+        if self.bounds is not None and not isinstance(self.bounds, InertiaBounds):
+            raise TypeError(f"ControllerContext.bounds must be InertiaBounds or None, got {type(self.bounds).__name__}")
+        if self.effort_limit is not None and not isinstance(self.effort_limit, np.ndarray):
+            raise TypeError("ControllerContext.effort_limit must be an (n,) numpy array or None")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -158,6 +171,13 @@ class Controller(ABC):
         self.params = params
         self.n = context.nominal.nv
         params.validate(self.n)
+
+    @property
+    def predefined_time(self) -> float | None:
+        """The time [s] within which the law promises convergence (RPTC's Tc of (23)), or None
+        for a law without one. The simulator records it as ``log.meta["Tc"]``; metrics, report,
+        plots and sweeps judge settling against that value only."""
+        return None
 
     @abstractmethod
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:

@@ -91,6 +91,13 @@ class PRSC(Controller):
         self._zero.setflags(write=False)
         self._S = np.zeros(self.n)
 
+    @property
+    def predefined_time(self) -> float:
+        """Tc of (47)/(50) [s]: the sliding variable S of (44) reaches 0 within it. On S = 0 the
+        error obeys ė = −α e (45) and decays only exponentially, so "e settled by Tc" is a
+        stricter test than the law's own promise."""
+        return float(self.params.Tc)
+
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """Torque u_r of (46), (n,) [N·m]."""
         p = self.params

@@ -133,6 +133,11 @@ class RPTC(Controller):
         self._P = _pack(self)  # scalar parameters of the kernel
         self._last: dict[str, np.ndarray] = {}
 
+    @property
+    def predefined_time(self) -> float:
+        """Tc of (23) [s]: e and ė reach 0 within it from any initial state (Theorem 1)."""
+        return self.Tc
+
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         q = np.ascontiguousarray(q, dtype=np.float64)
         v = np.ascontiguousarray(v, dtype=np.float64)

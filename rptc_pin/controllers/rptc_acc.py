@@ -233,6 +233,11 @@ class RPTCAcc(Controller):
             pin.computeGeneralizedGravity(model, data, q),
         )
 
+    @property
+    def predefined_time(self) -> float:
+        """Tc of (23) [s]: the reaching term drives S to 0 within it (module docstring)."""
+        return self.Tc
+
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         q = np.ascontiguousarray(q, dtype=np.float64)
         v = np.ascontiguousarray(v, dtype=np.float64)
