@@ -22,11 +22,15 @@ How they are found:
    positive semi-definite, so M grows monotonically (Loewner order) with every s_k. The
    extremes over the box are therefore at its two corners: λmax at all s_k = 1 + p, λmin at
    all s_k = 1 − p. No sampling of the factors is needed.
+
+The bounds come from the nominal model alone (what the controller believes); whether the
+assumption ‖E‖ ≤ σ (16) holds on the true plant is a separate check, :func:`check_assumption`,
+made by the runner, so that only the simulator and that check ever read the true plant.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -35,7 +39,19 @@ from .errors import BoundsError, ConfigError
 from .model_pair import ModelPair, scale_model
 from .robot import Robot
 
-__all__ = ["InertiaBounds", "compute_bounds", "mass_matrices", "sample_postures"]
+__all__ = [
+    "DEFAULT_SAMPLES",
+    "AssumptionCheck",
+    "InertiaBounds",
+    "check_assumption",
+    "compute_bounds",
+    "mass_matrices",
+    "sample_postures",
+]
+
+
+#: Postures sampled by default for the bounds (and by a config's ``[bounds] samples``).
+DEFAULT_SAMPLES = 20000
 
 
 def sample_postures(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None) -> np.ndarray:
@@ -95,7 +111,8 @@ def _refine(
 
 @dataclass(frozen=True)
 class InertiaBounds:
-    """Eigenvalue bounds of M⁻¹ over the joint space and what follows from them.
+    """Eigenvalue bounds of M⁻¹ over the joint space and what follows from them. Computed from
+    the nominal model (and the uncertainty box) only: what a controller may be given.
 
     Attributes:
         gamma1: sampled and refined min over q of λmin(M⁻¹(q)), no margin [1/(kg·m²)].
@@ -104,8 +121,8 @@ class InertiaBounds:
         samples: number of sampled postures.
         uncertainty: p of the uncertainty set the bounds cover (0: the model alone).
         margin: relative safety margin: the bounds used are γ1(1 − margin), γ2(1 + margin).
-        E_max_true: max over samples of ‖I − M0·M_true⁻¹(q)‖ for a given true plant, or None.
-        q_E_max: posture of ``E_max_true``.
+        lower, upper: the sampling box, (n,) [rad] (None when not recorded).
+        seed: seed of the posture sampler (with ``lower``, ``upper``, ``samples``: the postures).
     """
 
     gamma1: float
@@ -115,8 +132,9 @@ class InertiaBounds:
     samples: int
     uncertainty: float = 0.0
     margin: float = 0.0
-    E_max_true: float | None = None
-    q_E_max: np.ndarray | None = field(default=None)
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    seed: int | None = None
 
     @property
     def gamma1_used(self) -> float:
@@ -139,15 +157,8 @@ class InertiaBounds:
         g1, g2 = self.gamma1_used, self.gamma2_used
         return (g2 - g1) / (g1 + g2)
 
-    @property
-    def assumption_holds(self) -> bool | None:
-        """Whether ‖E‖ ≤ σ < 1 on the true plant (None when no true plant was given)."""
-        if self.E_max_true is None:
-            return None
-        return bool(self.E_max_true <= self.sigma + 1e-12 and self.sigma < 1.0)
-
     def to_dict(self) -> dict:
-        """JSON-friendly view: the sampled extremes, M0, σ, postures and the ‖E‖ check."""
+        """JSON-friendly view: the sampled extremes, M0, σ and the postures."""
         d = {
             "gamma1": self.gamma1,
             "gamma2": self.gamma2,
@@ -162,30 +173,55 @@ class InertiaBounds:
         if self.margin:
             d["gamma1_with_margin"] = self.gamma1_used
             d["gamma2_with_margin"] = self.gamma2_used
-        if self.E_max_true is not None:
-            d["E_max_true"] = self.E_max_true
-            d["q_E_max"] = [float(x) for x in self.q_E_max]
-            d["assumption_holds"] = self.assumption_holds
         return d
 
 
+@dataclass(frozen=True)
+class AssumptionCheck:
+    """The assumption ‖E(q)‖ = ‖I − M0·M_true⁻¹(q)‖ ≤ σ < 1 of (16) checked on a true plant.
+
+    Attributes:
+        E_max_true: max over the bounds' postures of ‖I − M0·M_true⁻¹(q)‖ [-].
+        q_E_max: the posture where it is attained, (n,) [rad].
+        sigma: σ of the bounds checked, eq. (17).
+    """
+
+    E_max_true: float
+    q_E_max: np.ndarray
+    sigma: float
+
+    @property
+    def holds(self) -> bool:
+        """Whether ‖E‖ ≤ σ < 1 on every checked posture (1e-12 of rounding allowed)."""
+        return bool(self.E_max_true <= self.sigma + 1e-12 and self.sigma < 1.0)
+
+    def to_dict(self) -> dict:
+        """The keys metrics.json's ``bounds`` entry carries beside the bounds."""
+        return {
+            "E_max_true": self.E_max_true,
+            "q_E_max": [float(x) for x in self.q_E_max],
+            "assumption_holds": self.holds,
+        }
+
+
 def compute_bounds(
-    source: Robot | ModelPair | pin.Model,
+    source: Robot | pin.Model,
     *,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
-    samples: int = 20000,
+    samples: int = DEFAULT_SAMPLES,
     seed: int | None = 0,
     uncertainty: float = 0.0,
     margin: float = 0.0,
     refine: int = 6,
 ) -> InertiaBounds:
-    """Sample the eigenvalue bounds γ1, γ2 of M⁻¹ over the joint space.
+    """Sample the eigenvalue bounds γ1, γ2 of M⁻¹ of a model (the controller's nominal one)
+    over the joint space and the uncertainty box. It never sees a true plant: that check is
+    :func:`check_assumption`.
 
     Args:
-        source: a :class:`Robot` (its URDF model), a :class:`ModelPair` (bounds of the
-            *nominal* model, and the ‖E‖ check on the *true* plant), or a bare Pinocchio model
-            (then ``lower``/``upper`` are required).
+        source: a :class:`Robot` (its URDF model and joint limits) or a Pinocchio model, e.g.
+            ``pair.nominal`` (then ``lower``/``upper`` are required).
         lower, upper: sampling box, (n,); by default the robot's joint limits.
         samples: number of uniform postures (≥ 1).
         seed: seed of the posture sampler.
@@ -199,6 +235,7 @@ def compute_bounds(
     Raises:
         ConfigError: bad ``samples``, ``uncertainty`` or ``margin``.
         BoundsError: M(q) is not positive definite at some sample.
+        TypeError: ``source`` is a :class:`ModelPair` (pass ``pair.nominal``).
     """
     if int(samples) < 1:
         raise ConfigError(f"samples must be ≥ 1, got {samples}")
@@ -206,11 +243,10 @@ def compute_bounds(
         raise ConfigError(f"uncertainty must be in [0, 1), got {uncertainty}")
     if not (0.0 <= margin < 1.0):
         raise ConfigError(f"margin must be in [0, 1), got {margin}")
-    true_model = None
     if isinstance(source, ModelPair):
-        model, true_model = source.nominal, source.true
-        robot: Robot | None = source.robot
-    elif isinstance(source, Robot):
+        raise TypeError("compute_bounds takes the nominal model (pair.nominal, with lower/upper), not a ModelPair; "
+                        "check the true plant with check_assumption(bounds, pair.true)")
+    if isinstance(source, Robot):
         model, robot = source.model, source
     else:
         model, robot = source, None
@@ -241,7 +277,7 @@ def compute_bounds(
         lam_min, q2 = float(lam_light[k_min[0], 0]), qs[k_min[0]]
         lam_max, q1 = float(lam_heavy[k_max[0], -1]), qs[k_max[0]]
 
-    bounds = InertiaBounds(
+    return InertiaBounds(
         gamma1=1.0 / lam_max,
         gamma2=1.0 / lam_min,
         q_gamma1=np.array(q1),
@@ -249,12 +285,26 @@ def compute_bounds(
         samples=int(samples),
         uncertainty=float(uncertainty),
         margin=float(margin),
+        lower=lower.copy(),
+        upper=upper.copy(),
+        seed=seed,
     )
-    if true_model is None:
-        return bounds
 
-    # ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))|  (M0 is a scalar times I).
+
+def check_assumption(bounds: InertiaBounds, true_model: pin.Model) -> AssumptionCheck:
+    """Check ‖I − M0·M_true⁻¹(q)‖ ≤ σ (16) on a true plant, at the postures the bounds were
+    sampled at (same box, count and seed). The runner calls it and reports the result; no
+    controller ever sees it.
+
+    ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))| since M0 is a scalar times I.
+
+    Raises:
+        ValueError: ``bounds`` does not record its sampling box (built by hand).
+    """
+    if bounds.lower is None or bounds.upper is None:
+        raise ValueError("check_assumption needs bounds that record their sampling box (from compute_bounds)")
+    qs = sample_postures(bounds.lower, bounds.upper, bounds.samples, bounds.seed)
     lam_true = np.linalg.eigvalsh(mass_matrices(true_model, qs))
     E = np.max(np.abs(1.0 - bounds.M0 / lam_true), axis=1)
     kE = int(np.argmax(E))
-    return InertiaBounds(**{**bounds.__dict__, "E_max_true": float(E[kE]), "q_E_max": qs[kE].copy()})
+    return AssumptionCheck(E_max_true=float(E[kE]), q_E_max=qs[kE].copy(), sigma=bounds.sigma)

@@ -80,32 +80,37 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_bounds(args: argparse.Namespace) -> int:
     import time
 
-    from .bounds import compute_bounds
+    from .bounds import check_assumption, compute_bounds
     from .model_pair import make_model_pair, scale_model
     from .robot import load_robot
 
     robot = load_robot(args.robot, lock_joints=_lock_arg(args))
     t0 = time.perf_counter()
+    true_model = None
     if args.true_uncertainty is not None:
-        source = make_model_pair(
+        pair = make_model_pair(
             robot, nominal_scale=args.mass_scale, uncertainty=args.true_uncertainty, seed=args.seed
         )
+        nominal, true_model = pair.nominal, pair.true
     elif args.mass_scale != 1.0:
-        source = scale_model(robot.model, args.mass_scale)
+        nominal = scale_model(robot.model, args.mass_scale)
     else:
-        source = robot
+        nominal = robot.model
+    given = {} if args.samples is None else {"samples": args.samples}
     b = compute_bounds(
-        source,
+        nominal,
         lower=robot.lower,
         upper=robot.upper,
-        samples=args.samples,
         seed=args.seed,
         uncertainty=args.uncertainty,
         margin=args.margin,
+        **given,
     )
+    check = None if true_model is None else check_assumption(b, true_model)
     elapsed = time.perf_counter() - t0
     if args.json:
-        d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(), "wall_s": elapsed}
+        d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(),
+             **({} if check is None else check.to_dict()), "wall_s": elapsed}
         print(json.dumps(d, indent=2))
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
@@ -119,9 +124,9 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     print(f"  sigma          {b.sigma:.6g}   = (γ2−γ1)/(γ1+γ2), eq. (17)")
     if b.sigma > 0.9:
         print(f"  note: σ close to 1 makes w of eq. (25) carry 1/(1−σ) = {1 / (1 - b.sigma):.0f}")
-    if b.E_max_true is not None:
-        verdict = "holds" if b.assumption_holds else "is VIOLATED"
-        print(f"  true plant     max‖I − M0·M_true⁻¹‖ = {b.E_max_true:.6g}: ‖E‖ ≤ σ {verdict}")
+    if check is not None:
+        verdict = "holds" if check.holds else "is VIOLATED"
+        print(f"  true plant     max‖I − M0·M_true⁻¹‖ = {check.E_max_true:.6g}: ‖E‖ ≤ σ {verdict}")
     return 0
 
 
@@ -235,7 +240,8 @@ def _parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bounds", help="sample the bounds γ1, γ2 of M⁻¹ and M0, σ of eqs. (14)-(17)")
     robot_args(sp)
-    sp.add_argument("--samples", type=int, default=20000, help="uniform postures (default 20000)")
+    sp.add_argument("--samples", type=int, default=None,
+                    help="uniform postures (default: rptc_pin.bounds.DEFAULT_SAMPLES)")
     sp.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     sp.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
                     help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)")

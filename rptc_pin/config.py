@@ -6,22 +6,32 @@ break a rule raise :class:`~rptc_pin.errors.ConfigError` naming the key, e.g.
 ``runs[0] (rptc): rptc: r must be > 1, got 0.8``. Controller parameters are checked by the
 controller's own ``Params`` when the config is loaded, before anything runs.
 
-Keys (units in brackets; defaults after ``=``)::
+Every key is checked when the config is loaded, before anything runs or any folder is made:
+the robots are loaded (once: :func:`load_robot_spec` keeps them), and the model pair,
+trajectory, disturbance, effort limits and every run's parameters are checked against each
+robot they will be used with. Each table is a frozen, keyword-only spec below; a default is
+written once, in its spec's field.
+
+Keys (units in brackets; the defaults are the specs' fields)::
 
     name = <file stem>            description = ""
-    duration = 10.0 [s]           dt = 0.001 [s]          substeps = 1
-    t_ss = 3.0 [s]                (start of the steady-state window of the metrics)
+    duration [s]  dt [s]  substeps  t_ss [s] (start of the steady-state window of the metrics)
     robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf)
     robots = [...]                (instead of robot: every run is repeated on each robot)
-    [model]       nominal_scale = 1.0, true_scale = 1.0, uncertainty = 0.0, seed = 0
-    [bounds]      samples = 20000, seed = 0, margin = 0.0, uncertainty = 0.0
+    [model]       nominal_scale, true_scale, uncertainty, seed      (ModelSpec)
+    [bounds]      samples, seed, margin, uncertainty                 (BoundsSpec)
     [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
+    [plant]       engine = "pinocchio" | "mujoco"                    (PlantSpec)
     saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
     effort_limit = [...] [N·m]           (override the URDF's effort limits, one per joint)
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params)
+
+``controller`` is a registered name (:data:`rptc_pin.controllers.CONTROLLERS`) or a plug-in,
+``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"`` (relative to the config's
+folder); the run carries the resolved spec string (:mod:`rptc_pin.controllers.plugin`).
 """
 
 from __future__ import annotations
@@ -33,6 +43,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from .bounds import DEFAULT_SAMPLES
 from .errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -41,14 +54,80 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = [
+    "ENGINES",
+    "BoundsSpec",
     "Config",
+    "DisturbanceSpec",
+    "FrozenTable",
+    "ModelSpec",
+    "PlantSpec",
     "RobotSpec",
     "RunSpec",
+    "TrajectorySpec",
     "bundled_config_dir",
     "config_from_dict",
+    "effort_limit_for",
     "load_config",
     "load_robot_spec",
+    "robot_key",
 ]
+
+#: Physics engines a ``[plant]`` table may name.
+ENGINES = ("pinocchio", "mujoco")
+
+
+def _freeze(x):
+    """Lists → tuples and tables → :class:`FrozenTable`, recursively (TOML values only)."""
+    if isinstance(x, Mapping):
+        return FrozenTable(x)
+    if isinstance(x, (list, tuple)):
+        return tuple(_freeze(v) for v in x)
+    return x
+
+
+def _plain(x):
+    """The JSON-friendly view of a frozen value: tuples → lists, tables → dicts."""
+    if isinstance(x, Mapping):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+class FrozenTable(Mapping):
+    """A read-only, hashable, picklable table of a config (keys in the order given)."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[str, Any] | None = None) -> None:
+        object.__setattr__(self, "_items", tuple((str(k), _freeze(v)) for k, v in (items or {}).items()))
+
+    def __getitem__(self, key: str) -> Any:
+        for k, v in self._items:
+            if k == key:
+                return v
+        raise KeyError(key)
+
+    def __iter__(self):
+        return (k for k, _ in self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(self._items)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Mapping) and dict(self.items()) == dict(other.items())
+
+    def __setattr__(self, name, value):
+        raise AttributeError("FrozenTable is read-only")
+
+    def __reduce__(self):
+        return (FrozenTable, (dict(self._items),))
+
+    def __repr__(self) -> str:
+        return f"FrozenTable({dict(self._items)!r})"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -69,18 +148,123 @@ class RobotSpec:
         }
 
 
+Scale = float | tuple[float, ...] | FrozenTable  # one factor, one per body, or by link name
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ModelSpec:
+    """``[model]``: the nominal model and the true plant made from the URDF
+    (:func:`rptc_pin.model_pair.make_model_pair`).
+
+    Attributes:
+        nominal_scale: mass/inertia factor(s) of the nominal model, > 0 (one, one per body, or
+            a table link name → factor).
+        true_scale: the same for the true plant.
+        uncertainty: p ∈ [0, 1): the true plant's bodies are further scaled by seeded random
+            factors in [1 − p, 1 + p].
+        seed: seed of those factors.
+    """
+
+    nominal_scale: Scale = 1.0
+    true_scale: Scale = 1.0
+    uncertainty: float = 0.0
+    seed: int = 0
+
+    def kwargs(self) -> dict[str, Any]:
+        """The keywords of :func:`~rptc_pin.model_pair.make_model_pair`."""
+        return {
+            "nominal_scale": _plain(self.nominal_scale),
+            "true_scale": _plain(self.true_scale),
+            "uncertainty": self.uncertainty,
+            "seed": self.seed,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.kwargs()
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BoundsSpec:
+    """``[bounds]``: how the bounds γ1, γ2 of M⁻¹ of the nominal model are sampled
+    (:func:`rptc_pin.bounds.compute_bounds`).
+
+    Attributes:
+        samples: uniform postures, ≥ 1.
+        seed: seed of the postures.
+        margin: relative widening of γ1, γ2, in [0, 1).
+        uncertainty: p ∈ [0, 1) of the per-link box the bounds cover.
+    """
+
+    samples: int = DEFAULT_SAMPLES
+    seed: int = 0
+    margin: float = 0.0
+    uncertainty: float = 0.0
+
+    def kwargs(self) -> dict[str, Any]:
+        """The keywords of :func:`~rptc_pin.bounds.compute_bounds`."""
+        return dataclasses.asdict(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.kwargs()
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TrajectorySpec:
+    """``[trajectory]``: a kind and that kind's keys (rules: :func:`rptc_pin.trajectories.make_trajectory`,
+    checked against every robot when the config is loaded)."""
+
+    kind: str = "sinusoid"
+    options: FrozenTable = dataclasses.field(default_factory=FrozenTable)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": ..., <the keys given>}``, what make_trajectory takes."""
+        return {"kind": self.kind, **_plain(self.options)}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class DisturbanceSpec:
+    """``[disturbance]``: a kind and that kind's keys (rules: :func:`rptc_pin.disturbances.make_disturbance`,
+    checked against every robot when the config is loaded)."""
+
+    kind: str = "none"
+    options: FrozenTable = dataclasses.field(default_factory=FrozenTable)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": ..., <the keys given>}``, what make_disturbance takes."""
+        return {"kind": self.kind, **_plain(self.options)}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PlantSpec:
+    """``[plant]``: what integrates the true plant.
+
+    Attributes:
+        engine: ``"pinocchio"`` (ABA + RK4) or ``"mujoco"`` (one of :data:`ENGINES`).
+    """
+
+    engine: str = "pinocchio"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class RunSpec:
-    """One labelled run: a controller, its parameters and an initial state."""
+    """One labelled run: a controller, its parameters and an initial state.
+
+    ``controller`` is a registry name or a resolved plug-in spec (``module:Class``,
+    ``/abs/file.py:Class``); ``params`` and each ``robot_params`` entry were validated by the
+    controller's ``Params`` for every robot the run is used on when the config was loaded.
+    """
 
     label: str
     controller: str
-    params: Mapping[str, Any]
+    params: FrozenTable = dataclasses.field(default_factory=FrozenTable)
     q0: tuple[float, ...] | None = None
     v0: tuple[float, ...] | None = None
     q0_offset: float | tuple[float, ...] = 0.0
-    robot: RobotSpec | None = None  # set when the config has `robots = [...]`
-    robot_params: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    robot: RobotSpec | None = None  # set when the run names its own robot
+    robot_params: FrozenTable = dataclasses.field(default_factory=FrozenTable)
 
     def params_for(self, robot_name: str) -> dict[str, Any]:
         """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF stem)."""
@@ -90,8 +274,8 @@ class RunSpec:
         return {
             "label": self.label,
             "controller": self.controller,
-            "params": dict(self.params),
-            "robot_params": {k: dict(v) for k, v in self.robot_params.items()},
+            "params": _plain(self.params),
+            "robot_params": _plain(self.robot_params),
             "q0": None if self.q0 is None else list(self.q0),
             "v0": None if self.v0 is None else list(self.v0),
             "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
@@ -104,17 +288,18 @@ class Config:
     """A validated scenario with its runs. Build with :func:`load_config` or :func:`config_from_dict`."""
 
     name: str
-    description: str
+    description: str = ""
     robots: tuple[RobotSpec, ...]
     runs: tuple[RunSpec, ...]
-    duration: float = 10.0
-    dt: float = 1e-3
+    duration: float = 10.0  # [s]
+    dt: float = 1e-3  # [s]
     substeps: int = 1
-    t_ss: float = 3.0
-    model: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    bounds: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    trajectory: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "sinusoid"})
-    disturbance: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "none"})
+    t_ss: float = 3.0  # [s]
+    model: ModelSpec = ModelSpec()
+    bounds: BoundsSpec = BoundsSpec()
+    trajectory: TrajectorySpec = TrajectorySpec()
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+    plant: PlantSpec = PlantSpec()
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
     source: str | None = None
@@ -135,32 +320,27 @@ class Config:
             "dt": self.dt,
             "substeps": self.substeps,
             "t_ss": self.t_ss,
-            "model": _plain(self.model),
-            "bounds": _plain(self.bounds),
-            "trajectory": _plain(self.trajectory),
-            "disturbance": _plain(self.disturbance),
+            "model": self.model.to_dict(),
+            "bounds": self.bounds.to_dict(),
+            "trajectory": self.trajectory.to_dict(),
+            "disturbance": self.disturbance.to_dict(),
+            "plant": self.plant.to_dict(),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
             "runs": [r.to_dict() for r in self.runs],
         }
 
 
+def _keys(cls) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "saturation", "effort_limit", "runs",
-}
-_MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
-_BOUNDS = {"samples", "seed", "margin", "uncertainty"}
-_ROBOT = {"name", "lock_joints", "gravity", "srdf"}
-_RUN = {"label", "controller", "params", "robot_params", "q0", "v0", "q0_offset", "robot"}
-
-
-def _plain(x):
-    if isinstance(x, Mapping):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    return x
+    "bounds", "trajectory", "disturbance", "plant", "saturation", "effort_limit", "runs",
+}  # fmt: skip
+_ROBOT = _keys(RobotSpec)
+_RUN = _keys(RunSpec)
 
 
 def _unknown(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
@@ -172,6 +352,17 @@ def _unknown(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
 def _positive(x, key: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
         raise ConfigError(f"{key} must be a number > 0, got {x!r}")
+    return float(x)
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _fraction(x, key: str) -> float:
+    """A number in [0, 1)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0 <= x < 1:
+        raise ConfigError(f"{key} must be in [0, 1), got {x!r}")
     return float(x)
 
 
@@ -201,11 +392,14 @@ def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
     gravity = x.get("gravity")
     if gravity is not None and (not isinstance(gravity, (int, float)) or gravity < 0):
         raise ConfigError(f"{where}: gravity must be a magnitude ≥ 0 [m/s²], got {gravity!r}")
+    srdf = x.get("srdf")
+    if srdf is not None and not isinstance(srdf, str):
+        raise ConfigError(f"{where}: srdf must be a path, got {srdf!r}")
     return RobotSpec(
         name=name,
         lock_joints=None if lock is None else tuple(lock),
         gravity=None if gravity is None else float(gravity),
-        srdf=x.get("srdf"),
+        srdf=srdf,
     )
 
 
@@ -217,15 +411,122 @@ def _vector(x, key: str) -> tuple[float, ...]:
     return tuple(float(v) for v in x)
 
 
+def _scale(x, key: str) -> Scale:
+    """A factor > 0, a list of factors, or a table link name → factor."""
+    if isinstance(x, Mapping):
+        for k, v in x.items():
+            _positive(v, f"{key}.{k}")
+        return FrozenTable({k: float(v) for k, v in x.items()})
+    if isinstance(x, list):
+        vec = _vector(x, key)
+        if any(v <= 0 for v in vec):
+            raise ConfigError(f"{key} must be > 0, got {list(vec)}")
+        return vec
+    return _positive(x, key)
+
+
+def _model_spec(x) -> ModelSpec:
+    m = _table(x, "model")
+    _unknown("[model]", m, _keys(ModelSpec))
+    d = ModelSpec()
+    seed = m.get("seed", d.seed)
+    if not _is_int(seed):
+        raise ConfigError(f"[model] seed must be an integer, got {seed!r}")
+    return ModelSpec(
+        nominal_scale=_scale(m.get("nominal_scale", d.nominal_scale), "[model] nominal_scale"),
+        true_scale=_scale(m.get("true_scale", d.true_scale), "[model] true_scale"),
+        uncertainty=_fraction(m.get("uncertainty", d.uncertainty), "[model] uncertainty"),
+        seed=seed,
+    )
+
+
+def _bounds_spec(x) -> BoundsSpec:
+    b = _table(x, "bounds")
+    _unknown("[bounds]", b, _keys(BoundsSpec))
+    d = BoundsSpec()
+    samples, seed = b.get("samples", d.samples), b.get("seed", d.seed)
+    if not _is_int(samples) or samples < 1:
+        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {samples!r}")
+    if not _is_int(seed):
+        raise ConfigError(f"[bounds] seed must be an integer, got {seed!r}")
+    return BoundsSpec(
+        samples=samples,
+        seed=seed,
+        margin=_fraction(b.get("margin", d.margin), "[bounds] margin"),
+        uncertainty=_fraction(b.get("uncertainty", d.uncertainty), "[bounds] uncertainty"),
+    )
+
+
+def _kind_spec(cls, x, key: str):
+    """A TrajectorySpec or DisturbanceSpec from its table (the kind's keys are checked per robot)."""
+    t = _table(x, key)
+    kind = t.pop("kind", cls().kind)
+    if not isinstance(kind, str):
+        raise ConfigError(f"[{key}] kind must be a string, got {kind!r}")
+    return cls(kind=kind, options=FrozenTable(t))
+
+
+def _plant_spec(x) -> PlantSpec:
+    p = _table(x, "plant")
+    _unknown("[plant]", p, _keys(PlantSpec))
+    engine = p.get("engine", PlantSpec().engine)
+    if engine not in ENGINES:
+        raise ConfigError(f"[plant] engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    return PlantSpec(engine=engine)
+
+
+def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
+    from .controllers import controller_class
+    from .controllers.plugin import canonical_spec, is_plugin_spec
+
+    where = f"runs[{i}]"
+    r = _table(r, where)
+    _unknown(where, r, _RUN)
+    ctrl = r.get("controller")
+    if not isinstance(ctrl, str) or not ctrl:
+        raise ConfigError(f"{where}: needs a controller (a registered name or 'package.module:ClassName')")
+    if is_plugin_spec(ctrl):
+        ctrl = canonical_spec(ctrl, base)
+    try:
+        cls = controller_class(ctrl)  # imported and checked now: a bad plug-in fails the load
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    label = r.get("label", cls.name)
+    if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
+        raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
+    if label in labels:
+        raise ConfigError(f"{where}: duplicate label {label!r}")
+    labels.add(label)
+    where = f"runs[{i}] ({label})"
+    params = _table(r.get("params", {}), f"{where} params")
+    robot_params = _table(r.get("robot_params", {}), f"{where} robot_params")
+    for rname, over in robot_params.items():
+        robot_params[rname] = _table(over, f"{where} robot_params.{rname}")
+    q0 = _vector(r["q0"], f"{where} q0") if "q0" in r else None
+    v0 = _vector(r["v0"], f"{where} v0") if "v0" in r else None
+    off = r.get("q0_offset", 0.0)
+    if isinstance(off, list):
+        off = _vector(off, f"{where} q0_offset")
+    elif isinstance(off, bool) or not isinstance(off, (int, float)) or not math.isfinite(off):
+        raise ConfigError(f"{where}: q0_offset must be a number or a list of numbers, got {off!r}")
+    else:
+        off = float(off)
+    run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+    return RunSpec(label=label, controller=ctrl, params=FrozenTable(params), q0=q0, v0=v0, q0_offset=off,
+                   robot=run_robot, robot_params=FrozenTable(robot_params))
+
+
 def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
                      base: Path | None = None) -> Config:
     """Validate a config mapping (as parsed from TOML) into a :class:`Config`.
 
+    Every key is checked here, against every robot it is used with (module docstring).
+
     Args:
-        data: the parsed TOML.
+        data: the parsed TOML (not modified).
         name: default name (the file stem).
         source: where it came from (for messages and metrics.json).
-        base: folder that relative URDF paths are resolved against.
+        base: folder that relative URDF and plug-in paths are resolved against.
     """
     data = dict(data)
     _unknown("config", data, _TOP)
@@ -238,36 +539,20 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     else:
         robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base),)
 
-    duration = _positive(data.get("duration", 10.0), "duration")
-    dt = _positive(data.get("dt", 1e-3), "dt")
+    d = {f.name: f.default for f in dataclasses.fields(Config)}
+    duration = _positive(data.get("duration", d["duration"]), "duration")
+    dt = _positive(data.get("dt", d["dt"]), "dt")
     if dt > duration:
         raise ConfigError(f"dt ({dt} s) is longer than the duration ({duration} s)")
-    substeps = data.get("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+    substeps = data.get("substeps", d["substeps"])
+    if not _is_int(substeps) or substeps < 1:
         raise ConfigError(f"substeps must be an integer ≥ 1, got {substeps!r}")
-    t_ss = data.get("t_ss", 3.0)
+    t_ss = data.get("t_ss", d["t_ss"])
     if isinstance(t_ss, bool) or not isinstance(t_ss, (int, float)) or not 0 <= t_ss < duration:
         raise ConfigError(f"t_ss must be in [0, duration) = [0, {duration}) s, got {t_ss!r}")
-
-    model = _table(data.get("model", {}), "model")
-    _unknown("[model]", model, _MODEL)
-    unc = model.get("uncertainty", 0.0)
-    if isinstance(unc, bool) or not isinstance(unc, (int, float)) or not 0 <= unc < 1:
-        raise ConfigError(f"[model] uncertainty must be in [0, 1), got {unc!r}")
-    bounds = _table(data.get("bounds", {}), "bounds")
-    _unknown("[bounds]", bounds, _BOUNDS)
-    if "samples" in bounds and (not isinstance(bounds["samples"], int) or bounds["samples"] < 1):
-        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {bounds['samples']!r}")
-    for k in ("margin", "uncertainty"):
-        v = bounds.get(k, 0.0)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < 1:
-            raise ConfigError(f"[bounds] {k} must be in [0, 1), got {v!r}")
-    trajectory = _table(data.get("trajectory", {"kind": "sinusoid"}), "trajectory")
-    disturbance = _table(data.get("disturbance", {"kind": "none"}), "disturbance")
-    saturation = data.get("saturation", "auto")
+    saturation = data.get("saturation", d["saturation"])
     if saturation not in ("auto", True, False):
         raise ConfigError(f"saturation must be \"auto\", true or false, got {saturation!r}")
-
     effort_limit = None
     if "effort_limit" in data:
         effort_limit = _vector(data["effort_limit"], "effort_limit")
@@ -276,79 +561,72 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         if saturation is False:
             raise ConfigError("effort_limit is given but saturation = false")
 
-    from .controllers import CONTROLLERS
-
     runs_in = data.get("runs")
     if not isinstance(runs_in, list) or not runs_in:
         raise ConfigError("config: needs at least one [[runs]] entry")
-    runs: list[RunSpec] = []
     labels: set[str] = set()
-    for i, r in enumerate(runs_in):
-        where = f"runs[{i}]"
-        r = _table(r, where)
-        _unknown(where, r, _RUN)
-        ctrl = r.get("controller")
-        if ctrl not in CONTROLLERS:
-            raise ConfigError(f"{where}: unknown controller {ctrl!r} (known: {', '.join(sorted(CONTROLLERS))})")
-        label = r.get("label", ctrl)
-        if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
-            raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
-        if label in labels:
-            raise ConfigError(f"{where}: duplicate label {label!r}")
-        labels.add(label)
-        where = f"runs[{i}] ({label})"
-        params = _table(r.get("params", {}), f"{where} params")
-        robot_params = _table(r.get("robot_params", {}), f"{where} robot_params")
-        for rname, over in robot_params.items():
-            robot_params[rname] = _table(over, f"{where} robot_params.{rname}")
-        q0 = _vector(r["q0"], f"{where} q0") if "q0" in r else None
-        v0 = _vector(r["v0"], f"{where} v0") if "v0" in r else None
-        off = r.get("q0_offset", 0.0)
-        off = _vector(off, f"{where} q0_offset") if isinstance(off, list) else float(off)
-        run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
-        runs.append(RunSpec(label=label, controller=ctrl, params=params, q0=q0, v0=v0, q0_offset=off,
-                            robot=run_robot, robot_params=robot_params))
+    runs = tuple(_run_spec(i, r, labels, base) for i, r in enumerate(runs_in))
 
+    for key in ("name", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ConfigError(f"{key} must be a string, got {data[key]!r}")
     cfg = Config(
-        name=str(data.get("name", name)),
-        description=str(data.get("description", "")),
+        name=data.get("name", name),
+        description=data.get("description", d["description"]),
         robots=robots,
-        runs=tuple(runs),
+        runs=runs,
         duration=duration,
         dt=dt,
         substeps=substeps,
         t_ss=float(t_ss),
-        model=model,
-        bounds=bounds,
-        trajectory=trajectory,
-        disturbance=disturbance,
+        model=_model_spec(data.get("model", {})),
+        bounds=_bounds_spec(data.get("bounds", {})),
+        trajectory=_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"),
+        disturbance=_kind_spec(DisturbanceSpec, data.get("disturbance", {}), "disturbance"),
+        plant=_plant_spec(data.get("plant", {})),
         saturation=saturation,
         effort_limit=effort_limit,
         source=source,
     )
-    _check_params(cfg)
+    _check_against_robots(cfg)
     return cfg
 
 
-def _check_params(cfg: Config) -> None:
-    """Load each robot (bad robot → one-line error) and validate every run's parameters for its DOF."""
-    from .controllers import CONTROLLERS
+def _check_against_robots(cfg: Config) -> None:
+    """Load each robot (a bad one → one-line error) and check, for each, what depends on it:
+    the model pair's factors, the trajectory, the disturbance, the effort limits, and every
+    run's parameters, q0 and v0 for its DOF."""
+    from .controllers import controller_class
     from .controllers.base import parse_params
+    from .disturbances import make_disturbance
+    from .model_pair import make_model_pair
+    from .trajectories import make_trajectory
 
+    specs = list(dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]))
     dof: dict[RobotSpec, int] = {}
+    for spec in specs:
+        robot = load_robot_spec(spec)
+        try:
+            make_model_pair(robot, **cfg.model.kwargs())
+        except ConfigError as exc:
+            raise ConfigError(f"[model] on {robot.name}: {exc}") from None
+        make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+        make_disturbance(cfg.disturbance.to_dict()).evaluate(np.zeros(1), robot.n)
+        effort_limit_for(cfg, robot)
+        dof[spec] = robot.n
+
     for i, run in enumerate(cfg.runs):
         where = f"runs[{i}] ({run.label})"
-        specs = (run.robot,) if run.robot is not None else cfg.robots
-        names = {robot_key(s) for s in specs}
+        used = (run.robot,) if run.robot is not None else cfg.robots
+        names = {robot_key(s) for s in used}
         unknown = sorted(set(run.robot_params) - names)
         if unknown:
             raise ConfigError(f"{where}: robot_params for unknown robot(s) {', '.join(unknown)} "
                               f"(robots: {', '.join(sorted(names))})")
-        for spec in specs:
-            p = parse_params(CONTROLLERS[run.controller].Params, run.params_for(robot_key(spec)), where)
-            if spec not in dof:
-                dof[spec] = load_robot_spec(spec).n
+        cls = controller_class(run.controller)
+        for spec in used:
             n = dof[spec]
+            p = parse_params(cls.Params, run.params_for(robot_key(spec)), where)
             try:
                 p.validate(n)
             except ConfigError as exc:
@@ -358,16 +636,58 @@ def _check_params(cfg: Config) -> None:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
 
 
+def effort_limit_for(cfg: Config, robot) -> np.ndarray | None:
+    """The torque limits the simulator clips at for ``robot``, (n,) [N·m], or None (no
+    saturation): the config's ``effort_limit``, else the URDF's (``inf`` where it gives none).
+
+    Raises:
+        ConfigError: ``effort_limit`` has the wrong length, or ``saturation = true`` on a URDF
+            without effort limits.
+    """
+    if cfg.saturation is False:
+        return None
+    if cfg.effort_limit is not None:
+        if len(cfg.effort_limit) != robot.n:
+            raise ConfigError(f"effort_limit needs {robot.n} values for {robot.name}, got {len(cfg.effort_limit)}")
+        return np.array(cfg.effort_limit)
+    limit = np.array(robot.effort_limit)
+    if cfg.saturation is True and not np.any(np.isfinite(limit)):
+        raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
+    return limit
+
+
 def robot_key(spec: RobotSpec) -> str:
     """The name ``robot_params`` tables use: the bundled name, or the URDF file's stem."""
     return Path(spec.name).stem if spec.name.endswith(".urdf") else spec.name
 
 
+#: Robots loaded in this process, by spec and the files' modification stamps (a frozen Robot is
+#: never modified, so one load serves the config check, the scenario and the sweep's set-up).
+_ROBOTS: dict[tuple, Any] = {}
+_MAX_ROBOTS = 8
+
+
+def _stamp(path: str | None) -> tuple[int, int] | None:
+    try:
+        st = Path(path).stat() if path else None
+    except OSError:
+        return None
+    return None if st is None else (st.st_mtime_ns, st.st_size)
+
+
 def load_robot_spec(spec: RobotSpec):
-    """Load the robot a :class:`RobotSpec` names."""
+    """The robot a :class:`RobotSpec` names, loaded once per process (again only when its URDF
+    or SRDF file changed on disk)."""
     from .robot import load_robot
 
-    return load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+    key = (spec, _stamp(spec.name), _stamp(spec.srdf))
+    robot = _ROBOTS.get(key)
+    if robot is None:
+        robot = load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+        while len(_ROBOTS) >= _MAX_ROBOTS:
+            _ROBOTS.pop(next(iter(_ROBOTS)))
+        _ROBOTS[key] = robot
+    return robot
 
 
 def bundled_config_dir() -> Path:

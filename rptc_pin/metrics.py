@@ -2,6 +2,11 @@
 
 All per-joint values are lists of n floats; times are in seconds; ``None`` means "never" or
 "not available" (e.g. a steady-state window the run did not reach).
+
+Two rules live here and nowhere else, for runs, reports, plots and sweeps alike:
+:func:`first_time_below` (when a signal has settled: the settling rule, times rounded to 1 ns)
+and :func:`settled_by` (whether a settling time is within the controller's predefined time Tc,
+which the run's log holds as ``meta["Tc"]``).
 """
 
 from __future__ import annotations
@@ -15,10 +20,12 @@ from .log import SimLog
 __all__ = [
     "SETTLING_THRESHOLDS",
     "by_joint",
-    "max_over_joints",
     "compute_metrics",
+    "first_time_below",
+    "max_over_joints",
     "max_abs_torque",
     "saturation_fraction",
+    "settled_by",
     "settling_time",
     "steady_state",
 ]
@@ -52,16 +59,34 @@ def settling_time(log: SimLog, threshold: float) -> float | None:
     """
     if log.diverged or len(log.t) == 0:
         return None
-    return _settled(log.t, np.abs(by_joint(log.e)).max(axis=0), threshold)
+    return first_time_below(log.t, np.abs(by_joint(log.e)).max(axis=0), threshold)
 
 
-def _settled(t: np.ndarray, err: np.ndarray, threshold: float) -> float | None:
-    """settling_time of the (T,) error max_i |e_i| sampled at t."""
-    above = np.nonzero(~(err < threshold))[0]
+def first_time_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None:
+    """The settling rule: the first sample time t[k] after which x stays below ``threshold``
+    to the last sample, rounded to 1 ns (t = k·dt carries the rounding of the product);
+    ``None`` when x is at or above it (or NaN) at the last sample, or there are no samples.
+
+    Args:
+        t: (T,) increasing sample times [s].
+        x: (T,) the signal (e.g. max_i |e_i| [rad]).
+    """
+    if len(t) == 0:
+        return None
+    above = np.nonzero(~(x < threshold))[0]
     if len(above) == 0:
-        return float(t[0])
+        return round(float(t[0]), 9)
     k = int(above[-1]) + 1
-    return round(float(t[k]), 9) if k < len(t) else None  # t = k·dt, rounded to 1 ns
+    return round(float(t[k]), 9) if k < len(t) else None
+
+
+def settled_by(ts: float | None, tc: float | None) -> bool | None:
+    """The "settled by Tc" rule: whether a settling time ``ts`` [s] is at most the predefined
+    time ``tc`` [s]. ``None`` when there is no Tc (the controller has none); a run that never
+    settled (``ts`` None) did not settle by Tc."""
+    if tc is None:
+        return None
+    return ts is not None and ts <= tc
 
 
 def _window_start(log: SimLog, t_ss: float) -> int:
@@ -121,7 +146,10 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
         out["settling_time"] = {f"{th:g}": None for th in SETTLING_THRESHOLDS}
     else:
         err = np.abs(E).max(axis=0)  # (T,) max_i |e_i|
-        out["settling_time"] = {f"{th:g}": _settled(log.t, err, th) for th in SETTLING_THRESHOLDS}
+        out["settling_time"] = {f"{th:g}": first_time_below(log.t, err, th) for th in SETTLING_THRESHOLDS}
+    tc = meta.get("Tc")  # the controller's predefined time [s], or None
+    out["Tc"] = None if tc is None else float(tc)
+    out["settled_by_Tc"] = {k: settled_by(ts, out["Tc"]) for k, ts in out["settling_time"].items()}
     out.update(_steady_state(log, t_ss, E))
     out.update(
         {

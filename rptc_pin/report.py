@@ -25,6 +25,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .metrics import settled_by
+
 __all__ = ["FIGURES", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
 
 #: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.
@@ -94,13 +96,16 @@ def _e(x) -> str:
     return f"{x:.2e}"
 
 
-def _t(x, tc) -> str:
+def _t(run: Mapping[str, Any], key: str) -> str:
+    """Settling time at threshold ``key`` and whether it is within the run's Tc (the flag
+    metrics.json holds, or the same rule applied to an older file)."""
+    x = (run.get("settling_time") or {}).get(key)
     if x is None:
         return "never"
-    s = f"{x:.3f}"
-    if _finite(tc):
-        s += " ≤ Tc" if x <= tc else " > Tc"
-    return s
+    by = (run.get("settled_by_Tc") or {}).get(key)
+    if by is None and _finite(run.get("Tc")):
+        by = settled_by(x, run["Tc"])
+    return f"{x:.3f}" + ("" if by is None else " ≤ Tc" if by else " > Tc")
 
 
 def _g(x, digits: int = 4) -> str:
@@ -185,7 +190,6 @@ def _robot_section(
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
-        st = run.get("settling_time") or {}
         tc = run.get("Tc")
         rms = run.get("rms_error_ss")
         worst = _max(rms)
@@ -194,8 +198,8 @@ def _robot_section(
         cells = [
             _short_label(run, robot),
             str(run.get("controller", "")),
-            _t(st.get("0.01"), tc),
-            _t(st.get("0.001"), tc),
+            _t(run, "0.01"),
+            _t(run, "0.001"),
             _g(tc),
             _e(worst) + joint,
             _e(_max(run.get("max_abs_error_ss"))),

@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import InertiaBounds, compute_bounds
-from .config import Config, RobotSpec, RunSpec, load_robot_spec
+from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
+from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
-from .disturbances import make_disturbance
+from .disturbances import Disturbance, make_disturbance
 from .errors import ResultError
 from .jsonutil import json_default
 from .log import SimLog
@@ -30,7 +30,7 @@ from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
 from .simulate import simulate
-from .trajectories import make_trajectory
+from .trajectories import Trajectory, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -46,53 +46,46 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scenario:
-    """Everything shared by the runs of one robot in a config."""
+    """Everything shared by the runs of one robot in a config.
+
+    Attributes:
+        robot: the loaded robot.
+        pair: the nominal model (the controllers') and the true plant (the simulator's).
+        bounds: bounds of M⁻¹ of the nominal model, the only bounds a controller is given.
+        assumption: the check of ‖E‖ ≤ σ (16) on the true plant, reported, never given to a
+            controller.
+        trajectory, disturbance: the reference and d(t).
+        effort_limit: (n,) [N·m] the simulator clips at, or None.
+    """
 
     robot: Robot
     pair: ModelPair
     bounds: InertiaBounds
-    trajectory: Any
-    disturbance: Any
+    assumption: AssumptionCheck
+    trajectory: Trajectory
+    disturbance: Disturbance
     effort_limit: np.ndarray | None
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
-    """Load the robot, build the model pair, sample the bounds of the nominal model."""
+    """The robot (loaded once per process, :func:`~rptc_pin.config.load_robot_spec`), the model
+    pair, the bounds of the nominal model, the assumption checked on the true plant, the
+    trajectory, the disturbance and the effort limits."""
     robot = load_robot_spec(spec)
-    m = dict(cfg.model)
-    pair = make_model_pair(
-        robot,
-        nominal_scale=m.get("nominal_scale", 1.0),
-        true_scale=m.get("true_scale", 1.0),
-        uncertainty=float(m.get("uncertainty", 0.0)),
-        seed=m.get("seed", 0),
+    pair = make_model_pair(robot, **cfg.model.kwargs())
+    bounds = compute_bounds(pair.nominal, lower=robot.lower, upper=robot.upper, **cfg.bounds.kwargs())
+    assumption = check_assumption(bounds, pair.true)
+    trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+    disturbance = make_disturbance(cfg.disturbance.to_dict())
+    return Scenario(
+        robot=robot,
+        pair=pair,
+        bounds=bounds,
+        assumption=assumption,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        effort_limit=effort_limit_for(cfg, robot),
     )
-    b = dict(cfg.bounds)
-    bounds = compute_bounds(
-        pair,
-        samples=int(b.get("samples", 20000)),
-        seed=b.get("seed", 0),
-        margin=float(b.get("margin", 0.0)),
-        uncertainty=float(b.get("uncertainty", 0.0)),
-    )
-    trajectory = make_trajectory(dict(cfg.trajectory), robot.lower, robot.upper)
-    disturbance = make_disturbance(dict(cfg.disturbance))
-    disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
-    if cfg.saturation is False:
-        limit = None
-    elif cfg.effort_limit is not None:
-        if len(cfg.effort_limit) != robot.n:
-            from .errors import ConfigError
-
-            raise ConfigError(f"effort_limit needs {robot.n} values for {robot.name}, got {len(cfg.effort_limit)}")
-        limit = np.array(cfg.effort_limit)
-    else:
-        limit = np.array(robot.effort_limit)
-        if cfg.saturation is True and not np.any(np.isfinite(limit)):
-            from .errors import ConfigError
-
-            raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
-    return Scenario(robot, pair, bounds, trajectory, disturbance, limit)
 
 
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +111,7 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "lock_joints": list(sc.robot.locked_joints),
         "controller": run.controller,
         "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+        "Tc": controller.predefined_time,
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):
@@ -227,7 +220,7 @@ def run_config(
         if spec not in scenarios:
             echo(f"[{spec.name}] loading, model pair, bounds of M⁻¹ …")
             sc = scenarios[spec] = build_scenario(cfg, spec)
-            result["bounds"][sc.robot.name] = sc.bounds.to_dict()
+            result["bounds"][sc.robot.name] = {**sc.bounds.to_dict(), **sc.assumption.to_dict()}
             result["model_pair"][sc.robot.name] = sc.pair.describe()
         sc = scenarios[spec]
         label = f"{sc.robot.name}-{run.label}" if multi else run.label
@@ -235,7 +228,7 @@ def run_config(
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in (*_REPORTED, "Tc"):
+        for attr in _REPORTED:
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)

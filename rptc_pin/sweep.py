@@ -51,7 +51,7 @@ from . import __version__
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .errors import ConfigError, ResultError, SimulationError
 from .jsonutil import json_default
-from .metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics
+from .metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, first_time_below, settled_by
 from .runner import Scenario, build_scenario, run_one, write_json
 
 __all__ = [
@@ -88,6 +88,8 @@ _KEYS = tuple(f"{th:g}" for th in SETTLING_THRESHOLDS)  # ("0.01", "0.001")
 # metrics of compute_metrics kept per sample (label/robot/controller/t_ss are sweep-wide)
 _METRICS = (
     "settling_time",
+    "Tc",
+    "settled_by_Tc",
     "rms_error_ss",
     "max_abs_error_ss",
     "rms_velocity_error_ss",
@@ -155,14 +157,9 @@ class SweepTask(NamedTuple):
 
 
 def _scenario_key(cfg: Config, spec: RobotSpec) -> str:
-    data = {
-        "robot": spec.to_dict(),
-        "model": cfg.model,
-        "bounds": cfg.bounds,
-        "trajectory": cfg.trajectory,
-        "disturbance": cfg.disturbance,
-        "saturation": cfg.saturation,
-    }
+    d = cfg.to_dict()
+    keys = ("model", "bounds", "trajectory", "disturbance", "saturation")
+    data = {"robot": spec.to_dict(), **{k: d[k] for k in keys}}
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -233,17 +230,6 @@ def _task_run(task: SweepTask) -> tuple[Config, Scenario, RunSpec]:
     """The config, scenario and run that ``task`` is a sample of."""
     cfg = task.cfg
     return cfg, _cached_scenario(task), next(r for r in cfg.runs if r.label == task.run_label)
-
-
-def _stays_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None:
-    """First time after which x stays below threshold (as :func:`metrics.settling_time`)."""
-    if len(t) == 0:
-        return None
-    above = np.nonzero(~(x < threshold))[0]
-    if len(above) == 0:
-        return float(t[0])
-    k = int(above[-1]) + 1
-    return float(t[k]) if k < len(t) else None
 
 
 def run_sample(task: SweepTask) -> dict[str, Any]:
@@ -328,7 +314,7 @@ def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
         rec["V0"] = float(V[0])
         for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
             rec[name] = {
-                k: (None if log.diverged else _stays_below(log.t, x, th))
+                k: (None if log.diverged else first_time_below(log.t, x, th))
                 for k, th in zip(_KEYS, SETTLING_THRESHOLDS, strict=True)
             }
     else:
@@ -342,10 +328,13 @@ def has_batch_law(controller: str) -> bool:
     """Whether the controller registered as ``controller`` has a batched law that
     :func:`rptc_pin.batch.run_batch` uses (as :func:`rptc_pin.simulate._fast_path`, on the
     class): only then do chunks of more than one sample run faster than single runs."""
-    from .controllers import CONTROLLERS
+    from .controllers import controller_class
 
-    cls = CONTROLLERS.get(controller)
-    if cls is None or not callable(getattr(cls, "batch_law", None)):
+    try:
+        cls = controller_class(controller)
+    except ConfigError:
+        return False
+    if not callable(getattr(cls, "batch_law", None)):
         return False
     owner = next((c for c in cls.__mro__ if "batch_law" in c.__dict__), None)
     return owner is not None and cls.compute_torque is owner.compute_torque
@@ -527,11 +516,7 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
         ts = np.array([_nan(r["settling_time"][k]) for r in recs])  # (N,) [s], NaN = never
         settled = np.isfinite(ts)
         out["fraction_settled"][k] = float(np.mean(settled)) if n else None
-        out["fraction_settled_by_Tc"][k] = (
-            float(np.mean(settled & (np.where(settled, ts, np.inf) <= tc)))
-            if n and tc is not None
-            else None
-        )
+        out["fraction_settled_by_Tc"][k] = _fraction_by(tc, [r["settling_time"][k] for r in recs])
         out["settling_time_stats"][k] = {
             "settled": int(settled.sum()),
             "never": int(n - settled.sum()),
@@ -547,9 +532,7 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
             ok = np.isfinite(x)
             out[f"{name}_stats"][k] = {
                 "settled": int(ok.sum()),
-                "fraction_by_Tc": float(np.mean(ok & (np.where(ok, x, np.inf) <= tc)))
-                if n and tc is not None
-                else None,
+                "fraction_by_Tc": _fraction_by(tc, [r.get(name, {}).get(k) for r in recs]),
                 **_stats(x[ok]),
                 "correlation_initial_error_norm": _correlation(e_norm, x),
             }
@@ -576,6 +559,17 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
     out["worst_cases"] = [_worst_entry(r) for r in sorted(recs, key=_worst_key)[:N_WORST]]
     out["verdict"] = _verdict(out)
     return out
+
+
+def _fraction_by(tc: float | None, times: Sequence[float | None]) -> float | None:
+    """Fraction of the settling times settled by Tc (:func:`~rptc_pin.metrics.settled_by`)."""
+    flags = [settled_by(ts, tc) for ts in times]
+    return None if not flags or tc is None else sum(flags) / len(flags)
+
+
+def _tc_of(records: Sequence[dict[str, Any]]) -> float | None:
+    """The predefined time the samples were judged against: the runs' ``meta["Tc"]``."""
+    return next((r["Tc"] for r in records if r.get("Tc") is not None), None)
 
 
 def _verdict(s: dict[str, Any]) -> dict[str, Any]:
@@ -630,12 +624,6 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
             "summary": f"{float(k):g} rad: {bound}; {dep}{chi_txt}",
         }
     return v
-
-
-def _tc_of(run: RunSpec) -> float | None:
-    if "Tc" in run.params:
-        return float(run.params["Tc"])
-    return 1.8 if run.controller.startswith("rptc") else None  # RPTCParams default
 
 
 # ---------------------------------------------------------------------------------------------
@@ -939,7 +927,6 @@ def sweep(
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
         raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
     vb = _velocity_box(velocity_box, rob.n)
-    tc = _tc_of(run)
     out_dir = Path(out_dir)
 
     header = {
@@ -958,7 +945,6 @@ def sweep(
         "velocity_box": vb,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
-        "Tc": tc,
     }
     _check_header(out_dir, header)
     samples_path = out_dir / SAMPLES_FILE
@@ -1061,6 +1047,7 @@ def sweep(
                 _stop_pool(own_pool)
 
     recs = [done[i] for i in range(samples)]
+    tc = _tc_of(recs)
     steps_now = sum(int(r["steps"] or 0) for r in new)
     sim_wall = sum(float(r["sim_wall_s"] or 0.0) for r in new)
     result: dict[str, Any] = {

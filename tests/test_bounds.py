@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rptc_pin.bounds import InertiaBounds, compute_bounds, mass_matrices, sample_postures
+from rptc_pin.bounds import InertiaBounds, check_assumption, compute_bounds, mass_matrices, sample_postures
 from rptc_pin.errors import BoundsError, ConfigError
 from rptc_pin.model_pair import make_model_pair, scale_model
 
@@ -60,6 +60,7 @@ def test_paper_bounds_match_dense_scan(paper_robot, scale):
         scaled = scale_model(paper_robot.model, 0.8)
         sources = [(pair, pair.nominal), (scaled, scaled)]
     for src, model in sources:
+        src = src.nominal if hasattr(src, "nominal") else src
         b = compute_bounds(
             src, lower=paper_robot.lower, upper=paper_robot.upper, samples=5000, seed=2
         )
@@ -77,9 +78,13 @@ def test_paper_bounds_match_dense_scan(paper_robot, scale):
         assert 1.0 / lam2[0] == pytest.approx(b.gamma2, rel=1e-12)
 
 
+def _nominal_bounds(pair, **kwargs):
+    return compute_bounds(pair.nominal, lower=pair.robot.lower, upper=pair.robot.upper, **kwargs)
+
+
 def test_paper_nominal_bounds_are_the_printed_ones(paper_pair):
     """Section IV: γ̄1 = 0.09, γ̄2 = 0.2 (rounded), M̄0 = 6.89 I, σ̄ = 0.38 — of the nominal model."""
-    b = compute_bounds(paper_pair, samples=5000)
+    b = _nominal_bounds(paper_pair, samples=5000)
     assert round(b.gamma1, 2) == 0.09
     assert round(b.gamma2, 1) == 0.2
     assert round(b.gamma2, 2) == 0.20
@@ -92,14 +97,16 @@ def test_paper_nominal_bounds_are_the_printed_ones(paper_pair):
     g1_true, g2_true = scan_bounds(*M_TRUE)
     assert g1_true < b.gamma1
     E_ref = max(1.0 - b.M0 * g1_true, b.M0 * g2_true - 1.0)  # ‖I − M0 M⁻¹‖ = max |1 − M0 λ|
-    assert b.E_max_true == pytest.approx(E_ref, rel=REL)
-    assert b.E_max_true > b.sigma
-    assert b.assumption_holds is False
+    check = check_assumption(b, paper_pair.true)
+    assert check.E_max_true == pytest.approx(E_ref, rel=REL)
+    assert check.E_max_true > b.sigma
+    assert check.holds is False
 
 
 def test_E_max_true_is_the_direct_norm_on_the_same_samples(paper_pair, paper_robot):
     N, seed = 3000, 17
-    b = compute_bounds(paper_pair, samples=N, seed=seed)
+    b = _nominal_bounds(paper_pair, samples=N, seed=seed)
+    check = check_assumption(b, paper_pair.true)
     qs = sample_postures(paper_robot.lower, paper_robot.upper, N, seed)
     data = paper_pair.true.createData()
     I2 = np.eye(2)
@@ -109,13 +116,17 @@ def test_E_max_true_is_the_direct_norm_on_the_same_samples(paper_pair, paper_rob
             for q in qs
         ]
     )
-    assert b.E_max_true == pytest.approx(E.max(), abs=1e-9)
-    np.testing.assert_array_equal(b.q_E_max, qs[int(np.argmax(E))])
+    assert check.E_max_true == pytest.approx(E.max(), abs=1e-9)
+    np.testing.assert_array_equal(check.q_E_max, qs[int(np.argmax(E))])
     # A pair whose true plant is the nominal model satisfies the assumption.
-    same = compute_bounds(make_model_pair(paper_robot), samples=N, seed=seed)
+    pair = make_model_pair(paper_robot)
+    same = check_assumption(_nominal_bounds(pair, samples=N, seed=seed), pair.true)
     assert same.E_max_true <= same.sigma + 1e-12
-    assert same.assumption_holds is True
-    assert compute_bounds(paper_robot, samples=100).assumption_holds is None
+    assert same.holds is True
+    # the bounds themselves know nothing of a true plant, and refuse to be given one
+    assert not hasattr(b, "E_max_true")
+    with pytest.raises(TypeError, match="pair.nominal"):
+        compute_bounds(paper_pair, samples=100)
 
 
 @pytest.mark.parametrize("p", [0.1, 0.25])

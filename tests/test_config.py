@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -59,15 +60,71 @@ def test_bad_robot_in_a_config():
         config_from_dict(base(robot="no_such_robot"))
 
 
-def test_trajectory_and_disturbance_errors_surface_before_running(tmp_path):
-    from rptc_pin.runner import build_scenario
+@pytest.mark.parametrize(
+    "over, message",
+    [
+        ({"trajectory": {"kind": "spiral"}}, "unknown trajectory kind 'spiral'"),
+        ({"trajectory": {"kind": "sinusoid", "amplitud": 0.1}}, r"trajectory 'sinusoid': unknown key\(s\) amplitud"),
+        ({"trajectory": {"kind": "sinusoid", "home": [0.0, 0.0, 0.0]}}, "'home' needs 1 or 2 values"),
+        ({"disturbance": {"kind": "paper", "amplitude": 1.0}}, r"disturbance 'paper': unknown key\(s\) amplitude"),
+        ({"disturbance": {"kind": "wind"}}, "unknown disturbance kind 'wind'"),
+        ({"robot": "ur5", "runs": [{"controller": "ctc"}]}, "2-DOF"),  # paper_exp on a 6-DOF arm
+        ({"model": {"nominal_scale": [0.8, 0.8, 0.8]}}, r"\[model\] on paper_2dof: nominal_scale: expected 1 or 2"),
+        ({"effort_limit": [1.0, 2.0, 3.0]}, "effort_limit needs 2 values"),
+        ({"plant": {"engine": "bullet"}}, r"\[plant\] engine must be one of pinocchio, mujoco"),
+        ({"plant": {"engin": "mujoco"}}, r"\[plant\]: unknown key\(s\) engin"),
+        ({"bounds": {"samples": 1.5}}, r"\[bounds\] samples must be an integer"),
+    ],
+)
+def test_every_key_is_checked_when_loaded_before_any_folder_exists(tmp_path, over, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        config_from_dict(base(**over))
+    assert "\n" not in str(info.value)
 
-    cfg = config_from_dict(base(trajectory={"kind": "spiral"}))
-    with pytest.raises(ConfigError, match="unknown trajectory kind 'spiral'"):
-        build_scenario(cfg, cfg.robots[0])
-    cfg = config_from_dict(base(robot="ur5", trajectory={"kind": "paper_exp"}, runs=[{"controller": "rptc"}]))
-    with pytest.raises(ConfigError, match="2-DOF"):
-        build_scenario(cfg, cfg.robots[0])
+
+def test_cli_run_with_a_bad_disturbance_key_makes_no_folder(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('robot = "paper_2dof"\n[disturbance]\nkind = "sinusoids"\nfrequncy = [1.0]\n'
+                   '[[runs]]\ncontroller = "ctc"\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["rptc-pin: error: disturbance 'sinusoids': unknown key(s) frequncy"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_config_specs_are_frozen_typed_and_json_as_before():
+    cfg = load_config(CONFIGS / "compare_arms.toml")
+    assert cfg.bounds.samples == 20000 and cfg.bounds.uncertainty == 0.2
+    assert cfg.model.uncertainty == 0.2 and cfg.plant.engine == "pinocchio"
+    assert cfg.disturbance.kind == "sinusoids" and cfg.disturbance.options["amplitude"] == (0.15, 0.05)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.bounds.samples = 5  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        type(cfg.bounds)(1000)  # keyword-only
+    with pytest.raises((TypeError, AttributeError)):
+        cfg.runs[2].robot_params["panda"]["kp"] = 1.0  # type: ignore[index]
+    d = cfg.to_dict()
+    assert json.loads(json.dumps(d)) == d  # plain JSON types only
+    assert d["disturbance"] == {"kind": "sinusoids", "amplitude": [0.15, 0.05], "frequency": [0.5, 5.0],
+                                "phase": [0.0, 1.0]}
+    assert d["runs"][3]["robot_params"] == {"panda": {"kd": [20.0, 20.0, 20.0, 20.0, 2.0, 2.0, 2.0]}}
+    assert d["bounds"] == {"samples": 20000, "seed": 0, "margin": 0.0, "uncertainty": 0.2}
+    assert d["plant"] == {"engine": "pinocchio"}
+
+
+def test_a_run_loads_each_robot_once(tmp_path, monkeypatch):
+    import rptc_pin.robot as robot_mod
+    from rptc_pin.runner import run_config
+
+    calls = []
+    real = robot_mod.load_robot
+    monkeypatch.setattr(robot_mod, "load_robot", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    arm = tmp_path / "arm.urdf"
+    arm.write_text((CONFIGS.parent / "urdf" / "paper_2dof.urdf").read_text())
+    cfg = config_from_dict({"robot": "arm.urdf", "duration": 0.05, "t_ss": 0.0, "runs": [{"controller": "ctc"}]},
+                           base=tmp_path)
+    run_config(cfg, tmp_path / "out", plots=False, echo=lambda s: None)
+    assert calls == [str(arm)]
 
 
 @pytest.mark.parametrize("name", ["paper_fig2_5", "paper_fig6_8", "paper_fig9_10", "paper_fig11"])

@@ -86,7 +86,8 @@ def _import(module_name: str, spec: str):
     except ModuleNotFoundError as exc:
         raise ConfigError(f"controller {spec!r}: cannot import {module_name!r} ({exc})") from None
     except Exception as exc:  # noqa: BLE001 - any failure of the user's module becomes one line
-        raise ConfigError(f"controller {spec!r}: importing {module_name!r} failed: {type(exc).__name__}: {exc}") from None
+        cause = f"{type(exc).__name__}: {exc}"
+        raise ConfigError(f"controller {spec!r}: importing {module_name!r} failed: {cause}") from None
 
 
 def load_plugin(spec: str) -> type[Controller]:
