@@ -485,9 +485,9 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
     ctrl = r.get("controller")
     if not isinstance(ctrl, str) or not ctrl:
         raise ConfigError(f"{where}: needs a controller (a registered name or 'package.module:ClassName')")
-    if is_plugin_spec(ctrl):
-        ctrl = canonical_spec(ctrl, base)
     try:
+        if is_plugin_spec(ctrl):
+            ctrl = canonical_spec(ctrl, base)
         cls = controller_class(ctrl)  # imported and checked now: a bad plug-in fails the load
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None

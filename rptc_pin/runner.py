@@ -101,7 +101,8 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller, parameters used, and the bounds/gains the controller derived)."""
+    (robot, controller name, the plug-in spec it was imported from, parameters used, the
+    predefined time Tc and the bounds/gains the controller derived)."""
     ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -109,7 +110,8 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
-        "controller": run.controller,
+        "controller": controller.name,
+        **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
         "Tc": controller.predefined_time,
     }
