@@ -23,6 +23,7 @@ _EXPORTS = {
     "simulate_batch": "batch",
     "InertiaBounds": "bounds",
     "compute_bounds": "bounds",
+    "check_assumption": "bounds",
     "Config": "config",
     "config_from_dict": "config",
     "load_config": "config",
@@ -70,6 +71,7 @@ __all__ = [
     "SimulationError",
     "__version__",
     "bundled_robot_names",
+    "check_assumption",
     "compute_bounds",
     "compute_metrics",
     "config_from_dict",
@@ -118,7 +120,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
     from .batch import run_batch, simulate_batch
-    from .bounds import InertiaBounds, compute_bounds
+    from .bounds import InertiaBounds, check_assumption, compute_bounds
     from .config import Config, config_from_dict, load_config
     from .controllers import CONTROLLERS, Controller, ControllerContext, Reference, make_controller
     from .errors import (
