@@ -1,8 +1,9 @@
 """Figures in the style of the paper's Figs. 2–11. Functions return figures; nothing is shown.
 
 Each error/torque figure has one row per joint and two columns: the whole run, and a zoom on
-the steady-state window [t_ss, T]. A dashed vertical line marks the predefined time Tc when
-the run is an RPTC run.
+the steady-state window [t_ss, T]. Dashed vertical lines mark the predefined times Tc the runs'
+controllers declare (``log.meta["Tc"]``): black for a Tc several runs share, in the run's colour
+for one that only that run has.
 """
 
 from __future__ import annotations
@@ -20,19 +21,28 @@ __all__ = ["plot_errors", "plot_torques", "plot_tracking", "save_figures"]
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def _tc(logs: Sequence[SimLog]) -> float | None:
-    for log in logs:
+def _tc_lines(logs: Sequence[SimLog]) -> list[tuple[float, str, str]]:
+    """(Tc [s], colour, legend label) per distinct Tc of the runs (``meta["Tc"]``)."""
+    by_tc: dict[float, list[int]] = {}
+    for c, log in enumerate(logs):
         tc = log.meta.get("Tc")
-        if tc:
-            return float(tc)
-    return None
+        if tc is not None:
+            by_tc.setdefault(float(tc), []).append(c)
+    lines = []
+    for tc, runs in by_tc.items():
+        if len(runs) == 1 and len(logs) > 1:
+            c = runs[0]
+            lines.append((tc, _COLORS[c % len(_COLORS)], f"Tc = {tc:g} s ({logs[c].label})"))
+        else:
+            lines.append((tc, "k", f"Tc = {tc:g} s"))
+    return lines
 
 
 def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_ss: float, title: str):
     n = max(log.n for log in logs)
     fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), squeeze=False, sharex="col",
                              gridspec_kw={"width_ratios": [1.2, 1.0]})
-    tc = _tc(logs)
+    tc_lines = _tc_lines(logs)
     for i in range(n):
         ax_full, ax_zoom = axes[i]
         for c, log in enumerate(logs):
@@ -45,8 +55,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             m = log.t >= t_ss
             if m.any():
                 ax_zoom.plot(log.t[m], y[m], **style)
-        if tc is not None:
-            ax_full.axvline(tc, color="k", ls="--", lw=0.8)
+        for tc, color, _ in tc_lines:
+            ax_full.axvline(tc, color=color, ls="--", lw=0.8)
         ax_full.set_ylabel(f"${symbol}_{{{i + 1}}}$ [{unit}]")
         ax_full.grid(alpha=0.3)
         ax_zoom.grid(alpha=0.3)
@@ -56,9 +66,9 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    if tc is not None:
-        handles.append(plt.Line2D([], [], color="k", ls="--", lw=0.8))
-        labels.append(f"Tc = {tc:g} s")
+    for _, color, text in tc_lines:
+        handles.append(plt.Line2D([], [], color=color, ls="--", lw=0.8))
+        labels.append(text)
     fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 6), frameon=False,
                bbox_to_anchor=(0.5, 1.0))
     fig.tight_layout(rect=(0, 0, 1, 0.95))
