@@ -267,8 +267,9 @@ class RunSpec:
     robot_params: FrozenTable = dataclasses.field(default_factory=FrozenTable)
 
     def params_for(self, robot_name: str) -> dict[str, Any]:
-        """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF stem)."""
-        return {**self.params, **self.robot_params.get(robot_name, {})}
+        """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF
+        stem), as plain TOML values (lists, dicts): a new mapping the caller may keep."""
+        return _plain({**self.params, **self.robot_params.get(robot_name, {})})
 
     def to_dict(self) -> dict[str, Any]:
         return {

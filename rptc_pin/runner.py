@@ -112,7 +112,7 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "lock_joints": list(sc.robot.locked_joints),
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
+        "params": params,
         "Tc": controller.predefined_time,
     }
     for attr in _REPORTED:
