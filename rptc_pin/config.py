@@ -29,6 +29,9 @@ Keys (units in brackets; the defaults are the specs' fields)::
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params)
 
+The module is longer than most (about 700 lines) on purpose: each spec's fields (types,
+defaults) and the parsing rules of its table sit side by side, so one key reads in one place.
+
 ``controller`` is a registered name (:data:`rptc_pin.controllers.CONTROLLERS`) or a plug-in,
 ``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"`` (relative to the config's
 folder); the run carries the resolved spec string (:mod:`rptc_pin.controllers.plugin`).

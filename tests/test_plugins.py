@@ -166,3 +166,20 @@ def test_cli_bad_plugin_is_one_line_exit_2(tmp_path, capsys):
     assert err == [f"rptc-pin: error: runs[0]: controller '{tmp_path / 'nowhere.py'}:Law': "
                    f"file '{tmp_path / 'nowhere.py'}' does not exist"]
     assert not (tmp_path / "out").exists()
+
+
+def test_a_controller_is_given_typed_nominal_objects_only(cfg):
+    """What a plug-in's __init__ receives: the nominal model, InertiaBounds of it (nothing of the
+    true plant), the effort limits; anything else is refused when the context is made."""
+    from rptc_pin.bounds import InertiaBounds
+    from rptc_pin.controllers import ControllerContext
+    from rptc_pin.runner import build_controller
+
+    sc = build_scenario(cfg, cfg.robots[0])
+    ctrl, _ = build_controller(cfg.runs[0], sc)
+    assert ctrl.context.nominal is sc.pair.nominal and isinstance(ctrl.context.bounds, InertiaBounds)
+    assert not any(hasattr(ctrl.context.bounds, k) for k in ("E_max_true", "q_E_max", "assumption_holds"))
+    with pytest.raises(TypeError, match="bounds must be InertiaBounds or None"):
+        ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds.to_dict())
+    with pytest.raises(TypeError, match="nominal must be a pinocchio.Model"):
+        ControllerContext(nominal=sc.pair)
