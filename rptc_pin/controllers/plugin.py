@@ -61,9 +61,12 @@ def canonical_spec(spec: str, base: Path | None = None) -> str:
 def _load_file(path: Path, spec: str):
     if not path.is_file():
         raise ConfigError(f"controller {spec!r}: file '{path}' does not exist")
-    # one module per file, named after its path: loading it again (a second config, a worker
-    # that already ran a chunk) returns the same module and so the same class
-    name = "rptc_pin_plugin_" + hashlib.sha256(str(path).encode()).hexdigest()[:16]
+    # one module per file version, named after its path and stamp: loading it again (a second
+    # config, a worker that already ran a chunk) returns the same module and so the same class,
+    # while an edited file (a notebook session) is loaded afresh
+    st = path.stat()
+    key = f"{path}\0{st.st_mtime_ns}\0{st.st_size}"
+    name = "rptc_pin_plugin_" + hashlib.sha256(key.encode()).hexdigest()[:16]
     module = sys.modules.get(name)
     if module is not None:
         return module
