@@ -105,16 +105,9 @@ def _digest(data: Any) -> str:
 
 def scenario_key(cfg: Config, spec: RobotSpec) -> str:
     """Digest of what a scenario depends on (a worker's cache key)."""
-    return _digest(
-        {
-            "robot": spec.to_dict(),
-            "model": cfg.model,
-            "bounds": cfg.bounds,
-            "trajectory": cfg.trajectory,
-            "disturbance": cfg.disturbance,
-            "saturation": cfg.saturation,
-        }
-    )
+    d = cfg.to_dict()
+    keys = ("model", "bounds", "trajectory", "disturbance", "saturation")
+    return _digest({"robot": spec.to_dict(), **{k: d[k] for k in keys}})
 
 
 def config_digest(cfg: Config) -> str:
@@ -210,13 +203,16 @@ def velocity_box_of(velocity_box, n: int) -> float | list[float]:
 
 
 def has_batch_law(controller: str) -> bool:
-    """Whether the controller registered as ``controller`` has a batched compiled law
-    (:meth:`~rptc_pin.controllers.base.Controller.has_batched_law`): only then do chunks of more
-    than one sample run faster than single runs."""
-    from ..controllers import CONTROLLERS
+    """Whether the controller ``controller`` (a registered name or a plug-in spec) has a batched
+    compiled law (:meth:`~rptc_pin.controllers.base.Controller.has_batched_law`): only then do
+    chunks of more than one sample run faster than single runs."""
+    from ..controllers import controller_class
 
-    cls = CONTROLLERS.get(controller)
-    return cls is not None and cls.has_batched_law()
+    try:
+        cls = controller_class(controller)
+    except ConfigError:
+        return False
+    return cls.has_batched_law()
 
 
 def chunk_size(batch: int | None, controller: str, todo: int, processes: int) -> int:

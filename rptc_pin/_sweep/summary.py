@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ..metrics import settled_by
 from .worker import KEYS
 
-__all__ = ["N_WORST", "summarize", "vbox_text", "verdict_lines"]
+__all__ = ["N_WORST", "summarize", "tc_of", "vbox_text", "verdict_lines"]
 
 #: How many worst cases ``sweep.json`` lists.
 N_WORST = 5
@@ -125,11 +126,7 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
         ts = np.array([_nan(r["settling_time"][k]) for r in recs])  # (N,) [s], NaN = never
         settled = np.isfinite(ts)
         out["fraction_settled"][k] = float(np.mean(settled)) if n else None
-        out["fraction_settled_by_Tc"][k] = (
-            float(np.mean(settled & (np.where(settled, ts, np.inf) <= tc)))
-            if n and tc is not None
-            else None
-        )
+        out["fraction_settled_by_Tc"][k] = _fraction_by(tc, [r["settling_time"][k] for r in recs])
         out["settling_time_stats"][k] = {
             "settled": int(settled.sum()),
             "never": int(n - settled.sum()),
@@ -145,9 +142,7 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
             ok = np.isfinite(x)
             out[f"{name}_stats"][k] = {
                 "settled": int(ok.sum()),
-                "fraction_by_Tc": float(np.mean(ok & (np.where(ok, x, np.inf) <= tc)))
-                if n and tc is not None
-                else None,
+                "fraction_by_Tc": _fraction_by(tc, [r.get(name, {}).get(k) for r in recs]),
                 **_stats(x[ok]),
                 "correlation_initial_error_norm": _correlation(e_norm, x),
             }
@@ -174,6 +169,17 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
     out["worst_cases"] = [_worst_entry(r) for r in sorted(recs, key=_worst_key)[:N_WORST]]
     out["verdict"] = _verdict(out)
     return out
+
+
+def _fraction_by(tc: float | None, times: Sequence[float | None]) -> float | None:
+    """Fraction of the settling times settled by Tc (:func:`~rptc_pin.metrics.settled_by`)."""
+    flags = [settled_by(ts, tc) for ts in times]
+    return None if not flags or tc is None else sum(flags) / len(flags)
+
+
+def tc_of(records: Sequence[dict[str, Any]]) -> float | None:
+    """The predefined time the samples were judged against: the runs' ``meta["Tc"]``."""
+    return next((r["Tc"] for r in records if r.get("Tc") is not None), None)
 
 
 def _verdict(s: dict[str, Any]) -> dict[str, Any]:

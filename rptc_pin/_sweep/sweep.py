@@ -47,7 +47,7 @@ from .plan import (
     sample_state,
     velocity_box_of,
 )
-from .summary import summarize, vbox_text
+from .summary import summarize, tc_of, vbox_text
 
 __all__ = ["sweep"]
 
@@ -148,7 +148,7 @@ def sweep(
         write_json(out_dir / store.RESULT_FILE, result)
         if plots:
             title = f"{cfg.name}/{run.label}: {samples} initial states, {vbox_text(header['velocity_box'])}"
-            save_sweep_figures(recs, out_dir, tc=header["Tc"], duration=cfg.duration, title=title)
+            save_sweep_figures(recs, out_dir, tc=tc_of(recs), duration=cfg.duration, title=title)
     return result
 
 
@@ -186,7 +186,7 @@ def _result(header: dict[str, Any], recs: list[dict], new: list[dict], timing: d
     return {
         "sweep": {k: header[k] for k in _DESCRIBE},
         "samples": recs,
-        **summarize(recs, tc=header["Tc"]),
+        **summarize(recs, tc=tc_of(recs)),
         "traj_steps_per_s": rate,
         "timing": {
             "executor": timing["executor"],
@@ -224,7 +224,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
         raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
     vb = velocity_box_of(velocity_box, rob.n)
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=rob.n,
-                   disturbance=cfg.disturbance.get("kind", "none") != "none",
+                   disturbance=cfg.disturbance.kind != "none",
                    batch=min(batch or 1, samples))  # fmt: skip
     header = {
         "format": store.FORMAT,
@@ -243,7 +243,6 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
         "velocity_box": vb,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
-        "Tc": _tc_of(run),
     }
     return header, (lower, upper)
 
@@ -325,12 +324,6 @@ def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: s
             else:  # Ctrl-C or an error: what completed is on disk; the running chunks are lost
                 stop_pool(pool)
     return new
-
-
-def _tc_of(run) -> float | None:
-    if "Tc" in run.params:
-        return float(run.params["Tc"])
-    return 1.8 if run.controller.startswith("rptc") else None  # RPTCParams default
 
 
 def _show_progress(progress: bool) -> bool:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, RunSpec
-from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics
+from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, first_time_below
 from .plan import SweepTask
 
 if TYPE_CHECKING:
@@ -31,6 +31,8 @@ KEYS = tuple(f"{th:g}" for th in SETTLING_THRESHOLDS)  # ("0.01", "0.001")
 # metrics of compute_metrics kept per sample (label/robot/controller/t_ss are sweep-wide)
 _METRICS = (
     "settling_time",
+    "Tc",
+    "settled_by_Tc",
     "rms_error_ss",
     "max_abs_error_ss",
     "rms_velocity_error_ss",
@@ -67,17 +69,6 @@ def _task_run(task: SweepTask) -> tuple[Config, Scenario, RunSpec]:
     """The config, scenario and run that ``task`` is a sample of."""
     cfg = task.cfg
     return cfg, _cached_scenario(task), next(r for r in cfg.runs if r.label == task.run_label)
-
-
-def _stays_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | None:
-    """First time after which x stays below threshold (as :func:`metrics.settling_time`)."""
-    if len(t) == 0:
-        return None
-    above = np.nonzero(~(x < threshold))[0]
-    if len(above) == 0:
-        return float(t[0])
-    k = int(above[-1]) + 1
-    return float(t[k]) if k < len(t) else None
 
 
 def run_sample(task: SweepTask, fingerprint: str | None = None) -> dict[str, Any]:
@@ -160,7 +151,7 @@ def _record(task: SweepTask, sc: Scenario, log, fingerprint: str | None) -> dict
         rec["V0"] = float(V[0])
         for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
             rec[name] = {
-                k: (None if log.diverged else _stays_below(log.t, x, th))
+                k: (None if log.diverged else first_time_below(log.t, x, th))
                 for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)
             }
     else:
