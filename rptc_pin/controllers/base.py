@@ -41,7 +41,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ConfigError
+from ..errors import ConfigError, DivergenceError
 
 __all__ = [
     "CompiledLaw",
@@ -138,7 +138,7 @@ class CompiledLaw:
 
     step: Callable[[int, int], int]
     torque: np.ndarray
-    failure: Callable[[int], Any]
+    failure: Callable[[int], DivergenceError | None]
     internals: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
