@@ -250,11 +250,18 @@ class _RK4Run(PlantRun):
         else:
             taus = ((u, u, u),) * self.substeps
 
-        def rk4(k: int, ta=u, tb=u, tc=u) -> int:
+        (ta0, tb0, tc0) = taus[0]
+
+        def rk4(k: int, ta=ta0, tb=tb0, tc=tc0, hold_now=held) -> int:
             """One RK4 step of the sample k, q̈ = ABA(q, q̇, τ) at each stage, with the stage
-            torques ta, tb, tc at t, t + h/2, t + h."""
+            torques ta, tb, tc at t, t + h/2, t + h; first, if ``hold_now``, the hold."""
+            bad = 0
+            if hold_now:  # check, clip, log the commands; with d(t), the stage torques
+                bad = hold_k(k, m, U, lim, UU, rows, ua)
+                if has_d:
+                    add_d(m, ua, D, stride * k, tau)
             aba(p1, p2, q0, v0, ta, out)
-            bad = first(W, A, half_h, U, UU, rows, k)  # stage 0 (and the plain hold's check and log)
+            bad += first(W, A, half_h, U, UU, rows, k)  # stage 0 (and, without a hold, its check and log)
             aba(p1, p2, q1, v1, tb, out)
             stage(W, A, 1, half_h)
             aba(p1, p2, q2, v2, tb, out)
@@ -262,17 +269,13 @@ class _RK4Run(PlantRun):
             aba(p1, p2, q3, v3, tc, out)
             return bad + final(W, A, sixth_h, X, rows, k + 1, limit)
 
-        if not held and self.substeps == 1:
-            return rk4  # the common case: the command is every stage's torque, one RK4 step
+        if self.substeps == 1:
+            return rk4  # one RK4 step per sample: the step is the sample
 
         def advance(k: int) -> int:
             bad = 0
-            if held:  # check, clip, log; the stage torques with d(t)
-                bad = hold_k(k, m, U, lim, UU, rows, ua)
-                if has_d:
-                    add_d(m, ua, D, stride * k, tau)
-            for ta, tb, tc in taus:  # the sample's RK4 steps
-                bad += rk4(k, ta, tb, tc)
+            for j, (ta, tb, tc) in enumerate(taus):  # the sample's RK4 steps, the hold before the first
+                bad += rk4(k, ta, tb, tc, held and j == 0)
             return bad
 
         return advance
