@@ -22,7 +22,8 @@ steps of q̈ = ABA(q, q̇, u + d(t)) of the true model per sample, with the exte
 evaluated in continuous time at every RK4 stage. Everything that acts between the commanded
 torque and the rigid-body dynamics belongs behind this seam (saturation is there already;
 friction, actuator lag, delays, a second engine such as MuJoCo): one place, the same loop.
-:func:`hold` is the zero-order hold's compiled kernel, for any plant to reuse.
+:func:`hold` is the zero-order hold's compiled kernel, for any plant to reuse, and
+:class:`HeldTorqueRun` the base of a plant that only needs the held torque (it does the hold).
 
 **How the RK4 plant is built** (``docs/performance.md`` has the measurements): one sample costs
 four ABA calls, ≈ 1–4 µs each from Python, while one numpy operation on a small array costs
@@ -62,6 +63,7 @@ __all__ = [
     "PinocchioPlant",
     "Plant",
     "PlantRun",
+    "HeldTorqueRun",
     "default_threads",
     "hold",
     "integrate",
@@ -113,6 +115,47 @@ class PlantRun(ABC):
     @abstractmethod
     def compact(self, keep: np.ndarray) -> None:
         """Keep the running rows ``keep`` (ascending indices), moved up to rows 0 … len(keep)−1."""
+
+
+class HeldTorqueRun(PlantRun):
+    """A :class:`PlantRun` for a plant that only needs the held, clipped torque: this base does
+    the zero-order hold (the compiled :func:`hold`: check, clip at the effort limits, log
+    [u_cmd | u | clipped]) into ``torque`` before every sample; a subclass implements
+    :meth:`held_stepper` and keeps ``q``, ``v``, ``d`` and the state log. (The RK4 plant does not
+    use it: it folds the hold into its first kernel call.)
+
+    Args:
+        B, n: number of states and DOF.
+        effort_limit: (n,) [N·m], or empty for no saturation.
+        UU: (B, T, 3n) the command log; rows: (B,) the log rows (both as given to ``start``).
+    """
+
+    def __init__(self, B: int, n: int, effort_limit: np.ndarray, UU: np.ndarray, rows: np.ndarray) -> None:
+        self.torque = np.zeros((B, n))  # the held (clipped) torque of running row i [N·m]
+        self._hold_args = (np.ascontiguousarray(effort_limit, dtype=np.float64), UU, rows, self.torque)
+        load_kernels()
+        self._hold = entry_point(_hold, 0, 0, self.torque, *self._hold_args)
+
+    @abstractmethod
+    def held_stepper(self, m: int) -> Callable[[int], int]:
+        """``advance(k) -> bad`` for the m running rows: each state from t_k to t_k+1 under
+        ``torque[i]``, logged into ``X[rows[i], k + 1]``; returns how many rows are beyond the
+        state limit (or NaN)."""
+
+    def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+        held, kernel, (lim, UU, rows, Ua) = self.held_stepper(m), self._hold, self._hold_args
+
+        def advance(k: int) -> int:
+            return kernel(k, m, command, lim, UU, rows, Ua) + held(k)
+
+        return advance
+
+    def hold(self, k: int, m: int, command: np.ndarray) -> int:
+        return self._hold(k, m, command, *self._hold_args)
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Subclasses compact their states too (and call this)."""
+        self.torque[: len(keep)] = self.torque[keep]
 
 
 class Plant(ABC):

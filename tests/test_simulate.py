@@ -309,3 +309,62 @@ def test_the_log_records_the_controllers_predefined_time(pair):
     assert log.meta["Tc"] == 1.3
     log = simulate(pair.true, Recorder(ControllerContext(pair.nominal)), PaperExp(), q0=[0.0, 0.0], duration=0.01)
     assert log.meta["Tc"] is None
+
+
+def test_a_plant_plugged_in_through_the_seam_closes_the_same_loop(pair):
+    """A plant of its own (the state advanced by scipy's DOP853, through HeldTorqueRun, which
+    does the hold) gives the closed loop of the built-in RK4 plant: the same held, clipped and
+    logged torques, states within the RK4 error."""
+    from rptc_pin._integrate import HeldTorqueRun, Plant
+    from rptc_pin.controllers.pd_gravity import PDGravity, PDGravityParams
+
+    class ScipyPlant(Plant):
+        def __init__(self, model):
+            self.model, self.n = model, model.nv
+
+        def start(self, q0, v0, *, dt, steps, X, UU, rows, effort_limit, state_limit, **_):
+            return ScipyRun(self.model, q0, v0, dt, steps, X, UU, rows, effort_limit, state_limit)
+
+    class ScipyRun(HeldTorqueRun):
+        def __init__(self, model, q0, v0, dt, steps, X, UU, rows, lim, limit):
+            super().__init__(len(q0), model.nv, lim, UU, rows)
+            self.model, self.data, self.dt = model, model.createData(), dt
+            self.X, self.rows, self.limit = X, rows, limit
+            self.q, self.v, self.d = np.array(q0), np.array(v0), np.zeros((steps + 1, model.nv))
+
+        def held_stepper(self, m):
+            n = self.model.nv
+
+            def advance(k):
+                beyond = 0
+                for i in range(m):
+                    u = self.torque[i].copy()
+
+                    def f(_t, x, u=u):
+                        return np.concatenate([x[n:], pin.aba(self.model, self.data, x[:n], x[n:], u)])
+
+                    x0 = np.concatenate([self.q[i], self.v[i]])
+                    x = solve_ivp(f, (0, self.dt), x0, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
+                    self.q[i], self.v[i] = x[:n], x[n:]
+                    self.X[self.rows[i], k + 1] = x
+                    beyond += not np.all(np.abs(x) <= self.limit)
+                return beyond
+
+            return advance
+
+        def compact(self, keep):
+            super().compact(keep)
+            self.q[: len(keep)], self.v[: len(keep)] = self.q[keep], self.v[keep]
+
+    ctx = ControllerContext(pair.nominal)
+    pd = PDGravityParams(kp=400.0, kd=40.0)
+    kw = dict(q0=[0.3, -0.2], v0=[0.1, 0.0], duration=0.05, effort_limit=np.array([30.0, np.inf]))
+    ours = simulate(ScipyPlant(pair.true), PDGravity(ctx, pd), PaperExp(), **kw)
+    rk4 = simulate(pair.true, PDGravity(ctx, pd), PaperExp(), **kw)
+    assert ours.saturated.any() and not ours.diverged and len(ours.t) == 51
+    np.testing.assert_array_equal(ours.u, np.clip(ours.u_cmd, -kw["effort_limit"], kw["effort_limit"]))
+    np.testing.assert_array_equal(ours.saturated, ours.u != ours.u_cmd)
+    np.testing.assert_allclose(ours.q, rk4.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ours.v, rk4.v, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ours.u_cmd, rk4.u_cmd, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(ours.saturated, rk4.saturated)
