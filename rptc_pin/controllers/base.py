@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..bounds import InertiaBounds
-from ..errors import ConfigError
+from ..errors import ConfigError, DivergenceError
 
 __all__ = [
     "CompiledLaw",
@@ -139,7 +139,7 @@ class CompiledLaw:
 
     step: Callable[[int, int], int]
     torque: np.ndarray
-    failure: Callable[[int], Any]
+    failure: Callable[[int], DivergenceError | None]
     internals: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
