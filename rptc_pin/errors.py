@@ -35,3 +35,12 @@ class ResultError(RptcError):
 class DivergenceError(SimulationError):
     """Raised inside a run (e.g. exp(·) of eq. (23) overflows); the simulator catches it and
     flags the run ``diverged`` with ``t_fail`` and this reason instead of crashing."""
+
+
+class RptcWarning(UserWarning):
+    """Base class of rptc-pin's one-line notices: something was changed or assumed, and the
+    user can run (the CLI prints ``rptc-pin: warning: <message>``)."""
+
+
+class RobotLoadWarning(RptcWarning):
+    """A robot loaded with a change or an assumption (an inertia repaired, a base fixed)."""

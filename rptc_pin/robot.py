@@ -22,9 +22,14 @@ perturbations (:mod:`rptc_pin.model_pair`) build new models.
 from __future__ import annotations
 
 import contextlib
+import math
+import os
 import re
 import signal
+import sys
+import tempfile
 import threading
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,7 +39,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import RobotLoadError
+from .errors import RobotLoadError, RobotLoadWarning
+from .inertia import SLIGHT, judge_inertia
 
 __all__ = [
     "BUNDLED_ROBOTS",
@@ -150,6 +156,9 @@ class Robot:
         locked_joints: names of the joints locked at ``locked_values``.
         armature: joint armature applied (rotor inertia × gear ratio²), (n,) [kg·m²].
         gravity: magnitude of gravity along −z [m/s²].
+        limbs: the movable joints of each kinematic subtree hanging from the base, in order.
+        notices: one line for each thing the loader changed or assumed (an inertia repaired,
+            a floating base fixed to the world); also issued as ``RobotLoadWarning``.
     """
 
     name: str
@@ -168,9 +177,8 @@ class Robot:
     armature: np.ndarray
     gravity: float
     srdf_path: Path | None = None
-    _full_model: pin.Model | None = field(default=None, repr=False)
-    _lock_ids: tuple[int, ...] = field(default=(), repr=False)
-    _q_ref_full: np.ndarray | None = field(default=None, repr=False)
+    limbs: tuple[tuple[str, ...], ...] = ()
+    notices: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -194,12 +202,8 @@ class Robot:
         """
         try:
             geom = pin.buildGeomFromUrdfString(
-                self._full_model, self.urdf_xml, pin.GeometryType.VISUAL, None, list(self.package_dirs)
+                self.model, self.urdf_xml, pin.GeometryType.VISUAL, None, list(self.package_dirs)
             )
-            if self._lock_ids:
-                _, geom = pin.buildReducedModel(
-                    self._full_model, geom, list(self._lock_ids), self._q_ref_full
-                )
         except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
             raise RobotLoadError(f"robot '{self.name}': cannot build visual geometry: {exc}") from exc
         return geom
@@ -230,83 +234,139 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def _check_inertials(urdf_label: str, xml_root: ET.Element) -> None:
-    """Masses ≥ 0, inertia tensors symmetric positive semi-definite, triangle inequality."""
-    for link in xml_root.findall("link"):
-        name = link.get("name", "?")
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        mass_el = inertial.find("mass")
+# --------------------------------------------------------------------------- C-level stderr
+
+_URDFDOM_WHERE = re.compile(r"\s*at line \d+ in \S+")
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():
+    """Redirect file descriptor 2 (C/C++ stderr) to a temporary file for the block.
+
+    urdfdom and assimp print their diagnostics straight to fd 2 (``Error: … at line N in
+    /project/urdfdom/…``), around our one-line message. Yields a list that receives, when the
+    block ends, what they printed as one line (source locations dropped, ``;``-separated)."""
+    said: list[str] = []
+    try:
+        sys.stderr.flush()
+    except (AttributeError, OSError, ValueError):
+        pass
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
         try:
-            mass = float(mass_el.get("value")) if mass_el is not None else 0.0
-        except (TypeError, ValueError):
-            raise RobotLoadError(f"{urdf_label}: link '{name}' has an unreadable mass") from None
-        if not np.isfinite(mass):
-            raise RobotLoadError(f"{urdf_label}: link '{name}' has a non-finite mass ({mass})")
-        if mass < 0.0:
-            raise RobotLoadError(f"{urdf_label}: link '{name}' has non-positive mass {mass:g} kg")
-        inertia_el = inertial.find("inertia")
-        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-        try:
-            vals = {k: float(inertia_el.get(k, 0.0)) for k in keys} if inertia_el is not None else {}
-        except (TypeError, ValueError):
-            raise RobotLoadError(f"{urdf_label}: link '{name}' has an unreadable inertia") from None
-        if not vals:
-            continue
-        inertia = np.array(
-            [
-                [vals["ixx"], vals["ixy"], vals["ixz"]],
-                [vals["ixy"], vals["iyy"], vals["iyz"]],
-                [vals["ixz"], vals["iyz"], vals["izz"]],
-            ]
-        )  # (3, 3) [kg·m²] about the COM
-        if not np.all(np.isfinite(inertia)):
-            raise RobotLoadError(f"{urdf_label}: link '{name}' has a non-finite inertia")
-        scale = max(float(np.abs(inertia).max()), 1e-300)
-        principal = np.linalg.eigvalsh(inertia)
-        if mass == 0.0 and scale > 1e-300 and np.abs(inertia).max() > 0.0:
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has zero mass but a non-zero inertia (non-physical)"
-            )
-        tol = 1e-9 * scale
-        if principal[0] < -tol:
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia "
-                f"(not positive semi-definite, principal moments {np.round(principal, 9).tolist()})"
-            )
-        a, b, c = principal
-        if a + b < c - tol:
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia (principal moments "
-                f"{a:.6g}, {b:.6g}, {c:.6g} break the triangle inequality)"
-            )
+            yield said
+        finally:
+            with contextlib.suppress(AttributeError, OSError, ValueError):
+                sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text = _URDFDOM_WHERE.sub("", tmp.read().decode("utf-8", "replace"))
+            parts = [" ".join(p.split()) for p in re.split(r"(?:^|\n)\s*(?:Error|Warning|Info):\s*", text)]
+            said.append("; ".join(p for p in parts if p))
 
 
-def _rewrite_joints(urdf_label: str, xml_root: ET.Element) -> tuple[list[str], int]:
-    """Reject floating/planar joints; make continuous joints revolute in [-π, π].
+def _with_said(message: str, said: list[str]) -> str:
+    return f"{message} (parser said: {said[0]})" if said and said[0] else message
 
-    Returns:
-        (names of the joints that were continuous, number of movable joints).
-    """
-    continuous: list[str] = []
-    movable = 0
+
+# --------------------------------------------------------------------------- URDF checks
+
+#: The attributes that hold numbers (one or several, space separated), by element tag.
+_NUMERIC_ATTRS = {
+    "origin": ("xyz", "rpy"),
+    "mass": ("value",),
+    "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
+    "axis": ("xyz",),
+    "limit": ("lower", "upper", "effort", "velocity"),
+    "dynamics": ("damping", "friction"),
+    "mimic": ("multiplier", "offset"),
+    "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
+    "calibration": ("rising", "falling", "reference_position"),
+    "box": ("size",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "sphere": ("radius",),
+    "mesh": ("scale",),
+    "color": ("rgba",),
+}
+
+
+def _check_finite(label: str, xml_root: ET.Element) -> None:
+    """Every number of every link, joint and material is a finite float, or a one-line error
+    naming the element (``link 'l2' <inertial/origin>``) and the attribute."""
+
+    def walk(el: ET.Element, path: str, owner: str) -> None:
+        for attr in _NUMERIC_ATTRS.get(el.tag, ()):
+            text = el.get(attr)
+            if text is None:
+                continue
+            for tok in text.split():
+                try:
+                    x = float(tok)
+                except ValueError:
+                    raise RobotLoadError(
+                        f"{label}: {owner} <{path}> {attr}=\"{text}\" is not a number"
+                    ) from None
+                if not math.isfinite(x):
+                    raise RobotLoadError(f"{label}: {owner} <{path}> {attr}=\"{text}\" is not finite")
+        for child in el:
+            if isinstance(child.tag, str):
+                walk(child, f"{path}/{child.tag}", owner)
+
+    for top in xml_root:
+        if top.tag in ("link", "joint", "material"):
+            walk(top, top.tag, f"{top.tag} '{top.get('name', '?')}'")
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, RobotLoadWarning, stacklevel=3)
+
+
+@dataclass
+class _Joints:
+    """What the joint pass found in the URDF."""
+
+    continuous: list[str] = field(default_factory=list)
+    movable: list[str] = field(default_factory=list)  # document order
+    fixed_base: list[str] = field(default_factory=list)  # floating/planar root joints made fixed
+    mimic: dict[str, tuple[str, float, float]] = field(default_factory=dict)  # j: (primary, k, offset)
+    limits: dict[str, tuple[float, float]] = field(default_factory=dict)  # j: (lower, upper)
+
+
+def _root_links(xml_root: ET.Element) -> list[str]:
+    children = {c.get("link") for c in xml_root.findall("joint/child")}
+    return [lk.get("name") for lk in xml_root.findall("link") if lk.get("name") not in children]
+
+
+def _rewrite_joints(urdf_label: str, xml_root: ET.Element) -> _Joints:
+    """Continuous joints made revolute in [-π, π]; a floating or planar joint at the root made
+    fixed (noted); one elsewhere, or an unknown type, refused; mimic joints collected."""
+    out = _Joints()
+    roots = set(_root_links(xml_root))
     for joint in xml_root.findall("joint"):
         jname = joint.get("name", "?")
         jtype = joint.get("type", "")
         if jtype in ("floating", "planar"):
+            parent = joint.find("parent")
+            if parent is not None and parent.get("link") in roots:
+                joint.set("type", "fixed")
+                out.fixed_base.append(jname)
+                continue
             raise RobotLoadError(
-                f"{urdf_label}: joint '{jname}' is {jtype}; rptc-pin handles fixed-base arms only "
-                "(remove the joint or lock it)"
+                f"{urdf_label}: joint '{jname}' is {jtype} inside the robot; rptc-pin handles "
+                "revolute, continuous and prismatic joints (remove it or make it fixed)"
             )
         if jtype not in ("revolute", "continuous", "prismatic", "fixed"):
             raise RobotLoadError(f"{urdf_label}: joint '{jname}' has unknown type '{jtype}'")
         if jtype == "fixed":
             continue
-        movable += 1
+        out.movable.append(jname)
         limit = joint.find("limit")
+        lo, hi = -_PI, _PI
         if jtype == "continuous":
-            continuous.append(jname)
+            out.continuous.append(jname)
             joint.set("type", "revolute")
             if limit is None:
                 limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
@@ -321,7 +381,208 @@ def _rewrite_joints(urdf_label: str, xml_root: ET.Element) -> tuple[list[str], i
                 raise RobotLoadError(
                     f"{urdf_label}: joint '{jname}' has lower limit {lo:g} > upper limit {hi:g}"
                 )
-    return continuous, movable
+        out.limits[jname] = (lo, hi)
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            out.mimic[jname] = (
+                mimic.get("joint", ""),
+                float(mimic.get("multiplier", 1.0)),
+                float(mimic.get("offset", 0.0)),
+            )
+    for jname, (primary, _, _) in out.mimic.items():
+        if primary not in out.limits:
+            raise RobotLoadError(
+                f"{urdf_label}: joint '{jname}' mimics '{primary}', which is not a movable joint of the URDF"
+            )
+        if primary in out.mimic:
+            raise RobotLoadError(f"{urdf_label}: joint '{jname}' mimics '{primary}', itself a mimic joint")
+    return out
+
+
+def _locks_with_mimics(urdf_label: str, lock: list[str], joints: _Joints) -> list[str]:
+    """The joints to lock: ``lock`` plus the mimic joints of every locked joint (they follow it).
+
+    A mimic joint cannot move in rptc-pin (Pinocchio's forward dynamics, ``aba``, has no mimic
+    joint), nor be locked while the joint it follows moves (the coupling would break): both are
+    refused in one line rather than turned into independent joints."""
+    locked = set(lock)
+    out = list(lock)
+    for jname, (primary, _, _) in joints.mimic.items():
+        if primary in locked and jname not in locked:
+            out.append(jname)
+            locked.add(jname)
+    for jname, (primary, k, off) in joints.mimic.items():
+        if primary not in locked:
+            how = f"q = {k:g}·q_{primary} {'+' if off >= 0 else '−'} {abs(off):g}"
+            state = "is locked while" if jname in locked else "would move while"
+            raise RobotLoadError(
+                f"{urdf_label}: joint '{jname}' mimics '{primary}' ({how}) and {state} '{primary}' "
+                f"moves: rptc-pin cannot simulate mimic joints; lock '{primary}' (its mimic joints "
+                "follow it) with lock_joints / --lock"
+            )
+    return out
+
+
+def _joint_motion(joint: ET.Element, value: float) -> pin.SE3:
+    """The motion of a revolute/prismatic joint at ``value`` [rad or m], in its own frame."""
+    axis_el = joint.find("axis")
+    axis = np.array([float(x) for x in axis_el.get("xyz").split()]) if axis_el is not None else np.array([1.0, 0, 0])
+    axis = axis / np.linalg.norm(axis)
+    if joint.get("type") == "prismatic":
+        return pin.SE3(np.eye(3), axis * value)
+    return pin.SE3(pin.AngleAxis(value, axis).matrix(), np.zeros(3))
+
+
+def _lock_in_xml(xml_root: ET.Element, values: dict[str, float]) -> None:
+    """Make each joint of ``values`` fixed at that value: its origin absorbs the joint motion.
+
+    Locking in the URDF text (instead of ``pinocchio.buildReducedModel``, which looks frames up
+    by name alone and fails when a link and a joint share one) gives the model and the visual
+    geometry from the same text, with the same frames."""
+    for joint in xml_root.findall("joint"):
+        jname = joint.get("name")
+        if jname not in values:
+            continue
+        value = values[jname]
+        if value != 0.0:
+            origin = joint.find("origin")
+            if origin is None:
+                origin = ET.SubElement(joint, "origin")
+            xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
+            rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
+            placed = pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz) * _joint_motion(joint, value)
+            origin.set("xyz", " ".join(repr(float(x)) for x in placed.translation))
+            origin.set("rpy", " ".join(repr(float(x)) for x in pin.rpy.matrixToRpy(placed.rotation)))
+        joint.set("type", "fixed")
+        for tag in ("mimic", "limit", "axis", "dynamics", "safety_controller", "calibration"):
+            for el in joint.findall(tag):
+                joint.remove(el)
+
+
+def _welded_links(xml_root: ET.Element) -> set[str]:
+    """Links no joint moves: the root(s) and what fixed joints attach to them."""
+    welded = set(_root_links(xml_root))
+    fixed = [
+        (j.find("parent").get("link"), j.find("child").get("link"))
+        for j in xml_root.findall("joint")
+        if j.get("type") == "fixed" and j.find("parent") is not None and j.find("child") is not None
+    ]
+    grew = True
+    while grew:
+        grew = False
+        for parent, child in fixed:
+            if parent in welded and child not in welded:
+                welded.add(child)
+                grew = True
+    return welded
+
+
+def _inertia_scale(model: pin.Model, q: np.ndarray, xml_root: ET.Element) -> float:
+    """J_ref = (total mass) · (size)² [kg·m²]: the size is the farthest frame origin or centre of
+    mass from the root at the posture q [m]."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    pts = [data.oMf[i].translation for i in range(model.nframes)]
+    pts += [data.oMi[j].act(model.inertias[j].lever) for j in range(model.njoints)]
+    size = max(float(np.linalg.norm(p)) for p in pts)
+    total = 0.0
+    for m in xml_root.findall("link/inertial/mass"):
+        total += max(float(m.get("value", 0.0)), 0.0)
+    return total * size**2
+
+
+_INERTIA_KEYS = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
+
+
+def _link_inertia(link: ET.Element) -> tuple[float, np.ndarray] | None:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return None
+    mass_el = inertial.find("mass")
+    mass = float(mass_el.get("value", 0.0)) if mass_el is not None else 0.0
+    el = inertial.find("inertia")
+    v = {k: float(el.get(k, 0.0)) if el is not None else 0.0 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    inertia = np.array(
+        [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+    )  # (3, 3) [kg·m²] about the COM, in the inertial frame
+    return mass, inertia
+
+
+def _check_inertials(
+    urdf_label: str, xml_root: ET.Element, welded: set[str], j_ref: float, strict: bool
+) -> list[str]:
+    """Judge every link's inertia (:mod:`rptc_pin.inertia`); repair or drop in the XML.
+
+    Links no joint moves cannot affect M(q): a non-physical one is ignored (its <inertial>
+    removed) with one warning for all of them. A moving link: rounding passes, a slight
+    violation is repaired to the nearest physical inertia with a warning (refused when
+    ``strict``), a gross one is refused.
+
+    Returns:
+        the notices (warning texts) issued.
+    """
+    notices: list[str] = []
+    ignored: list[str] = []
+    for link in xml_root.findall("link"):
+        name = link.get("name", "?")
+        got = _link_inertia(link)
+        if got is None:
+            continue
+        mass, inertia = got
+        verdict = judge_inertia(mass, inertia, j_ref)
+        if verdict.kind in ("physical", "rounding"):
+            continue
+        what = f"negative mass {mass:g} kg" if mass < 0 else verdict.describe(mass)
+        if name in welded:
+            ignored.append(f"'{name}' ({what})")
+            link.remove(link.find("inertial"))
+            continue
+        if verdict.kind == "gross":
+            raise RobotLoadError(
+                f"{urdf_label}: link '{name}' has a non-physical inertia: {what}; beyond what rptc-pin "
+                f"repairs ({100 * SLIGHT:g} % of the largest moment, see docs/urdf-loading.md): fix the URDF"
+            )
+        change = verdict.change(inertia)
+        if strict:
+            raise RobotLoadError(
+                f"{urdf_label}: link '{name}' has a non-physical inertia: {what} (refused: strict inertia; "
+                f"without it, it is repaired to the nearest physical inertia, a {change} change)"
+            )
+        R = verdict.repaired
+        el = link.find("inertial/inertia")
+        for key, (i, j) in _INERTIA_KEYS.items():
+            el.set(key, repr(float(R[i, j])))
+        notices.append(
+            f"{urdf_label}: link '{name}': {what}; repaired to the nearest physical inertia "
+            f"(a {change} change; strict_inertia / --strict-inertia refuses instead)"
+        )
+    if ignored:
+        notices.insert(
+            0,
+            f"{urdf_label}: ignored the non-physical inertia of link(s) welded to the base, which "
+            f"cannot affect M(q): {'; '.join(ignored)}",
+        )
+    return notices
+
+
+def _build_model(urdf_label: str, xml: str) -> pin.Model:
+    with _c_stderr_captured() as said:
+        try:
+            return pin.buildModelFromXML(xml)
+        except Exception as exc:
+            failure = exc
+    raise RobotLoadError(
+        _with_said(f"{urdf_label}: Pinocchio cannot build the model: {_one_line(failure)}", said)
+    ) from None
+
+
+def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
+    """The joints of each kinematic subtree that hangs from the base, in joint order."""
+    return tuple(
+        tuple(model.names[k] for k in model.subtrees[j])
+        for j in range(1, model.njoints)
+        if model.parents[j] == 0
+    )
 
 
 def load_robot(
@@ -330,24 +591,31 @@ def load_robot(
     lock_joints: Sequence[str] | None = None,
     gravity: float | None = None,
     srdf: str | Path | None = None,
+    strict_inertia: bool = False,
 ) -> Robot:
-    """Load a fixed-base arm from a bundled name or a URDF path.
+    """Load a fixed-base robot from a bundled name or a URDF path.
 
     Args:
         robot: a bundled name (see :func:`bundled_robot_names`) or a path to a ``.urdf`` file.
         lock_joints: joint names to lock at their reference value (0 clipped into the limits).
             ``None`` locks the bundled robot's extra joints, or for a URDF path every joint whose
             name looks like a gripper's (``finger``, ``gripper``, ``knuckle``). ``()`` locks none.
+            The mimic joints of a locked joint are locked with it, where the mimic rule puts them.
         gravity: magnitude of gravity along −z [m/s²]; default 9.81 (9.8 for ``paper_2dof``).
         srdf: an SRDF with ``rotor_params`` to read the joint armature from; by default the
             bundled robot's, or ``<urdf stem>.srdf`` beside a URDF path when it exists.
+        strict_inertia: refuse a moving link whose inertia is slightly non-physical instead of
+            repairing it (see :mod:`rptc_pin.inertia`).
 
     Returns:
-        The loaded :class:`Robot`.
+        The loaded :class:`Robot`. What the loader changed or assumed (an inertia repaired, a
+        floating base fixed to the world) is in ``Robot.notices`` and issued as
+        :class:`~rptc_pin.errors.RobotLoadWarning` (one line each).
 
     Raises:
-        RobotLoadError: the file is missing or malformed, a link is non-physical, a joint is
-            floating/planar, no joint can move, or a named joint does not exist.
+        RobotLoadError: the file is missing or malformed, a number is not finite, a moving link is
+            grossly non-physical, a joint is floating/planar inside the robot or a free mimic
+            joint, no joint can move, or a named joint does not exist.
     """
     urdf_path, srdf_path, bundled = resolve_robot_path(robot)
     if srdf is not None:
@@ -366,69 +634,109 @@ def load_robot(
         raise RobotLoadError(f"{label}: malformed URDF XML: {_one_line(exc)}") from None
     if xml_root.tag != "robot":
         raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
+    if not xml_root.get("name"):
+        raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
+    if xml_root.find("link") is None:
+        raise RobotLoadError(f"{label}: the URDF has no <link>")
+    _check_finite(label, xml_root)
 
     # yourdfpy parses the URDF into its data model: a structural check (links, joints, parents).
     with _ctrl_c_deferred():
         import yourdfpy
 
-        try:
-            parsed = yourdfpy.URDF.load(
-                str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-            )
-        except Exception as exc:
-            raise RobotLoadError(f"{label}: invalid URDF: {_one_line(exc)}") from None
+        with _c_stderr_captured() as said:
+            try:
+                parsed = yourdfpy.URDF.load(
+                    str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+                )
+                failure = None
+            except Exception as exc:
+                failure = exc
+        if failure is not None:
+            raise RobotLoadError(_with_said(f"{label}: invalid URDF: {_one_line(failure)}", said)) from None
     link_names = {lk.name for lk in parsed.robot.links}
     for j in parsed.robot.joints:
         for end in (j.parent, j.child):
             if end not in link_names:
                 raise RobotLoadError(f"{label}: joint '{j.name}' refers to unknown link '{end}'")
 
-    _check_inertials(label, xml_root)
-    continuous, movable = _rewrite_joints(label, xml_root)
-    if movable == 0:
+    joints = _rewrite_joints(label, xml_root)
+    if not joints.movable:
         raise RobotLoadError(f"{label}: the URDF has no movable joint")
-    xml = ET.tostring(xml_root, encoding="unicode")
-
-    try:
-        full = pin.buildModelFromXML(xml)
-    except Exception as exc:
-        raise RobotLoadError(f"{label}: Pinocchio cannot build the model: {_one_line(exc)}") from None
-    if full.nq != full.nv:
-        raise RobotLoadError(f"{label}: unsupported joint kinds (nq={full.nq} ≠ nv={full.nv})")
-    for j in range(1, full.njoints):
-        if full.joints[j].nv != 1:
-            raise RobotLoadError(f"{label}: joint '{full.names[j]}' has {full.joints[j].nv} DOF")
-
-    if srdf_path is not None:
-        try:
-            pin.loadRotorParameters(full, str(srdf_path), False)
-        except Exception as exc:
-            raise RobotLoadError(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(exc)}") from None
-    g = gravity if gravity is not None else (bundled.gravity if bundled else 9.81)
-    if not np.isfinite(g) or g < 0:
-        raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {g}")
-    full.gravity = pin.Motion(np.array([0.0, 0.0, -float(g)]), np.zeros(3))
-
-    names = [full.names[j] for j in range(1, full.njoints)]
+    full = _build_model(label, ET.tostring(xml_root, encoding="unicode"))
+    names = [full.names[j] for j in range(1, full.njoints)]  # Pinocchio's (depth-first) order
     if lock_joints is None:
         if bundled is not None and bundled.lock is not None:
             lock = list(bundled.lock)
         else:
             lock = [n for n in names if DEFAULT_LOCK_PATTERN.search(n)]
     else:
-        lock = list(lock_joints)
+        lock = list(dict.fromkeys(lock_joints))
     unknown = [n for n in lock if n not in names]
     if unknown:
         raise RobotLoadError(
             f"{label}: cannot lock unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})"
         )
+    if lock_joints is None:
+        # the automatic locks: a joint that a locked mimic joint follows is locked too (a hand
+        # joint driving finger joints), and a robot whose every joint looks like a finger's
+        # (a finger test bench) keeps them all
+        lock += [joints.mimic[n][0] for n in lock if n in joints.mimic and joints.mimic[n][0] not in lock]
+        if len(_locks_with_mimics(label, lock, joints)) == len(names):
+            lock = []
+    lock = _locks_with_mimics(label, lock, joints)
     if len(lock) == len(names):
         raise RobotLoadError(f"{label}: locking {', '.join(lock)} leaves no movable joint")
-
     q_ref = np.clip(np.zeros(full.nq), full.lowerPositionLimit, full.upperPositionLimit)
-    lock_ids = tuple(int(full.getJointId(n)) for n in lock)
-    model = pin.buildReducedModel(full, list(lock_ids), q_ref) if lock_ids else pin.Model(full)
-    model.gravity = full.gravity
+    values = {n: float(q_ref[full.joints[full.getJointId(n)].idx_q]) for n in lock}
+    for n in lock:
+        if n in joints.mimic:
+            primary, k, off = joints.mimic[n]
+            values[n] = k * values[primary] + off
+    _lock_in_xml(xml_root, values)
+
+    notices = _check_inertials(
+        label, xml_root, _welded_links(xml_root), _inertia_scale(full, q_ref, xml_root), strict_inertia
+    )
+    xml = ET.tostring(xml_root, encoding="unicode")
+    model = _build_model(label, xml)
+    if model.nq != model.nv:
+        raise RobotLoadError(f"{label}: unsupported joint kinds (nq={model.nq} ≠ nv={model.nv})")
+    for j in range(1, model.njoints):
+        if model.joints[j].nv != 1:
+            raise RobotLoadError(f"{label}: joint '{model.names[j]}' has {model.joints[j].nv} DOF")
+
+    if srdf_path is not None:
+        with _c_stderr_captured() as said:
+            try:
+                pin.loadRotorParameters(model, str(srdf_path), False)
+                failure = None
+            except Exception as exc:
+                failure = exc
+        if failure is not None:
+            raise RobotLoadError(
+                _with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
+            ) from None
+    g = gravity if gravity is not None else (bundled.gravity if bundled else 9.81)
+    if not np.isfinite(g) or g < 0:
+        raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {g}")
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -float(g)]), np.zeros(3))
+
+    limbs = _limbs(model)
+    if joints.fixed_base or len(limbs) > 1:
+        base = _root_links(xml_root)[0]
+        made = ", ".join(f"'{j}'" for j in joints.fixed_base)
+        line = (f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
+                "fixed to the world (rptc-pin simulates fixed-base robots)")
+        if len(limbs) > 1:
+            line += (
+                f"; {len(limbs)} limbs hang from it, first joints "
+                + ", ".join(f"'{lb[0]}' ({len(lb)} joint{'s' if len(lb) > 1 else ''})" for lb in limbs)
+                + ": to keep one limb, lock the others' joints (rptc-pin info lists them)"
+            )
+        notices.append(line)
+    for line in notices:
+        _warn(line)
 
     kept = [model.names[j] for j in range(1, model.njoints)]
     parsed_joints = {j.name: j for j in parsed.robot.joints}
@@ -444,7 +752,7 @@ def load_robot(
     lower = model.lowerPositionLimit.copy()
     upper = model.upperPositionLimit.copy()
     for i, n in enumerate(kept):
-        if n in continuous or not (np.isfinite(lower[i]) and np.isfinite(upper[i])) or lower[i] == upper[i]:
+        if n in joints.continuous or not (np.isfinite(lower[i]) and np.isfinite(upper[i])) or lower[i] == upper[i]:
             if parsed_joints[n].type == "prismatic":  # no "one turn" for a slider: its range is needed
                 raise RobotLoadError(
                     f"{label}: prismatic joint '{n}' has no position range in the URDF "
@@ -457,7 +765,7 @@ def load_robot(
         "upper": upper,
         "effort_limit": _limit("effort"),
         "velocity_limit": _limit("velocity"),
-        "continuous": np.array([n in continuous for n in kept]),
+        "continuous": np.array([n in joints.continuous for n in kept]),
         "armature": model.armature.copy(),
     }
     for a in arrays.values():
@@ -471,12 +779,11 @@ def load_robot(
         package_dirs=(str(_package_root(urdf_path)),),
         joint_names=tuple(kept),
         locked_joints=tuple(lock),
-        locked_values=tuple(float(q_ref[full.joints[i].idx_q]) for i in lock_ids),
+        locked_values=tuple(values[n] for n in lock),
         gravity=float(g),
         srdf_path=srdf_path,
-        _full_model=full,
-        _lock_ids=lock_ids,
-        _q_ref_full=q_ref,
+        limbs=limbs,
+        notices=tuple(notices),
         **arrays,
     )
     _check_moves_mass(label, robot_obj)

@@ -154,11 +154,14 @@ def test_panda_fingers_are_locked(panda_robot):
     assert panda_robot.upper[i4] < 0
     assert panda_robot.neutral()[i4] == panda_robot.upper[i4]
 
-    unlocked = load_robot("panda", lock_joints=())
-    assert unlocked.n == 9
-    assert unlocked.locked_joints == ()
-    assert unlocked.joint_names[7:] == ("panda_finger_joint1", "panda_finger_joint2")
-    assert unlocked.link_masses.sum() == pytest.approx(panda_robot.link_masses.sum(), rel=1e-12)
+    # panda_finger_joint2 mimics panda_finger_joint1: never two independent fingers
+    with pytest.raises(RobotLoadError, match="'panda_finger_joint2' mimics 'panda_finger_joint1'") as e:
+        load_robot("panda", lock_joints=())
+    assert "\n" not in str(e.value)
+    one = load_robot("panda", lock_joints=("panda_finger_joint1",))  # its mimic joint follows it
+    assert one.locked_joints == ("panda_finger_joint1", "panda_finger_joint2")
+    assert one.n == 7
+    assert one.link_masses.sum() == pytest.approx(panda_robot.link_masses.sum(), rel=1e-12)
 
 
 def test_paper_robot_parameters(paper_robot):
