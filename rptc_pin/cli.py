@@ -8,9 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 
-from .errors import RptcError
+from .errors import RptcError, RptcWarning
 
 __all__ = ["main"]
 
@@ -35,7 +36,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     if args.json:
         print(
             json.dumps(
@@ -53,6 +54,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
                     "armature": robot.armature.tolist(),
                     "locked_joints": list(robot.locked_joints),
                     "gravity": robot.gravity,
+                    "limbs": [list(lb) for lb in robot.limbs],
+                    "notices": list(robot.notices),
                 },
                 indent=2,
             )
@@ -62,6 +65,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"DOF       {robot.n}   gravity {robot.gravity:g} m/s² along -z")
     if robot.locked_joints:
         print(f"locked    {', '.join(robot.locked_joints)}")
+    if len(robot.limbs) > 1:
+        for k, limb in enumerate(robot.limbs, start=1):
+            print(f"limb {k:<4} {','.join(limb)}")
     print()
     hdr = f"{'joint':<24}{'lower':>9}{'upper':>9}{'effort':>9}{'vel':>8}{'mass[kg]':>10}{'armature':>10}"
     print(hdr)
@@ -84,7 +90,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from .model_pair import make_model_pair, scale_model
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     t0 = time.perf_counter()
     if args.true_uncertainty is not None:
         source = make_model_pair(
@@ -172,11 +178,27 @@ def print_summary(result: dict) -> None:
     print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
 
 
+def _with_strict_inertia(cfg):
+    """The config with ``strict_inertia = true`` on every robot it names."""
+    import dataclasses
+
+    def strict(spec):
+        return None if spec is None else dataclasses.replace(spec, strict_inertia=True)
+
+    return dataclasses.replace(
+        cfg,
+        robots=tuple(strict(r) for r in cfg.robots),
+        runs=tuple(dataclasses.replace(r, robot=strict(r.robot)) for r in cfg.runs),
+    )
+
+
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration)
+    if args.strict_inertia:
+        cfg = _with_strict_inertia(cfg)
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
     result = run_config(cfg, out, plots=not args.no_plots)
@@ -228,6 +250,11 @@ def _parser() -> argparse.ArgumentParser:
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
         sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        strict_inertia_arg(sp)
+
+    def strict_inertia_arg(sp):
+        sp.add_argument("--strict-inertia", action="store_true",
+                        help="refuse a slightly non-physical link inertia instead of repairing it")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -254,6 +281,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+    strict_inertia_arg(sp)
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -276,8 +304,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """rptc-pin's own notices as one line on stderr; any other warning as Python prints it."""
+    if issubclass(category, RptcWarning):
+        print(f"rptc-pin: warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _default(message, category, filename, lineno, file, line)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rptc-pin`` console script."""
+    warnings.showwarning = _show_warning
     try:
         # inside the handlers: building the parser imports the heavy modules (a Ctrl-C there too)
         args = _parser().parse_args(argv)

@@ -11,7 +11,7 @@ Keys (units in brackets; defaults after ``=``)::
     name = <file stem>            description = ""
     duration = 10.0 [s]           dt = 0.001 [s]          substeps = 1
     t_ss = 3.0 [s]                (start of the steady-state window of the metrics)
-    robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf)
+    robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf, strict_inertia)
     robots = [...]                (instead of robot: every run is repeated on each robot)
     [model]       nominal_scale = 1.0, true_scale = 1.0, uncertainty = 0.0, seed = 0
     [bounds]      samples = 20000, seed = 0, margin = 0.0, uncertainty = 0.0
@@ -59,6 +59,7 @@ class RobotSpec:
     lock_joints: tuple[str, ...] | None = None
     gravity: float | None = None
     srdf: str | None = None
+    strict_inertia: bool = False  # refuse a slightly non-physical link inertia (default: repair it)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -66,6 +67,7 @@ class RobotSpec:
             "lock_joints": None if self.lock_joints is None else list(self.lock_joints),
             "gravity": self.gravity,
             "srdf": self.srdf,
+            "strict_inertia": self.strict_inertia,
         }
 
 
@@ -151,7 +153,7 @@ _TOP = {
 }
 _MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
 _BOUNDS = {"samples", "seed", "margin", "uncertainty"}
-_ROBOT = {"name", "lock_joints", "gravity", "srdf"}
+_ROBOT = {"name", "lock_joints", "gravity", "srdf", "strict_inertia"}
 _RUN = {"label", "controller", "params", "robot_params", "q0", "v0", "q0_offset", "robot"}
 
 
@@ -201,11 +203,15 @@ def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
     gravity = x.get("gravity")
     if gravity is not None and (not isinstance(gravity, (int, float)) or gravity < 0):
         raise ConfigError(f"{where}: gravity must be a magnitude ≥ 0 [m/s²], got {gravity!r}")
+    strict = x.get("strict_inertia", False)
+    if not isinstance(strict, bool):
+        raise ConfigError(f"{where}: strict_inertia must be true or false, got {strict!r}")
     return RobotSpec(
         name=name,
         lock_joints=None if lock is None else tuple(lock),
         gravity=None if gravity is None else float(gravity),
         srdf=x.get("srdf"),
+        strict_inertia=strict,
     )
 
 
@@ -367,7 +373,10 @@ def load_robot_spec(spec: RobotSpec):
     """Load the robot a :class:`RobotSpec` names."""
     from .robot import load_robot
 
-    return load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+    return load_robot(
+        spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf,
+        strict_inertia=spec.strict_inertia,
+    )
 
 
 def bundled_config_dir() -> Path:
