@@ -192,6 +192,18 @@ def _with_strict_inertia(cfg):
     )
 
 
+def _mesh_kwargs(args: argparse.Namespace) -> dict:
+    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
+
+
+def _check_meshes(cfg, args: argparse.Namespace) -> None:
+    """Build every robot's visual geometry once: its meshes are found and readable."""
+    from .config import load_robot_spec
+
+    for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
+        load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
+
+
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
@@ -199,6 +211,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = _resolve_config(args.target, args.duration)
     if args.strict_inertia:
         cfg = _with_strict_inertia(cfg)
+    if args.html:
+        _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
     result = run_config(cfg, out, plots=not args.no_plots)
@@ -208,7 +222,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.html:
         from .playback import export_html
 
-        path = export_html(out)
+        path = export_html(out, **_mesh_kwargs(args))
         print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
     print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
@@ -221,7 +235,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from .playback import play
 
     play(args.dir, runs=args.run, speed=args.speed, zmq_url=args.zmq_url, loop=args.loop,
-         open_browser=args.open)
+         open_browser=args.open, **_mesh_kwargs(args))
     return 0
 
 
@@ -229,7 +243,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps)
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -251,6 +265,12 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
         sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
         strict_inertia_arg(sp)
+
+    def mesh_args(sp):
+        sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
+                        help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
+        sp.add_argument("--allow-outside-meshes", action="store_true",
+                        help="let playback read mesh files outside the robot's package roots")
 
     def strict_inertia_arg(sp):
         sp.add_argument("--strict-inertia", action="store_true",
@@ -282,6 +302,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
     strict_inertia_arg(sp)
+    mesh_args(sp)
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -290,12 +311,14 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--zmq-url", default=None, help="connect to a running meshcat-server")
     sp.add_argument("--loop", action="store_true", help="replay until interrupted")
     sp.add_argument("--open", action="store_true", help="open the viewer in a browser")
+    mesh_args(sp)
 
     sp = sub.add_parser("export-html", help="write DIR/playback.html, a self-contained meshcat animation")
     sp.add_argument("dir", help="result directory")
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    mesh_args(sp)
 
     from .sweep import add_sweep_parser, cmd_sweep
 

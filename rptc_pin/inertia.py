@@ -89,7 +89,7 @@ class InertiaVerdict:
         m = ", ".join(f"{x:.4g}" for x in self.moments)
         if mass == 0.0:
             return f"zero mass but a non-zero inertia (principal moments {m} kg·m²)"
-        neg = " (one is negative)" if self.moments[0] < 0 else ""
+        neg = " (not positive semi-definite)" if self.moments[0] < 0 else ""
         return (
             f"principal moments {m} kg·m²{neg} break the triangle inequality a + b ≥ c by "
             f"{self.excess:.3g} kg·m² ({100 * self.relative:.3g} % of the largest)"

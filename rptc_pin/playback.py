@@ -202,7 +202,9 @@ def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
     return fid, np.zeros(3)
 
 
-def _group_runs(runs: list[_Run]) -> list[_Group]:
+def _group_runs(
+    runs: list[_Run], package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False
+) -> list[_Group]:
     """Load each robot once and group the runs by robot, in order of first appearance."""
     groups: dict[tuple, _Group] = {}
     for run in runs:
@@ -210,7 +212,8 @@ def _group_runs(runs: list[_Run]) -> list[_Group]:
         if key not in groups:
             robot = load_robot(run.robot_key, lock_joints=run.lock_joints)
             fid, off = _tool_point(robot.model)
-            groups[key] = _Group(robot, robot.build_visual_model(), [], fid, off)
+            visual = robot.build_visual_model(package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes)
+            groups[key] = _Group(robot, visual, [], fid, off)
         group = groups[key]
         if run.q.shape[1] != group.robot.n:
             raise ResultError(
@@ -522,6 +525,9 @@ def export_html(
     runs: Sequence[str] | None = None,
     out: str | Path | None = None,
     fps: float = 30,
+    *,
+    package_dirs: Sequence[str | Path] = (),
+    allow_outside_meshes: bool = False,
 ) -> Path:
     """Write the runs' playback as one self-contained HTML file (no server, no network).
 
@@ -535,6 +541,8 @@ def export_html(
         runs: labels of the runs to show, in this order; default all, in metrics order.
         out: the file to write; default ``<result_dir>/playback.html``.
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
         The path written.
@@ -547,7 +555,7 @@ def export_html(
     """
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
-    groups = _group_runs(_load_runs(result_dir, runs))
+    groups = _group_runs(_load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
     recorder = RecordingWindow(title=f"rptc-pin playback: {Path(result_dir).resolve().name}")
     recorder.legend, recorder.notes = _legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):
@@ -729,6 +737,8 @@ def play(
     *,
     fps: float = 30,
     keep_alive: bool | None = None,
+    package_dirs: Sequence[str | Path] = (),
+    allow_outside_meshes: bool = False,
 ) -> str:
     """Play the runs of a result directory in a meshcat viewer, live.
 
@@ -754,6 +764,8 @@ def play(
         fps: frames per second sent to the viewer, in [1, 120].
         keep_alive: keep a server that ``play`` started running after the motion, until
             Ctrl-C; default True unless headless.
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
         The viewer's URL.
@@ -770,7 +782,7 @@ def play(
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
-    groups = _group_runs(_load_runs(result_dir, runs))
+    groups = _group_runs(_load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
 
     server = None
     vis = None

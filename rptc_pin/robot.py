@@ -194,18 +194,39 @@ class Robot:
         """A home posture inside the limits: 0 clipped into [lower, upper], (n,)."""
         return np.clip(np.zeros(self.n), self.lower, self.upper)
 
-    def build_visual_model(self) -> pin.GeometryModel:
-        """The visual geometry of the movable model (meshes resolved through package_dirs).
+    def build_visual_model(
+        self, *, package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False
+    ) -> pin.GeometryModel:
+        """The visual geometry of the movable model, its meshes found and checked first.
+
+        Args:
+            package_dirs: extra folders that hold packages (``D/NAME`` for ``package://NAME``).
+            allow_outside_meshes: read meshes outside the robot's package roots too.
 
         Raises:
-            RobotLoadError: the visual geometry cannot be built (e.g. a mesh file is missing).
+            RobotLoadError: a mesh is missing or outside the package roots
+                (:func:`rptc_pin.meshes.resolve_meshes`), or Pinocchio cannot build the geometry
+                (what its mesh loader printed is in the message).
         """
-        try:
-            geom = pin.buildGeomFromUrdfString(
-                self.model, self.urdf_xml, pin.GeometryType.VISUAL, None, list(self.package_dirs)
-            )
-        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-            raise RobotLoadError(f"robot '{self.name}': cannot build visual geometry: {exc}") from exc
+        from .meshes import resolve_meshes
+
+        plan = resolve_meshes(
+            self.urdf_xml,
+            self.urdf_path,
+            package_dirs=package_dirs,
+            allow_outside=allow_outside_meshes,
+            label=f"robot '{self.name}'",
+        )
+        with _c_stderr_captured() as said:
+            try:
+                geom = pin.buildGeomFromUrdfString(self.model, plan.xml, pin.GeometryType.VISUAL, None, [])
+                failure = None
+            except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+                failure = exc
+        if failure is not None:
+            raise RobotLoadError(
+                _with_said(f"robot '{self.name}': cannot build visual geometry: {_one_line(failure)}", said)
+            ) from None
         return geom
 
 

@@ -68,9 +68,9 @@ BAD_URDFS = {
         make_urdf(l2=_link("l2", inertia=(0.1, 0, 0, 0.1, 0, 0.5))),
         [r"link 'l2'", r"triangle inequality"],
     ),
-    "floating_joint": (
-        make_urdf(j1=_joint("j1", "base", "l1", "floating")),
-        [r"joint 'j1'", r"floating"],
+    "floating_joint_inside": (  # at the root it is made fixed with a notice (test_urdf_loading)
+        make_urdf(j2=_joint("j2", "l1", "l2", "floating")),
+        [r"joint 'j2'", r"floating"],
     ),
     "planar_joint": (make_urdf(j2=_joint("j2", "l1", "l2", "planar")), [r"joint 'j2'", r"planar"]),
     "no_movable_joint": (
