@@ -214,8 +214,9 @@ def test_info_text_and_json_panda(capsys):
     d = json.loads(out)
     assert d["dof"] == 7
     assert d["locked_joints"] == ["panda_finger_joint1", "panda_finger_joint2"]
-    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--lock", ""])
-    assert json.loads(out)["dof"] == 9
+    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--lock", "panda_finger_joint1"])
+    assert json.loads(out)["dof"] == 7  # panda_finger_joint2 mimics it: locked with it
+    _assert_one_line_error(*_cli(capsys, ["info", "panda", "--lock", ""]), [r"mimics 'panda_finger_joint1'"])
 
 
 def test_bounds_json_panda_against_random_samples(capsys, panda_robot):
