@@ -14,7 +14,10 @@ Since λ(M⁻¹) = 1/λ(M): γ1 = 1 / max_q λmax(M(q)) and γ2 = 1 / min_q λmi
 How they are found:
 
 1. uniform samples of q inside the joint limits (continuous joints over one turn), M(q) from
-   Pinocchio's CRBA, eigenvalues of all samples at once (batched ``eigvalsh``);
+   Pinocchio's CRBA, batched ``eigvalsh``, in chunks of postures: memory is one chunk of mass
+   matrices (:data:`CHUNK_BYTES`) and only the running extremes and the worst postures are
+   kept, whatever the number of samples. The first chunk is timed; when the whole work is
+   estimated above ~2 s the estimate is printed on stderr and a progress bar follows;
 2. local refinement (bounded L-BFGS-B) from the few worst samples of each extreme, so the
    extremes are found, not just approximated;
 3. over the uncertainty set (every body's mass and inertia scaled within [1 − p, 1 + p]):
@@ -26,6 +29,9 @@ How they are found:
 
 from __future__ import annotations
 
+import sys
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,13 +41,153 @@ from .errors import BoundsError, ConfigError
 from .model_pair import ModelPair, scale_model
 from .robot import Robot
 
-__all__ = ["InertiaBounds", "compute_bounds", "mass_matrices", "sample_postures"]
+__all__ = [
+    "InertiaBounds",
+    "chunk_size",
+    "compute_bounds",
+    "mass_matrices",
+    "posture_chunks",
+    "sample_postures",
+    "sampled_mismatch",
+]
+
+
+#: Memory for the mass matrices of one chunk of postures [bytes]: sampling runs in chunks, so a
+#: 200-DOF chain costs this much whatever the number of samples.
+CHUNK_BYTES = 64 * 2**20
+_PROBE = 32  # postures in the first chunk, timed for the estimate
+_PROGRESS_AFTER = 2.0  # [s] estimated work above which progress is shown on stderr
+_REFINE_ITERATIONS = 20  # L-BFGS-B iterations per start assumed by the estimate
 
 
 def sample_postures(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None) -> np.ndarray:
-    """Uniform postures inside [lower, upper], (samples, n)."""
+    """Uniform postures inside [lower, upper], (samples, n): the concatenation of
+    :func:`posture_chunks` (same seed, same numbers)."""
     rng = np.random.default_rng(seed)
     return rng.uniform(lower, upper, size=(samples, len(lower)))
+
+
+def chunk_size(n: int) -> int:
+    """Postures per chunk for an n-DOF model: their mass matrices fit in :data:`CHUNK_BYTES`."""
+    return max(1, CHUNK_BYTES // (8 * n * n))
+
+
+def posture_chunks(
+    lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None, chunk: int | None = None
+) -> Iterator[np.ndarray]:
+    """The postures of :func:`sample_postures` in consecutive chunks, (≤ chunk, n) each.
+
+    The first two chunks are small (``_PROBE`` postures to warm up, then ``8 · _PROBE``, timed
+    for the estimate); the generator draws the same numbers in the same order whatever the
+    chunk sizes."""
+    rng = np.random.default_rng(seed)
+    n = len(lower)
+    chunk = chunk or chunk_size(n)
+    start, k = 0, 0
+    while start < samples:
+        c = min((_PROBE, 8 * _PROBE)[k] if k < 2 else chunk, chunk, samples - start)
+        yield rng.uniform(lower, upper, size=(c, n))
+        start, k = start + c, k + 1
+
+
+class _Progress:
+    """A tqdm bar on stderr, shown only when the estimated work exceeds ``_PROGRESS_AFTER``."""
+
+    def __init__(self) -> None:
+        self.bar = None
+
+    def start(self, estimate: float, total: int, what: str) -> None:
+        if estimate <= _PROGRESS_AFTER or self.bar is not None:
+            return
+        from tqdm import tqdm
+
+        about = f", about {estimate:.0f} s estimated" if np.isfinite(estimate) else ""
+        print(f"rptc-pin: bounds: {what}{about}", file=sys.stderr, flush=True)
+        self.bar = tqdm(total=total, file=sys.stderr, leave=False, mininterval=1.0)
+
+    def update(self, k: int) -> None:
+        if self.bar is not None:
+            self.bar.update(k)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+@dataclass
+class _Worst:
+    """The ``keep`` most extreme values seen so far, with their sample index and posture."""
+
+    keep: int
+    sense: float  # +1 keeps the smallest values, −1 the largest
+    values: np.ndarray = field(default_factory=lambda: np.empty(0))
+    index: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    postures: np.ndarray | None = None
+
+    def add(self, values: np.ndarray, qs: np.ndarray, offset: int) -> None:
+        vals = np.concatenate([self.values, values])
+        idx = np.concatenate([self.index, offset + np.arange(len(values))])
+        q = qs if self.postures is None else np.vstack([self.postures, qs])
+        order = np.lexsort((idx, self.sense * vals))[: self.keep]  # ties: the earlier sample first
+        self.values, self.index, self.postures = vals[order], idx[order], q[order]
+
+
+def _scan_extremes(
+    light: pin.Model,
+    heavy: pin.Model,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    samples: int,
+    seed: int | None,
+    keep: int,
+    progress: _Progress,
+    passes: int,
+) -> tuple[_Worst, _Worst]:
+    """The ``keep`` smallest λmin(M_light(q)) and largest λmax(M_heavy(q)) over the sampled
+    postures, in chunks (memory: one chunk of mass matrices).
+
+    Raises:
+        BoundsError: M_light(q) is not positive definite (or not finite) at some sample.
+    """
+    low, high = _Worst(keep, 1.0), _Worst(keep, -1.0)
+    n = len(lower)
+    done = 0
+    for k, qs in enumerate(posture_chunks(lower, upper, samples, seed)):
+        t0 = time.perf_counter()
+        lam_light = np.linalg.eigvalsh(mass_matrices(light, qs))  # (c, n), ascending
+        lam_heavy = lam_light if heavy is light else np.linalg.eigvalsh(mass_matrices(heavy, qs))
+        if np.any(lam_light[:, 0] <= 0) or not np.all(np.isfinite(lam_light)):
+            k = int(np.argmin(lam_light[:, 0]))
+            raise BoundsError(f"M(q) is not positive definite at q = {np.round(qs[k], 4).tolist()}")
+        low.add(lam_light[:, 0], qs, done)
+        high.add(lam_heavy[:, -1], qs, done)
+        if k == 1:  # the timed probe: estimate the whole work from it
+            per = (time.perf_counter() - t0) / len(qs) / (1 if heavy is light else 2)  # [s] per M(q)
+            work = samples * passes + 2 * keep * _REFINE_ITERATIONS * (n + 1)
+            progress.start(
+                per * work, samples, f"{samples} postures of a {n}-DOF model, then refinement from {2 * keep}"
+            )
+        done += len(qs)
+        progress.update(len(qs))
+    return low, high
+
+
+def sampled_mismatch(
+    model: pin.Model, M0: float, lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None
+) -> tuple[float, np.ndarray]:
+    """max over the sampled postures of ‖I − M0·M⁻¹(q)‖ = max_i |1 − M0/λ_i(M(q))|, and where.
+
+    Same postures as :func:`sample_postures` (same seed), in chunks; the first posture with
+    the largest value is returned, (value, posture (n,))."""
+    best, best_q = -np.inf, None
+    for qs in posture_chunks(lower, upper, samples, seed):
+        lam = np.linalg.eigvalsh(mass_matrices(model, qs))
+        E = np.max(np.abs(1.0 - M0 / lam), axis=1)
+        k = int(np.argmax(E))
+        if E[k] > best:
+            best, best_q = float(E[k]), qs[k].copy()
+    return best, best_q
 
 
 def mass_matrices(model: pin.Model, qs: np.ndarray) -> np.ndarray:
@@ -70,6 +216,7 @@ def _refine(
     upper: np.ndarray,
     which: int,
     sense: float,
+    progress: _Progress | None = None,
 ) -> tuple[float, np.ndarray]:
     """Minimise ``sense · λ_which(M(q))`` from each start; best (value, q) in the original sense."""
     from scipy.optimize import minimize
@@ -77,6 +224,8 @@ def _refine(
     data = model.createData()
     best_val, best_q = np.inf, starts[0]
     for q0 in starts:
+        if progress is not None:
+            progress.update(1)
         res = minimize(
             lambda q: sense * _eig_extreme(model, data, q, which),
             q0,
@@ -225,21 +374,27 @@ def compute_bounds(
     heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model  # λmax(M) corner
     light = scale_model(model, 1.0 - uncertainty) if uncertainty else model  # λmin(M) corner
 
-    qs = sample_postures(lower, upper, int(samples), seed)
-    lam_light = np.linalg.eigvalsh(mass_matrices(light, qs))  # (N, n), ascending
-    lam_heavy = lam_light if heavy is light else np.linalg.eigvalsh(mass_matrices(heavy, qs))
-    if np.any(lam_light[:, 0] <= 0) or not np.all(np.isfinite(lam_light)):
-        k = int(np.argmin(lam_light[:, 0]))
-        raise BoundsError(f"M(q) is not positive definite at q = {np.round(qs[k], 4).tolist()}")
-
-    k_min = np.argsort(lam_light[:, 0])[: max(refine, 1)]  # smallest λmin(M) → γ2
-    k_max = np.argsort(-lam_heavy[:, -1])[: max(refine, 1)]  # largest λmax(M) → γ1
+    keep = max(refine, 1)
+    progress = _Progress()
+    try:
+        low, high = _scan_extremes(
+            light, heavy, lower, upper, int(samples), seed, keep, progress,
+            passes=(1 if heavy is light else 2) + (true_model is not None),
+        )
+    finally:
+        shown = progress.bar is not None
+        progress.close()
     if refine > 0:
-        lam_min, q2 = _refine(light, qs[k_min], lower, upper, which=0, sense=1.0)
-        lam_max, q1 = _refine(heavy, qs[k_max], lower, upper, which=-1, sense=-1.0)
+        try:
+            if shown:
+                progress.start(np.inf, 2 * len(low.postures), f"refining from {2 * len(low.postures)} postures")
+            lam_min, q2 = _refine(light, low.postures, lower, upper, which=0, sense=1.0, progress=progress)
+            lam_max, q1 = _refine(heavy, high.postures, lower, upper, which=-1, sense=-1.0, progress=progress)
+        finally:
+            progress.close()
     else:
-        lam_min, q2 = float(lam_light[k_min[0], 0]), qs[k_min[0]]
-        lam_max, q1 = float(lam_heavy[k_max[0], -1]), qs[k_max[0]]
+        lam_min, q2 = float(low.values[0]), low.postures[0]
+        lam_max, q1 = float(high.values[0]), high.postures[0]
 
     bounds = InertiaBounds(
         gamma1=1.0 / lam_max,
@@ -254,7 +409,5 @@ def compute_bounds(
         return bounds
 
     # ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))|  (M0 is a scalar times I).
-    lam_true = np.linalg.eigvalsh(mass_matrices(true_model, qs))
-    E = np.max(np.abs(1.0 - bounds.M0 / lam_true), axis=1)
-    kE = int(np.argmax(E))
-    return InertiaBounds(**{**bounds.__dict__, "E_max_true": float(E[kE]), "q_E_max": qs[kE].copy()})
+    E_max, q_E = sampled_mismatch(true_model, bounds.M0, lower, upper, int(samples), seed)
+    return InertiaBounds(**{**bounds.__dict__, "E_max_true": E_max, "q_E_max": q_E})
