@@ -57,7 +57,7 @@ __all__ = [
 CHUNK_BYTES = 64 * 2**20
 _PROBE = 32  # postures in the first chunk, timed for the estimate
 _PROGRESS_AFTER = 2.0  # [s] estimated work above which progress is shown on stderr
-_REFINE_ITERATIONS = 20  # L-BFGS-B iterations per start assumed by the estimate
+_REFINE_ITERATIONS = 10  # L-BFGS-B iterations per start assumed by the estimate
 
 
 def sample_postures(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None) -> np.ndarray:
