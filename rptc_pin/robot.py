@@ -258,6 +258,7 @@ def _one_line(exc: BaseException) -> str:
 # --------------------------------------------------------------------------- C-level stderr
 
 _URDFDOM_WHERE = re.compile(r"\s*at line \d+ in \S+")
+_FD2_LOCK = threading.RLock()
 
 
 @contextlib.contextmanager
@@ -268,24 +269,27 @@ def _c_stderr_captured():
     /project/urdfdom/…``), around our one-line message. Yields a list that receives, when the
     block ends, what they printed as one line (source locations dropped, ``;``-separated)."""
     said: list[str] = []
-    try:
-        sys.stderr.flush()
-    except (AttributeError, OSError, ValueError):
-        pass
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as tmp:
-        os.dup2(tmp.fileno(), 2)
+    with _FD2_LOCK:  # fd 2 is per process: one redirection at a time (threads of a sweep)
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            sys.stderr.flush()
         try:
+            saved = os.dup(2)
+        except OSError:  # no fd 2 at all (a daemon): nothing to capture
             yield said
-        finally:
-            with contextlib.suppress(AttributeError, OSError, ValueError):
-                sys.stderr.flush()
-            os.dup2(saved, 2)
-            os.close(saved)
-            tmp.seek(0)
-            text = _URDFDOM_WHERE.sub("", tmp.read().decode("utf-8", "replace"))
-            parts = [" ".join(p.split()) for p in re.split(r"(?:^|\n)\s*(?:Error|Warning|Info):\s*", text)]
-            said.append("; ".join(p for p in parts if p))
+            return
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield said
+            finally:
+                with contextlib.suppress(AttributeError, OSError, ValueError):
+                    sys.stderr.flush()
+                os.dup2(saved, 2)
+                os.close(saved)
+                tmp.seek(0)
+                text = _URDFDOM_WHERE.sub("", tmp.read().decode("utf-8", "replace"))
+                parts = [" ".join(p.split()) for p in re.split(r"(?:^|\n)\s*(?:Error|Warning|Info):\s*", text)]
+                said.append("; ".join(p for p in parts if p))
 
 
 def _with_said(message: str, said: list[str]) -> str:
