@@ -415,10 +415,6 @@ def _rewrite_joints(urdf_label: str, xml_root: ET.Element) -> _Joints:
                 float(mimic.get("offset", 0.0)),
             )
     for jname, (primary, _, _) in out.mimic.items():
-        if primary not in out.limits:
-            raise RobotLoadError(
-                f"{urdf_label}: joint '{jname}' mimics '{primary}', which is not a movable joint of the URDF"
-            )
         if primary in out.mimic:
             raise RobotLoadError(f"{urdf_label}: joint '{jname}' mimics '{primary}', itself a mimic joint")
     return out
@@ -437,6 +433,13 @@ def _locks_with_mimics(urdf_label: str, lock: list[str], joints: _Joints) -> lis
             out.append(jname)
             locked.add(jname)
     for jname, (primary, k, off) in joints.mimic.items():
+        if primary not in joints.limits:
+            if jname in locked:  # nothing to follow: locked where it is
+                continue
+            raise RobotLoadError(
+                f"{urdf_label}: joint '{jname}' mimics '{primary}', which is not a movable joint of the "
+                f"URDF: fix the mimic rule, or lock '{jname}' (lock_joints / --lock)"
+            )
         if primary not in locked:
             how = f"q = {k:g}·q_{primary} {'+' if off >= 0 else '−'} {abs(off):g}"
             state = "is locked while" if jname in locked else "would move while"
@@ -706,7 +709,9 @@ def load_robot(
         # the automatic locks: a joint that a locked mimic joint follows is locked too (a hand
         # joint driving finger joints), and a robot whose every joint looks like a finger's
         # (a finger test bench) keeps them all
-        lock += [joints.mimic[n][0] for n in lock if n in joints.mimic and joints.mimic[n][0] not in lock]
+        lock = list(dict.fromkeys(
+            lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]
+        ))
         if len(_locks_with_mimics(label, lock, joints)) == len(names):
             lock = []
     lock = _locks_with_mimics(label, lock, joints)
@@ -715,7 +720,7 @@ def load_robot(
     q_ref = np.clip(np.zeros(full.nq), full.lowerPositionLimit, full.upperPositionLimit)
     values = {n: float(q_ref[full.joints[full.getJointId(n)].idx_q]) for n in lock}
     for n in lock:
-        if n in joints.mimic:
+        if n in joints.mimic and joints.mimic[n][0] in values:
             primary, k, off = joints.mimic[n]
             values[n] = k * values[primary] + off
     _lock_in_xml(xml_root, values)

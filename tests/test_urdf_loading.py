@@ -431,3 +431,27 @@ def test_long_bounds_work_prints_an_estimate_and_progress(monkeypatch, paper_rob
     err = capsys.readouterr().err
     assert re.search(r"rptc-pin: bounds: 2000 postures of a 2-DOF model, then refinement from 2, about \d+ s", err)
     assert "refining from 2 postures" in err
+
+
+def test_automatic_gripper_locks_take_the_joint_a_finger_mimics(tmp_path):
+    root = _ur5()
+    # wrist_3 becomes "hand_joint"; a finger on it mimics it
+    _joint(root, "wrist_3_joint").set("name", "hand_joint")
+    finger = copy.deepcopy(_joint(root, "hand_joint"))
+    finger.set("name", "finger_joint")
+    finger.find("parent").set("link", "wrist_3_link")
+    finger.find("child").set("link", "finger")
+    ET.SubElement(finger, "mimic", joint="hand_joint", multiplier="0.5")
+    root.append(finger)
+    root.append(copy.deepcopy(_link(root, "wrist_3_link")))
+    root[-1].set("name", "finger")
+    path = _write(tmp_path, root)
+    r = _quiet_load(path)
+    assert r.joint_names == load_robot("ur5").joint_names[:5]
+    assert set(r.locked_joints) == {"hand_joint", "finger_joint"}
+    # a mimic rule naming no joint: refused unless the mimic joint is locked
+    finger.find("mimic").set("joint", "nothing")
+    path = _write(tmp_path, root, "broken")
+    with pytest.raises(RobotLoadError, match=r"'finger_joint' mimics 'nothing', which is not a movable joint"):
+        load_robot(path, lock_joints=())
+    assert _quiet_load(path, lock_joints=["finger_joint"]).n == 6
