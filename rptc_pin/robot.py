@@ -185,6 +185,28 @@ class Robot:
         """Number of movable joints (degrees of freedom)."""
         return self.model.nv
 
+    def frame_id(self, name: str, kind: str = "body") -> int:
+        """The id of the model frame ``name`` of one kind: ``"body"`` (a link), ``"joint"``,
+        ``"fixed"`` (a fixed or locked joint) or ``"op"`` (an operational frame).
+
+        A URDF may give a link and a joint the same name; asking for a name alone is ambiguous.
+
+        Raises:
+            RobotLoadError: no frame of that kind has that name.
+        """
+        kinds = {
+            "body": pin.FrameType.BODY,
+            "joint": pin.FrameType.JOINT,
+            "fixed": pin.FrameType.FIXED_JOINT,
+            "op": pin.FrameType.OP_FRAME,
+        }
+        if kind not in kinds:
+            raise ValueError(f"frame kind must be one of {', '.join(kinds)}, got {kind!r}")
+        if not self.model.existFrame(name, kinds[kind]):
+            have = [f.name for f in self.model.frames if f.type == kinds[kind]]
+            raise RobotLoadError(f"robot '{self.name}' has no {kind} frame '{name}' ({kind} frames: {', '.join(have)})")
+        return int(self.model.getFrameId(name, kinds[kind]))
+
     @property
     def link_masses(self) -> np.ndarray:
         """Mass of the rigid body each movable joint carries, (n,) [kg]."""
@@ -747,6 +769,13 @@ def load_robot(
             raise RobotLoadError(
                 _with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
             ) from None
+        arm = model.armature  # (n,) [kg·m²]
+        bad = [model.names[j] for j in range(1, model.njoints) if not (np.isfinite(arm[j - 1]) and arm[j - 1] >= 0)]
+        if bad:
+            raise RobotLoadError(
+                f"{label}: rotor_params of '{srdf_path}' give a non-finite or negative armature "
+                f"for joint(s) {', '.join(bad)}"
+            )
     g = gravity if gravity is not None else (bundled.gravity if bundled else 9.81)
     if not np.isfinite(g) or g < 0:
         raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {g}")

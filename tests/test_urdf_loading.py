@@ -455,3 +455,29 @@ def test_automatic_gripper_locks_take_the_joint_a_finger_mimics(tmp_path):
     with pytest.raises(RobotLoadError, match=r"'finger_joint' mimics 'nothing', which is not a movable joint"):
         load_robot(path, lock_joints=())
     assert _quiet_load(path, lock_joints=["finger_joint"]).n == 6
+
+
+def test_frame_lookups_say_which_kind(tmp_path):
+    root = _ur5()
+    _link(root, "wrist_3_link").set("name", "wrist_3_joint")
+    for j in root.findall("joint"):
+        for end in ("parent", "child"):
+            if j.find(end).get("link") == "wrist_3_link":
+                j.find(end).set("link", "wrist_3_joint")
+    r = _quiet_load(_write(tmp_path, root))
+    body, joint = r.frame_id("wrist_3_joint", "body"), r.frame_id("wrist_3_joint", "joint")
+    assert body != joint
+    assert r.model.frames[body].type == pin.FrameType.BODY and r.model.frames[joint].type == pin.FrameType.JOINT
+    with pytest.raises(RobotLoadError, match=r"no op frame 'nope'"):
+        r.frame_id("nope", "op")
+
+
+def test_a_negative_armature_in_the_srdf_is_an_error(tmp_path):
+    root = _ur5()
+    path = _write(tmp_path, root)
+    (tmp_path / "robot.srdf").write_text(
+        '<?xml version="1.0"?><robot name="ur5"><rotor_params>'
+        '<joint name="elbow_joint" mass="-1" gear_ratio="2.0"/></rotor_params></robot>'
+    )
+    with pytest.raises(RobotLoadError, match=r"non-finite or negative armature for joint\(s\) elbow_joint"):
+        load_robot(path)
