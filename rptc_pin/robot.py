@@ -788,10 +788,13 @@ def load_robot(
         line = (f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
                 "fixed to the world (rptc-pin simulates fixed-base robots)")
         if len(limbs) > 1:
+            keep = max(limbs, key=len)
+            others = [j for lb in limbs if lb is not keep for j in lb]
             line += (
                 f"; {len(limbs)} limbs hang from it, first joints "
                 + ", ".join(f"'{lb[0]}' ({len(lb)} joint{'s' if len(lb) > 1 else ''})" for lb in limbs)
-                + ": to keep one limb, lock the others' joints (rptc-pin info lists them)"
+                + f"; to keep only the limb of '{keep[0]}', lock {','.join(others)} "
+                "(rptc-pin info lists every limb)"
             )
         notices.append(line)
     for line in notices:

@@ -301,6 +301,7 @@ def test_several_limbs_on_the_base_are_named_with_the_joints_to_lock(tmp_path, c
         r = load_robot(path)
     assert "'shoulder_pan_joint' (6 joints)" in str(rec[0].message)
     assert "'left_pan_joint' (1 joint)" in str(rec[0].message)
+    assert "to keep only the limb of 'shoulder_pan_joint', lock left_pan_joint " in str(rec[0].message)
     assert set(r.limbs) == {tuple(load_robot("ur5").joint_names), ("left_pan_joint",)}
     r1 = _quiet_load(path, lock_joints=["left_pan_joint"])  # one limb left: no notice
     assert r1.limbs == (r1.joint_names,)
