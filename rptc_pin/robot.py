@@ -41,6 +41,7 @@ import pinocchio as pin
 
 from .errors import RobotLoadError, RobotLoadWarning
 from .inertia import SLIGHT, judge_inertia
+from .meshes import package_search_dirs
 
 __all__ = [
     "BUNDLED_ROBOTS",
@@ -147,7 +148,8 @@ class Robot:
             read-only: :mod:`rptc_pin.model_pair` copies it before changing anything.
         urdf_path: the URDF file that was read.
         urdf_xml: the URDF text actually built (continuous joints made revolute).
-        package_dirs: folders that ``package://`` mesh URIs resolve against.
+        package_dirs: the folders D searched for ``package://NAME`` as ``D/NAME`` (see
+            :mod:`rptc_pin.meshes`; ``build_visual_model`` takes more).
         joint_names: names of the n movable joints, in Pinocchio's order.
         lower, upper: joint position limits used for sampling and default trajectories, (n,) [rad or m].
         effort_limit: URDF effort limits, (n,) [N·m or N]; ``inf`` where the URDF gives none.
@@ -838,7 +840,7 @@ def load_robot(
         model=model,
         urdf_path=urdf_path,
         urdf_xml=xml,
-        package_dirs=(str(_package_root(urdf_path)),),
+        package_dirs=tuple(str(d) for d in package_search_dirs(urdf_path)),
         joint_names=tuple(kept),
         locked_joints=tuple(lock),
         locked_values=tuple(values[n] for n in lock),
@@ -850,19 +852,6 @@ def load_robot(
     )
     _check_moves_mass(label, robot_obj)
     return robot_obj
-
-
-def _package_root(urdf_path: Path) -> Path:
-    """The folder against which ``package://NAME/...`` resolves: the parent of NAME's folder.
-
-    example-robot-data's URDFs say ``package://example-robot-data/robots/...``; for any other
-    URDF we walk up from the file until a folder with a ``package.xml`` is found.
-    """
-    p = urdf_path.resolve().parent
-    for cand in (p, *p.parents):
-        if (cand / "package.xml").exists():
-            return cand.parent
-    return urdf_path.resolve().parent.parent
 
 
 def _check_moves_mass(label: str, robot: Robot) -> None:

@@ -85,6 +85,11 @@ def test_a_link_named_like_its_joint_loads_and_locks(tmp_path, capsys):
     assert ref.n == 6
     rc, out, err = _cli(capsys, ["info", str(path), "--lock", "wrist_3_joint"])
     assert rc == 0 and err == "" and "DOF       5" in out
+    # the meshes hang from the right frames (the link's, not the joint's of the same name)
+    erd = resolve_robot_path("ur5")[0].parents[4]  # the folder holding example-robot-data/
+    geom = _quiet_load(path).build_visual_model(package_dirs=[erd])
+    ref_geom = ref.build_visual_model()
+    assert [g.parentFrame for g in geom.geometryObjects] == [g.parentFrame for g in ref_geom.geometryObjects]
 
 
 # --- non-finite numbers ------------------------------------------------------------------------
