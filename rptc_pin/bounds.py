@@ -56,7 +56,7 @@ __all__ = [
 #: 200-DOF chain costs this much whatever the number of samples.
 CHUNK_BYTES = 64 * 2**20
 _PROBE = 32  # postures in the first chunk, timed for the estimate
-_PROGRESS_AFTER = 2.0  # [s] estimated work above which progress is shown on stderr
+PROGRESS_AFTER = 2.0  #: [s] estimated work above which the estimate and a progress bar go to stderr
 _REFINE_ITERATIONS = 10  # L-BFGS-B iterations per start assumed by the estimate
 
 
@@ -91,13 +91,13 @@ def posture_chunks(
 
 
 class _Progress:
-    """A tqdm bar on stderr, shown only when the estimated work exceeds ``_PROGRESS_AFTER``."""
+    """A tqdm bar on stderr, shown only when the estimated work exceeds ``PROGRESS_AFTER``."""
 
     def __init__(self) -> None:
         self.bar = None
 
     def start(self, estimate: float, total: int, what: str) -> None:
-        if estimate <= _PROGRESS_AFTER or self.bar is not None:
+        if estimate <= PROGRESS_AFTER or self.bar is not None:
             return
         from tqdm import tqdm
 

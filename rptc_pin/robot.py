@@ -529,9 +529,10 @@ def _welded_links(xml_root: ET.Element) -> set[str]:
     return welded
 
 
-def _inertia_scale(model: pin.Model, q: np.ndarray, xml_root: ET.Element) -> float:
+def _inertia_scale(model: pin.Model, xml_root: ET.Element) -> float:
     """J_ref = (total mass) · (size)² [kg·m²]: the size is the farthest frame origin or centre of
-    mass from the root at the posture q [m]."""
+    mass from the root at the reference posture (0 clipped into the limits) [m]."""
+    q = np.clip(np.zeros(model.nq), model.lowerPositionLimit, model.upperPositionLimit)
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
     pts = [data.oMf[i].translation for i in range(model.nframes)]
@@ -637,6 +638,126 @@ def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
     )
 
 
+def _read_urdf(label: str, urdf_path: Path) -> ET.Element:
+    """The URDF's XML tree: readable, a named <robot> with links, every number finite."""
+    try:
+        text = urdf_path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotLoadError(f"{label}: cannot read URDF: {_one_line(exc)}") from exc
+    try:
+        xml_root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotLoadError(f"{label}: malformed URDF XML: {_one_line(exc)}") from None
+    if xml_root.tag != "robot":
+        raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
+    if not xml_root.get("name"):
+        raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
+    if xml_root.find("link") is None:
+        raise RobotLoadError(f"{label}: the URDF has no <link>")
+    _check_finite(label, xml_root)
+    return xml_root
+
+
+def _parse_structure(label: str, urdf_path: Path):
+    """yourdfpy's data model of the URDF: a structural check (links, joints, their parents)."""
+    with _ctrl_c_deferred():
+        import yourdfpy
+
+        with _c_stderr_captured() as said:
+            try:
+                parsed = yourdfpy.URDF.load(
+                    str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+                )
+                failure = None
+            except Exception as exc:
+                failure = exc
+        if failure is not None:
+            raise RobotLoadError(_with_said(f"{label}: invalid URDF: {_one_line(failure)}", said)) from None
+    link_names = {lk.name for lk in parsed.robot.links}
+    for j in parsed.robot.joints:
+        for end in (j.parent, j.child):
+            if end not in link_names:
+                raise RobotLoadError(f"{label}: joint '{j.name}' refers to unknown link '{end}'")
+    return parsed
+
+
+def _choose_locks(
+    label: str, full: pin.Model, lock_joints: Sequence[str] | None, bundled: _Bundled | None, joints: _Joints
+) -> tuple[list[str], dict[str, float]]:
+    """The joints to lock and their values: 0 clipped into the limits, a mimic joint where its
+    rule puts it (see :func:`load_robot`)."""
+    names = [full.names[j] for j in range(1, full.njoints)]  # Pinocchio's (depth-first) order
+    if lock_joints is None:
+        if bundled is not None and bundled.lock is not None:
+            lock = list(bundled.lock)
+        else:
+            lock = [n for n in names if DEFAULT_LOCK_PATTERN.search(n)]
+    else:
+        lock = list(dict.fromkeys(lock_joints))
+    unknown = [n for n in lock if n not in names]
+    if unknown:
+        raise RobotLoadError(
+            f"{label}: cannot lock unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})"
+        )
+    if lock_joints is None:
+        # the automatic locks: a joint that a locked mimic joint follows is locked too (a hand
+        # joint driving finger joints), and a robot whose every joint looks like a finger's
+        # (a finger test bench) keeps them all
+        lock = list(dict.fromkeys(
+            lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]
+        ))
+        if len(_locks_with_mimics(label, lock, joints)) == len(names):
+            lock = []
+    lock = _locks_with_mimics(label, lock, joints)
+    if len(lock) == len(names):
+        raise RobotLoadError(f"{label}: locking {', '.join(lock)} leaves no movable joint")
+    q_ref = np.clip(np.zeros(full.nq), full.lowerPositionLimit, full.upperPositionLimit)
+    values = {n: float(q_ref[full.joints[full.getJointId(n)].idx_q]) for n in lock}
+    for n in lock:
+        if n in joints.mimic and joints.mimic[n][0] in values:
+            primary, k, off = joints.mimic[n]
+            values[n] = k * values[primary] + off
+    return lock, values
+
+
+def _load_armature(label: str, model: pin.Model, srdf_path: Path) -> None:
+    """Set the model's armature from the SRDF's rotor_params (finite, ≥ 0)."""
+    with _c_stderr_captured() as said:
+        try:
+            pin.loadRotorParameters(model, str(srdf_path), False)
+            failure = None
+        except Exception as exc:
+            failure = exc
+    if failure is not None:
+        raise RobotLoadError(
+            _with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
+        ) from None
+    arm = model.armature  # (n,) [kg·m²]
+    bad = [model.names[j] for j in range(1, model.njoints) if not (np.isfinite(arm[j - 1]) and arm[j - 1] >= 0)]
+    if bad:
+        raise RobotLoadError(
+            f"{label}: rotor_params of '{srdf_path}' give a non-finite or negative armature "
+            f"for joint(s) {', '.join(bad)}"
+        )
+
+
+def _base_notice(label: str, base: str, made_fixed: list[str], limbs: tuple[tuple[str, ...], ...]) -> str:
+    """One line: the base is fixed to the world, its limbs, and what to lock to keep one."""
+    made = ", ".join(f"'{j}'" for j in made_fixed)
+    line = (f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
+            "fixed to the world (rptc-pin simulates fixed-base robots)")
+    if len(limbs) > 1:
+        keep = max(limbs, key=len)
+        others = [j for lb in limbs if lb is not keep for j in lb]
+        line += (
+            f"; {len(limbs)} limbs hang from it, first joints "
+            + ", ".join(f"'{lb[0]}' ({len(lb)} joint{'s' if len(lb) > 1 else ''})" for lb in limbs)
+            + f"; to keep only the limb of '{keep[0]}', lock {','.join(others)} "
+            "(rptc-pin info lists every limb)"
+        )
+    return line
+
+
 def load_robot(
     robot: str | Path,
     *,
@@ -676,81 +797,17 @@ def load_robot(
             raise RobotLoadError(f"SRDF '{srdf}' does not exist")
     label = str(robot) if bundled else str(urdf_path)
     name = str(robot) if bundled else urdf_path.stem
-    try:
-        text = urdf_path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RobotLoadError(f"{label}: cannot read URDF: {_one_line(exc)}") from exc
-    try:
-        xml_root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotLoadError(f"{label}: malformed URDF XML: {_one_line(exc)}") from None
-    if xml_root.tag != "robot":
-        raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
-    if not xml_root.get("name"):
-        raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
-    if xml_root.find("link") is None:
-        raise RobotLoadError(f"{label}: the URDF has no <link>")
-    _check_finite(label, xml_root)
-
-    # yourdfpy parses the URDF into its data model: a structural check (links, joints, parents).
-    with _ctrl_c_deferred():
-        import yourdfpy
-
-        with _c_stderr_captured() as said:
-            try:
-                parsed = yourdfpy.URDF.load(
-                    str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-                )
-                failure = None
-            except Exception as exc:
-                failure = exc
-        if failure is not None:
-            raise RobotLoadError(_with_said(f"{label}: invalid URDF: {_one_line(failure)}", said)) from None
-    link_names = {lk.name for lk in parsed.robot.links}
-    for j in parsed.robot.joints:
-        for end in (j.parent, j.child):
-            if end not in link_names:
-                raise RobotLoadError(f"{label}: joint '{j.name}' refers to unknown link '{end}'")
-
+    xml_root = _read_urdf(label, urdf_path)
+    parsed = _parse_structure(label, urdf_path)
     joints = _rewrite_joints(label, xml_root)
     if not joints.movable:
         raise RobotLoadError(f"{label}: the URDF has no movable joint")
     full = _build_model(label, ET.tostring(xml_root, encoding="unicode"))
-    names = [full.names[j] for j in range(1, full.njoints)]  # Pinocchio's (depth-first) order
-    if lock_joints is None:
-        if bundled is not None and bundled.lock is not None:
-            lock = list(bundled.lock)
-        else:
-            lock = [n for n in names if DEFAULT_LOCK_PATTERN.search(n)]
-    else:
-        lock = list(dict.fromkeys(lock_joints))
-    unknown = [n for n in lock if n not in names]
-    if unknown:
-        raise RobotLoadError(
-            f"{label}: cannot lock unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})"
-        )
-    if lock_joints is None:
-        # the automatic locks: a joint that a locked mimic joint follows is locked too (a hand
-        # joint driving finger joints), and a robot whose every joint looks like a finger's
-        # (a finger test bench) keeps them all
-        lock = list(dict.fromkeys(
-            lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]
-        ))
-        if len(_locks_with_mimics(label, lock, joints)) == len(names):
-            lock = []
-    lock = _locks_with_mimics(label, lock, joints)
-    if len(lock) == len(names):
-        raise RobotLoadError(f"{label}: locking {', '.join(lock)} leaves no movable joint")
-    q_ref = np.clip(np.zeros(full.nq), full.lowerPositionLimit, full.upperPositionLimit)
-    values = {n: float(q_ref[full.joints[full.getJointId(n)].idx_q]) for n in lock}
-    for n in lock:
-        if n in joints.mimic and joints.mimic[n][0] in values:
-            primary, k, off = joints.mimic[n]
-            values[n] = k * values[primary] + off
+    lock, values = _choose_locks(label, full, lock_joints, bundled, joints)
     _lock_in_xml(xml_root, values)
 
     notices = _check_inertials(
-        label, xml_root, _welded_links(xml_root), _inertia_scale(full, q_ref, xml_root), strict_inertia
+        label, xml_root, _welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
     )
     xml = ET.tostring(xml_root, encoding="unicode")
     model = _build_model(label, xml)
@@ -761,23 +818,7 @@ def load_robot(
             raise RobotLoadError(f"{label}: joint '{model.names[j]}' has {model.joints[j].nv} DOF")
 
     if srdf_path is not None:
-        with _c_stderr_captured() as said:
-            try:
-                pin.loadRotorParameters(model, str(srdf_path), False)
-                failure = None
-            except Exception as exc:
-                failure = exc
-        if failure is not None:
-            raise RobotLoadError(
-                _with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
-            ) from None
-        arm = model.armature  # (n,) [kg·m²]
-        bad = [model.names[j] for j in range(1, model.njoints) if not (np.isfinite(arm[j - 1]) and arm[j - 1] >= 0)]
-        if bad:
-            raise RobotLoadError(
-                f"{label}: rotor_params of '{srdf_path}' give a non-finite or negative armature "
-                f"for joint(s) {', '.join(bad)}"
-            )
+        _load_armature(label, model, srdf_path)
     g = gravity if gravity is not None else (bundled.gravity if bundled else 9.81)
     if not np.isfinite(g) or g < 0:
         raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {g}")
@@ -785,22 +826,7 @@ def load_robot(
 
     limbs = _limbs(model)
     if joints.fixed_base or len(limbs) > 1:
-        base = _root_links(xml_root)[0]
-        made = ", ".join(f"'{j}'" for j in joints.fixed_base)
-        line = (f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
-                "fixed to the world (rptc-pin simulates fixed-base robots)")
-        if len(limbs) > 1:
-            keep = max(limbs, key=len)
-            others = [j for lb in limbs if lb is not keep for j in lb]
-            line += (
-                f"; {len(limbs)} limbs hang from it, first joints "
-                + ", ".join(f"'{lb[0]}' ({len(lb)} joint{'s' if len(lb) > 1 else ''})" for lb in limbs)
-                + f"; to keep only the limb of '{keep[0]}', lock {','.join(others)} "
-                "(rptc-pin info lists every limb)"
-            )
-        notices.append(line)
-    for line in notices:
-        _warn(line)
+        notices.append(_base_notice(label, _root_links(xml_root)[0], joints.fixed_base, limbs))
 
     kept = [model.names[j] for j in range(1, model.njoints)]
     parsed_joints = {j.name: j for j in parsed.robot.joints}
@@ -851,6 +877,8 @@ def load_robot(
         **arrays,
     )
     _check_moves_mass(label, robot_obj)
+    for line in notices:  # the robot loads: say what was changed or assumed
+        _warn(line)
     return robot_obj
 
 

@@ -432,7 +432,7 @@ def test_bounds_in_tiny_chunks_equal_one_batch(monkeypatch, paper_robot, capsys)
 def test_long_bounds_work_prints_an_estimate_and_progress(monkeypatch, paper_robot, capsys):
     from rptc_pin import bounds as bmod
 
-    monkeypatch.setattr(bmod, "_PROGRESS_AFTER", 0.0)
+    monkeypatch.setattr(bmod, "PROGRESS_AFTER", 0.0)
     bmod.compute_bounds(paper_robot, samples=2000, refine=1)
     err = capsys.readouterr().err
     assert re.search(r"rptc-pin: bounds: 2000 postures of a 2-DOF model, then refinement from 2, about \d+ s", err)
