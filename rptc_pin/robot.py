@@ -1,19 +1,24 @@
 """Loading any fixed-base arm from a URDF into Pinocchio.
 
 A robot is named either by a bundled name (``paper_2dof``, ``ur3``, ``ur5``, ``ur10``, ``panda``)
-or by a path to a URDF file. Loading does, in order:
+or by a path to a URDF file. Loading does, in order (the rules: ``docs/urdf-loading.md``):
 
-1. read and validate the URDF (yourdfpy parses it; rptc-pin checks masses, inertias and joint
-   types and names the offending link or joint in a one-line :class:`RobotLoadError`);
-2. turn ``continuous`` joints into unbounded revolute joints (one angle each, so ``nq == nv``;
-   their sampling range is one turn, [-π, π]);
-3. build the Pinocchio model (fixed base), apply joint armature from an SRDF ``rotor_params``
+1. read the URDF: every number finite, the structure valid (yourdfpy parses it); whatever urdfdom
+   or assimp print on the C-level stderr is captured into the one-line :class:`RobotLoadError`;
+2. rewrite the joints in the URDF text: ``continuous`` → revolute in one turn [-π, π] (one angle,
+   ``nq == nv``); a ``floating``/``planar`` joint at the root → fixed (noted); mimic joints
+   collected (never free joints: locked with the joint they follow, or refused);
+3. lock the extra joints (gripper fingers by default, or the ones named) at their reference
+   value, in the text: a locked joint becomes fixed, its origin absorbing the joint motion;
+4. judge every link's inertia (:mod:`rptc_pin.inertia`): links no joint moves are ignored, a
+   slightly non-physical moving link is repaired (or refused with ``strict_inertia``), a grossly
+   non-physical one refused;
+5. build the Pinocchio model (fixed base), apply joint armature from an SRDF ``rotor_params``
    entry when there is one, set gravity;
-4. lock the extra joints (gripper fingers by default, or the ones named) at their reference
-   value with :func:`pinocchio.buildReducedModel`;
-5. give every kept joint a finite position range for sampling: the URDF's, or one turn for a
+6. give every kept joint a finite position range for sampling: the URDF's, or one turn for a
    revolute joint whose URDF range is missing or empty (lower = upper); a prismatic joint without
-   one is a :class:`RobotLoadError` (there is no natural range in metres: give it, or lock it).
+   one is a :class:`RobotLoadError` (there is no natural range in metres: give it, or lock it);
+7. issue what was changed or assumed as one-line :class:`RobotLoadWarning` notices.
 
 The result is a frozen :class:`Robot`. Its Pinocchio model is never modified by rptc-pin:
 perturbations (:mod:`rptc_pin.model_pair`) build new models.
@@ -147,7 +152,8 @@ class Robot:
         model: Pinocchio model of the movable (unlocked) joints; ``nq == nv == n``. Treat as
             read-only: :mod:`rptc_pin.model_pair` copies it before changing anything.
         urdf_path: the URDF file that was read.
-        urdf_xml: the URDF text actually built (continuous joints made revolute).
+        urdf_xml: the URDF text the model is built from (joints rewritten and locked, inertias
+            repaired or ignored as noted).
         package_dirs: the folders D searched for ``package://NAME`` as ``D/NAME`` (see
             :mod:`rptc_pin.meshes`; ``build_visual_model`` takes more).
         joint_names: names of the n movable joints, in Pinocchio's order.
