@@ -407,26 +407,30 @@ def test_bounds_in_tiny_chunks_equal_one_batch(monkeypatch, paper_robot, capsys)
     from rptc_pin.model_pair import make_model_pair
 
     pair = make_model_pair(paper_robot, nominal_scale=0.8, uncertainty=0.1, seed=4)
+    lo, hi = paper_robot.lower, paper_robot.upper
     # reference: the whole batch at once, as one array (the definition)
     N, seed = 3000, 9
-    qs = bmod.sample_postures(paper_robot.lower, paper_robot.upper, N, seed)
-    chunks = list(bmod.posture_chunks(paper_robot.lower, paper_robot.upper, N, seed, chunk=7))
+    qs = bmod.sample_postures(lo, hi, N, seed)
+    chunks = list(bmod.posture_chunks(lo, hi, N, seed, chunk=7))
     np.testing.assert_array_equal(np.vstack(chunks), qs)
     assert max(len(c) for c in chunks) <= 7
     lam = np.linalg.eigvalsh(bmod.mass_matrices(pair.nominal, qs))
-    ref = bmod.compute_bounds(pair, samples=N, seed=seed, refine=0)
+    kw = {"lower": lo, "upper": hi, "samples": N, "seed": seed}
+    ref = bmod.compute_bounds(pair.nominal, refine=0, **kw)
     assert 1.0 / ref.gamma2 == lam[:, 0].min() and 1.0 / ref.gamma1 == lam[:, -1].max()
     lam_t = np.linalg.eigvalsh(bmod.mass_matrices(pair.true, qs))
     E = np.max(np.abs(1.0 - ref.M0 / lam_t), axis=1)
-    assert ref.E_max_true == E.max()
-    np.testing.assert_array_equal(ref.q_E_max, qs[int(np.argmax(E))])
+    check = bmod.check_assumption(ref, pair.true)
+    assert check.E_max_true == E.max()
+    np.testing.assert_array_equal(check.q_E_max, qs[int(np.argmax(E))])
     # the same with chunks of 5 postures, and with refinement
-    full = bmod.compute_bounds(pair, samples=N, seed=seed)
+    full = bmod.compute_bounds(pair.nominal, **kw)
     assert capsys.readouterr().err == ""  # short work: no estimate, no progress
     monkeypatch.setattr(bmod, "CHUNK_BYTES", 5 * 8 * 2 * 2)
     assert bmod.chunk_size(2) == 5
-    assert bmod.compute_bounds(pair, samples=N, seed=seed, refine=0).to_dict() == ref.to_dict()
-    assert bmod.compute_bounds(pair, samples=N, seed=seed).to_dict() == full.to_dict()
+    assert bmod.compute_bounds(pair.nominal, refine=0, **kw).to_dict() == ref.to_dict()
+    assert bmod.compute_bounds(pair.nominal, **kw).to_dict() == full.to_dict()
+    assert bmod.check_assumption(ref, pair.true).to_dict() == check.to_dict()
 
 
 def test_long_bounds_work_prints_an_estimate_and_progress(monkeypatch, paper_robot, capsys):
