@@ -68,9 +68,9 @@ BAD_URDFS = {
         make_urdf(l2=_link("l2", inertia=(0.1, 0, 0, 0.1, 0, 0.5))),
         [r"link 'l2'", r"triangle inequality"],
     ),
-    "floating_joint": (
-        make_urdf(j1=_joint("j1", "base", "l1", "floating")),
-        [r"joint 'j1'", r"floating"],
+    "floating_joint_inside": (  # at the root it is made fixed with a notice (test_urdf_loading)
+        make_urdf(j2=_joint("j2", "l1", "l2", "floating")),
+        [r"joint 'j2'", r"floating"],
     ),
     "planar_joint": (make_urdf(j2=_joint("j2", "l1", "l2", "planar")), [r"joint 'j2'", r"planar"]),
     "no_movable_joint": (
@@ -214,8 +214,9 @@ def test_info_text_and_json_panda(capsys):
     d = json.loads(out)
     assert d["dof"] == 7
     assert d["locked_joints"] == ["panda_finger_joint1", "panda_finger_joint2"]
-    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--lock", ""])
-    assert json.loads(out)["dof"] == 9
+    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--lock", "panda_finger_joint1"])
+    assert json.loads(out)["dof"] == 7  # panda_finger_joint2 mimics it: locked with it
+    _assert_one_line_error(*_cli(capsys, ["info", "panda", "--lock", ""]), [r"mimics 'panda_finger_joint1'"])
 
 
 def test_bounds_json_panda_against_random_samples(capsys, panda_robot):

@@ -195,7 +195,9 @@ def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
     return fid, np.zeros(3)
 
 
-def group_runs(runs: list[_Run]) -> list[_Group]:
+def group_runs(
+    runs: list[_Run], package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False
+) -> list[_Group]:
     """Load each robot once and group the runs by robot, in order of first appearance."""
     groups: dict[tuple, _Group] = {}
     for run in runs:
@@ -203,7 +205,8 @@ def group_runs(runs: list[_Run]) -> list[_Group]:
         if key not in groups:
             robot = load_robot(run.robot_key, lock_joints=run.lock_joints)
             fid, off = _tool_point(robot.model)
-            groups[key] = _Group(robot, robot.build_visual_model(), [], fid, off)
+            visual = robot.build_visual_model(package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes)
+            groups[key] = _Group(robot, visual, [], fid, off)
         group = groups[key]
         if run.q.shape[1] != group.robot.n:
             raise ResultError(
