@@ -5,8 +5,10 @@ needs them, the bounds of M⁻¹. It never sees the true plant: only :func:`rptc
 does. Parameters are frozen, keyword-only dataclasses validated on construction; unknown keys
 and broken rules raise :class:`~rptc_pin.errors.ConfigError` naming the key and the rule.
 
-Adding a controller means adding one file under ``rptc_pin/controllers/`` and one line in the
-registry of ``rptc_pin/controllers/__init__.py``.
+Adding a built-in controller means adding one file under ``rptc_pin/controllers/`` and one
+line in the registry of ``rptc_pin/controllers/__init__.py``; a controller outside the package
+is named by a config as ``"module:Class"`` or ``"file.py:Class"``
+(:mod:`rptc_pin.controllers.plugin`). Either way the class follows this interface.
 """
 
 from __future__ import annotations
