@@ -76,7 +76,7 @@ def test_run_writes_metrics_logs_and_report(tmp_path, capsys):
 
 
 def test_batched_equals_single_runs(cfg):
-    from rptc_pin.batch import run_batch
+    from rptc_pin.runner import run_batch
 
     sc = build_scenario(cfg, cfg.robots[0])
     run = cfg.runs[0]
