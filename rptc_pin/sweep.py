@@ -325,7 +325,7 @@ def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
 
 
 def has_batch_law(controller: str) -> bool:
-    """Whether the controller ``controller`` names (registry name or plug-in spec) has a batched
+    """Whether the controller ``controller`` (a registered name or a plug-in spec) has a batched
     compiled law (:meth:`~rptc_pin.controllers.base.Controller.has_batched_law`): only then do
     chunks of more than one sample run faster than single runs."""
     from .controllers import controller_class
