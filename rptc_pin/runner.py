@@ -100,8 +100,8 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller name, the plug-in spec it was imported from, parameters used, the
-    predefined time Tc and the bounds/gains the controller derived)."""
+    (robot, controller name, the plug-in spec it was imported from, parameters used, and the
+    bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
     ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -112,7 +112,6 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
-        "Tc": controller.predefined_time,
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):
