@@ -398,7 +398,9 @@ def _check_header(out_dir: Path, header: dict[str, Any]) -> None:
             old = json.loads(meta_path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ResultError(f"'{meta_path}' is not a sweep header: {exc}") from None
-        for key in ("format", "run", "robot", "seed", "duration", "velocity_box", "config_digest"):
+        for key in ("format", "run", "robot", "seed", "duration", "velocity_box", "q_box", "config_digest"):
+            if key == "q_box" and key not in old and header[key] is None:
+                continue
             if old.get(key) == header[key]:
                 continue
             if key == "config_digest":
@@ -740,14 +742,12 @@ def _pick_robot(cfg: Config, run: RunSpec, robot: str | None) -> RobotSpec:
     )
 
 
-def _velocity_box(velocity_box, n: int) -> float | list[float]:
+def _velocity_box(velocity_box, n: int, key: str = "velocity_box", unit: str = "rad/s") -> float | list[float]:
     vb = np.asarray(velocity_box, dtype=float)
     if vb.ndim > 1 or (vb.ndim == 1 and vb.shape != (n,)):
-        raise ConfigError(
-            f"velocity_box must be a number or {n} numbers [rad/s], got {velocity_box!r}"
-        )
+        raise ConfigError(f"{key} must be a number or {n} numbers [{unit}], got {velocity_box!r}")
     if not np.all(np.isfinite(vb)) or np.any(vb < 0):
-        raise ConfigError(f"velocity_box must be finite and ≥ 0 [rad/s], got {velocity_box!r}")
+        raise ConfigError(f"{key} must be finite and ≥ 0 [{unit}], got {velocity_box!r}")
     return float(vb) if vb.ndim == 0 else vb.tolist()
 
 
@@ -878,6 +878,7 @@ def sweep(
     seed: int = 0,
     duration: float | None = None,
     velocity_box: float | Sequence[float] = DEFAULT_VELOCITY_BOX,
+    q_box: float | Sequence[float] | None = None,
     progress: bool = True,
     plots: bool = True,
     executor_name: str | None = None,
@@ -899,6 +900,8 @@ def sweep(
         seed: sweep seed (integer ≥ 0); sample i's state depends on (seed, i) only.
         duration: override of the run duration [s].
         velocity_box: half-width of the uniform v0 box, scalar or (n,) [rad/s]; 0 → v0 = 0.
+        q_box: half-width b of the q0 box around q_d(0), scalar or (n,) [rad]: q0 uniform in
+            [q_d(0) − b, q_d(0) + b] ∩ joint limits; None: the whole joint limits.
         progress: show a tqdm bar when stderr is a terminal (never when RPTC_HEADLESS=1).
         plots: write the two figures.
         executor_name: how to describe ``executor`` in sweep.json (default its class name).
@@ -939,6 +942,12 @@ def sweep(
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
         raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
     vb = _velocity_box(velocity_box, rob.n)
+    qb = None if q_box is None else _velocity_box(q_box, rob.n, "q_box", "rad")
+    if qb is not None:  # the box of initial errors around q_d(0), inside the joint limits
+        from .trajectories import make_trajectory
+
+        q_d0 = make_trajectory(dict(cfg.trajectory), rob.lower, rob.upper).evaluate(np.zeros(1))[0][0]
+        lower, upper = np.maximum(lower, q_d0 - np.asarray(qb)), np.minimum(upper, q_d0 + np.asarray(qb))
     tc = _tc_of(run)
     out_dir = Path(out_dir)
 
@@ -956,6 +965,7 @@ def sweep(
         "dt": cfg.dt,
         "t_ss": cfg.t_ss,
         "velocity_box": vb,
+        "q_box": qb,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
         "Tc": tc,
@@ -1078,6 +1088,7 @@ def sweep(
                 "dt",
                 "t_ss",
                 "velocity_box",
+                "q_box",
                 "lower",
                 "upper",
             )
@@ -1171,6 +1182,13 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         metavar="B",
         help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
         "has a batched law, e.g. rptc, else 1; results do not depend on it)",
+    )
+    sp.add_argument(
+        "--q-box",
+        type=float,
+        default=None,
+        metavar="B",
+        help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)",
     )
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     return sp
@@ -1291,6 +1309,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             seed=args.seed,
             out_dir=out,
             velocity_box=args.velocity_box,
+            q_box=args.q_box,
             plots=not args.no_plots,
             executor_name=name,
             batch=args.batch,

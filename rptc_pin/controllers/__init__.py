@@ -15,6 +15,7 @@ from .ftsmc import FTSMC
 from .pd_gravity import PDGravity
 from .prsc import PRSC
 from .psmc import PSMC
+from .pttc import PTTC
 from .rptc import RPTC
 from .rptc_acc import RPTCAcc
 
@@ -33,6 +34,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     RPTCAcc.name: RPTCAcc,
     PSMC.name: PSMC,
     PRSC.name: PRSC,
+    PTTC.name: PTTC,
     FTSMC.name: FTSMC,
     ComputedTorque.name: ComputedTorque,
     PDGravity.name: PDGravity,

@@ -1,0 +1,417 @@
+"""PTTC: predefined-time tracking control. The tracking error itself reaches zero at
+t0 + t_s, t_s = Tc − margin, from any initial state the actuators can afford. Derivation:
+``docs/predefined-time.md`` (equation numbers (P·) are that note's).
+
+Host: the acceleration-level form of ``docs/any-arm.md``. With M̂ = c·M_nom, n̂ = n_nom,
+
+    u = M̂(q) ν + n̂(q, q̇)  =  rnea_nom(q, q̇, c·ν)                                   (P1)
+
+leaves ë = ν − q̈_d + ρ, ρ = −Eν + M⁻¹δ, with ‖Eν‖_W ≤ σ‖ν‖_W and ‖M⁻¹δ‖_W ≤ ā0 + ā1‖q̇‖²
+(W = M̂/m_ref; σ, c, m_ref, ā0, ā1 from :mod:`rptc_pin.mismatch`).
+
+The law. At the first sample t0 after :meth:`PTTC.reset` the controller latches e0 = e(t0),
+ė0 = ė(t0) (e = q − q_d, (5)) and fixes the nominal error trajectory, a time-base generator
+of quintic Hermite polynomials in τ = (t − t0)/t_s::
+
+    e*(t) = e0 h0(τ) + t_s ė0 h1(τ)  for τ < 1,   e*(t) = 0  for τ ≥ 1               (P2)
+    h0 = 1 − 10τ³ + 15τ⁴ − 6τ⁵,   h1 = τ − 6τ³ + 8τ⁴ − 3τ⁵
+
+so e*(t0) = e0, ė*(t0) = ė0, and e*, ė*, ë* are all 0 at τ = 1. With ε = e − e* and its
+integral I = ∫_{t0}^t ε (rectangle rule over the samples), the integral sliding variable
+
+    s = ε̇ + 2λ ε + λ² I                     (s(t0) = 0 exactly)                     (P3)
+
+and the law
+
+    ν_a = q̈_d + ë* − 2λ ε̇ − λ² ε                                                   (P4)
+    w   = (ā0 + ā1‖q̇‖² + σ‖ν_a‖_W) / (1 − σ) + η                                    (P5)
+    ν   = ν_a − w·sat(s),   sat(s) = s/‖s‖_W if ‖s‖_W > w/β, else (β/w)·s           (P6)
+
+give ṡ = −w·sat(s) + ρ. In continuous time with the hard unit vector (β → ∞) s stays 0 for
+all t ≥ t0 (P7), hence ε ≡ 0 and e = e*: e = 0 at every t ≥ t0 + t_s, whatever e0, ė0. With
+the boundary layer (finite β, needed at 1 ms ZOH) the loop inside the layer is linear with
+poles −λ, −λ, −β and ε stays small instead of zero (P9).
+
+The torque the arm must supply grows with |e0|/t_s² (:func:`torque_bound`); the largest
+initial-error box the effort limits allow at a given Tc is :func:`feasible_box`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError
+from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .base import is_number as _num
+
+__all__ = [
+    "H0_DDOT_MAX",
+    "H1_DDOT_MAX",
+    "PTTC",
+    "PTTCParams",
+    "TorqueBound",
+    "feasible_box",
+    "nominal_error",
+    "torque_bound",
+]
+
+#: max_τ |h0''(τ)| on [0, 1] = 10/√3, at τ = (3 ± √3)/6.
+H0_DDOT_MAX = 10.0 / math.sqrt(3.0)
+#: max_τ |h0'(τ)| on [0, 1] = 15/8, at τ = 1/2.
+H0_DOT_MAX = 15.0 / 8.0
+#: max_τ |h1''(τ)| on [0, 1] (12·τ(1−τ)(3−5τ) at τ = (8 − √19)/15).
+H1_DDOT_MAX = 12.0 * (lambda x: x * (1.0 - x) * (3.0 - 5.0 * x))((8.0 - math.sqrt(19.0)) / 15.0)
+#: max_τ |h1'(τ)| on [0, 1] = 1, at τ = 0.
+H1_DOT_MAX = 1.0
+#: max_τ |h1(τ)| on [0, 1] = 16/81, at τ = 1/3 (|h0| ≤ 1: h0 falls monotonically from 1 to 0).
+H1_MAX = 16.0 / 81.0
+
+
+def nominal_error(tau: float) -> tuple[float, float, float, float, float, float]:
+    """The time-base generator of (P2): (h0, h0', h0'', h1, h1', h1'') at τ, derivatives in τ;
+    all zero for τ ≥ 1."""
+    if tau >= 1.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    t2 = tau * tau
+    t3 = t2 * tau
+    return (
+        1.0 - 10.0 * t3 + 15.0 * t3 * tau - 6.0 * t3 * t2,
+        -30.0 * t2 + 60.0 * t3 - 30.0 * t2 * t2,
+        -60.0 * tau + 180.0 * t2 - 120.0 * t3,
+        tau - 6.0 * t3 + 8.0 * t3 * tau - 3.0 * t3 * t2,
+        1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t2 * t2,
+        -36.0 * tau + 96.0 * t2 - 60.0 * t3,
+    )
+
+
+def _opt(x, rule, key: str, what: str) -> None:
+    if x is not None:
+        require(_num(x) and rule(x), f"pttc: {key} must be {what}, got {x!r}")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PTTCParams(Params):
+    """Parameters of the predefined-time tracking control.
+
+    Attributes:
+        Tc: the predefined time Tc > 0 [s]: e = 0 (continuous time) from t0 + Tc − margin on.
+        margin: 0 < margin < Tc [s]; the nominal error trajectory ends at t_s = Tc − margin,
+            the rest of Tc is left to the sampled loop's residual. None: 0.2·Tc.
+        lam: λ > 0 of (P3)–(P4), scalar or per joint [1/s]: the ε loop's double pole.
+        bandwidth: β > 0 of (P6) [1/s]: the robust term's linear gain inside its boundary
+            layer (keep β·dt ≲ 1 at the sampling period dt).
+        eta: η > 0 of (P5) [rad/s²]: the margin by which w exceeds the mismatch bound.
+        uncertainty: p ∈ [0, 1) of the per-link set the automatic σ, c, ā0, ā1 cover.
+        sigma, inertia_scale, inertia_ref, a0, a1: σ ∈ [0, 1), c > 0, m_ref > 0 [kg·m²],
+            ā0 ≥ 0 [rad/s²], ā1 ≥ 0 [1/rad] as in ``rptc_acc``; None: automatic
+            (:func:`rptc_pin.mismatch.cached_mismatch_bounds`).
+        d_bar: disturbance bound |d_i| ≤ d̄_i [N·m] used by the automatic ā0, ≥ 0.
+        samples, seed: posture samples and seed of the automatic estimates.
+    """
+
+    Tc: float = 1.0
+    margin: float | None = None
+    lam: float | tuple[float, ...] | list[float] = 60.0
+    bandwidth: float = 600.0
+    eta: float = 1.0
+    uncertainty: float = 0.2
+    sigma: float | None = None
+    inertia_scale: float | None = None
+    inertia_ref: float | None = None
+    a0: float | None = None
+    a1: float | None = None
+    d_bar: float | tuple[float, ...] | list[float] = 0.0
+    samples: int = 1000
+    seed: int = 0
+
+    def validate(self, n: int) -> None:
+        """The conditions of the derivation: Tc > 0, 0 < margin < Tc, λ, β, η > 0, σ < 1, …"""
+        require(_num(self.Tc) and self.Tc > 0, f"pttc: Tc must be > 0, got {self.Tc!r}")
+        _opt(self.margin, lambda x: 0 < x < self.Tc, "margin", f"in (0, Tc = {self.Tc:g})")
+        joint_vector(self.lam, n, "pttc: lam")
+        require(
+            _num(self.bandwidth) and self.bandwidth > 0,
+            f"pttc: bandwidth must be > 0, got {self.bandwidth!r}",
+        )
+        require(_num(self.eta) and self.eta > 0, f"pttc: eta must be > 0, got {self.eta!r}")
+        require(
+            _num(self.uncertainty) and 0 <= self.uncertainty < 1,
+            f"pttc: uncertainty must be in [0, 1), got {self.uncertainty!r}",
+        )
+        _opt(self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
+        _opt(self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
+        _opt(self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
+        _opt(self.a0, lambda x: x >= 0, "a0", "≥ 0")
+        _opt(self.a1, lambda x: x >= 0, "a1", "≥ 0")
+        d = joint_vector(self.d_bar, n, "pttc: d_bar", positive=False)
+        require(bool(np.all(d >= 0)), f"pttc: d_bar must be ≥ 0, got {self.d_bar!r}")
+        for key in ("samples", "seed"):
+            x = getattr(self, key)
+            ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
+            require(ok, f"pttc: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
+
+    @property
+    def t_s(self) -> float:
+        """The end of the nominal error trajectory, t_s = Tc − margin [s]."""
+        return float(self.Tc) - (0.2 * float(self.Tc) if self.margin is None else float(self.margin))
+
+
+class PTTC(Controller):
+    """Predefined-time tracking control (module docstring, ``docs/predefined-time.md``).
+
+    Attributes (after construction):
+        sigma, inertia_scale, inertia_ref, a0, a1: the bounds in use (given or automatic).
+        t_s: end of the nominal error trajectory [s] (relative to the first sample).
+    """
+
+    name = "pttc"
+    Params = PTTCParams
+
+    def __init__(self, context: ControllerContext, params: PTTCParams) -> None:
+        super().__init__(context, params)
+        p = params
+        n = self.n
+        self._model = context.nominal
+        self._data = context.nominal.createData()
+        if any(x is None for x in (p.sigma, p.inertia_scale, p.inertia_ref, p.a0, p.a1)):
+            from ..mismatch import cached_mismatch_bounds
+
+            mb = cached_mismatch_bounds(
+                context.nominal,
+                uncertainty=float(p.uncertainty),
+                inertia_scale=p.inertia_scale,
+                disturbance=tuple(np.broadcast_to(np.asarray(p.d_bar, dtype=float), (n,)).tolist()),
+                samples=int(p.samples),
+                seed=int(p.seed),
+            )
+            auto = mb.controller_params("unit")
+        else:
+            auto = {}
+        pick = lambda key: float(auto[key] if getattr(p, key) is None else getattr(p, key))  # noqa: E731
+        self.sigma, self.inertia_scale, self.inertia_ref = pick("sigma"), pick("inertia_scale"), pick("inertia_ref")
+        self.a0, self.a1 = pick("a0"), pick("a1")  # [rad/s²], [1/rad]
+        if not self.sigma < 1.0:
+            raise ConfigError(f"pttc: σ = {self.sigma:.4g} ≥ 1: the robust gain (P5) does not exist")
+        self.Tc = float(p.Tc)  # [s]
+        self.t_s = p.t_s  # [s]
+        self.lam = np.array(joint_vector(p.lam, n, "pttc: lam"))  # (n,) [1/s]
+        self.k1 = 2.0 * self.lam  # (n,) [1/s]
+        self.k0 = self.lam * self.lam  # (n,) [1/s²]
+        self.beta = float(p.bandwidth)  # [1/s]
+        self.eta = float(p.eta)  # [rad/s²]
+        self._last: dict[str, np.ndarray] = {}
+        self.reset()
+
+    @property
+    def predefined_time(self) -> float:
+        """Tc [s]: the tracking error is zero from t0 + Tc − margin on (continuous time, no
+        saturation, bounds valid); sweeps measure the sampled loop against it."""
+        return self.Tc
+
+    def reset(self) -> None:
+        """Forget the latched initial error and the integral: the next call is a new t0."""
+        self._t0: float | None = None
+        self._e0 = np.zeros(self.n)  # (n,) [rad]
+        self._ed0 = np.zeros(self.n)  # (n,) [rad/s]
+        self._I = np.zeros(self.n)  # (n,) ∫ε [rad·s]
+        self._eps_prev = np.zeros(self.n)  # (n,) [rad]
+        self._t_prev = 0.0  # [s]
+
+    def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
+        """u of (P1)–(P6), (n,) [N·m]."""
+        e = q - ref.q  # (n,) [rad], (5)
+        ed = v - ref.v  # (n,) [rad/s]
+        if self._t0 is None:  # the first sample: latch e0, ė0 (P2)
+            self._t0, self._t_prev = float(t), float(t)
+            self._e0[:], self._ed0[:] = e, ed
+        ts = self.t_s
+        h0, h0d, h0dd, h1, h1d, h1dd = nominal_error((float(t) - self._t0) / ts)
+        e_star = h0 * self._e0 + (ts * h1) * self._ed0  # (n,) [rad], (P2)
+        ed_star = (h0d / ts) * self._e0 + h1d * self._ed0  # (n,) [rad/s]
+        edd_star = (h0dd / ts**2) * self._e0 + (h1dd / ts) * self._ed0  # (n,) [rad/s²]
+        eps = e - e_star  # (n,) [rad]
+        epsd = ed - ed_star  # (n,) [rad/s]
+        self._I += (float(t) - self._t_prev) * self._eps_prev  # rectangle rule: ∫ε up to t
+        self._eps_prev, self._t_prev = eps, float(t)
+        s = epsd + self.k1 * eps + self.k0 * self._I  # (n,) [rad/s], (P3)
+        nu_a = ref.a + edd_star - self.k1 * epsd - self.k0 * eps  # (n,) [rad/s²], (P4)
+        M = pin.crba(self._model, self._data, q)  # upper triangle of M_nom
+        M = np.triu(M) + np.triu(M, 1).T  # (n, n) [kg·m²]
+        w_scale = self.inertia_scale / self.inertia_ref  # W = c·M_nom/m_ref
+        norm_a = math.sqrt(max(w_scale * float(nu_a @ M @ nu_a), 0.0))  # ‖ν_a‖_W [rad/s²]
+        norm_s = math.sqrt(max(w_scale * float(s @ M @ s), 0.0))  # ‖s‖_W [rad/s]
+        w = (self.a0 + self.a1 * float(v @ v) + self.sigma * norm_a) / (1.0 - self.sigma) + self.eta  # (P5)
+        f = self.beta if norm_s * self.beta <= w else w / norm_s  # w·sat(s) = f·s, (P6) [1/s]
+        nu = nu_a - f * s  # (n,) [rad/s²]
+        self._last = {
+            "s": s,
+            "e_star": e_star,
+            "w": np.array([w]),
+        }
+        return pin.rnea(self._model, self._data, q, v, self.inertia_scale * nu)  # (P1) [N·m]
+
+    def internals(self) -> dict[str, np.ndarray]:
+        """s of (P3), (n,); e* of (P2), (n,); w of (P5), (1,)."""
+        return self._last
+
+
+# --- the torque the law asks for ----------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueBound:
+    """Per-joint torque demand of PTTC from an initial-error box, against the effort limit.
+
+    Attributes:
+        Tc, t_s: predefined time and end of the nominal error trajectory [s].
+        q_box, v_box: half-widths of the box of e(0) [rad] and ė(0) [rad/s], (n,) each.
+        accel: the acceleration the law may ask per joint, max|q̈_d| + max|ë*| [rad/s²], (n,).
+        demand: the torque bound per joint [N·m], (n,).
+        limit: effort limit per joint [N·m], (n,).
+    """
+
+    Tc: float
+    t_s: float
+    q_box: np.ndarray
+    v_box: np.ndarray
+    accel: np.ndarray
+    demand: np.ndarray
+    limit: np.ndarray
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the demand is within the limit on every joint."""
+        return bool(np.all(self.demand <= self.limit))
+
+    def describe(self) -> str:
+        """One line per joint: demand / limit."""
+        rows = [
+            f"  joint {i + 1}: {d:8.2f} / {lim:8.2f} N·m ({100 * d / lim:5.1f} %), accel ≤ {a:.3g} rad/s²"
+            for i, (d, lim, a) in enumerate(zip(self.demand, self.limit, self.accel, strict=True))
+        ]
+        head = (
+            f"PTTC torque demand, Tc = {self.Tc:g} s (t_s = {self.t_s:g} s), |e_i(0)| ≤ "
+            f"{_fmt(self.q_box)} rad, |ė_i(0)| ≤ {_fmt(self.v_box)} rad/s: "
+            + ("feasible" if self.feasible else "NOT feasible")
+        )
+        return "\n".join([head, *rows])
+
+
+def _fmt(x: np.ndarray) -> str:
+    return f"{x[0]:.4g}" if np.all(x == x[0]) else "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
+
+
+def _rows(model: pin.Model, lo: np.ndarray, hi: np.ndarray, samples: int, seed: int, uncertainty: float):
+    """At sampled postures q_k in [lo, hi], of the heaviest corner (every body × (1 + p),
+    armature fixed): |M_ij(q_k)| (S, n, n), |g_i(q_k)| (S, n) and the Coriolis coefficient
+    max_u |(C(q_k, u)u)_i| over unit velocity directions u (S, n)."""
+    from ..model_pair import scale_model
+
+    heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model
+    data = heavy.createData()
+    rng = np.random.default_rng(seed)
+    n = model.nv
+    Q = rng.uniform(lo, hi, size=(samples, n))
+    Mabs = np.zeros((samples, n, n))
+    grav = np.zeros((samples, n))
+    cor = np.zeros((samples, n))
+    dirs = np.vstack([np.eye(n), rng.normal(size=(4 * n, n))])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    zero = np.zeros(n)
+    for k, q in enumerate(Q):
+        M = pin.crba(heavy, data, q)
+        Mabs[k] = np.abs(np.triu(M) + np.triu(M, 1).T)
+        g = pin.computeGeneralizedGravity(heavy, data, q)
+        grav[k] = np.abs(g)
+        for u in dirs:
+            cor[k] = np.maximum(cor[k], np.abs(pin.rnea(heavy, data, q, u, zero) - g))
+    return Mabs, grav, cor
+
+
+_ROWS_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def torque_bound(
+    model: pin.Model,
+    *,
+    Tc: float,
+    q_box: float | Sequence[float],
+    v_box: float | Sequence[float] = 0.0,
+    margin: float | None = None,
+    ref_lower: Sequence[float] | None = None,
+    ref_upper: Sequence[float] | None = None,
+    ref_v: float | Sequence[float] = 0.0,
+    ref_a: float | Sequence[float] = 0.0,
+    d_bar: float | Sequence[float] = 0.0,
+    uncertainty: float = 0.2,
+    effort_limit: Sequence[float] | None = None,
+    reserve: float = 0.1,
+    samples: int = 500,
+    seed: int = 0,
+) -> TorqueBound:
+    """The torque PTTC asks for from |e_i(0)| ≤ q_box_i, |ė_i(0)| ≤ v_box_i (P10).
+
+    The law's acceleration is at most A_j = max|q̈_d,j| + q_box_j·H0''/t_s² + v_box_j·H1''/t_s
+    (the feedback terms are small when ε is) and its velocity at most
+    V_j = max|q̇_d,j| + q_box_j·H0'/t_s + v_box_j·H1'. The torque of the heaviest plant of the
+    ±p set (which the loop ends up supplying) is then bounded per joint by
+
+        |τ_i| ≤ (1 + reserve)·max_q (Σ_j |M_ij(q)| A_j + |g_i(q)| + κ_i(q) ‖V‖²) + d̄_i
+
+    with the maxima sampled over ``samples`` postures of the region the motion visits (the range
+    of q_d widened by |e*| ≤ q_box + H1·t_s·v_box, inside the joint limits) and κ_i the Coriolis
+    coefficient over unit directions (sampled, not proven); ``reserve`` covers the feedback.
+
+    Args:
+        model: the nominal model.
+        Tc, margin: as :class:`PTTCParams` (margin None: 0.2·Tc).
+        q_box, v_box: half-widths of the initial-error box [rad], [rad/s], scalar or (n,).
+        ref_lower, ref_upper: range of q_d over the run, (n,) [rad]; None: the joint limits
+            (the whole range is then sampled).
+        ref_v, ref_a: bounds of |q̇_d|, |q̈_d| of the trajectory [rad/s], [rad/s²].
+        d_bar: disturbance bound [N·m]; uncertainty: p of the inertia set.
+        effort_limit: (n,) [N·m]; default the model's ``effortLimit``.
+    """
+    n = model.nv
+    t_s = PTTCParams(Tc=Tc, margin=margin).t_s
+    vec = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()  # noqa: E731
+    qb, vb, rv, ra, db = vec(q_box), vec(v_box), vec(ref_v), vec(ref_a), vec(d_bar)
+    from ..mismatch import _model_key, joint_box
+
+    lo, hi = joint_box(model)
+    reach = qb + H1_MAX * t_s * vb  # (n,) [rad]: |e*(t)| ≤ |e0| + t_s|ė0|·max|h1|
+    if ref_lower is not None:
+        lo = np.maximum(lo, np.asarray(ref_lower, dtype=float) - reach)
+    if ref_upper is not None:
+        hi = np.minimum(hi, np.asarray(ref_upper, dtype=float) + reach)
+    key = (_model_key(model), tuple(lo), tuple(hi), samples, seed, float(uncertainty))
+    if key not in _ROWS_CACHE:
+        if len(_ROWS_CACHE) > 256:
+            _ROWS_CACHE.clear()
+        _ROWS_CACHE[key] = _rows(model, lo, hi, samples, seed, uncertainty)
+    Mabs, grav, cor = _ROWS_CACHE[key]
+    A = ra + qb * H0_DDOT_MAX / t_s**2 + vb * H1_DDOT_MAX / t_s  # (n,) [rad/s²]
+    V = rv + qb * H0_DOT_MAX / t_s + vb * H1_DOT_MAX  # (n,) [rad/s]
+    per_q = Mabs @ A + grav + cor * float(V @ V)  # (S, n) [N·m]
+    demand = (1.0 + reserve) * per_q.max(axis=0) + db  # (n,) [N·m]
+    lim = vec(model.effortLimit if effort_limit is None else effort_limit)
+    return TorqueBound(float(Tc), t_s, qb, vb, A, demand, lim)
+
+
+def feasible_box(model: pin.Model, *, Tc: float, v_box: float = 0.0, **kw) -> float:
+    """The largest half-width b [rad] of the box |e_i(0)| ≤ b (all joints) for which
+    :func:`torque_bound` is within the effort limits at this Tc (bisection; 0 if none)."""
+    lo, hi = 0.0, 2.0 * math.pi
+    if not torque_bound(model, Tc=Tc, q_box=0.0, v_box=v_box, **kw).feasible:
+        return 0.0
+    if torque_bound(model, Tc=Tc, q_box=hi, v_box=v_box, **kw).feasible:
+        return hi
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if torque_bound(model, Tc=Tc, q_box=mid, v_box=v_box, **kw).feasible else (lo, mid)
+    return lo
