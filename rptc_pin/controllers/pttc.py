@@ -116,8 +116,8 @@ class PTTCParams(Params):
 
     Tc: float = 1.0
     margin: float | None = None
-    lam: float | tuple[float, ...] | list[float] = 60.0
-    bandwidth: float = 600.0
+    lam: float | tuple[float, ...] | list[float] = 80.0
+    bandwidth: float = 800.0
     eta: float = 1.0
     uncertainty: float = 0.2
     sigma: float | None = None
