@@ -118,7 +118,9 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "lock_joints": list(sc.robot.locked_joints),
         "controller": run.controller,
         "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+        "Tc": float(params.get("Tc", 1.8))
+        if run.controller.startswith("rptc")
+        else getattr(controller, "predefined_time", None),
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):

@@ -637,7 +637,10 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
 def _tc_of(run: RunSpec) -> float | None:
     if "Tc" in run.params:
         return float(run.params["Tc"])
-    return 1.8 if run.controller.startswith("rptc") else None  # RPTCParams default
+    from .controllers import CONTROLLERS  # until log.meta["Tc"] lands: the Params' default Tc
+
+    tc = getattr(getattr(CONTROLLERS.get(run.controller), "Params", None), "Tc", None)
+    return float(tc) if isinstance(tc, (int, float)) else None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -57,6 +57,7 @@ __all__ = [
     "TorqueBound",
     "feasible_box",
     "nominal_error",
+    "print_feasible_boxes",
     "torque_bound",
 ]
 
@@ -415,3 +416,35 @@ def feasible_box(model: pin.Model, *, Tc: float, v_box: float = 0.0, **kw) -> fl
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if torque_bound(model, Tc=Tc, q_box=mid, v_box=v_box, **kw).feasible else (lo, mid)
     return lo
+
+
+def print_feasible_boxes(
+    robot: str,
+    trajectory: str = "sinusoid",
+    *,
+    Tcs: Sequence[float] = (0.5, 1.0, 2.0),
+    v_box: float = 0.1,
+    d_bar: float = 2.5,
+    uncertainty: float = 0.2,
+    samples: int = 300,
+) -> dict[float, float]:
+    """Print, and return by Tc, the largest box |e_i(0)| ≤ b [rad] (with |ė_i(0)| ≤ v_box) that
+    :func:`feasible_box` allows for ``robot`` (a bundled name or URDF) on the trajectory of kind
+    ``trajectory`` (its range, speed and acceleration over its first 10 s), and the demand per
+    joint at that box."""
+    from ..robot import load_robot
+    from ..trajectories import make_trajectory
+
+    rob = load_robot(robot)
+    q, v, a = make_trajectory({"kind": trajectory}, rob.lower, rob.upper).evaluate(np.arange(0.0, 10.0, 1e-3))
+    kw = dict(
+        ref_lower=q.min(0), ref_upper=q.max(0), ref_v=np.abs(v).max(0), ref_a=np.abs(a).max(0),
+        d_bar=d_bar, uncertainty=uncertainty, effort_limit=rob.effort_limit, samples=samples,
+    )  # fmt: skip
+    out = {}
+    for tc in Tcs:
+        b = feasible_box(rob.model, Tc=tc, v_box=v_box, **kw)
+        out[float(tc)] = b
+        print(f"{rob.name}: largest feasible box at Tc = {tc:g} s: |e_i(0)| ≤ {b:.3f} rad")
+        print(torque_bound(rob.model, Tc=tc, q_box=b, v_box=v_box, **kw).describe())
+    return out
