@@ -183,3 +183,22 @@ def test_paper_arm_sweep_settles_by_tc(tmp_path):
     assert res["fraction_settled_by_Tc"]["0.001"] == 1.0
     assert res["diverged"]["count"] == 0
     assert res["settling_time_stats"]["0.001"]["max"] <= 1.0
+
+
+def test_sweep_q_box_draws_initial_errors_around_the_reference(tmp_path):
+    """``q_box``: q0 inside q_d(0) ± b ∩ joint limits; a rerun with another box is refused."""
+    from rptc_pin.config import load_config
+    from rptc_pin.errors import ResultError
+    from rptc_pin.sweep import sweep
+
+    cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof.toml")
+    kw = dict(samples=6, duration=0.01, velocity_box=0.1, workers=1, progress=False, plots=False)
+    res = sweep(cfg, out_dir=tmp_path / "s", q_box=2.5, **kw)
+    q_d0 = np.array([0.2, 2.0])  # eq. (52) at t = 0
+    e0 = np.array([r["e0"] for r in res["samples"]])
+    q0 = np.array([r["q0"] for r in res["samples"]])
+    assert np.all(np.abs(e0) <= 2.5 + 1e-12) and np.all(np.abs(q0) <= math.pi + 1e-12)
+    assert np.abs(e0).max() > 0.5  # the samples spread over the box
+    np.testing.assert_allclose(res["sweep"]["upper"], np.minimum(q_d0 + 2.5, math.pi), atol=1e-12)  # clipped
+    with pytest.raises(ResultError, match="q_box"):
+        sweep(cfg, out_dir=tmp_path / "s", q_box=1.0, **kw)
