@@ -31,7 +31,7 @@ for ax, robot in zip(axes, robots, strict=True):
             ax.scatter(x[~ok], np.full((~ok).sum(), T), s=14, color=color, marker="x", label=never)
     ax.axhline(1.0, color="k", ls="--", lw=1, label="Tc = 1 s")
     ax.axhline(0.8, color="k", ls=":", lw=1, label="t_s = 0.8 Tc")
-    ax.set_title(f"{robot}: settling to 1e-3 rad, ±20 % inertia, paper disturbance")
+    ax.set_title(f"{robot}: settling to 1e-3 rad (±20 % inertia, d_r)", fontsize=10)
     ax.set_xlabel("‖e(0)‖ [rad]")
     ax.set_ylabel("settling time [s]")
     ax.grid(alpha=0.3)
