@@ -8,9 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 
-from .errors import RptcError
+from .errors import RptcError, RptcWarning
 
 __all__ = ["main"]
 
@@ -35,7 +36,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     if args.json:
         print(
             json.dumps(
@@ -53,6 +54,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
                     "armature": robot.armature.tolist(),
                     "locked_joints": list(robot.locked_joints),
                     "gravity": robot.gravity,
+                    "limbs": [list(lb) for lb in robot.limbs],
+                    "notices": list(robot.notices),
                 },
                 indent=2,
             )
@@ -62,6 +65,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"DOF       {robot.n}   gravity {robot.gravity:g} m/s² along -z")
     if robot.locked_joints:
         print(f"locked    {', '.join(robot.locked_joints)}")
+    if len(robot.limbs) > 1:
+        for k, limb in enumerate(robot.limbs, start=1):
+            print(f"limb {k:<4} {','.join(limb)}")
     print()
     hdr = f"{'joint':<24}{'lower':>9}{'upper':>9}{'effort':>9}{'vel':>8}{'mass[kg]':>10}{'armature':>10}"
     print(hdr)
@@ -80,32 +86,37 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_bounds(args: argparse.Namespace) -> int:
     import time
 
-    from .bounds import compute_bounds
+    from .bounds import check_assumption, compute_bounds
     from .model_pair import make_model_pair, scale_model
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     t0 = time.perf_counter()
+    true_model = None
     if args.true_uncertainty is not None:
-        source = make_model_pair(
+        pair = make_model_pair(
             robot, nominal_scale=args.mass_scale, uncertainty=args.true_uncertainty, seed=args.seed
         )
+        nominal, true_model = pair.nominal, pair.true
     elif args.mass_scale != 1.0:
-        source = scale_model(robot.model, args.mass_scale)
+        nominal = scale_model(robot.model, args.mass_scale)
     else:
-        source = robot
+        nominal = robot.model
+    given = {} if args.samples is None else {"samples": args.samples}
     b = compute_bounds(
-        source,
+        nominal,
         lower=robot.lower,
         upper=robot.upper,
-        samples=args.samples,
         seed=args.seed,
         uncertainty=args.uncertainty,
         margin=args.margin,
+        **given,
     )
+    check = None if true_model is None else check_assumption(b, true_model)
     elapsed = time.perf_counter() - t0
     if args.json:
-        d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(), "wall_s": elapsed}
+        d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(),
+             **({} if check is None else check.to_dict()), "wall_s": elapsed}
         print(json.dumps(d, indent=2))
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
@@ -119,9 +130,9 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     print(f"  sigma          {b.sigma:.6g}   = (γ2−γ1)/(γ1+γ2), eq. (17)")
     if b.sigma > 0.9:
         print(f"  note: σ close to 1 makes w of eq. (25) carry 1/(1−σ) = {1 / (1 - b.sigma):.0f}")
-    if b.E_max_true is not None:
-        verdict = "holds" if b.assumption_holds else "is VIOLATED"
-        print(f"  true plant     max‖I − M0·M_true⁻¹‖ = {b.E_max_true:.6g}: ‖E‖ ≤ σ {verdict}")
+    if check is not None:
+        verdict = "holds" if check.holds else "is VIOLATED"
+        print(f"  true plant     max‖I − M0·M_true⁻¹‖ = {check.E_max_true:.6g}: ‖E‖ ≤ σ {verdict}")
     return 0
 
 
@@ -172,11 +183,41 @@ def print_summary(result: dict) -> None:
     print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
 
 
+def _with_strict_inertia(cfg):
+    """The config with ``strict_inertia = true`` on every robot it names."""
+    import dataclasses
+
+    def strict(spec):
+        return None if spec is None else dataclasses.replace(spec, strict_inertia=True)
+
+    return dataclasses.replace(
+        cfg,
+        robots=tuple(strict(r) for r in cfg.robots),
+        runs=tuple(dataclasses.replace(r, robot=strict(r.robot)) for r in cfg.runs),
+    )
+
+
+def _mesh_kwargs(args: argparse.Namespace) -> dict:
+    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
+
+
+def _check_meshes(cfg, args: argparse.Namespace) -> None:
+    """Build every robot's visual geometry once: its meshes are found and readable."""
+    from .config import load_robot_spec
+
+    for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
+        load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
+
+
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration)
+    if args.strict_inertia:
+        cfg = _with_strict_inertia(cfg)
+    if args.html:
+        _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
     result = run_config(cfg, out, plots=not args.no_plots)
@@ -186,7 +227,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.html:
         from .playback import export_html
 
-        path = export_html(out)
+        path = export_html(out, **_mesh_kwargs(args))
         print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
     print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
@@ -199,7 +240,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from .playback import play
 
     play(args.dir, runs=args.run, speed=args.speed, zmq_url=args.zmq_url, loop=args.loop,
-         open_browser=args.open)
+         open_browser=args.open, **_mesh_kwargs(args))
     return 0
 
 
@@ -207,7 +248,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps)
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -228,6 +269,17 @@ def _parser() -> argparse.ArgumentParser:
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
         sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        strict_inertia_arg(sp)
+
+    def mesh_args(sp):
+        sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
+                        help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
+        sp.add_argument("--allow-outside-meshes", action="store_true",
+                        help="let playback read mesh files outside the robot's package roots")
+
+    def strict_inertia_arg(sp):
+        sp.add_argument("--strict-inertia", action="store_true",
+                        help="refuse a slightly non-physical link inertia instead of repairing it")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -235,7 +287,8 @@ def _parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bounds", help="sample the bounds γ1, γ2 of M⁻¹ and M0, σ of eqs. (14)-(17)")
     robot_args(sp)
-    sp.add_argument("--samples", type=int, default=20000, help="uniform postures (default 20000)")
+    sp.add_argument("--samples", type=int, default=None,
+                    help="uniform postures (default: rptc_pin.bounds.DEFAULT_SAMPLES)")
     sp.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     sp.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
                     help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)")
@@ -254,6 +307,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+    strict_inertia_arg(sp)
+    mesh_args(sp)
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -262,12 +317,14 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--zmq-url", default=None, help="connect to a running meshcat-server")
     sp.add_argument("--loop", action="store_true", help="replay until interrupted")
     sp.add_argument("--open", action="store_true", help="open the viewer in a browser")
+    mesh_args(sp)
 
     sp = sub.add_parser("export-html", help="write DIR/playback.html, a self-contained meshcat animation")
     sp.add_argument("dir", help="result directory")
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    mesh_args(sp)
 
     from .sweep import add_sweep_parser, cmd_sweep
 
@@ -276,8 +333,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """rptc-pin's own notices as one line on stderr; any other warning as Python prints it."""
+    if issubclass(category, RptcWarning):
+        print(f"rptc-pin: warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _default(message, category, filename, lineno, file, line)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rptc-pin`` console script."""
+    warnings.showwarning = _show_warning
     try:
         # inside the handlers: building the parser imports the heavy modules (a Ctrl-C there too)
         args = _parser().parse_args(argv)

@@ -13,24 +13,24 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .bounds import InertiaBounds, compute_bounds
-from .config import Config, RobotSpec, RunSpec, load_robot_spec
+from ._simulate import simulate
+from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
+from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
-from .disturbances import make_disturbance
-from .errors import ResultError
+from .disturbances import Disturbance, make_disturbance
+from .errors import ResultError, SimulationError
 from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
-from .simulate import simulate
-from .trajectories import make_trajectory
+from .trajectories import Trajectory, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -38,6 +38,7 @@ __all__ = [
     "build_scenario",
     "default_config",
     "prepare_out_dir",
+    "run_batch",
     "run_config",
     "run_one",
     "write_json",
@@ -46,53 +47,46 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scenario:
-    """Everything shared by the runs of one robot in a config."""
+    """Everything shared by the runs of one robot in a config.
+
+    Attributes:
+        robot: the loaded robot.
+        pair: the nominal model (the controllers') and the true plant (the simulator's).
+        bounds: bounds of M⁻¹ of the nominal model, the only bounds a controller is given.
+        assumption: the check of ‖E‖ ≤ σ (16) on the true plant, reported, never given to a
+            controller.
+        trajectory, disturbance: the reference and d(t).
+        effort_limit: (n,) [N·m] the simulator clips at, or None.
+    """
 
     robot: Robot
     pair: ModelPair
     bounds: InertiaBounds
-    trajectory: Any
-    disturbance: Any
+    assumption: AssumptionCheck
+    trajectory: Trajectory
+    disturbance: Disturbance
     effort_limit: np.ndarray | None
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
-    """Load the robot, build the model pair, sample the bounds of the nominal model."""
+    """The robot (loaded once per process, :func:`~rptc_pin.config.load_robot_spec`), the model
+    pair, the bounds of the nominal model, the assumption checked on the true plant, the
+    trajectory, the disturbance and the effort limits."""
     robot = load_robot_spec(spec)
-    m = dict(cfg.model)
-    pair = make_model_pair(
-        robot,
-        nominal_scale=m.get("nominal_scale", 1.0),
-        true_scale=m.get("true_scale", 1.0),
-        uncertainty=float(m.get("uncertainty", 0.0)),
-        seed=m.get("seed", 0),
+    pair = make_model_pair(robot, **cfg.model.kwargs())
+    bounds = compute_bounds(pair.nominal, lower=robot.lower, upper=robot.upper, **cfg.bounds.kwargs())
+    assumption = check_assumption(bounds, pair.true)
+    trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+    disturbance = make_disturbance(cfg.disturbance.to_dict())
+    return Scenario(
+        robot=robot,
+        pair=pair,
+        bounds=bounds,
+        assumption=assumption,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        effort_limit=effort_limit_for(cfg, robot),
     )
-    b = dict(cfg.bounds)
-    bounds = compute_bounds(
-        pair,
-        samples=int(b.get("samples", 20000)),
-        seed=b.get("seed", 0),
-        margin=float(b.get("margin", 0.0)),
-        uncertainty=float(b.get("uncertainty", 0.0)),
-    )
-    trajectory = make_trajectory(dict(cfg.trajectory), robot.lower, robot.upper)
-    disturbance = make_disturbance(dict(cfg.disturbance))
-    disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
-    if cfg.saturation is False:
-        limit = None
-    elif cfg.effort_limit is not None:
-        if len(cfg.effort_limit) != robot.n:
-            from .errors import ConfigError
-
-            raise ConfigError(f"effort_limit needs {robot.n} values for {robot.name}, got {len(cfg.effort_limit)}")
-        limit = np.array(cfg.effort_limit)
-    else:
-        limit = np.array(robot.effort_limit)
-        if cfg.saturation is True and not np.any(np.isfinite(limit)):
-            from .errors import ConfigError
-
-            raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
-    return Scenario(robot, pair, bounds, trajectory, disturbance, limit)
 
 
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -108,7 +102,8 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller, parameters used, and the bounds/gains the controller derived)."""
+    (robot, controller name, the plug-in spec it was imported from, parameters used, the
+    predefined time Tc and the bounds/gains the controller derived)."""
     ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -116,11 +111,10 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
-        "controller": run.controller,
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8))
-        if run.controller.startswith("rptc")
-        else getattr(controller, "predefined_time", None),
+        "controller": controller.name,
+        **({} if run.controller == controller.name else {"controller_spec": run.controller}),
+        "params": params,
+        "Tc": controller.predefined_time,
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):
@@ -151,9 +145,9 @@ def run_one(
 
 
 def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
-    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate` and
-    :func:`rptc_pin.batch.simulate_batch` alike): duration [s] (default ``cfg.duration``), dt
-    [s], RK4 substeps, the disturbance and the effort limits."""
+    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
+    initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
+    disturbance and the effort limits."""
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
@@ -161,6 +155,54 @@ def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
     }
+
+
+def run_batch(
+    cfg: Config,
+    run: RunSpec,
+    sc: Scenario,
+    *,
+    q0s: np.ndarray,
+    v0s: np.ndarray | None = None,
+    labels: Sequence[str] | None = None,
+    duration: float | None = None,
+    num_threads: int | None = None,
+) -> list[SimLog]:
+    """:func:`run_one` for B initial states of one run, stepped together.
+
+    Args:
+        cfg: the :class:`~rptc_pin.config.Config`.
+        run: the :class:`~rptc_pin.config.RunSpec` (controller and parameters).
+        sc: the :class:`Scenario` of the robot.
+        q0s, v0s: initial states, (B, n) [rad] and (B, n) [rad/s] (v0s defaults to the run's v0).
+        labels: one label per sample (default ``<run label>-<b>``).
+        duration: overrides ``cfg.duration``.
+        num_threads: threads of Pinocchio's batched calls (default: the usable cores).
+
+    Returns:
+        B logs with the meta of ``run_one`` (plus ``meta["batch"]``); sample b equals
+        ``run_one(cfg, run, sc, label=labels[b], q0=q0s[b], v0=v0s[b], duration=duration)``.
+    """
+    Q0 = np.atleast_2d(np.asarray(q0s, dtype=float))
+    B = Q0.shape[0]
+    if v0s is None:
+        V0 = np.tile(initial_state(run, sc)[1], (B, 1))
+    else:
+        V0 = np.atleast_2d(np.asarray(v0s, dtype=float))
+    labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
+    if len(labels) != B:
+        raise SimulationError(f"{len(labels)} labels for {B} initial states")
+    first, base = build_controller(run, sc)  # exactly what run_one builds
+    if type(first).has_batched_law():
+        controllers: Controller | list[Controller] = first
+    else:
+        ctx, params = first.context, run.params_for(sc.robot.name)
+        controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
+    metas = [{"label": lab, **base} for lab in labels]
+    return simulate(
+        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+    )  # fmt: skip
 
 
 #: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).
@@ -229,7 +271,7 @@ def run_config(
         if spec not in scenarios:
             echo(f"[{spec.name}] loading, model pair, bounds of M⁻¹ …")
             sc = scenarios[spec] = build_scenario(cfg, spec)
-            result["bounds"][sc.robot.name] = sc.bounds.to_dict()
+            result["bounds"][sc.robot.name] = {**sc.bounds.to_dict(), **sc.assumption.to_dict()}
             result["model_pair"][sc.robot.name] = sc.pair.describe()
         sc = scenarios[spec]
         label = f"{sc.robot.name}-{run.label}" if multi else run.label
@@ -237,7 +279,7 @@ def run_config(
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in (*_REPORTED, "Tc"):
+        for attr in _REPORTED:
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)
