@@ -301,6 +301,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("--batch", type=_count, default=None, metavar="B",
                     help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
                     "has a batched law, e.g. rptc, else 1; results do not depend on it)")
+    sp.add_argument("--q-box", type=float, default=None, metavar="B",
+                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     return sp
 
@@ -331,7 +333,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         name = f"dask {args.scheduler}"
     try:
         result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
-                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, plots=not args.no_plots,
+                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, q_box=args.q_box,
+                       plots=not args.no_plots,
                        executor_name=name, batch=args.batch)  # fmt: skip
     except KeyboardInterrupt as exc:
         path = out / store.SAMPLES_FILE

@@ -119,19 +119,17 @@ def config_digest(cfg: Config) -> str:
     return _digest(d)
 
 
-def fingerprint(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any) -> str:
-    """The identity of a sweep's samples: config digest, run, robot and seed (and the velocity
-    box, which moves every v0). Written into sweep_meta.json and every record; resuming keeps
-    only the records with the same fingerprint."""
-    return _digest(
-        {
-            "config": config_digest(cfg),
-            "run": run.label,
-            "robot": spec.to_dict(),
-            "seed": seed,
-            "velocity_box": velocity_box,
-        }
-    )
+def fingerprint(
+    cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any, q_box: Any = None
+) -> str:
+    """The identity of a sweep's samples: config digest, run, robot and seed (and the boxes the
+    initial states are drawn in, which move every q0 and v0). Written into sweep_meta.json and
+    every record; resuming keeps only the records with the same fingerprint."""
+    data = {"config": config_digest(cfg), "run": run.label, "robot": spec.to_dict(), "seed": seed,
+            "velocity_box": velocity_box}  # fmt: skip
+    if q_box is not None:
+        data["q_box"] = q_box
+    return _digest(data)
 
 
 def _drop_none(x):
@@ -189,16 +187,16 @@ def pick_robot(cfg: Config, run: RunSpec, robot: str | None) -> RobotSpec:
     raise ConfigError(f"run {run.label}: no robot {robot!r} (robots: {', '.join(s.name for s in specs)})")
 
 
-def velocity_box_of(velocity_box, n: int) -> float | list[float]:
-    """The velocity box as JSON (a number or n numbers [rad/s]), checked."""
+def velocity_box_of(velocity_box, n: int, key: str = "velocity_box", unit: str = "rad/s") -> float | list[float]:
+    """A box half-width as JSON (a number or n numbers [unit]), checked (also for ``q_box``)."""
     try:
         vb = np.asarray(velocity_box, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"velocity_box must be a number or {n} numbers [rad/s], got {velocity_box!r}") from None
+        raise ConfigError(f"{key} must be a number or {n} numbers [{unit}], got {velocity_box!r}") from None
     if vb.ndim > 1 or (vb.ndim == 1 and vb.shape != (n,)):
-        raise ConfigError(f"velocity_box must be a number or {n} numbers [rad/s], got {velocity_box!r}")
+        raise ConfigError(f"{key} must be a number or {n} numbers [{unit}], got {velocity_box!r}")
     if not np.all(np.isfinite(vb)) or np.any(vb < 0):
-        raise ConfigError(f"velocity_box must be finite and ≥ 0 [rad/s], got {velocity_box!r}")
+        raise ConfigError(f"{key} must be finite and ≥ 0 [{unit}], got {velocity_box!r}")
     return float(vb) if vb.ndim == 0 else vb.tolist()
 
 
