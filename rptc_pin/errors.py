@@ -35,3 +35,8 @@ class ResultError(RptcError):
 class DivergenceError(SimulationError):
     """Raised inside a run (e.g. exp(·) of eq. (23) overflows); the simulator catches it and
     flags the run ``diverged`` with ``t_fail`` and this reason instead of crashing."""
+
+
+class EngineError(RptcError):
+    """A second physics engine (MuJoCo) cannot be used: the optional package is not installed,
+    it cannot compile the URDF, or the model it builds does not match Pinocchio's."""

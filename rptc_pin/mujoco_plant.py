@@ -1,0 +1,316 @@
+"""MuJoCo as a second, independent true plant, built from the same URDF and true-plant parameters.
+
+How the MuJoCo model is built from a :class:`~rptc_pin.robot.Robot` and the Pinocchio true
+model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has the conventions):
+
+1. the URDF text rptc-pin built (continuous joints made revolute) loses every ``<visual>`` and
+   ``<collision>`` (no mesh is needed for the dynamics, and none is read);
+2. every locked joint becomes a ``fixed`` joint whose origin is composed with the joint's motion
+   at its locked value, which is what :func:`pinocchio.buildReducedModel` does in
+   :mod:`rptc_pin.robot`;
+3. MuJoCo compiles that URDF itself (``fusestatic``: links joined by fixed joints merge into one
+   body, as in Pinocchio; inertias from the ``<inertial>`` elements only);
+4. the kinematic tree is checked against Pinocchio's: the same movable joints in the same order,
+   of the same kind, with the same world anchor and axis at random postures; a mismatch is a
+   one-line :class:`~rptc_pin.errors.EngineError`;
+5. before anything is overwritten, MuJoCo's own reading of the URDF inertias is compared with
+   Pinocchio's (:attr:`MujocoPlant.urdf_inertia_rel_diff`, an independent check of both parsers);
+6. each body's mass, centre of mass and full rotational inertia (diagonalised into MuJoCo's
+   principal moments and frame), the joint armature and gravity are then OVERWRITTEN from the
+   Pinocchio true model: whatever perturbation the model pair applied, MuJoCo integrates it;
+7. joint limits, joint damping, dry friction, springs, contacts and every constraint are off:
+   the MuJoCo plant is frictionless and unconstrained, as the Pinocchio plant is.
+
+The plant is stepped with MuJoCo's own RK4 (``mj_step`` with ``integrator = RK4``) at
+``dt / substeps``, the torque held over each RK4 step (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import EngineError
+from .robot import Robot
+
+__all__ = ["MujocoPlant", "build_mujoco_plant", "import_mujoco", "model_differences"]
+
+#: Largest world-frame difference [m, rad] of joint anchors and axes between the two engines'
+#: kinematic trees accepted when the plant is built (both read the same URDF in double precision).
+KINEMATIC_TOL = 1e-9
+
+
+def import_mujoco() -> Any:
+    """The ``mujoco`` module, or a one-line :class:`EngineError` saying how to install it."""
+    try:
+        import mujoco
+    except ImportError:
+        raise EngineError(
+            "the MuJoCo plant needs the optional 'mujoco' package: pip install 'rptc-pin[mujoco]'"
+        ) from None
+    return mujoco
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _origin(joint: ET.Element) -> pin.SE3:
+    el = joint.find("origin")
+    xyz = np.fromstring(el.get("xyz", "0 0 0"), sep=" ") if el is not None else np.zeros(3)
+    rpy = np.fromstring(el.get("rpy", "0 0 0"), sep=" ") if el is not None else np.zeros(3)
+    return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
+
+
+def _weld(joint: ET.Element, value: float) -> None:
+    """Make ``joint`` fixed at ``value`` [rad or m]: origin ← origin · motion(value about/along axis)."""
+    axis_el = joint.find("axis")
+    axis = np.fromstring(axis_el.get("xyz", "1 0 0"), sep=" ") if axis_el is not None else np.array([1.0, 0, 0])
+    axis = axis / np.linalg.norm(axis)
+    if joint.get("type") == "prismatic":
+        motion = pin.SE3(np.eye(3), value * axis)
+    else:
+        motion = pin.SE3(pin.exp3(value * axis), np.zeros(3))
+    placed = _origin(joint) * motion
+    el = joint.find("origin")
+    if el is None:
+        el = ET.SubElement(joint, "origin")
+    el.set("xyz", " ".join(repr(float(x)) for x in placed.translation))
+    el.set("rpy", " ".join(repr(float(x)) for x in pin.rpy.matrixToRpy(placed.rotation)))
+    joint.set("type", "fixed")
+    for tag in ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
+        for child in joint.findall(tag):
+            joint.remove(child)
+
+
+def mujoco_urdf(robot: Robot) -> str:
+    """The URDF text MuJoCo compiles: no geometry, locked joints welded, MuJoCo compiler options."""
+    root = ET.fromstring(robot.urdf_xml)
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                link.remove(el)
+    locked = dict(zip(robot.locked_joints, robot.locked_values, strict=True))
+    for joint in root.findall("joint"):
+        if joint.get("name") in locked:
+            _weld(joint, locked[joint.get("name")])
+    for el in root.findall("mujoco"):
+        root.remove(el)
+    ext = ET.SubElement(root, "mujoco")
+    ET.SubElement(
+        ext,
+        "compiler",
+        {
+            "discardvisual": "true",
+            "fusestatic": "true",
+            "inertiafromgeom": "false",
+            "balanceinertia": "false",
+            "boundmass": "0",
+            "boundinertia": "0",
+            "strippath": "true",
+        },
+    )
+    return ET.tostring(root, encoding="unicode")
+
+
+def _principal(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments (3,) [kg·m²] and the rotation (3, 3) whose columns are the principal axes."""
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    return moments, axes
+
+
+class MujocoPlant:
+    """The MuJoCo twin of a Pinocchio true model: same joints, same order, same parameters.
+
+    Attributes:
+        model, data: the ``mujoco.MjModel`` and its ``MjData`` (owned by this plant).
+        joint_names: the n movable joints, in Pinocchio's (and MuJoCo's) order.
+        urdf_inertia_rel_diff: largest difference between MuJoCo's and Pinocchio's reading of
+            the URDF body inertias (6×6 spatial inertia, relative to its largest entry), before
+            they were overwritten from the true model.
+    """
+
+    def __init__(self, mujoco: Any, model: Any, joint_names: tuple[str, ...], urdf_inertia_rel_diff: float):
+        self._mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.joint_names = joint_names
+        self.urdf_inertia_rel_diff = urdf_inertia_rel_diff
+        self._bad = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                      mujoco.mjtWarning.mjWARN_BADQACC)]
+        self._M = np.zeros((model.nv, model.nv))
+
+    @property
+    def n(self) -> int:
+        """Degrees of freedom."""
+        return int(self.model.nv)
+
+    def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Advance one sample from (q, q̇) under held torques: ``len(tau)`` RK4 steps of length h.
+
+        Args:
+            q, v: state at the start of the sample, (n,) [rad], (n,) [rad/s].
+            tau: generalised force held over each RK4 step, (substeps, n) [N·m].
+            h: RK4 step [s] (dt / substeps).
+
+        Returns:
+            (q, q̇) at the end of the sample, new (n,) arrays, and False when MuJoCo reported a
+            non-finite or huge position, velocity or acceleration on the way.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        m.opt.timestep = h
+        d.qpos[:] = q
+        d.qvel[:] = v
+        before = [d.warning[w].number for w in self._bad]
+        for row in tau:
+            d.qfrc_applied[:] = row
+            mj.mj_step(m, d)
+        ok = [d.warning[w].number for w in self._bad] == before
+        return d.qpos.copy(), d.qvel.copy(), ok
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
+        mj, m, d = self._mj, self.model, self.data
+        d.qpos[:] = q
+        d.qvel[:] = 0.0
+        mj.mj_forward(m, d)
+        if hasattr(d, "qM"):  # mujoco 3.x: mj_fullM(m, dst, qM)
+            mj.mj_fullM(m, self._M, d.qM)
+        else:  # mujoco 4: mj_fullM(m, d, dst)
+            mj.mj_fullM(m, d, self._M)
+        return self._M.copy()
+
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, q̇)q̇ + g(q), (n,) [N·m] (MuJoCo's ``qfrc_bias``)."""
+        mj, m, d = self._mj, self.model, self.data
+        d.qpos[:] = q
+        d.qvel[:] = v
+        mj.mj_forward(m, d)
+        return d.qfrc_bias.copy()
+
+
+def _spatial(mass: float, com: np.ndarray, rot: np.ndarray, moments: np.ndarray) -> np.ndarray:
+    return pin.Inertia(float(mass), np.array(com, dtype=float), rot @ np.diag(moments) @ rot.T).matrix()
+
+
+def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
+    """The MuJoCo plant of ``robot`` with the masses, inertias, armature and gravity of ``true_model``.
+
+    Args:
+        robot: the loaded robot (its URDF text and locked joints).
+        true_model: the Pinocchio true plant built from ``robot.model`` (e.g. ``ModelPair.true``).
+
+    Raises:
+        EngineError: MuJoCo is not installed, cannot compile the URDF (its message, on one line),
+            or builds a kinematic tree that differs from Pinocchio's.
+    """
+    mj = import_mujoco()
+    label = f"robot '{robot.name}'"
+    try:
+        model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
+    except ValueError as exc:
+        raise EngineError(f"{label}: MuJoCo cannot compile the URDF: {_one_line(exc)}") from None
+    n = true_model.nv
+    names = tuple(true_model.names[j] for j in range(1, true_model.njoints))
+    mj_names = tuple(model.joint(i).name for i in range(model.njnt))
+    if mj_names != names or model.nv != n or model.nq != n:
+        raise EngineError(
+            f"{label}: MuJoCo's movable joints ({', '.join(mj_names)}) differ from Pinocchio's ({', '.join(names)})"
+        )
+    hinge, slide = int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)
+    bodies = [int(model.jnt_bodyid[i]) for i in range(n)]
+    if len(set(bodies)) != n or model.nbody != n + 1:
+        raise EngineError(f"{label}: MuJoCo made {model.nbody - 1} moving bodies for {n} joints (expected one each)")
+    for i, name in enumerate(names):
+        kind = true_model.joints[i + 1].shortname()
+        prismatic = "Prismatic" in kind or kind.startswith("JointModelP")
+        if int(model.jnt_type[i]) != (slide if prismatic else hinge):
+            raise EngineError(f"{label}: joint '{name}' is {kind} in Pinocchio but of MuJoCo type {model.jnt_type[i]}")
+
+    # MuJoCo's own reading of the URDF inertias, before they are overwritten
+    urdf_diff = 0.0
+    for i in range(n):
+        b = bodies[i]
+        rot = np.zeros(9)
+        mj.mju_quat2Mat(rot, model.body_iquat[b])
+        mine = _spatial(model.body_mass[b], model.body_ipos[b], rot.reshape(3, 3), model.body_inertia[b])
+        ref = robot.model.inertias[i + 1].matrix()
+        urdf_diff = max(urdf_diff, float(np.abs(mine - ref).max() / max(np.abs(ref).max(), 1e-300)))
+
+    for i in range(n):
+        b = bodies[i]
+        body = true_model.inertias[i + 1]  # mass [kg], COM (3,) [m], inertia about the COM (3, 3) [kg·m²]
+        moments, axes = _principal(np.asarray(body.inertia, dtype=float))
+        quat = np.zeros(4)
+        mj.mju_mat2Quat(quat, axes.reshape(-1))
+        model.body_mass[b] = body.mass
+        model.body_ipos[b] = body.lever
+        model.body_iquat[b] = quat
+        model.body_inertia[b] = moments
+    model.dof_armature[:] = true_model.armature
+    model.dof_damping[:] = 0.0
+    model.dof_frictionloss[:] = 0.0
+    model.jnt_stiffness[:] = 0.0
+    model.jnt_limited[:] = 0
+    model.opt.gravity[:] = true_model.gravity.linear
+    model.opt.integrator = int(mj.mjtIntegrator.mjINT_RK4)
+    off = mj.mjtDisableBit
+    model.opt.disableflags |= int(off.mjDSBL_CONTACT | off.mjDSBL_CONSTRAINT | off.mjDSBL_AUTORESET)
+    plant = MujocoPlant(mj, model, names, urdf_diff)
+    mj.mj_setConst(model, plant.data)
+    _check_kinematics(label, plant, true_model, robot)
+    return plant
+
+
+def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: Robot, postures: int = 3) -> None:
+    """Joint anchors and axes in the world frame agree at random postures (seeded), else EngineError."""
+    mj, m, d = plant._mj, plant.model, plant.data
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    for _ in range(postures):
+        q = rng.uniform(robot.lower, robot.upper)
+        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        d.qpos[:] = q
+        mj.mj_kinematics(m, d)
+        for i, name in enumerate(plant.joint_names):
+            J = pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD)[:, model.joints[i + 1].idx_v]
+            axis = J[3:] if np.linalg.norm(J[3:]) > 0.5 else J[:3]  # revolute: angular part; prismatic: linear
+            anchor = data.oMi[i + 1].translation
+            gap = max(float(np.abs(anchor - d.xanchor[i]).max()), float(np.abs(axis - d.xaxis[i]).max()))
+            if not gap <= KINEMATIC_TOL:
+                raise EngineError(
+                    f"{label}: joint '{name}' sits differently in MuJoCo and Pinocchio "
+                    f"(anchor/axis differ by {gap:.3g} at q = {np.round(q, 4).tolist()})"
+                )
+
+
+def model_differences(
+    plant: MujocoPlant, true_model: pin.Model, lower: np.ndarray, upper: np.ndarray, *, states: int = 100,
+    seed: int = 0, v_max: float = 2.0,
+) -> dict[str, float]:
+    """Largest relative differences of M(q) and C(q, q̇)q̇ + g(q) between the engines.
+
+    States: q uniform in [lower, upper] (n,) [rad], q̇ uniform in [−v_max, v_max] (n,) [rad/s],
+    seeded. Relative to the largest entry of the Pinocchio value at the same state.
+
+    Returns:
+        ``{"mass_matrix_rel_diff", "bias_rel_diff", "states"}``.
+    """
+    data = true_model.createData()
+    rng = np.random.default_rng(seed)
+    dm = db = 0.0
+    for _ in range(states):
+        q = rng.uniform(lower, upper)
+        v = rng.uniform(-v_max, v_max, size=true_model.nv)
+        M = pin.crba(true_model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T  # (n, n) [kg·m²], armature included
+        b = pin.rnea(true_model, data, q, v, np.zeros(true_model.nv))  # (n,) [N·m]
+        dm = max(dm, float(np.abs(plant.mass_matrix(q) - M).max() / np.abs(M).max()))
+        db = max(db, float(np.abs(plant.bias(q, v) - b).max() / max(np.abs(b).max(), 1e-300)))
+    return {"mass_matrix_rel_diff": dm, "bias_rel_diff": db, "states": states}
