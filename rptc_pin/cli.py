@@ -212,6 +212,30 @@ def _cmd_export_html(args: argparse.Namespace) -> int:
     return 0
 
 
+@_command("crosscheck")
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import Tolerances, crosscheck, format_table
+
+    cfg = _resolve_config(args.target, args.duration)
+    tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
+    result = crosscheck(cfg, states=args.states, tolerances=tol,
+                        echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0 if result["ok"] else 1
+
+
+def _add_crosscheck_parser(sub) -> None:
+    sp = sub.add_parser("crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops")
+    sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
+    sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
+    sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
+    sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
+                    help="largest relative difference of M(q) and C q̇ + g (default 1e-9)")
+    sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
+                    help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 def _lock_arg(args: argparse.Namespace):
     if getattr(args, "lock", None) is None:
         return None
@@ -268,6 +292,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+
+    _add_crosscheck_parser(sub)
 
     from .sweep import add_sweep_parser, cmd_sweep
 

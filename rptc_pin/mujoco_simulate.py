@@ -7,8 +7,12 @@ saturation is on, and held over [t_k, t_k+1) while :meth:`MujocoPlant.step` runs
 MuJoCo RK4 steps of length h = dt/substeps.
 
 One difference from the Pinocchio plant: MuJoCo holds the applied force over a whole RK4 step, so
-the disturbance is sampled once per RK4 step, d(t_k + j·h), where the Pinocchio plant evaluates
-it at every RK4 stage time (t, t + h/2, t + h). ``docs/engines.md`` measures what that costs.
+the disturbance enters once per RK4 step, where the Pinocchio plant evaluates it at every RK4
+stage time (t, t + h/2, t + h). The force held over the step is the mean those stages apply,
+Simpson's (d(t) + 4 d(t + h/2) + d(t + h))/6: the same velocity increment as the Pinocchio RK4
+while M(q) barely changes within the step; the position increment still differs by
+h³·(d(t) − d(t + h))/12 per step, one order better than holding d(t). ``docs/engines.md``
+measures what that costs.
 
 A run stops cleanly, with ``meta["diverged"]``, ``t_fail`` and ``reason``, on a non-finite
 torque, an exp(·) overflow inside the controller (:class:`DivergenceError`), a state beyond
@@ -83,8 +87,14 @@ def simulate_mujoco(
     disturbance = disturbance or NoDisturbance()
     has_d = not isinstance(disturbance, NoDisturbance)
     h = dt / substeps  # RK4 step [s]
-    # d at the start of every RK4 step, t_k + j·h, j = 0 … substeps·steps: (substeps·steps + 1, n) [N·m]
-    D = disturbance.evaluate(np.arange(substeps * steps + 1) * h, n) if has_d else np.zeros((1, n))
+    # d at every RK4 stage time t_k + i·h/2 (the Pinocchio plant's grid), (2·substeps·steps + 1, n) [N·m];
+    # held over RK4 step j: the Simpson mean (d(t) + 4 d(t + h/2) + d(t + h))/6 that step's RK4 applies
+    if has_d:
+        Ds = disturbance.evaluate(np.arange(2 * substeps * steps + 1) * (0.5 * h), n)
+        D = (Ds[0:-1:2] + 4.0 * Ds[1::2] + Ds[2::2]) / 6.0  # (substeps·steps, n)
+        D_log = Ds[:: 2 * substeps]  # d at the sample times, (T, n)
+    else:
+        D = D_log = np.zeros((T, n))
     sat_on = effort_limit is not None and bool(np.any(np.isfinite(effort_limit)))
     lim = np.asarray(effort_limit, dtype=float) if sat_on else None
 
@@ -169,7 +179,6 @@ def simulate_mujoco(
             "Tc": tc,
         }
     )
-    d_log = D[: substeps * steps + 1 : substeps][:keep] if has_d else np.zeros((keep, n))
     return SimLog(
         t=t[:keep].copy(),
         q=X[:keep, :n].copy(),
@@ -180,7 +189,7 @@ def simulate_mujoco(
         u=U[:keep].copy(),
         u_cmd=U_cmd[:keep].copy(),
         saturated=SAT[:keep].copy(),
-        d=np.array(d_log),
+        d=D_log[:keep].copy(),
         meta=info,
         extras={name: buf[:keep].copy() for name, buf in extras.items()},
     )
