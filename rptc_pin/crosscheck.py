@@ -96,7 +96,12 @@ def crosscheck(
                 plant = build_mujoco_plant(sc.robot, sc.pair.true)
                 diffs = model_differences(plant, sc.pair.true, sc.robot.lower, sc.robot.upper, states=states)
                 robots.append(
-                    {"robot": sc.robot.name, "dof": sc.robot.n, **diffs, "urdf_inertia_rel_diff": plant.urdf_inertia_rel_diff}
+                    {
+                        "robot": sc.robot.name,
+                        "dof": sc.robot.n,
+                        **diffs,
+                        "urdf_inertia_rel_diff": plant.urdf_inertia_rel_diff,
+                    }
                 )
                 scenarios[spec] = (sc, plant)
             sc, plant = scenarios[spec]
