@@ -260,7 +260,9 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
     model.opt.gravity[:] = true_model.gravity.linear
     model.opt.integrator = int(mj.mjtIntegrator.mjINT_RK4)
     off = mj.mjtDisableBit
-    model.opt.disableflags |= int(off.mjDSBL_CONTACT | off.mjDSBL_CONSTRAINT | off.mjDSBL_AUTORESET)
+    model.opt.disableflags |= int(off.mjDSBL_CONTACT) | int(off.mjDSBL_CONSTRAINT)
+    if hasattr(off, "mjDSBL_AUTORESET"):  # a bad state is reported by step(), never silently reset
+        model.opt.disableflags |= int(off.mjDSBL_AUTORESET)
     plant = MujocoPlant(mj, model, names, urdf_diff)
     mj.mj_setConst(model, plant.data)
     _check_kinematics(label, plant, true_model, robot)
