@@ -43,6 +43,11 @@ __all__ = ["MujocoPlant", "build_mujoco_plant", "import_mujoco", "model_differen
 KINEMATIC_TOL = 1e-9
 
 
+#: Smallest mass [kg] and principal moment [kg·m²] for MuJoCo's compiler when it rejects a massless
+#: moving body.
+_BOUND = 1e-12
+
+
 def import_mujoco() -> Any:
     """The ``mujoco`` module, or a one-line :class:`EngineError` saying how to install it."""
     try:
@@ -86,8 +91,9 @@ def _weld(joint: ET.Element, value: float) -> None:
             joint.remove(child)
 
 
-def mujoco_urdf(robot: Robot) -> str:
-    """The URDF text MuJoCo compiles: no geometry, locked joints welded, MuJoCo compiler options."""
+def mujoco_urdf(robot: Robot, bound: float = 0.0) -> str:
+    """The URDF text MuJoCo compiles: no geometry, locked joints welded, MuJoCo compiler options
+    (``bound``: smallest body mass [kg] and principal moment [kg·m²] the compiler enforces)."""
     root = ET.fromstring(robot.urdf_xml)
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
@@ -108,8 +114,8 @@ def mujoco_urdf(robot: Robot) -> str:
             "fusestatic": "true",
             "inertiafromgeom": "false",
             "balanceinertia": "false",
-            "boundmass": "0",
-            "boundinertia": "0",
+            "boundmass": repr(bound),
+            "boundinertia": repr(bound),
             "strippath": "true",
         },
     )
@@ -129,14 +135,18 @@ class MujocoPlant:
 
     Attributes:
         model, data: the ``mujoco.MjModel`` and its ``MjData`` (owned by this plant).
-        joint_names: the n movable joints, in Pinocchio's (and MuJoCo's) order.
+        joint_names: the n movable joints, in Pinocchio's order (every vector in and out of the
+            plant is in this order; MuJoCo may order the joints of a branched tree differently).
         urdf_inertia_rel_diff: largest difference between MuJoCo's and Pinocchio's reading of
-            the URDF body inertias (6×6 spatial inertia, relative to its largest entry), before
+            the URDF body inertias (6×6 spatial inertias, relative to the largest entry of any body's), before
             they were overwritten from the true model.
     """
 
-    def __init__(self, mujoco: Any, model: Any, joint_names: tuple[str, ...], urdf_inertia_rel_diff: float):
+    def __init__(
+        self, mujoco: Any, model: Any, joint_names: tuple[str, ...], index: np.ndarray, urdf_inertia_rel_diff: float
+    ):
         self._mj = mujoco
+        self._idx = index  # (n,) MuJoCo qpos/dof address of each joint, in Pinocchio's order
         self.model = model
         self.data = mujoco.MjData(model)
         self.joint_names = joint_names
@@ -164,34 +174,35 @@ class MujocoPlant:
         """
         mj, m, d = self._mj, self.model, self.data
         m.opt.timestep = h
-        d.qpos[:] = q
-        d.qvel[:] = v
+        idx = self._idx
+        d.qpos[idx] = q
+        d.qvel[idx] = v
         before = [d.warning[w].number for w in self._bad]
         for row in tau:
-            d.qfrc_applied[:] = row
+            d.qfrc_applied[idx] = row
             mj.mj_step(m, d)
         ok = [d.warning[w].number for w in self._bad] == before
-        return d.qpos.copy(), d.qvel.copy(), ok
+        return d.qpos[idx], d.qvel[idx], ok
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
         mj, m, d = self._mj, self.model, self.data
-        d.qpos[:] = q
+        d.qpos[self._idx] = q
         d.qvel[:] = 0.0
         mj.mj_forward(m, d)
         if hasattr(d, "qM"):  # mujoco 3.x: mj_fullM(m, dst, qM)
             mj.mj_fullM(m, self._M, d.qM)
         else:  # mujoco 4: mj_fullM(m, d, dst)
             mj.mj_fullM(m, d, self._M)
-        return self._M.copy()
+        return self._M[np.ix_(self._idx, self._idx)]
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q̇)q̇ + g(q), (n,) [N·m] (MuJoCo's ``qfrc_bias``)."""
         mj, m, d = self._mj, self.model, self.data
-        d.qpos[:] = q
-        d.qvel[:] = v
+        d.qpos[self._idx] = q
+        d.qvel[self._idx] = v
         mj.mj_forward(m, d)
-        return d.qfrc_bias.copy()
+        return d.qfrc_bias[self._idx]
 
 
 def _spatial(mass: float, com: np.ndarray, rot: np.ndarray, moments: np.ndarray) -> np.ndarray:
@@ -212,35 +223,50 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
     mj = import_mujoco()
     label = f"robot '{robot.name}'"
     try:
-        model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
+        try:
+            model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
+        except ValueError as exc:
+            if "mjMINVAL" not in str(exc):
+                raise
+            # a massless link moved by a joint (Pinocchio accepts it when its children carry mass):
+            # compile with tiny bounds; every body's inertia is overwritten from Pinocchio below
+            model = mj.MjModel.from_xml_string(mujoco_urdf(robot, bound=_BOUND))
     except ValueError as exc:
         raise EngineError(f"{label}: MuJoCo cannot compile the URDF: {_one_line(exc)}") from None
     n = true_model.nv
     names = tuple(true_model.names[j] for j in range(1, true_model.njoints))
     mj_names = tuple(model.joint(i).name for i in range(model.njnt))
-    if mj_names != names or model.nv != n or model.nq != n:
+    if sorted(mj_names) != sorted(names) or model.nv != n or model.nq != n:
         raise EngineError(
             f"{label}: MuJoCo's movable joints ({', '.join(mj_names)}) differ from Pinocchio's ({', '.join(names)})"
         )
+    jid = [mj_names.index(name) for name in names]  # MuJoCo joint id of each Pinocchio joint
+    # one DOF per joint, so a joint's qpos and dof addresses are its id in a tree MuJoCo orders its own way
+    index = np.array([int(model.jnt_qposadr[j]) for j in jid], dtype=np.intp)
+    if list(index) != [int(model.jnt_dofadr[j]) for j in jid]:
+        raise EngineError(f"{label}: MuJoCo's position and velocity addresses of the joints differ")
     hinge, slide = int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)
-    bodies = [int(model.jnt_bodyid[i]) for i in range(n)]
+    bodies = [int(model.jnt_bodyid[j]) for j in jid]
     if len(set(bodies)) != n or model.nbody != n + 1:
         raise EngineError(f"{label}: MuJoCo made {model.nbody - 1} moving bodies for {n} joints (expected one each)")
     for i, name in enumerate(names):
         kind = true_model.joints[i + 1].shortname()
         prismatic = "Prismatic" in kind or kind.startswith("JointModelP")
-        if int(model.jnt_type[i]) != (slide if prismatic else hinge):
-            raise EngineError(f"{label}: joint '{name}' is {kind} in Pinocchio but of MuJoCo type {model.jnt_type[i]}")
+        if int(model.jnt_type[jid[i]]) != (slide if prismatic else hinge):
+            raise EngineError(
+                f"{label}: joint '{name}' is {kind} in Pinocchio but of MuJoCo type {model.jnt_type[jid[i]]}"
+            )
 
     # MuJoCo's own reading of the URDF inertias, before they are overwritten
-    urdf_diff = 0.0
+    urdf_diff = 0.0  # relative to the largest entry of any body's 6×6 spatial inertia
+    scale = max(max(float(np.abs(robot.model.inertias[j].matrix()).max()) for j in range(1, n + 1)), 1e-300)
     for i in range(n):
         b = bodies[i]
         rot = np.zeros(9)
         mj.mju_quat2Mat(rot, model.body_iquat[b])
         mine = _spatial(model.body_mass[b], model.body_ipos[b], rot.reshape(3, 3), model.body_inertia[b])
         ref = robot.model.inertias[i + 1].matrix()
-        urdf_diff = max(urdf_diff, float(np.abs(mine - ref).max() / max(np.abs(ref).max(), 1e-300)))
+        urdf_diff = max(urdf_diff, float(np.abs(mine - ref).max()) / scale)
 
     for i in range(n):
         b = bodies[i]
@@ -252,7 +278,7 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
         model.body_ipos[b] = body.lever
         model.body_iquat[b] = quat
         model.body_inertia[b] = moments
-    model.dof_armature[:] = true_model.armature
+    model.dof_armature[index] = true_model.armature
     model.dof_damping[:] = 0.0
     model.dof_frictionloss[:] = 0.0
     model.jnt_stiffness[:] = 0.0
@@ -263,7 +289,7 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
     model.opt.disableflags |= int(off.mjDSBL_CONTACT) | int(off.mjDSBL_CONSTRAINT)
     if hasattr(off, "mjDSBL_AUTORESET"):  # a bad state is reported by step(), never silently reset
         model.opt.disableflags |= int(off.mjDSBL_AUTORESET)
-    plant = MujocoPlant(mj, model, names, urdf_diff)
+    plant = MujocoPlant(mj, model, names, index, urdf_diff)
     mj.mj_setConst(model, plant.data)
     _check_kinematics(label, plant, true_model, robot)
     return plant
@@ -278,13 +304,17 @@ def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: R
         q = rng.uniform(robot.lower, robot.upper)
         pin.forwardKinematics(model, data, q)
         pin.computeJointJacobians(model, data, q)
-        d.qpos[:] = q
+        d.qpos[plant._idx] = q
         mj.mj_kinematics(m, d)
         for i, name in enumerate(plant.joint_names):
+            j = plant._idx[i]  # one DOF per joint: MuJoCo's joint id is its qpos address
             J = pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD)[:, model.joints[i + 1].idx_v]
-            axis = J[3:] if np.linalg.norm(J[3:]) > 0.5 else J[:3]  # revolute: angular part; prismatic: linear
-            anchor = data.oMi[i + 1].translation
-            gap = max(float(np.abs(anchor - d.xanchor[i]).max()), float(np.abs(axis - d.xaxis[i]).max()))
+            slide = np.linalg.norm(J[3:]) < 0.5
+            axis = J[:3] if slide else J[3:]  # prismatic: linear part; revolute: angular part
+            anchor = data.oMi[i + 1].translation  # a slide's MuJoCo anchor is where it sits at 0
+            if slide:
+                anchor = anchor - q[model.joints[i + 1].idx_q] * axis
+            gap = max(float(np.abs(anchor - d.xanchor[j]).max()), float(np.abs(axis - d.xaxis[j]).max()))
             if not gap <= KINEMATIC_TOL:
                 raise EngineError(
                     f"{label}: joint '{name}' sits differently in MuJoCo and Pinocchio "
