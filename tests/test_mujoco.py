@@ -1,0 +1,199 @@
+"""The MuJoCo plant against the Pinocchio true plant: models, closed loops, one-line errors.
+
+Pinocchio (CRBA, RNEA, ABA) is the independent reference for MuJoCo (CRB, RNE, its own RK4): the
+two engines share only the URDF and the perturbed inertial parameters.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from rptc_pin.config import config_from_dict  # noqa: E402
+from rptc_pin.controllers.base import Controller, ControllerContext, Params  # noqa: E402
+from rptc_pin.crosscheck import Tolerances, crosscheck  # noqa: E402
+from rptc_pin.errors import EngineError  # noqa: E402
+from rptc_pin.model_pair import make_model_pair  # noqa: E402
+from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa: E402
+from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
+from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
+from rptc_pin.simulate import simulate  # noqa: E402
+from rptc_pin.trajectories import PaperExp  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: Relative difference of M(q) and of C q̇ + g accepted between the engines (measured ≈ 3e-15).
+MODEL_TOL = 1e-12
+
+
+@pytest.mark.parametrize("name", ["paper_2dof", "ur3", "ur5", "ur10", "panda"])
+def test_models_agree_at_random_states(name):
+    robot = load_robot(name)
+    pair = make_model_pair(robot, nominal_scale=0.8, uncertainty=0.2, seed=3)  # a perturbed true plant
+    plant = build_mujoco_plant(robot, pair.true)
+    d = model_differences(plant, pair.true, robot.lower, robot.upper, states=25, seed=1)
+    assert d["mass_matrix_rel_diff"] <= MODEL_TOL
+    assert d["bias_rel_diff"] <= MODEL_TOL
+    # MuJoCo's own reading of the URDF inertias, before the overwrite, is Pinocchio's
+    assert plant.urdf_inertia_rel_diff <= MODEL_TOL
+
+
+def test_armature_and_gravity_reach_mujoco(paper_robot):
+    # paper_2dof: rotor inertia 5 kg·m² per joint (SRDF), g = 9.8 m/s²; M(0) and g(0) by hand,
+    # eqs. (34)-(36) with m1 = 0.5, m2 = 1.5 kg, r1 = r2 = 1 m, J = 5 kg·m²
+    plant = build_mujoco_plant(paper_robot, paper_robot.model)
+    M = plant.mass_matrix(np.zeros(2))
+    m1, m2, J = 0.5, 1.5, 5.0
+    M_ref = np.array([[(m1 + m2) + m2 * (1 + 2) + J, m2 * (1 + 1)], [m2 * (1 + 1), m2 + J]])
+    np.testing.assert_allclose(M, M_ref, rtol=1e-11)
+    g = plant.bias(np.zeros(2), np.zeros(2))
+    # joint angles upwards from +x, axis -y: g(0) = ((m1 + m2)·1 + m2·1, m2·1)·9.8, positive
+    np.testing.assert_allclose(g, [((m1 + m2) + m2) * 9.8, m2 * 9.8], rtol=1e-11)
+
+
+def test_locked_joint_away_from_zero_is_welded_where_pinocchio_locks_it():
+    # panda_joint4's range [-3.07, -0.07] excludes 0: it is locked at -0.0698 rad
+    robot = load_robot("panda", lock_joints=("panda_joint4", "panda_finger_joint1", "panda_finger_joint2"))
+    assert robot.locked_values[0] != 0.0
+    pair = make_model_pair(robot, uncertainty=0.2, seed=0)
+    plant = build_mujoco_plant(robot, pair.true)
+    d = model_differences(plant, pair.true, robot.lower, robot.upper, states=10)
+    assert d["mass_matrix_rel_diff"] <= MODEL_TOL and d["bias_rel_diff"] <= MODEL_TOL
+
+
+def test_branched_tree_joint_order_is_mapped_by_name():
+    # baxter: head and two arms; MuJoCo orders the joints of its tree unlike Pinocchio
+    robot = load_robot(_erd_share_dir() / "robots/baxter_description/urdf/baxter.urdf")
+    pair = make_model_pair(robot, uncertainty=0.2, seed=0)
+    plant = build_mujoco_plant(robot, pair.true)
+    assert [plant.model.joint(int(j)).name for j in plant._idx] == list(robot.joint_names)
+    d = model_differences(plant, pair.true, robot.lower, robot.upper, states=5)
+    assert d["mass_matrix_rel_diff"] <= MODEL_TOL and d["bias_rel_diff"] <= MODEL_TOL
+
+
+def _cfg(**over):
+    data = {
+        "name": "xcheck",
+        "robots": ["paper_2dof", "panda"],
+        "duration": 0.5,
+        "t_ss": 0.1,
+        "model": {"uncertainty": 0.2, "seed": 0},
+        "bounds": {"samples": 500},
+        "trajectory": {"kind": "sinusoid"},
+        "saturation": "auto",
+        "runs": [
+            {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1,
+             "params": {"lam": 100.0, "Tc": 1.8, "bandwidth": 800.0, "robust": "unit", "uncertainty": 0.2}},
+            {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 100.0, "kd": 20.0}},
+        ],
+    }  # fmt: skip
+    data.update(over)
+    return config_from_dict(data, name="xcheck")
+
+
+def test_closed_loops_agree_on_the_paper_arm_and_panda():
+    # no disturbance: both plants see the same held torque, the runs differ by rounding only
+    res = crosscheck(_cfg(), states=5, tolerances=Tolerances(q_abs=1e-10))
+    assert [r["label"] for r in res["runs"]] == [
+        "paper_2dof-rptc_acc", "panda-rptc_acc", "paper_2dof-ctc", "panda-ctc"
+    ]  # fmt: skip
+    for r in res["runs"]:
+        assert r["judged"], r
+        assert r["max_abs_q_diff"] <= 1e-10 and r["max_abs_v_diff"] <= 1e-8, r
+    assert res["ok"]
+
+
+def test_a_smooth_disturbance_is_held_as_the_rk4_stages_mean(paper_robot):
+    # d(t) at 5 Hz: the MuJoCo plant holds Simpson's mean of the three RK4 stage values over a
+    # step. Holding d(t) instead separates the runs by ≈ 4e-6 rad, 1e-4 rad/s; holding the
+    # midpoint value d(t + h/2) by ≈ 3e-8 rad, 3e-7 rad/s; Simpson's mean by ≈ 3e-8, 8e-8.
+    cfg = _cfg(
+        robots=["paper_2dof"], duration=1.0,
+        disturbance={"kind": "sinusoids", "amplitude": [2.0], "frequency": [5.0], "phase": [0.0]},
+        runs=[{"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 100.0, "kd": 20.0}}],
+    )  # fmt: skip
+    (run,) = crosscheck(cfg, states=2)["runs"]
+    assert run["max_abs_q_diff"] <= 1e-7 and run["max_abs_v_diff"] <= 2e-7
+
+
+class _Push(Controller):
+    """A constant huge torque: the state leaves STATE_LIMIT within a few samples."""
+
+    name = "push"
+    Params = Params
+
+    def __init__(self, context):
+        super().__init__(context, Params())
+
+    def compute_torque(self, t, q, v, ref):
+        return np.full(self.n, 1e9)
+
+
+def test_divergence_and_saturation_are_handled_as_in_simulate(paper_robot):
+    pair = make_model_pair(paper_robot, nominal_scale=0.8)
+    plant = build_mujoco_plant(paper_robot, pair.true)
+    traj = PaperExp()
+    ctx = ControllerContext(nominal=pair.nominal)
+    kw = dict(q0=np.array([-2.0, 2.5]), duration=0.1, dt=1e-3)
+    a = simulate(pair.true, _Push(ctx), traj, **kw)
+    b = simulate_mujoco(plant, _Push(ctx), traj, **kw)
+    assert a.diverged and b.diverged
+    assert b.meta["t_fail"] == a.meta["t_fail"] and len(b.t) == len(a.t) and b.meta["steps"] == a.meta["steps"]
+    np.testing.assert_allclose(b.q, a.q, rtol=1e-12)
+    # saturated at 50 N·m: the clipped torque and the flags are logged as simulate logs them
+    lim = np.array([50.0, 50.0])
+    a = simulate(pair.true, _Push(ctx), traj, effort_limit=lim, **kw)
+    b = simulate_mujoco(plant, _Push(ctx), traj, effort_limit=lim, **kw)
+    assert not a.diverged and not b.diverged
+    np.testing.assert_array_equal(b.u, a.u)
+    np.testing.assert_array_equal(b.saturated, a.saturated)
+    assert np.abs(b.q - a.q).max() <= 1e-12
+
+
+def _cli(*args, prelude=""):
+    code = f"import sys\n{prelude}\nfrom rptc_pin.cli import main\nsys.exit(main({list(args)!r}))"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+
+
+def test_missing_mujoco_is_one_line():
+    p = _cli("crosscheck", "paper_2dof", "--duration", "0.01", prelude="sys.modules['mujoco'] = None")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pip install 'rptc-pin[mujoco]'" in lines[0], p.stderr
+
+
+def test_a_urdf_mujoco_cannot_compile_is_one_line(tmp_path):
+    # a child link named "world": Pinocchio takes it, MuJoCo cannot (its world body has no joint)
+    text = (REPO / "urdf" / "paper_2dof.urdf").read_text().replace('"link2"', '"world"')
+    urdf = tmp_path / "world_child.urdf"
+    urdf.write_text(text)
+    robot = load_robot(urdf)
+    with pytest.raises(EngineError, match=r"^robot 'world_child': MuJoCo cannot compile the URDF: .*world body"):
+        build_mujoco_plant(robot, robot.model)
+    p = _cli("crosscheck", str(urdf), "--duration", "0.01", "--states", "1")
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines()[-1].startswith("rptc-pin: error: robot 'world_child': MuJoCo cannot")
+    assert "Traceback" not in p.stderr
+
+
+def test_cli_json_and_exit_code_on_an_exceeded_tolerance():
+    p = _cli("crosscheck", "paper_2dof", "--duration", "0.05", "--states", "3", "--json")
+    assert p.returncode == 0, p.stderr
+    import json
+
+    res = json.loads(p.stdout)
+    assert {"mass_matrix_rel_diff", "bias_rel_diff", "runs"} <= set(res)
+    for r in res["runs"]:
+        assert {"label", "max_abs_q_diff", "max_abs_v_diff", "us_per_step_pinocchio", "us_per_step_mujoco"} <= set(r)
+    # the models agree to ≈ 1e-16, not to 1e-30: a stated tolerance exceeded is exit 1
+    p = _cli("crosscheck", "paper_2dof", "--duration", "0.05", "--states", "3", "--model-tol", "1e-30")
+    assert p.returncode == 1
+    assert "TOLERANCE EXCEEDED" in p.stdout
