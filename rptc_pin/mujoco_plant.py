@@ -145,20 +145,56 @@ class MujocoPlant:
     def __init__(
         self, mujoco: Any, model: Any, joint_names: tuple[str, ...], index: np.ndarray, urdf_inertia_rel_diff: float
     ):
-        self._mj = mujoco
-        self._idx = index  # (n,) MuJoCo qpos/dof address of each joint, in Pinocchio's order
         self.model = model
-        self.data = mujoco.MjData(model)
         self.joint_names = joint_names
         self.urdf_inertia_rel_diff = urdf_inertia_rel_diff
-        self._bad = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                      mujoco.mjtWarning.mjWARN_BADQACC)]
-        self._M = np.zeros((model.nv, model.nv))
+        self._index = np.asarray(index, dtype=np.intp)
+        self._attach(mujoco)
+
+    def _attach(self, mujoco: Any) -> None:
+        """Data, buffers and index views of the model (again after unpickling)."""
+        self._mj = mujoco
+        self.data = mujoco.MjData(self.model)
+        n = self.model.nv
+        identity = np.array_equal(self._index, np.arange(n))
+        # (n,) MuJoCo qpos/dof address of each joint in Pinocchio's order; a slice when they coincide
+        self._idx = slice(None) if identity else self._index
+        self._qpos, self._qvel, self._qfrc = self.data.qpos, self.data.qvel, self.data.qfrc_applied
+        self._h = None
+        # without MuJoCo's auto-reset switched off, a bad state is reset to qpos0 with a warning: count them
+        off = mujoco.mjtDisableBit
+        self._bad = (
+            []
+            if hasattr(off, "mjDSBL_AUTORESET")
+            else [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                   mujoco.mjtWarning.mjWARN_BADQACC)]
+        )  # fmt: skip
+        self._M = np.zeros((n, n))
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "model": self.model,
+            "joint_names": self.joint_names,
+            "index": self._index,
+            "urdf_inertia_rel_diff": self.urdf_inertia_rel_diff,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.model = state["model"]
+        self.joint_names = state["joint_names"]
+        self.urdf_inertia_rel_diff = state["urdf_inertia_rel_diff"]
+        self._index = state["index"]
+        self._attach(import_mujoco())
 
     @property
     def n(self) -> int:
         """Degrees of freedom."""
         return int(self.model.nv)
+
+    @property
+    def index(self) -> np.ndarray:
+        """MuJoCo's qpos/dof address of each joint, in Pinocchio's order, (n,) int."""
+        return self._index.copy()
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """Advance one sample from (q, q̇) under held torques: ``len(tau)`` RK4 steps of length h.
@@ -170,19 +206,21 @@ class MujocoPlant:
 
         Returns:
             (q, q̇) at the end of the sample, new (n,) arrays, and False when MuJoCo reported a
-            non-finite or huge position, velocity or acceleration on the way.
+            bad position, velocity or acceleration on the way (and reset its state). Where MuJoCo's
+            auto-reset can be switched off (it is), a bad value stays in the state instead.
         """
-        mj, m, d = self._mj, self.model, self.data
-        m.opt.timestep = h
-        idx = self._idx
-        d.qpos[idx] = q
-        d.qvel[idx] = v
+        mj, m, d, idx = self._mj, self.model, self.data, self._idx
+        if h != self._h:
+            m.opt.timestep = self._h = h
+        qpos, qvel, qfrc = self._qpos, self._qvel, self._qfrc
+        qpos[idx] = q
+        qvel[idx] = v
         before = [d.warning[w].number for w in self._bad]
         for row in tau:
-            d.qfrc_applied[idx] = row
+            qfrc[idx] = row
             mj.mj_step(m, d)
         ok = [d.warning[w].number for w in self._bad] == before
-        return d.qpos[idx], d.qvel[idx], ok
+        return qpos[idx].copy(), qvel[idx].copy(), ok
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
@@ -194,7 +232,7 @@ class MujocoPlant:
             mj.mj_fullM(m, self._M, d.qM)
         else:  # mujoco 4: mj_fullM(m, d, dst)
             mj.mj_fullM(m, d, self._M)
-        return self._M[np.ix_(self._idx, self._idx)]
+        return self._M[np.ix_(self._index, self._index)]
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q̇)q̇ + g(q), (n,) [N·m] (MuJoCo's ``qfrc_bias``)."""
@@ -202,7 +240,7 @@ class MujocoPlant:
         d.qpos[self._idx] = q
         d.qvel[self._idx] = v
         mj.mj_forward(m, d)
-        return d.qfrc_bias[self._idx]
+        return d.qfrc_bias[self._idx].copy()
 
 
 def _spatial(mass: float, com: np.ndarray, rot: np.ndarray, moments: np.ndarray) -> np.ndarray:
@@ -307,7 +345,7 @@ def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: R
         d.qpos[plant._idx] = q
         mj.mj_kinematics(m, d)
         for i, name in enumerate(plant.joint_names):
-            j = plant._idx[i]  # one DOF per joint: MuJoCo's joint id is its qpos address
+            j = plant._index[i]  # one DOF per joint: MuJoCo's joint id is its qpos address
             J = pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD)[:, model.joints[i + 1].idx_v]
             slide = np.linalg.norm(J[3:]) < 0.5
             axis = J[:3] if slide else J[3:]  # prismatic: linear part; revolute: angular part

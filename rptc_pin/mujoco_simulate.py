@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -52,18 +53,34 @@ def simulate_mujoco(
     substeps: int = 1,
     disturbance: Disturbance | None = None,
     effort_limit: np.ndarray | None = None,
-    meta: dict[str, Any] | None = None,
+    meta: dict[str, Any] | Sequence[dict[str, Any]] | None = None,
     log_internals: bool = True,
-) -> SimLog:
-    """Run one closed loop on the MuJoCo plant; the arguments are those of :func:`rptc_pin.simulate`.
+) -> SimLog | list[SimLog]:
+    """Run closed loops on the MuJoCo plant; the arguments are those of :func:`rptc_pin.simulate`.
+
+    ``q0`` (n,) runs one loop and returns its log; ``q0`` (B, n) runs B loops one after the other
+    (``v0`` then (B, n) or None, ``meta`` one dict or B of them) and returns B logs. The controller
+    is reset before each run.
 
     Returns:
-        The :class:`~rptc_pin.log.SimLog`; ``meta["engine"]`` is ``"mujoco"`` and
-        ``meta["plant_wall_s"]`` the time spent inside the plant [s].
+        The :class:`~rptc_pin.log.SimLog` (or the list of them); ``meta["engine"]`` is
+        ``"mujoco"`` and ``meta["plant_wall_s"]`` the time spent inside the plant [s].
 
     Raises:
         SimulationError: inconsistent set-up (shapes, dt, duration, substeps).
     """
+    if np.ndim(q0) == 2:
+        B = len(q0)
+        metas = [meta] * B if meta is None or isinstance(meta, dict) else list(meta)
+        v0s = [None] * B if v0 is None else list(np.asarray(v0, dtype=float).reshape(B, -1))
+        if len(metas) != B:
+            raise SimulationError(f"{B} initial states but {len(metas)} meta entries")
+        kw = dict(duration=duration, dt=dt, substeps=substeps, disturbance=disturbance,
+                  effort_limit=effort_limit, log_internals=log_internals)  # fmt: skip
+        return [
+            simulate_mujoco(plant, controller, trajectory, q0=q0[b], v0=v0s[b], meta=metas[b], **kw)
+            for b in range(B)
+        ]
     n = plant.n
     q = np.array(q0, dtype=float).reshape(-1)
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float).reshape(-1)

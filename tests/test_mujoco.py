@@ -7,6 +7,7 @@ two engines share only the URDF and the perturbed inertial parameters.
 from __future__ import annotations
 
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -73,7 +74,7 @@ def test_branched_tree_joint_order_is_mapped_by_name():
     robot = load_robot(_erd_share_dir() / "robots/baxter_description/urdf/baxter.urdf")
     pair = make_model_pair(robot, uncertainty=0.2, seed=0)
     plant = build_mujoco_plant(robot, pair.true)
-    assert [plant.model.joint(int(j)).name for j in plant._idx] == list(robot.joint_names)
+    assert [plant.model.joint(int(j)).name for j in plant.index] == list(robot.joint_names)
     d = model_differences(plant, pair.true, robot.lower, robot.upper, states=5)
     assert d["mass_matrix_rel_diff"] <= MODEL_TOL and d["bias_rel_diff"] <= MODEL_TOL
 
@@ -155,6 +156,15 @@ def test_divergence_and_saturation_are_handled_as_in_simulate(paper_robot):
     np.testing.assert_array_equal(b.u, a.u)
     np.testing.assert_array_equal(b.saturated, a.saturated)
     assert np.abs(b.q - a.q).max() <= 1e-12
+    # a batch of initial states: one log each, the same as run one by one (and picklable, for pools)
+    plant = pickle.loads(pickle.dumps(plant))
+    q0s = np.array([[-2.0, 2.5], [0.5, -0.5]])
+    logs = simulate_mujoco(plant, _Push(ctx), traj, q0=q0s, duration=0.1, dt=1e-3, effort_limit=lim,
+                           meta=[{"label": "a"}, {"label": "b"}])  # fmt: skip
+    assert [lg.label for lg in logs] == ["a", "b"]
+    np.testing.assert_array_equal(logs[0].q, b.q)
+    one = simulate_mujoco(plant, _Push(ctx), traj, q0=q0s[1], duration=0.1, dt=1e-3, effort_limit=lim)
+    np.testing.assert_array_equal(logs[1].q, one.q)
 
 
 def _cli(*args, prelude=""):
