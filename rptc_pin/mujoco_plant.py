@@ -36,7 +36,7 @@ import pinocchio as pin
 from .errors import EngineError
 from .robot import Robot
 
-__all__ = ["MujocoPlant", "build_mujoco_plant", "import_mujoco", "model_differences"]
+__all__ = ["MujocoPlant", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
 
 #: Largest world-frame difference [m, rad] of joint anchors and axes between the two engines'
 #: kinematic trees accepted when the plant is built (both read the same URDF in double precision).
@@ -222,6 +222,21 @@ class MujocoPlant:
         ok = [d.warning[w].number for w in self._bad] == before
         return qpos[idx].copy(), qvel[idx].copy(), ok
 
+    def advance(
+        self, q: np.ndarray, v: np.ndarray, stage_tau: np.ndarray, h: float
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Advance one sample given the torque at every RK4 stage time, as the Pinocchio plant is.
+
+        Args:
+            q, v: state at the start of the sample, (n,) [rad], (n,) [rad/s].
+            stage_tau: u + d at the stage times t_k + i·h/2, i = 0 … 2·substeps, (2·substeps + 1, n) [N·m].
+            h: RK4 step [s] (dt / substeps).
+
+        MuJoCo's RK4 holds one force over a step: it holds Simpson's mean of the step's three stage
+        values, (τ(t) + 4 τ(t + h/2) + τ(t + h))/6 (``docs/engines.md``). Returns as :meth:`step`.
+        """
+        return self.step(q, v, simpson_hold(stage_tau), h)
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
         mj, m, d = self._mj, self.model, self.data
@@ -241,6 +256,19 @@ class MujocoPlant:
         d.qvel[self._idx] = v
         mj.mj_forward(m, d)
         return d.qfrc_bias[self._idx].copy()
+
+
+def simpson_hold(stage_values: np.ndarray) -> np.ndarray:
+    """The value held over each RK4 step: Simpson's mean of its stage values.
+
+    Args:
+        stage_values: values at the stage times t + i·h/2, i = 0 … 2·m, (2·m + 1, n).
+
+    Returns:
+        (v(t) + 4 v(t + h/2) + v(t + h))/6 for each of the m steps, (m, n).
+    """
+    x = np.asarray(stage_values, dtype=float)
+    return (x[0:-1:2] + 4.0 * x[1::2] + x[2::2]) / 6.0
 
 
 def _spatial(mass: float, com: np.ndarray, rot: np.ndarray, moments: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ from .controllers.base import Controller, Reference
 from .disturbances import Disturbance, NoDisturbance
 from .errors import DivergenceError, SimulationError
 from .log import SimLog
-from .mujoco_plant import MujocoPlant
+from .mujoco_plant import MujocoPlant, simpson_hold
 from .trajectories import Trajectory
 
 __all__ = ["STATE_LIMIT", "simulate_mujoco"]
@@ -108,7 +108,7 @@ def simulate_mujoco(
     # held over RK4 step j: the Simpson mean (d(t) + 4 d(t + h/2) + d(t + h))/6 that step's RK4 applies
     if has_d:
         Ds = disturbance.evaluate(np.arange(2 * substeps * steps + 1) * (0.5 * h), n)
-        D = (Ds[0:-1:2] + 4.0 * Ds[1::2] + Ds[2::2]) / 6.0  # (substeps·steps, n)
+        D = simpson_hold(Ds)  # (substeps·steps, n)
         D_log = Ds[:: 2 * substeps]  # d at the sample times, (T, n)
     else:
         D = D_log = np.zeros((T, n))

@@ -124,6 +124,19 @@ def test_a_smooth_disturbance_is_held_as_the_rk4_stages_mean(paper_robot):
     assert run["max_abs_q_diff"] <= 1e-7 and run["max_abs_v_diff"] <= 2e-7
 
 
+def test_advance_holds_the_rk4_stages_mean(paper_robot, rng):
+    # advance() takes the stage torques the Pinocchio plant takes: (2·substeps + 1, n)
+    plant = build_mujoco_plant(paper_robot, paper_robot.model)
+    q, v = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)
+    stage_tau = rng.uniform(-5, 5, (5, 2))  # two RK4 steps
+    held = np.array([(stage_tau[0] + 4 * stage_tau[1] + stage_tau[2]) / 6,
+                     (stage_tau[2] + 4 * stage_tau[3] + stage_tau[4]) / 6])  # fmt: skip
+    a = plant.advance(q, v, stage_tau, 5e-4)
+    b = plant.step(q, v, held, 5e-4)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
 class _Push(Controller):
     """A constant huge torque: the state leaves STATE_LIMIT within a few samples."""
 
