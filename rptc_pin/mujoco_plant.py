@@ -27,16 +27,18 @@ The plant is stepped with MuJoCo's own RK4 (``mj_step`` with ``integrator = RK4`
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from .disturbances import Disturbance, NoDisturbance
 from .errors import EngineError
 from .robot import Robot
 
-__all__ = ["MujocoPlant", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
+__all__ = ["MujocoPlant", "MujocoRun", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
 
 #: Largest world-frame difference [m, rad] of joint anchors and axes between the two engines'
 #: kinematic trees accepted when the plant is built (both read the same URDF in double precision).
@@ -237,6 +239,21 @@ class MujocoPlant:
         """
         return self.step(q, v, simpson_hold(stage_tau), h)
 
+    def describe(self) -> dict[str, Any]:
+        """What a log's meta records about the plant."""
+        return {"engine": "mujoco", "integrator": "rk4", "mujoco": str(self._mj.__version__)}
+
+    def start(
+        self, q0: np.ndarray, v0: np.ndarray, *, dt: float, substeps: int, steps: int, disturbance: Disturbance,
+        X: np.ndarray, rows: np.ndarray, amax: np.ndarray, state_limit: float, num_threads: int = 1,
+    ) -> MujocoRun:
+        """Start B states (q0, v0: (B, n)) for ``steps`` samples of ``dt`` [s], ``substeps`` RK4
+        steps each, under the external torque ``disturbance``: the plant seam of the one-loop
+        simulator (``rptc_pin._integrate``). The run logs [q | q̇] into ``X`` ((B, T, 2n)) at the log
+        rows ``rows`` and max(|q|, |q̇|) into ``amax`` ((B,)); the B states are stepped one after the
+        other (``num_threads`` is not used)."""
+        return MujocoRun(self, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit)
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
         mj, m, d = self._mj, self.model, self.data
@@ -256,6 +273,59 @@ class MujocoPlant:
         d.qvel[self._idx] = v
         mj.mj_forward(m, d)
         return d.qfrc_bias[self._idx].copy()
+
+
+class MujocoRun:
+    """B states of a :class:`MujocoPlant` being simulated (made by :meth:`MujocoPlant.start`).
+
+    Attributes:
+        q, v: (B, n) current states [rad], [rad/s]; rows 0 … m−1 are the running states.
+        torque: (B, n) [N·m], the held torque of running row i, written by the simulator's hold.
+        d: the external torque at the sample times, (steps + 1, n) [N·m], for the log.
+    """
+
+    def __init__(self, plant, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit):
+        B, n = np.shape(q0)
+        self.plant, self.n = plant, n
+        self.q = np.array(q0, dtype=np.float64, order="C")
+        self.v = np.array(v0, dtype=np.float64, order="C")
+        self.torque = np.zeros((B, n))
+        self.h, self.substeps = dt / substeps, int(substeps)
+        self.X, self.rows, self.amax, self.limit = X, rows, amax, float(state_limit)
+        if isinstance(disturbance, NoDisturbance):
+            self.D = None
+            self.d = np.zeros((steps + 1, n))
+        else:  # d at every RK4 stage time t_k + i·h/2; held over each RK4 step: the stages' Simpson mean
+            Ds = disturbance.evaluate(np.arange(2 * self.substeps * steps + 1) * (0.5 * self.h), n)
+            self.D = simpson_hold(Ds)  # (substeps·steps, n) [N·m]
+            self.d = Ds[:: 2 * self.substeps]
+
+    def stepper(self, m: int):
+        """``advance(k) -> beyond`` for the m running rows: each state from t_k to t_k+1 under its
+        held torque, logged into ``X[rows[i], k + 1]``, max(|q|, |q̇|) into ``amax[i]`` (NaN when
+        MuJoCo reported a bad state); returns how many rows are beyond the state limit."""
+        plant, Q, V, U, D, X, rows, amax = self.plant, self.q, self.v, self.torque, self.D, self.X, self.rows, self.amax
+        h, s, n, limit = self.h, self.substeps, self.n, self.limit
+
+        def advance(k: int) -> int:
+            beyond = 0
+            for i in range(m):
+                held = U[i] + D[k * s : (k + 1) * s] if D is not None else np.broadcast_to(U[i], (s, n))
+                q, v, ok = plant.step(Q[i], V[i], held, h)
+                Q[i], V[i] = q, v
+                X[rows[i], k + 1, :n], X[rows[i], k + 1, n:] = q, v
+                top = float(np.abs(np.concatenate((q, v))).max()) if ok else math.nan  # NaN if any is NaN
+                amax[i] = top
+                if not top <= limit:
+                    beyond += 1
+            return beyond
+
+        return advance
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep the running rows ``keep`` (ascending), moved up to rows 0 … len(keep) − 1."""
+        mk = len(keep)
+        self.q[:mk], self.v[:mk], self.torque[:mk] = self.q[keep], self.v[keep], self.torque[keep]
 
 
 def simpson_hold(stage_values: np.ndarray) -> np.ndarray:

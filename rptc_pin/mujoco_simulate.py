@@ -157,7 +157,7 @@ def simulate_mujoco(
             s0 = time.perf_counter()
             q, v, ok = plant.step(q, v, tau, h)
             plant_wall += time.perf_counter() - s0
-            amax = max(float(np.abs(q).max()), float(np.abs(v).max()))
+            amax = float(np.abs(np.concatenate((q, v))).max())  # NaN if any is NaN
             if not ok or not amax <= STATE_LIMIT:  # catches NaN too
                 fail_t = float(t[k + 1])
                 if not ok:
