@@ -230,7 +230,7 @@ def _add_crosscheck_parser(sub) -> None:
     sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
     sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
     sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
-                    help="largest relative difference of M(q) and C q̇ + g (default 1e-9)")
+                    help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)")
     sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
                     help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")

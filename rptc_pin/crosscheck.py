@@ -38,7 +38,8 @@ class Tolerances:
     """What the cross-check accepts.
 
     Attributes:
-        model_rel: largest relative difference of M(q) and of C q̇ + g between the engines.
+        model_rel: largest relative difference of M(q) and of C q̇ + g between the engines, and
+            of the two engines' readings of the URDF inertias.
         q_abs: largest |q_pin − q_mujoco| over a run [rad].
     """
 
@@ -138,7 +139,8 @@ def crosscheck(
                 }
             )
     model_ok = all(
-        r["mass_matrix_rel_diff"] <= tol.model_rel and r["bias_rel_diff"] <= tol.model_rel for r in robots
+        max(r["mass_matrix_rel_diff"], r["bias_rel_diff"], r["urdf_inertia_rel_diff"]) <= tol.model_rel
+        for r in robots
     )
     return {
         "config": cfg.name,
