@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 mujoco = pytest.importorskip("mujoco")
@@ -21,7 +22,7 @@ from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.controllers.base import Controller, ControllerContext, Params  # noqa: E402
 from rptc_pin.crosscheck import Tolerances, crosscheck  # noqa: E402
 from rptc_pin.errors import EngineError  # noqa: E402
-from rptc_pin.model_pair import make_model_pair  # noqa: E402
+from rptc_pin.model_pair import make_model_pair, scale_model  # noqa: E402
 from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa: E402
 from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
 from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
@@ -57,6 +58,18 @@ def test_armature_and_gravity_reach_mujoco(paper_robot):
     g = plant.bias(np.zeros(2), np.zeros(2))
     # joint angles upwards from +x, axis -y: g(0) = ((m1 + m2)·1 + m2·1, m2·1)·9.8, positive
     np.testing.assert_allclose(g, [((m1 + m2) + m2) * 9.8, m2 * 9.8], rtol=1e-11)
+
+
+def test_a_wrong_model_is_caught(paper_robot):
+    # the check can fail: 1 % more armature on one side shows in M, a moved joint is refused
+    plant = build_mujoco_plant(paper_robot, paper_robot.model)
+    heavier = scale_model(paper_robot.model, 1.0, armature_factor=1.01)
+    d = model_differences(plant, heavier, paper_robot.lower, paper_robot.upper, states=5)
+    assert d["mass_matrix_rel_diff"] >= 1e-3 and d["bias_rel_diff"] <= MODEL_TOL
+    moved = pin.Model(paper_robot.model)
+    moved.jointPlacements[2] = pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.01]))  # URDF: (1, 0, 0)
+    with pytest.raises(EngineError, match=r"^robot 'paper_2dof': joint 'joint2' sits differently"):
+        build_mujoco_plant(paper_robot, moved)
 
 
 def test_locked_joint_away_from_zero_is_welded_where_pinocchio_locks_it():
