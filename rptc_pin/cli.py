@@ -225,7 +225,11 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _add_crosscheck_parser(sub) -> None:
-    sp = sub.add_parser("crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops")
+    sp = sub.add_parser(
+        "crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops",
+        description="Model check (M(q), C q̇ + g at random states) and closed-loop check (every run on both "
+        "engines). Exit 0 within the tolerances, 1 when one is exceeded, 2 on an error. See docs/engines.md.",
+    )  # fmt: skip
     sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
     sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
     sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")

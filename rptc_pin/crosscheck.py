@@ -20,11 +20,13 @@ the others are reported as sensitive, not as failures.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
 
 from .config import Config
+from .errors import ConfigError
 from .log import SimLog
 
 __all__ = ["PROBE", "Tolerances", "crosscheck", "format_table"]
@@ -76,14 +78,20 @@ def crosscheck(
         ``max_abs_v_diff``, ``sensitivity``, costs per step), ``ok``.
 
     Raises:
+        ConfigError: ``states`` < 1 or a tolerance that is not finite and > 0.
         EngineError: MuJoCo is not installed or cannot build a robot's plant.
     """
     from .mujoco_plant import build_mujoco_plant, import_mujoco, model_differences
     from .mujoco_simulate import simulate_mujoco
     from .runner import build_controller, build_scenario, initial_state, run_one, simulation_settings
 
-    import_mujoco()
     tol = tolerances or Tolerances()
+    if isinstance(states, bool) or int(states) != states or states < 1:
+        raise ConfigError(f"crosscheck: states must be an integer ≥ 1, got {states}")
+    for name, value in dataclasses.asdict(tol).items():
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"crosscheck: tolerance {name} must be finite and > 0, got {value}")
+    import_mujoco()
     echo = echo or (lambda s: None)
     multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
     robots: list[dict[str, Any]] = []

@@ -233,3 +233,5 @@ def test_cli_json_and_exit_code_on_an_exceeded_tolerance():
     p = _cli("crosscheck", "paper_2dof", "--duration", "0.05", "--states", "3", "--model-tol", "1e-30")
     assert p.returncode == 1
     assert "TOLERANCE EXCEEDED" in p.stdout
+    p = _cli("crosscheck", "paper_2dof", "--states", "0")
+    assert p.returncode == 2 and p.stderr.strip() == "rptc-pin: error: crosscheck: states must be an integer ≥ 1, got 0"
