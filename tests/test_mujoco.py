@@ -6,6 +6,7 @@ two engines share only the URDF and the perturbed inertial parameters.
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import subprocess
@@ -18,7 +19,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from rptc_pin.cli import main  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
+from rptc_pin.controllers import make_controller  # noqa: E402
 from rptc_pin.controllers.base import Controller, ControllerContext, Params  # noqa: E402
 from rptc_pin.crosscheck import Tolerances, crosscheck  # noqa: E402
 from rptc_pin.errors import EngineError  # noqa: E402
@@ -27,7 +30,7 @@ from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa:
 from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
 from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
 from rptc_pin.simulate import simulate  # noqa: E402
-from rptc_pin.trajectories import PaperExp  # noqa: E402
+from rptc_pin.trajectories import PaperExp, make_trajectory  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -112,16 +115,29 @@ def _cfg(**over):
     return config_from_dict(data, name="xcheck")
 
 
-def test_closed_loops_agree_on_the_paper_arm_and_panda():
+def test_closed_loops_agree_on_the_paper_arm():
     # no disturbance: both plants see the same held torque, the runs differ by rounding only
-    res = crosscheck(_cfg(), states=5, tolerances=Tolerances(q_abs=1e-10))
-    assert [r["label"] for r in res["runs"]] == [
-        "paper_2dof-rptc_acc", "panda-rptc_acc", "paper_2dof-ctc", "panda-ctc"
-    ]  # fmt: skip
+    res = crosscheck(_cfg(robots=["paper_2dof"]), states=5, tolerances=Tolerances(q_abs=1e-10))
+    assert [r["label"] for r in res["runs"]] == ["rptc_acc", "ctc"]
     for r in res["runs"]:
         assert r["judged"], r
         assert r["max_abs_q_diff"] <= 1e-10 and r["max_abs_v_diff"] <= 1e-8, r
     assert res["ok"]
+
+
+@pytest.mark.parametrize("law", ["rptc_acc", "ctc"])
+def test_closed_loops_agree_on_panda(panda_robot, law):
+    pair = make_model_pair(panda_robot, uncertainty=0.2, seed=0)
+    plant = build_mujoco_plant(panda_robot, pair.true)
+    traj = make_trajectory({"kind": "sinusoid"}, panda_robot.lower, panda_robot.upper)
+    ctx = ControllerContext(nominal=pair.nominal, effort_limit=panda_robot.effort_limit)
+    params = {"rptc_acc": {"lam": 100.0, "samples": 200}, "ctc": {"kp": 400.0, "kd": 40.0}}[law]
+    q0 = traj.evaluate(np.zeros(1))[0][0] + 0.1
+    kw = dict(q0=q0, duration=0.5, dt=1e-3, effort_limit=np.array(panda_robot.effort_limit))
+    a = simulate(pair.true, make_controller(law, ctx, params), traj, **kw)
+    b = simulate_mujoco(plant, make_controller(law, ctx, params), traj, **kw)
+    assert not a.diverged and not b.diverged and len(a.t) == len(b.t) == 501
+    assert np.abs(a.q - b.q).max() <= 1e-10 and np.abs(a.v - b.v).max() <= 1e-8
 
 
 def test_a_smooth_disturbance_is_held_as_the_rk4_stages_mean(paper_robot):
@@ -206,7 +222,7 @@ def test_missing_mujoco_is_one_line():
     assert len(lines) == 1 and "pip install 'rptc-pin[mujoco]'" in lines[0], p.stderr
 
 
-def test_a_urdf_mujoco_cannot_compile_is_one_line(tmp_path):
+def test_a_urdf_mujoco_cannot_compile_is_one_line(tmp_path, capsys):
     # a child link named "world": Pinocchio takes it, MuJoCo cannot (its world body has no joint)
     text = (REPO / "urdf" / "paper_2dof.urdf").read_text().replace('"link2"', '"world"')
     urdf = tmp_path / "world_child.urdf"
@@ -214,24 +230,26 @@ def test_a_urdf_mujoco_cannot_compile_is_one_line(tmp_path):
     robot = load_robot(urdf)
     with pytest.raises(EngineError, match=r"^robot 'world_child': MuJoCo cannot compile the URDF: .*world body"):
         build_mujoco_plant(robot, robot.model)
-    p = _cli("crosscheck", str(urdf), "--duration", "0.01", "--states", "1")
-    assert p.returncode == 2
-    assert p.stderr.strip().splitlines()[-1].startswith("rptc-pin: error: robot 'world_child': MuJoCo cannot")
-    assert "Traceback" not in p.stderr
+    capsys.readouterr()
+    assert main(["crosscheck", str(urdf), "--duration", "0.01", "--states", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("rptc-pin: error: robot 'world_child': MuJoCo cannot compile the URDF: ")
+    assert not any("Traceback" in line for line in err)
 
 
-def test_cli_json_and_exit_code_on_an_exceeded_tolerance():
-    p = _cli("crosscheck", "paper_2dof", "--duration", "0.05", "--states", "3", "--json")
-    assert p.returncode == 0, p.stderr
-    import json
-
-    res = json.loads(p.stdout)
+def test_cli_json_and_exit_code_on_an_exceeded_tolerance(tmp_path, capsys):
+    toml = tmp_path / "x.toml"
+    toml.write_text(
+        'name = "x"\nrobot = "paper_2dof"\nduration = 0.05\nt_ss = 0.01\n[bounds]\nsamples = 200\n'
+        '[[runs]]\nlabel = "ctc"\ncontroller = "ctc"\nq0_offset = 0.1\n'
+    )
+    assert main(["crosscheck", str(toml), "--states", "3", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
     assert {"mass_matrix_rel_diff", "bias_rel_diff", "runs"} <= set(res)
-    for r in res["runs"]:
-        assert {"label", "max_abs_q_diff", "max_abs_v_diff", "us_per_step_pinocchio", "us_per_step_mujoco"} <= set(r)
+    (run,) = res["runs"]
+    assert {"label", "max_abs_q_diff", "max_abs_v_diff", "us_per_step_pinocchio", "us_per_step_mujoco"} <= set(run)
     # the models agree to ≈ 1e-16, not to 1e-30: a stated tolerance exceeded is exit 1
-    p = _cli("crosscheck", "paper_2dof", "--duration", "0.05", "--states", "3", "--model-tol", "1e-30")
-    assert p.returncode == 1
-    assert "TOLERANCE EXCEEDED" in p.stdout
-    p = _cli("crosscheck", "paper_2dof", "--states", "0")
-    assert p.returncode == 2 and p.stderr.strip() == "rptc-pin: error: crosscheck: states must be an integer ≥ 1, got 0"
+    assert main(["crosscheck", str(toml), "--states", "3", "--model-tol", "1e-30"]) == 1
+    assert "TOLERANCE EXCEEDED" in capsys.readouterr().out
+    assert main(["crosscheck", str(toml), "--states", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "rptc-pin: error: crosscheck: states must be an integer ≥ 1, got 0"
