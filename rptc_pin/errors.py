@@ -28,6 +28,11 @@ class SimulationError(RptcError):
     """A simulation could not be set up (a diverging run is flagged in its log instead)."""
 
 
+class EngineError(RptcError):
+    """A second physics engine (MuJoCo) cannot be used: the optional package is not installed,
+    it cannot compile the URDF, or the model it builds does not match Pinocchio's."""
+
+
 class ResultError(RptcError):
     """A result directory or file is missing, incomplete, or would be overwritten."""
 
@@ -35,8 +40,3 @@ class ResultError(RptcError):
 class DivergenceError(SimulationError):
     """Raised inside a run (e.g. exp(·) of eq. (23) overflows); the simulator catches it and
     flags the run ``diverged`` with ``t_fail`` and this reason instead of crashing."""
-
-
-class EngineError(RptcError):
-    """A second physics engine (MuJoCo) cannot be used: the optional package is not installed,
-    it cannot compile the URDF, or the model it builds does not match Pinocchio's."""
