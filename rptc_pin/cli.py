@@ -29,6 +29,34 @@ def _fmt_vec(v, digits: int = 4) -> str:
     return "[" + ", ".join(f"{x:.{digits}g}" for x in v) + "]"
 
 
+@_command("crosscheck")
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import Tolerances, crosscheck, format_table
+
+    cfg = _resolve_config(args.target, args.duration)
+    tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
+    result = crosscheck(cfg, states=args.states, tolerances=tol,
+                        echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0 if result["ok"] else 1
+
+
+def _add_crosscheck_parser(sub) -> None:
+    sp = sub.add_parser(
+        "crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops",
+        description="Model check (M(q), C q̇ + g at random states) and closed-loop check (every run on both "
+        "engines). Exit 0 within the tolerances, 1 when one is exceeded, 2 on an error. See docs/engines.md.",
+    )  # fmt: skip
+    sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
+    sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
+    sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
+    sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
+                    help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)")
+    sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
+                    help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 @_command("info")
 def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
@@ -123,34 +151,6 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         verdict = "holds" if b.assumption_holds else "is VIOLATED"
         print(f"  true plant     max‖I − M0·M_true⁻¹‖ = {b.E_max_true:.6g}: ‖E‖ ≤ σ {verdict}")
     return 0
-
-
-@_command("crosscheck")
-def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import Tolerances, crosscheck, format_table
-
-    cfg = _resolve_config(args.target, args.duration)
-    tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
-    result = crosscheck(cfg, states=args.states, tolerances=tol,
-                        echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
-    print(json.dumps(result, indent=2) if args.json else format_table(result))
-    return 0 if result["ok"] else 1
-
-
-def _add_crosscheck_parser(sub) -> None:
-    sp = sub.add_parser(
-        "crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops",
-        description="Model check (M(q), C q̇ + g at random states) and closed-loop check (every run on both "
-        "engines). Exit 0 within the tolerances, 1 when one is exceeded, 2 on an error. See docs/engines.md.",
-    )  # fmt: skip
-    sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
-    sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
-    sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
-    sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
-                    help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)")
-    sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
-                    help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
-    sp.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def _resolve_config(target: str, duration: float | None):
