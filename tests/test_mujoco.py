@@ -19,6 +19,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from rptc_pin import simulate  # noqa: E402
 from rptc_pin.cli import main  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.controllers import make_controller  # noqa: E402
@@ -29,7 +30,6 @@ from rptc_pin.model_pair import make_model_pair, scale_model  # noqa: E402
 from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa: E402
 from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
 from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
-from rptc_pin.simulate import simulate  # noqa: E402
 from rptc_pin.trajectories import PaperExp, make_trajectory  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
