@@ -33,13 +33,10 @@ from .disturbances import Disturbance, NoDisturbance
 from .errors import DivergenceError, SimulationError
 from .log import SimLog
 from .mujoco_plant import MujocoPlant, simpson_hold
+from .simulate import STATE_LIMIT
 from .trajectories import Trajectory
 
-__all__ = ["STATE_LIMIT", "simulate_mujoco"]
-
-#: A run whose |q| [rad] or |q̇| [rad/s] exceeds this is declared diverged (as rptc_pin.simulate's).
-STATE_LIMIT = 1e6
-
+__all__ = ["simulate_mujoco"]
 
 def simulate_mujoco(
     plant: MujocoPlant,
