@@ -10,9 +10,10 @@ model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has th
    :mod:`rptc_pin.robot`;
 3. MuJoCo compiles that URDF itself (``fusestatic``: links joined by fixed joints merge into one
    body, as in Pinocchio; inertias from the ``<inertial>`` elements only);
-4. the kinematic tree is checked against Pinocchio's: the same movable joints in the same order,
-   of the same kind, with the same world anchor and axis at random postures; a mismatch is a
-   one-line :class:`~rptc_pin.errors.EngineError`;
+4. the kinematic tree is checked against Pinocchio's: the same movable joints (mapped by name:
+   MuJoCo may order a branched tree differently), one body each, of the same kind, with the same
+   world anchor and axis at random postures; a mismatch is a one-line
+   :class:`~rptc_pin.errors.EngineError`;
 5. before anything is overwritten, MuJoCo's own reading of the URDF inertias is compared with
    Pinocchio's (:attr:`MujocoPlant.urdf_inertia_rel_diff`, an independent check of both parsers);
 6. each body's mass, centre of mass and full rotational inertia (diagonalised into MuJoCo's
@@ -140,8 +141,8 @@ class MujocoPlant:
         joint_names: the n movable joints, in Pinocchio's order (every vector in and out of the
             plant is in this order; MuJoCo may order the joints of a branched tree differently).
         urdf_inertia_rel_diff: largest difference between MuJoCo's and Pinocchio's reading of
-            the URDF body inertias (6×6 spatial inertias, relative to the largest entry of any body's), before
-            they were overwritten from the true model.
+            the URDF body inertias (6×6 spatial inertias, relative to the largest entry of any
+            body's), before they were overwritten from the true model.
     """
 
     def __init__(
