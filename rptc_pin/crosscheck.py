@@ -81,16 +81,11 @@ def crosscheck(
         ConfigError: ``states`` < 1 or a tolerance that is not finite and > 0.
         EngineError: MuJoCo is not installed or cannot build a robot's plant.
     """
-    from .mujoco_plant import build_mujoco_plant, import_mujoco, model_differences
-    from .mujoco_simulate import simulate_mujoco
-    from .runner import build_controller, build_scenario, initial_state, run_one, simulation_settings
+    from .mujoco_plant import build_mujoco_plant, import_mujoco
+    from .runner import build_scenario
 
     tol = tolerances or Tolerances()
-    if isinstance(states, bool) or int(states) != states or states < 1:
-        raise ConfigError(f"crosscheck: states must be an integer ≥ 1, got {states}")
-    for name, value in dataclasses.asdict(tol).items():
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"crosscheck: tolerance {name} must be finite and > 0, got {value}")
+    _check_arguments(states, tol)
     import_mujoco()
     echo = echo or (lambda s: None)
     multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
@@ -103,49 +98,12 @@ def crosscheck(
                 echo(f"[{spec.name}] model pair, bounds, MuJoCo plant, model check at {states} states …")
                 sc = build_scenario(cfg, spec)
                 plant = build_mujoco_plant(sc.robot, sc.pair.true)
-                diffs = model_differences(plant, sc.pair.true, sc.robot.lower, sc.robot.upper, states=states)
-                robots.append(
-                    {
-                        "robot": sc.robot.name,
-                        "dof": sc.robot.n,
-                        **diffs,
-                        "urdf_inertia_rel_diff": plant.urdf_inertia_rel_diff,
-                    }
-                )
+                robots.append(_model_check(sc, plant, states))
                 scenarios[spec] = (sc, plant)
             sc, plant = scenarios[spec]
             label = f"{sc.robot.name}-{run.label}" if multi else run.label
             echo(f"  {label}: Pinocchio, Pinocchio from q0 + {PROBE:g} rad, MuJoCo …")
-            log_pin = run_one(cfg, run, sc, label=label)
-            q0, v0 = initial_state(run, sc)
-            log_probe = run_one(cfg, run, sc, label=label, q0=q0 + PROBE, v0=v0)
-            controller, meta = build_controller(run, sc)
-            log_mj = simulate_mujoco(
-                plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta},
-                **simulation_settings(cfg, sc),
-            )  # fmt: skip
-            dq, dv = _separation(log_pin, log_mj)
-            sens, _ = _separation(log_pin, log_probe)
-            judged = sens <= tol.q_abs and log_pin.diverged == log_probe.diverged
-            same_end = log_pin.diverged == log_mj.diverged
-            runs.append(
-                {
-                    "label": label,
-                    "robot": sc.robot.name,
-                    "controller": run.controller,
-                    "max_abs_q_diff": dq,
-                    "max_abs_v_diff": dv,
-                    "sensitivity": sens,
-                    "judged": judged,
-                    "ok": (not judged) or (dq <= tol.q_abs and same_end),
-                    "diverged_pinocchio": log_pin.diverged,
-                    "diverged_mujoco": log_mj.diverged,
-                    "saturation_fraction": float(log_pin.saturated.mean()),
-                    "us_per_step_pinocchio": min(_us_per_step(log_pin), _us_per_step(log_probe)),
-                    "us_per_step_mujoco": _us_per_step(log_mj),
-                    "us_per_step_mujoco_plant": _us_per_step(log_mj, "plant_wall_s"),
-                }
-            )
+            runs.append(_closed_loop_check(cfg, run, sc, plant, label, tol))
     model_ok = all(
         max(r["mass_matrix_rel_diff"], r["bias_rel_diff"], r["urdf_inertia_rel_diff"]) <= tol.model_rel
         for r in robots
@@ -162,6 +120,56 @@ def crosscheck(
         "robots": robots,
         "runs": runs,
         "ok": model_ok and all(r["ok"] for r in runs),
+    }
+
+
+def _check_arguments(states: int, tol: Tolerances) -> None:
+    if isinstance(states, bool) or int(states) != states or states < 1:
+        raise ConfigError(f"crosscheck: states must be an integer ≥ 1, got {states}")
+    for name, value in dataclasses.asdict(tol).items():
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"crosscheck: tolerance {name} must be finite and > 0, got {value}")
+
+
+def _model_check(sc, plant, states: int) -> dict[str, Any]:
+    """(a) for one robot: M(q) and C q̇ + g of both engines, and their readings of the URDF inertias."""
+    from .mujoco_plant import model_differences
+
+    diffs = model_differences(plant, sc.pair.true, sc.robot.lower, sc.robot.upper, states=states)
+    return {"robot": sc.robot.name, "dof": sc.robot.n, **diffs, "urdf_inertia_rel_diff": plant.urdf_inertia_rel_diff}
+
+
+def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances) -> dict[str, Any]:
+    """(b) for one run: on Pinocchio, on Pinocchio from q0 + PROBE (the sensitivity), on MuJoCo."""
+    from .mujoco_simulate import simulate_mujoco
+    from .runner import build_controller, initial_state, run_one, simulation_settings
+
+    log_pin = run_one(cfg, run, sc, label=label)
+    q0, v0 = initial_state(run, sc)
+    log_probe = run_one(cfg, run, sc, label=label, q0=q0 + PROBE, v0=v0)
+    controller, meta = build_controller(run, sc)
+    log_mj = simulate_mujoco(
+        plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta}, **simulation_settings(cfg, sc)
+    )
+    dq, dv = _separation(log_pin, log_mj)
+    sens, _ = _separation(log_pin, log_probe)
+    judged = sens <= tol.q_abs and log_pin.diverged == log_probe.diverged
+    same_end = log_pin.diverged == log_mj.diverged
+    return {
+        "label": label,
+        "robot": sc.robot.name,
+        "controller": run.controller,
+        "max_abs_q_diff": dq,
+        "max_abs_v_diff": dv,
+        "sensitivity": sens,
+        "judged": judged,
+        "ok": (not judged) or (dq <= tol.q_abs and same_end),
+        "diverged_pinocchio": log_pin.diverged,
+        "diverged_mujoco": log_mj.diverged,
+        "saturation_fraction": float(log_pin.saturated.mean()),
+        "us_per_step_pinocchio": min(_us_per_step(log_pin), _us_per_step(log_probe)),
+        "us_per_step_mujoco": _us_per_step(log_mj),
+        "us_per_step_mujoco_plant": _us_per_step(log_mj, "plant_wall_s"),
     }
 
 
