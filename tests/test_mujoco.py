@@ -253,3 +253,14 @@ def test_cli_json_and_exit_code_on_an_exceeded_tolerance(tmp_path, capsys):
     assert "TOLERANCE EXCEEDED" in capsys.readouterr().out
     assert main(["crosscheck", str(toml), "--states", "0"]) == 2
     assert capsys.readouterr().err.strip() == "rptc-pin: error: crosscheck: states must be an integer ≥ 1, got 0"
+
+
+@pytest.mark.slow
+def test_the_bundled_crosscheck_config_passes(capsys):
+    # configs/crosscheck_arms.toml, shortened: what docs/engines.md tells a user to run
+    assert main(["crosscheck", "crosscheck_arms", "--duration", "0.5", "--states", "5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert len(res["runs"]) == 12 and res["ok"]
+    for r in res["runs"]:
+        if r["controller"] != "rptc":  # the smooth laws: rounding only
+            assert r["judged"] and r["max_abs_q_diff"] <= 1e-10, r
