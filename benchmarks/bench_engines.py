@@ -4,9 +4,8 @@
 
 Per robot (paper_2dof, ur5, panda), in one process, medians over ``--repeat`` repetitions:
 
-- the same closed loop on both engines: computed torque (a plain ``compute_torque`` controller,
-  so both loops call the controller the same way), RK4 at 1 ms, ``--duration`` seconds; µs per
-  control step from each run's own ``sim_wall_s / steps``;
+- the same closed loop (:func:`rptc_pin.simulate`) on both plants: computed torque, RK4 at 1 ms,
+  ``--duration`` seconds; µs per control step from each run's own ``sim_wall_s / steps``;
 - the plant alone, per control step: Pinocchio's floor (four ``aba`` calls back to back, one RK4
   step, no state update) and :meth:`rptc_pin.mujoco_plant.MujocoPlant.step` (state in, one
   MuJoCo RK4 step under a held torque, state out), and MuJoCo's bare ``mj_step``.
@@ -30,9 +29,9 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rptc_pin import simulate  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.mujoco_plant import build_mujoco_plant, import_mujoco  # noqa: E402
-from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
 from rptc_pin.runner import build_controller, build_scenario, initial_state, run_one, simulation_settings  # noqa: E402
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
@@ -83,7 +82,7 @@ def bench_robot(name: str, duration: float, repeat: int) -> dict:
         log = run_one(cfg, run, sc)
         pin_loop.append(1e6 * log.meta["sim_wall_s"] / log.meta["steps"])
         controller, meta = build_controller(run, sc)
-        log = simulate_mujoco(plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
+        log = simulate(plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
                               **simulation_settings(cfg, sc))  # fmt: skip
         mj_loop.append(1e6 * log.meta["sim_wall_s"] / log.meta["steps"])
         pin_plant.append(_per_call_us(four_aba, calls))

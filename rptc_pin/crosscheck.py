@@ -57,8 +57,8 @@ def _separation(a: SimLog, b: SimLog) -> tuple[float, float]:
     return float(np.abs(a.q[:k] - b.q[:k]).max()), float(np.abs(a.v[:k] - b.v[:k]).max())
 
 
-def _us_per_step(log: SimLog, key: str = "sim_wall_s") -> float:
-    return 1e6 * float(log.meta[key]) / max(int(log.meta["steps"]), 1)
+def _us_per_step(log: SimLog) -> float:
+    return 1e6 * float(log.meta["sim_wall_s"]) / max(int(log.meta["steps"]), 1)
 
 
 def crosscheck(
@@ -141,14 +141,14 @@ def _model_check(sc, plant, states: int) -> dict[str, Any]:
 
 def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances) -> dict[str, Any]:
     """(b) for one run: on Pinocchio, on Pinocchio from q0 + PROBE (the sensitivity), on MuJoCo."""
-    from .mujoco_simulate import simulate_mujoco
+    from ._simulate import simulate
     from .runner import build_controller, initial_state, run_one, simulation_settings
 
     log_pin = run_one(cfg, run, sc, label=label)
     q0, v0 = initial_state(run, sc)
     log_probe = run_one(cfg, run, sc, label=label, q0=q0 + PROBE, v0=v0)
     controller, meta = build_controller(run, sc)
-    log_mj = simulate_mujoco(
+    log_mj = simulate(
         plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta}, **simulation_settings(cfg, sc)
     )
     dq, dv = _separation(log_pin, log_mj)
@@ -169,7 +169,6 @@ def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances)
         "saturation_fraction": float(log_pin.saturated.mean()),
         "us_per_step_pinocchio": min(_us_per_step(log_pin), _us_per_step(log_probe)),
         "us_per_step_mujoco": _us_per_step(log_mj),
-        "us_per_step_mujoco_plant": _us_per_step(log_mj, "plant_wall_s"),
     }
 
 
@@ -190,7 +189,7 @@ def format_table(result: dict[str, Any]) -> str:
         )
     hdr = (
         f"{'run':<24}{'max|Δq|':>10}{'max|Δq̇|':>10}{'sensitiv.':>11}{'sat':>6}"
-        f"{'µs/step pin':>13}{'µs/step mj':>12}{'(plant)':>9}  verdict"
+        f"{'µs/step pin':>13}{'µs/step mj':>12}  verdict"
     )
     lines += ["", hdr, "-" * len(hdr)]
     for r in result["runs"]:
@@ -205,7 +204,7 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(
             f"{r['label']:<24}{r['max_abs_q_diff']:>10.2e}{r['max_abs_v_diff']:>10.2e}{r['sensitivity']:>11.2e}"
             f"{100 * r['saturation_fraction']:>5.0f}%{r['us_per_step_pinocchio']:>13.1f}"
-            f"{r['us_per_step_mujoco']:>12.1f}{r['us_per_step_mujoco_plant']:>9.1f}  {verdict}"
+            f"{r['us_per_step_mujoco']:>12.1f}  {verdict}"
         )
     lines += [
         "",

@@ -23,7 +23,12 @@ model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has th
    the MuJoCo plant is frictionless and unconstrained, as the Pinocchio plant is.
 
 The plant is stepped with MuJoCo's own RK4 (``mj_step`` with ``integrator = RK4``) at
-``dt / substeps``, the torque held over each RK4 step (zero-order hold).
+``dt / substeps``, the torque held over each RK4 step (zero-order hold). It is a
+:class:`rptc_pin._integrate.Plant`: ``rptc_pin.simulate(plant, controller, …)`` runs the one
+closed loop (sampling, saturation, failure handling, batches) on it. MuJoCo's RK4 holds one
+force over a step where the Pinocchio plant evaluates the disturbance at every RK4 stage time:
+the force held is Simpson's mean (d(t) + 4 d(t + h/2) + d(t + h))/6 of the stage values, the
+same velocity increment while M(q) barely changes within the step (``docs/engines.md``).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._integrate import Plant, PlantRun, hold
 from .disturbances import Disturbance, NoDisturbance
 from .errors import EngineError
 from .robot import Robot
@@ -133,7 +139,7 @@ def _principal(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return moments, axes
 
 
-class MujocoPlant:
+class MujocoPlant(Plant):
     """The MuJoCo twin of a Pinocchio true model: same joints, same order, same parameters.
 
     Attributes:
@@ -246,14 +252,15 @@ class MujocoPlant:
 
     def start(
         self, q0: np.ndarray, v0: np.ndarray, *, dt: float, substeps: int, steps: int, disturbance: Disturbance,
-        X: np.ndarray, rows: np.ndarray, amax: np.ndarray, state_limit: float, num_threads: int = 1,
+        effort_limit: np.ndarray, X: np.ndarray, UU: np.ndarray, rows: np.ndarray, state_limit: float,
+        num_threads: int = 1,
     ) -> MujocoRun:
         """Start B states (q0, v0: (B, n)) for ``steps`` samples of ``dt`` [s], ``substeps`` RK4
-        steps each, under the external torque ``disturbance``: the plant seam of the one-loop
-        simulator (``rptc_pin._integrate``). The run logs [q | q̇] into ``X`` ((B, T, 2n)) at the log
-        rows ``rows`` and max(|q|, |q̇|) into ``amax`` ((B,)); the B states are stepped one after the
-        other (``num_threads`` is not used)."""
-        return MujocoRun(self, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit)
+        steps each, under the external torque ``disturbance``, commands clipped at
+        ``effort_limit`` ((n,) [N·m], or empty): the plant seam of :func:`rptc_pin.simulate`
+        (:class:`rptc_pin._integrate.Plant`). The B states are stepped one after the other
+        (``num_threads`` is not used)."""
+        return MujocoRun(self, q0, v0, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) with armature, (n, n) [kg·m²] (``mj_crb`` then ``mj_fullM``)."""
@@ -276,23 +283,23 @@ class MujocoPlant:
         return d.qfrc_bias[self._idx].copy()
 
 
-class MujocoRun:
+class MujocoRun(PlantRun):
     """B states of a :class:`MujocoPlant` being simulated (made by :meth:`MujocoPlant.start`).
 
     Attributes:
         q, v: (B, n) current states [rad], [rad/s]; rows 0 … m−1 are the running states.
-        torque: (B, n) [N·m], the held torque of running row i, written by the simulator's hold.
         d: the external torque at the sample times, (steps + 1, n) [N·m], for the log.
     """
 
-    def __init__(self, plant, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit):
+    def __init__(self, plant, q0, v0, dt, substeps, steps, disturbance, lim, X, UU, rows, state_limit):
         B, n = np.shape(q0)
         self.plant, self.n = plant, n
         self.q = np.array(q0, dtype=np.float64, order="C")
         self.v = np.array(v0, dtype=np.float64, order="C")
-        self.torque = np.zeros((B, n))
+        self.applied = np.zeros((B, n))  # the held (clipped) torque per running row [N·m]
+        self.lim = np.ascontiguousarray(lim, dtype=np.float64)  # (n,) [N·m], or empty: no saturation
         self.h, self.substeps = dt / substeps, int(substeps)
-        self.X, self.rows, self.amax, self.limit = X, rows, amax, float(state_limit)
+        self.X, self.UU, self.rows, self.limit = X, UU, rows, float(state_limit)
         if isinstance(disturbance, NoDisturbance):
             self.D = None
             self.d = np.zeros((steps + 1, n))
@@ -301,32 +308,39 @@ class MujocoRun:
             self.D = simpson_hold(Ds)  # (substeps·steps, n) [N·m]
             self.d = Ds[:: 2 * self.substeps]
 
-    def stepper(self, m: int):
-        """``advance(k) -> beyond`` for the m running rows: each state from t_k to t_k+1 under its
-        held torque, logged into ``X[rows[i], k + 1]``, max(|q|, |q̇|) into ``amax[i]`` (NaN when
-        MuJoCo reported a bad state); returns how many rows are beyond the state limit."""
-        plant, Q, V, U, D, X, rows, amax = self.plant, self.q, self.v, self.torque, self.D, self.X, self.rows, self.amax
+    def hold(self, k: int, m: int, command: np.ndarray) -> int:
+        """Check, clip and log the m commands of sample k (the simulator's hold kernel)."""
+        return int(hold(k, m, command, self.lim, self.UU, self.rows, self.applied))
+
+    def stepper(self, m: int, command: np.ndarray):
+        """``advance(k) -> bad`` for the m running rows: hold ``command[i]``, then ``substeps``
+        MuJoCo RK4 steps of each state, logged into ``X[rows[i], k + 1]`` (NaN where MuJoCo
+        reported a bad state); returns the number of non-finite commands and states beyond the
+        state limit."""
+        plant, Q, V, Ua, D, X, rows = self.plant, self.q, self.v, self.applied, self.D, self.X, self.rows
         h, s, n, limit = self.h, self.substeps, self.n, self.limit
 
         def advance(k: int) -> int:
-            beyond = 0
+            bad = self.hold(k, m, command)
             for i in range(m):
-                held = U[i] + D[k * s : (k + 1) * s] if D is not None else np.broadcast_to(U[i], (s, n))
+                if bad and not np.all(np.isfinite(command[i])):
+                    continue  # not held: this run ends before sample k
+                held = Ua[i] + D[k * s : (k + 1) * s] if D is not None else np.broadcast_to(Ua[i], (s, n))
                 q, v, ok = plant.step(Q[i], V[i], held, h)
+                if not ok:
+                    q[:] = math.nan
                 Q[i], V[i] = q, v
                 X[rows[i], k + 1, :n], X[rows[i], k + 1, n:] = q, v
-                top = float(np.abs(np.concatenate((q, v))).max()) if ok else math.nan  # NaN if any is NaN
-                amax[i] = top
-                if not top <= limit:
-                    beyond += 1
-            return beyond
+                if not float(np.abs(np.concatenate((q, v))).max()) <= limit:  # catches NaN too
+                    bad += 1
+            return bad
 
         return advance
 
     def compact(self, keep: np.ndarray) -> None:
         """Keep the running rows ``keep`` (ascending), moved up to rows 0 … len(keep) − 1."""
         mk = len(keep)
-        self.q[:mk], self.v[:mk], self.torque[:mk] = self.q[keep], self.v[keep], self.torque[keep]
+        self.q[:mk], self.v[:mk] = self.q[keep], self.v[keep]
 
 
 def simpson_hold(stage_values: np.ndarray) -> np.ndarray:

@@ -28,7 +28,6 @@ from rptc_pin.crosscheck import Tolerances, crosscheck  # noqa: E402
 from rptc_pin.errors import EngineError  # noqa: E402
 from rptc_pin.model_pair import make_model_pair, scale_model  # noqa: E402
 from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa: E402
-from rptc_pin.mujoco_simulate import simulate_mujoco  # noqa: E402
 from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
 from rptc_pin.trajectories import PaperExp, make_trajectory  # noqa: E402
 
@@ -135,7 +134,8 @@ def test_closed_loops_agree_on_panda(panda_robot, law):
     q0 = traj.evaluate(np.zeros(1))[0][0] + 0.1
     kw = dict(q0=q0, duration=0.5, dt=1e-3, effort_limit=np.array(panda_robot.effort_limit))
     a = simulate(pair.true, make_controller(law, ctx, params), traj, **kw)
-    b = simulate_mujoco(plant, make_controller(law, ctx, params), traj, **kw)
+    b = simulate(plant, make_controller(law, ctx, params), traj, **kw)
+    assert b.meta["plant"]["engine"] == "mujoco"
     assert not a.diverged and not b.diverged and len(a.t) == len(b.t) == 501
     assert np.abs(a.q - b.q).max() <= 1e-10 and np.abs(a.v - b.v).max() <= 1e-8
 
@@ -179,6 +179,13 @@ class _Push(Controller):
         return np.full(self.n, 1e9)
 
 
+class _NanLeft(_Push):
+    """No torque for a state with q₁ < 0 (NaN), the constant push otherwise."""
+
+    def compute_torque(self, t, q, v, ref):
+        return np.full(self.n, np.nan) if q[0] < 0 else super().compute_torque(t, q, v, ref)
+
+
 def test_divergence_and_saturation_are_handled_as_in_simulate(paper_robot):
     pair = make_model_pair(paper_robot, nominal_scale=0.8)
     plant = build_mujoco_plant(paper_robot, pair.true)
@@ -186,14 +193,14 @@ def test_divergence_and_saturation_are_handled_as_in_simulate(paper_robot):
     ctx = ControllerContext(nominal=pair.nominal)
     kw = dict(q0=np.array([-2.0, 2.5]), duration=0.1, dt=1e-3)
     a = simulate(pair.true, _Push(ctx), traj, **kw)
-    b = simulate_mujoco(plant, _Push(ctx), traj, **kw)
+    b = simulate(plant, _Push(ctx), traj, **kw)
     assert a.diverged and b.diverged
     assert b.meta["t_fail"] == a.meta["t_fail"] and len(b.t) == len(a.t) and b.meta["steps"] == a.meta["steps"]
     np.testing.assert_allclose(b.q, a.q, rtol=1e-12)
     # saturated at 50 N·m: the clipped torque and the flags are logged as simulate logs them
     lim = np.array([50.0, 50.0])
     a = simulate(pair.true, _Push(ctx), traj, effort_limit=lim, **kw)
-    b = simulate_mujoco(plant, _Push(ctx), traj, effort_limit=lim, **kw)
+    b = simulate(plant, _Push(ctx), traj, effort_limit=lim, **kw)
     assert not a.diverged and not b.diverged
     np.testing.assert_array_equal(b.u, a.u)
     np.testing.assert_array_equal(b.saturated, a.saturated)
@@ -201,11 +208,16 @@ def test_divergence_and_saturation_are_handled_as_in_simulate(paper_robot):
     # a batch of initial states: one log each, the same as run one by one (and picklable, for pools)
     plant = pickle.loads(pickle.dumps(plant))
     q0s = np.array([[-2.0, 2.5], [0.5, -0.5]])
-    logs = simulate_mujoco(plant, _Push(ctx), traj, q0=q0s, duration=0.1, dt=1e-3, effort_limit=lim,
-                           meta=[{"label": "a"}, {"label": "b"}])  # fmt: skip
+    logs = simulate(plant, _Push(ctx), traj, q0=q0s, duration=0.1, dt=1e-3, effort_limit=lim,
+                    meta=[{"label": "a"}, {"label": "b"}])  # fmt: skip
     assert [lg.label for lg in logs] == ["a", "b"]
     np.testing.assert_array_equal(logs[0].q, b.q)
-    one = simulate_mujoco(plant, _Push(ctx), traj, q0=q0s[1], duration=0.1, dt=1e-3, effort_limit=lim)
+    one = simulate(plant, _Push(ctx), traj, q0=q0s[1], duration=0.1, dt=1e-3, effort_limit=lim)
+    np.testing.assert_array_equal(logs[1].q, one.q)
+    # a batch where the first run stops at t = 0 (non-finite torque): the other goes on unchanged
+    logs = simulate(plant, _NanLeft(ctx), traj, q0=q0s, duration=0.1, dt=1e-3, effort_limit=lim)
+    assert logs[0].diverged and logs[0].meta["t_fail"] == 0.0 and len(logs[0].t) == 0
+    assert not logs[1].diverged
     np.testing.assert_array_equal(logs[1].q, one.q)
 
 
