@@ -142,15 +142,15 @@ def _model_check(sc, plant, states: int) -> dict[str, Any]:
 def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances) -> dict[str, Any]:
     """(b) for one run: on Pinocchio, on Pinocchio from q0 + PROBE (the sensitivity), on MuJoCo."""
     from ._simulate import simulate
-    from .runner import build_controller, initial_state, run_one, simulation_settings
+    from .runner import build_controller, initial_state, simulation_settings
 
-    log_pin = run_one(cfg, run, sc, label=label)
+    def on(true_plant, q0):  # the run's own controller, state and settings; whatever [plant] engine says
+        controller, meta = build_controller(run, sc)
+        return simulate(true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta},
+                        **simulation_settings(cfg, sc))  # fmt: skip
+
     q0, v0 = initial_state(run, sc)
-    log_probe = run_one(cfg, run, sc, label=label, q0=q0 + PROBE, v0=v0)
-    controller, meta = build_controller(run, sc)
-    log_mj = simulate(
-        plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta}, **simulation_settings(cfg, sc)
-    )
+    log_pin, log_probe, log_mj = on(sc.pair.true, q0), on(sc.pair.true, q0 + PROBE), on(plant, q0)
     dq, dv = _separation(log_pin, log_mj)
     sens, _ = _separation(log_pin, log_probe)
     judged = sens <= tol.q_abs and log_pin.diverged == log_probe.diverged

@@ -18,7 +18,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
+from ._integrate import Plant
 from ._simulate import simulate
 from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
@@ -57,6 +59,8 @@ class Scenario:
             controller.
         trajectory, disturbance: the reference and d(t).
         effort_limit: (n,) [N·m] the simulator clips at, or None.
+        plant: the true plant of another engine (``[plant] engine``: a
+            :class:`~rptc_pin.mujoco_plant.MujocoPlant` of ``pair.true``), or None for Pinocchio's.
     """
 
     robot: Robot
@@ -66,6 +70,12 @@ class Scenario:
     trajectory: Trajectory
     disturbance: Disturbance
     effort_limit: np.ndarray | None
+    plant: Plant | None = None
+
+    @property
+    def true_plant(self) -> pin.Model | Plant:
+        """What the simulator integrates: ``plant``, or the Pinocchio true model ``pair.true``."""
+        return self.plant if self.plant is not None else self.pair.true
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -78,6 +88,11 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     assumption = check_assumption(bounds, pair.true)
     trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
     disturbance = make_disturbance(cfg.disturbance.to_dict())
+    plant = None
+    if cfg.plant.engine == "mujoco":  # the same true model, integrated by MuJoCo (docs/engines.md)
+        from .mujoco_plant import build_mujoco_plant
+
+        plant = build_mujoco_plant(robot, pair.true)
     return Scenario(
         robot=robot,
         pair=pair,
@@ -86,6 +101,7 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         trajectory=trajectory,
         disturbance=disturbance,
         effort_limit=effort_limit_for(cfg, robot),
+        plant=plant,
     )
 
 
@@ -139,7 +155,7 @@ def run_one(
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
     return simulate(
-        sc.pair.true, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
+        sc.true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
         **simulation_settings(cfg, sc, duration),
     )  # fmt: skip
 
@@ -200,7 +216,7 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        sc.true_plant, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
         num_threads=num_threads, **simulation_settings(cfg, sc, duration),
     )  # fmt: skip
 

@@ -140,6 +140,22 @@ def test_closed_loops_agree_on_panda(panda_robot, law):
     assert np.abs(a.q - b.q).max() <= 1e-10 and np.abs(a.v - b.v).max() <= 1e-8
 
 
+def test_plant_engine_mujoco_routes_a_config_run_to_mujoco():
+    from rptc_pin.runner import build_scenario, run_batch, run_one
+
+    runs = [{"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 100.0, "kd": 20.0}}]
+    logs = {}
+    for engine in ("pinocchio", "mujoco"):
+        cfg = _cfg(robots=["paper_2dof"], duration=0.3, runs=runs, plant={"engine": engine})
+        sc = build_scenario(cfg, cfg.robots[0])
+        logs[engine] = run_one(cfg, cfg.runs[0], sc)
+        assert logs[engine].meta["plant"]["engine"] == engine
+    assert np.abs(logs["mujoco"].q - logs["pinocchio"].q).max() <= 1e-12
+    (one,) = run_batch(cfg, cfg.runs[0], sc, q0s=logs["mujoco"].q[:1])  # the batched path too
+    assert one.meta["plant"]["engine"] == "mujoco"
+    np.testing.assert_array_equal(one.q, logs["mujoco"].q)
+
+
 def test_a_smooth_disturbance_is_held_as_the_rk4_stages_mean(paper_robot):
     # d(t) at 5 Hz: the MuJoCo plant holds Simpson's mean of the three RK4 stage values over a
     # step. Holding d(t) instead separates the runs by ≈ 4e-6 rad, 1e-4 rad/s; holding the
