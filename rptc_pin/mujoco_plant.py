@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._integrate import Plant, PlantRun, hold
+from ._integrate import HeldTorqueRun, Plant
 from .disturbances import Disturbance, NoDisturbance
 from .errors import EngineError
 from .robot import Robot
@@ -283,8 +283,9 @@ class MujocoPlant(Plant):
         return d.qfrc_bias[self._idx].copy()
 
 
-class MujocoRun(PlantRun):
-    """B states of a :class:`MujocoPlant` being simulated (made by :meth:`MujocoPlant.start`).
+class MujocoRun(HeldTorqueRun):
+    """B states of a :class:`MujocoPlant` being simulated (made by :meth:`MujocoPlant.start`);
+    the base class does the zero-order hold into ``torque``.
 
     Attributes:
         q, v: (B, n) current states [rad], [rad/s]; rows 0 … m−1 are the running states.
@@ -293,13 +294,12 @@ class MujocoRun(PlantRun):
 
     def __init__(self, plant, q0, v0, dt, substeps, steps, disturbance, lim, X, UU, rows, state_limit):
         B, n = np.shape(q0)
+        super().__init__(B, n, lim, UU, rows)
         self.plant, self.n = plant, n
         self.q = np.array(q0, dtype=np.float64, order="C")
         self.v = np.array(v0, dtype=np.float64, order="C")
-        self.applied = np.zeros((B, n))  # the held (clipped) torque per running row [N·m]
-        self.lim = np.ascontiguousarray(lim, dtype=np.float64)  # (n,) [N·m], or empty: no saturation
         self.h, self.substeps = dt / substeps, int(substeps)
-        self.X, self.UU, self.rows, self.limit = X, UU, rows, float(state_limit)
+        self.X, self.rows, self.limit = X, rows, float(state_limit)
         if isinstance(disturbance, NoDisturbance):
             self.D = None
             self.d = np.zeros((steps + 1, n))
@@ -308,23 +308,16 @@ class MujocoRun(PlantRun):
             self.D = simpson_hold(Ds)  # (substeps·steps, n) [N·m]
             self.d = Ds[:: 2 * self.substeps]
 
-    def hold(self, k: int, m: int, command: np.ndarray) -> int:
-        """Check, clip and log the m commands of sample k (the simulator's hold kernel)."""
-        return int(hold(k, m, command, self.lim, self.UU, self.rows, self.applied))
-
-    def stepper(self, m: int, command: np.ndarray):
-        """``advance(k) -> bad`` for the m running rows: hold ``command[i]``, then ``substeps``
-        MuJoCo RK4 steps of each state, logged into ``X[rows[i], k + 1]`` (NaN where MuJoCo
-        reported a bad state); returns the number of non-finite commands and states beyond the
-        state limit."""
-        plant, Q, V, Ua, D, X, rows = self.plant, self.q, self.v, self.applied, self.D, self.X, self.rows
+    def held_stepper(self, m: int):
+        """``advance(k) -> beyond`` for the m running rows: ``substeps`` MuJoCo RK4 steps of each
+        state under its held ``torque`` (+ the disturbance), logged into ``X[rows[i], k + 1]``
+        (NaN where MuJoCo reported a bad state); returns how many are beyond the state limit."""
+        plant, Q, V, Ua, D, X, rows = self.plant, self.q, self.v, self.torque, self.D, self.X, self.rows
         h, s, n, limit = self.h, self.substeps, self.n, self.limit
 
         def advance(k: int) -> int:
-            bad = self.hold(k, m, command)
+            beyond = 0
             for i in range(m):
-                if bad and not np.all(np.isfinite(command[i])):
-                    continue  # not held: this run ends before sample k
                 held = Ua[i] + D[k * s : (k + 1) * s] if D is not None else np.broadcast_to(Ua[i], (s, n))
                 q, v, ok = plant.step(Q[i], V[i], held, h)
                 if not ok:
@@ -332,13 +325,14 @@ class MujocoRun(PlantRun):
                 Q[i], V[i] = q, v
                 X[rows[i], k + 1, :n], X[rows[i], k + 1, n:] = q, v
                 if not float(np.abs(np.concatenate((q, v))).max()) <= limit:  # catches NaN too
-                    bad += 1
-            return bad
+                    beyond += 1
+            return beyond
 
         return advance
 
     def compact(self, keep: np.ndarray) -> None:
         """Keep the running rows ``keep`` (ascending), moved up to rows 0 … len(keep) − 1."""
+        super().compact(keep)
         mk = len(keep)
         self.q[:mk], self.v[:mk] = self.q[keep], self.v[keep]
 
