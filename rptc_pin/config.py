@@ -16,7 +16,7 @@ Keys (units in brackets; the defaults are the specs' fields)::
 
     name = <file stem>            description = ""
     duration [s]  dt [s]  substeps  t_ss [s] (start of the steady-state window of the metrics)
-    robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf)
+    robot = "paper_2dof"          (or a table: name, lock_joints, gravity [m/s²], srdf, strict_inertia)
     robots = [...]                (instead of robot: every run is repeated on each robot)
     [model]       nominal_scale, true_scale, uncertainty, seed      (ModelSpec)
     [bounds]      samples, seed, margin, uncertainty                 (BoundsSpec)
@@ -141,6 +141,7 @@ class RobotSpec:
     lock_joints: tuple[str, ...] | None = None
     gravity: float | None = None
     srdf: str | None = None
+    strict_inertia: bool = False  # refuse a slightly non-physical link inertia (default: repair it)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -148,6 +149,7 @@ class RobotSpec:
             "lock_joints": None if self.lock_joints is None else list(self.lock_joints),
             "gravity": self.gravity,
             "srdf": self.srdf,
+            "strict_inertia": self.strict_inertia,
         }
 
 
@@ -399,11 +401,15 @@ def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
     srdf = x.get("srdf")
     if srdf is not None and not isinstance(srdf, str):
         raise ConfigError(f"{where}: srdf must be a path, got {srdf!r}")
+    strict = x.get("strict_inertia", False)
+    if not isinstance(strict, bool):
+        raise ConfigError(f"{where}: strict_inertia must be true or false, got {strict!r}")
     return RobotSpec(
         name=name,
         lock_joints=None if lock is None else tuple(lock),
         gravity=None if gravity is None else float(gravity),
         srdf=srdf,
+        strict_inertia=strict,
     )
 
 
@@ -687,7 +693,10 @@ def load_robot_spec(spec: RobotSpec):
     key = (spec, _stamp(spec.name), _stamp(spec.srdf))
     robot = _ROBOTS.get(key)
     if robot is None:
-        robot = load_robot(spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf)
+        robot = load_robot(
+            spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf,
+            strict_inertia=spec.strict_inertia,
+        )
         while len(_ROBOTS) >= _MAX_ROBOTS:
             _ROBOTS.pop(next(iter(_ROBOTS)))
         _ROBOTS[key] = robot
