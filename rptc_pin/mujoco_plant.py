@@ -5,9 +5,8 @@ model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has th
 
 1. the URDF text rptc-pin built (continuous joints made revolute) loses every ``<visual>`` and
    ``<collision>`` (no mesh is needed for the dynamics, and none is read);
-2. every locked joint becomes a ``fixed`` joint whose origin is composed with the joint's motion
-   at its locked value, which is what :func:`pinocchio.buildReducedModel` does in
-   :mod:`rptc_pin.robot`;
+2. locked joints are already ``fixed`` in that text, their origins composed with the joint's
+   motion at the locked value (:mod:`rptc_pin.robot` locks them there);
 3. MuJoCo compiles that URDF itself (``fusestatic``: links joined by fixed joints merge into one
    body, as in Pinocchio; inertias from the ``<inertial>`` elements only);
 4. the kinematic tree is checked against Pinocchio's: the same movable joints (mapped by name:
@@ -72,46 +71,32 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _origin(joint: ET.Element) -> pin.SE3:
-    el = joint.find("origin")
-    xyz = np.fromstring(el.get("xyz", "0 0 0"), sep=" ") if el is not None else np.zeros(3)
-    rpy = np.fromstring(el.get("rpy", "0 0 0"), sep=" ") if el is not None else np.zeros(3)
-    return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
-
-
-def _weld(joint: ET.Element, value: float) -> None:
-    """Make ``joint`` fixed at ``value`` [rad or m]: origin ← origin · motion(value about/along axis)."""
-    axis_el = joint.find("axis")
-    axis = np.fromstring(axis_el.get("xyz", "1 0 0"), sep=" ") if axis_el is not None else np.array([1.0, 0, 0])
-    axis = axis / np.linalg.norm(axis)
-    if joint.get("type") == "prismatic":
-        motion = pin.SE3(np.eye(3), value * axis)
-    else:
-        motion = pin.SE3(pin.exp3(value * axis), np.zeros(3))
-    placed = _origin(joint) * motion
-    el = joint.find("origin")
-    if el is None:
-        el = ET.SubElement(joint, "origin")
-    el.set("xyz", " ".join(repr(float(x)) for x in placed.translation))
-    el.set("rpy", " ".join(repr(float(x)) for x in pin.rpy.matrixToRpy(placed.rotation)))
-    joint.set("type", "fixed")
-    for tag in ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
-        for child in joint.findall(tag):
-            joint.remove(child)
+def _nearest_physical(root: ET.Element, floor: float) -> None:
+    """Every link's inertia tensor with its principal moments raised to ≥ ``floor`` [kg·m²]
+    (MuJoCo refuses a tensor with a zero or slightly negative moment that Pinocchio accepts)."""
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    for el in root.iter("inertia"):
+        ixx, ixy, ixz, iyy, iyz, izz = (float(el.get(k, 0.0)) for k in keys)
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])  # (3, 3) [kg·m²]
+        moments, axes = np.linalg.eigh(inertia)
+        if moments[0] >= floor:
+            continue
+        fixed = axes @ np.diag(np.maximum(moments, floor)) @ axes.T
+        for k, (i, j) in zip(keys, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), strict=True):
+            el.set(k, repr(float(fixed[i, j])))
 
 
 def mujoco_urdf(robot: Robot, bound: float = 0.0) -> str:
-    """The URDF text MuJoCo compiles: no geometry, locked joints welded, MuJoCo compiler options
-    (``bound``: smallest body mass [kg] and principal moment [kg·m²] the compiler enforces)."""
+    """The URDF text MuJoCo compiles: the robot's own (locked joints already fixed at their
+    values), without geometry, with MuJoCo compiler options (``bound`` > 0: smallest body mass
+    [kg] and principal moment [kg·m²], every link's tensor raised to it)."""
     root = ET.fromstring(robot.urdf_xml)
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for el in link.findall(tag):
                 link.remove(el)
-    locked = dict(zip(robot.locked_joints, robot.locked_values, strict=True))
-    for joint in root.findall("joint"):
-        if joint.get("name") in locked:
-            _weld(joint, locked[joint.get("name")])
+    if bound > 0:
+        _nearest_physical(root, bound)
     for el in root.findall("mujoco"):
         root.remove(el)
     ext = ET.SubElement(root, "mujoco")
@@ -371,9 +356,9 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
         try:
             model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
         except ValueError as exc:
-            if "mjMINVAL" not in str(exc):
+            if "mjMINVAL" not in str(exc) and "positive eigenvalues" not in str(exc):
                 raise
-            # a massless link moved by a joint (Pinocchio accepts it when its children carry mass):
+            # a massless link moved by a joint, or a moment of -1e-22 (Pinocchio accepts both):
             # compile with tiny bounds; every body's inertia is overwritten from Pinocchio below
             model = mj.MjModel.from_xml_string(mujoco_urdf(robot, bound=_BOUND))
     except ValueError as exc:
