@@ -89,7 +89,8 @@ def _nearest_physical(root: ET.Element, floor: float) -> None:
 def mujoco_urdf(robot: Robot, bound: float = 0.0) -> str:
     """The URDF text MuJoCo compiles: the robot's own (locked joints already fixed at their
     values), without geometry, with MuJoCo compiler options (``bound`` > 0: smallest body mass
-    [kg] and principal moment [kg·m²], every link's tensor raised to it)."""
+    [kg] and principal moment [kg·m²], every link's tensor raised to it, and MuJoCo's
+    ``balanceinertia`` for a triangle inequality broken by rounding)."""
     root = ET.fromstring(robot.urdf_xml)
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
@@ -107,7 +108,7 @@ def mujoco_urdf(robot: Robot, bound: float = 0.0) -> str:
             "discardvisual": "true",
             "fusestatic": "true",
             "inertiafromgeom": "false",
-            "balanceinertia": "false",
+            "balanceinertia": "true" if bound > 0 else "false",
             "boundmass": repr(bound),
             "boundinertia": repr(bound),
             "strippath": "true",
@@ -356,7 +357,7 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
         try:
             model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
         except ValueError as exc:
-            if "mjMINVAL" not in str(exc) and "positive eigenvalues" not in str(exc):
+            if not any(why in str(exc) for why in ("mjMINVAL", "positive eigenvalues", "A + B >= C")):
                 raise
             # a massless link moved by a joint, or a moment of -1e-22 (Pinocchio accepts both):
             # compile with tiny bounds; every body's inertia is overwritten from Pinocchio below
