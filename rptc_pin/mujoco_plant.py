@@ -353,6 +353,9 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
     """
     mj = import_mujoco()
     label = f"robot '{robot.name}'"
+    notices: list[str] = []  # MuJoCo's compile warnings (e.g. a limit it ignores; limits are off anyway)
+    previous = mj.get_mju_user_warning()
+    mj.set_mju_user_warning(notices.append)  # not printed on stdout nor written to ./MUJOCO_LOG.TXT
     try:
         try:
             model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
@@ -364,6 +367,8 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
             model = mj.MjModel.from_xml_string(mujoco_urdf(robot, bound=_BOUND))
     except ValueError as exc:
         raise EngineError(f"{label}: MuJoCo cannot compile the URDF: {_one_line(exc)}") from None
+    finally:
+        mj.set_mju_user_warning(previous)
     n = true_model.nv
     names = tuple(true_model.names[j] for j in range(1, true_model.njoints))
     mj_names = tuple(model.joint(i).name for i in range(model.njnt))

@@ -84,6 +84,17 @@ def test_locked_joint_away_from_zero_is_welded_where_pinocchio_locks_it():
     assert d["mass_matrix_rel_diff"] <= MODEL_TOL and d["bias_rel_diff"] <= MODEL_TOL
 
 
+def test_mujoco_compile_warnings_stay_quiet(tmp_path, monkeypatch, capfd):
+    # double_pendulum.urdf: MuJoCo warns that it ignores two empty joint ranges; the plant must
+    # neither print that (crosscheck --json owns stdout) nor write MUJOCO_LOG.TXT where it runs
+    monkeypatch.chdir(tmp_path)
+    robot = load_robot(_erd_share_dir() / "robots/double_pendulum_description/urdf/double_pendulum.urdf")
+    capfd.readouterr()
+    build_mujoco_plant(robot, robot.model)
+    out, err = capfd.readouterr()
+    assert "limit" not in out + err and not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
 def test_branched_tree_joint_order_is_mapped_by_name():
     # baxter: head and two arms; MuJoCo orders the joints of its tree unlike Pinocchio
     robot = load_robot(_erd_share_dir() / "robots/baxter_description/urdf/baxter.urdf")
