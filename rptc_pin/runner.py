@@ -30,7 +30,7 @@ from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
 from .simulate import simulate
-from .trajectories import make_trajectory
+from .trajectories import LimitFit, Sinusoid, fit_to_limits, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -54,6 +54,7 @@ class Scenario:
     trajectory: Any
     disturbance: Any
     effort_limit: np.ndarray | None
+    trajectory_fit: LimitFit | None = None  # how the trajectory was fitted into the limits, if asked
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -75,7 +76,7 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         margin=float(b.get("margin", 0.0)),
         uncertainty=float(b.get("uncertainty", 0.0)),
     )
-    trajectory = make_trajectory(dict(cfg.trajectory), robot.lower, robot.upper)
+    trajectory, fit = _fitted_trajectory(cfg, robot, pair)
     disturbance = make_disturbance(dict(cfg.disturbance))
     disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
     if cfg.saturation is False:
@@ -92,7 +93,25 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
             from .errors import ConfigError
 
             raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
-    return Scenario(robot, pair, bounds, trajectory, disturbance, limit)
+    return Scenario(robot, pair, bounds, trajectory, disturbance, limit, fit)
+
+
+def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
+    """The config's trajectory; with ``effort_fraction`` (a sinusoid only) fitted into that
+    fraction of the effort and velocity limits on the nominal model (:func:`fit_to_limits`)."""
+    spec = dict(cfg.trajectory)
+    fraction = spec.pop("effort_fraction", None)
+    trajectory = make_trajectory(spec, robot.lower, robot.upper)
+    if fraction is None:
+        return trajectory, None
+    if not isinstance(trajectory, Sinusoid):
+        from .errors import ConfigError
+
+        raise ConfigError(f"trajectory: effort_fraction applies to kind 'sinusoid' only, not '{trajectory.kind}'")
+    return fit_to_limits(
+        trajectory, pair.nominal, robot.lower, robot.upper, robot.effort_limit, robot.velocity_limit,
+        fraction=fraction, duration=cfg.duration, margin=float(spec.get("margin", 0.05)),
+    )  # fmt: skip
 
 
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -139,6 +158,8 @@ def run_one(
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
     controller, meta = build_controller(run, sc)
     meta = {"label": label or run.label, **meta}
+    if sc.trajectory_fit is not None:
+        meta["trajectory_fit"] = sc.trajectory_fit.to_dict()
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
@@ -229,13 +250,16 @@ def run_config(
             sc = scenarios[spec] = build_scenario(cfg, spec)
             result["bounds"][sc.robot.name] = sc.bounds.to_dict()
             result["model_pair"][sc.robot.name] = sc.pair.describe()
+            notice = sc.trajectory_fit.notice(sc.robot.joint_names) if sc.trajectory_fit else None
+            if notice:
+                echo(f"[{spec.name}] note: {notice}")
         sc = scenarios[spec]
         label = f"{sc.robot.name}-{run.label}" if multi else run.label
         log = run_one(cfg, run, sc, label=label)
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in (*_REPORTED, "Tc"):
+        for attr in (*_REPORTED, "Tc", "trajectory_fit"):
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)
@@ -263,30 +287,54 @@ def _maxs(x) -> str:
     return "n/a" if x is None else f"{max(x):.2e}"
 
 
-def default_config(robot: str, *, duration: float = 10.0) -> Config:
-    """The "point at a URDF and run" config: the faithful RPTC (automatic bounds), the
-    acceleration-level RPTC of docs/any-arm.md (automatic σ, ā0, ā1) and computed torque, on a
-    sinusoid inside the limits, ±20 % per-link inertia perturbation, saturation at the URDF
-    effort limits."""
+#: The default run's trajectory budget: its nominal feed-forward torque and its velocity stay
+#: within this fraction of each joint's effort and velocity limits (:func:`fit_to_limits`).
+DEFAULT_EFFORT_FRACTION = 0.5
+
+#: The default run's runs, in order: the practical RPTC first (what ``sweep ROBOT`` judges),
+#: the paper's law as printed beside it, then the two references with gains from the nominal
+#: model (CTC: three poles at −10 rad/s with integral action; PD+g: ω = 20 rad/s, ζ = 1 per
+#: unit of each joint's smallest effective nominal inertia).
+DEFAULT_RUNS = (
+    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},
+    {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
+    {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
+    {
+        "label": "pd_gravity",
+        "controller": "pd_gravity",
+        "q0_offset": 0.1,
+        "params": {"kp": 400.0, "kd": 40.0, "per_inertia": True},
+    },
+)
+
+
+def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None) -> Config:
+    """The "point at a URDF and run" config.
+
+    Runs (:data:`DEFAULT_RUNS`): ``rptc_acc``, the acceleration-level RPTC of docs/any-arm.md
+    (automatic σ, c, ā0, ā1); ``rptc_paper``, the faithful RPTC of the paper (automatic bounds);
+    computed torque with integral action and PD + gravity with inertia-scaled gains as
+    references. Scenario: a sinusoid inside the joint limits fitted into
+    :data:`DEFAULT_EFFORT_FRACTION` of the effort and velocity limits on the nominal model,
+    ±20 % per-link inertia perturbation of the true plant, saturation at the URDF effort limits.
+    ``lock_joints`` (None: the loader's automatic locks) is passed to the robot loader.
+    """
     from .config import config_from_dict
 
     name = Path(robot).stem if robot.endswith(".urdf") else robot
     if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
         robot = str(Path(robot).resolve())
+    robot_entry: Any = robot if lock_joints is None else {"name": robot, "lock_joints": list(lock_joints)}
     data = {
         "name": name,
-        "description": f"default run of {robot}: RPTC (faithful and acceleration-level) vs computed torque",
-        "robot": robot,
+        "description": f"default run of {name}: practical RPTC (rptc_acc), the paper's RPTC, CTC and PD+g references",
+        "robot": robot_entry,
         "duration": duration,
         "t_ss": min(3.0, 0.3 * duration),
         "model": {"uncertainty": 0.2, "seed": 0},
-        "trajectory": {"kind": "sinusoid"},
+        "trajectory": {"kind": "sinusoid", "effort_fraction": DEFAULT_EFFORT_FRACTION},
         "disturbance": {"kind": "none"},
         "saturation": "auto",
-        "runs": [
-            {"label": "rptc", "controller": "rptc", "q0_offset": 0.1},
-            {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},
-            {"label": "ctc", "controller": "ctc", "q0_offset": 0.1},
-        ],
+        "runs": [dict(r) for r in DEFAULT_RUNS],
     }
     return config_from_dict(data, name=name, source=f"default for {robot}")

@@ -7,6 +7,13 @@ With e = q − q_d, ė = q̇ − q̇_d (the paper's eq. (5)) and the nominal gra
 For a constant q_d and an exact ĝ this is globally asymptotically stable for any Kp, Kd > 0;
 with a wrong ĝ it leaves a steady-state error of about Kp⁻¹ (g − ĝ), and while q_d moves it
 lags behind, since it has no feedforward.
+
+With ``per_inertia = true`` the gains are given per unit of inertia and scaled per joint by
+the joint's smallest effective inertia over sampled postures of the nominal model,
+m_i = 1 / max_q (M̂⁻¹(q))_ii: Kp_i = kp·m_i, Kd_i = kd·m_i. One (kp [1/s²], kd [1/s]) pair then
+suits every joint of an arm whose inertias span decades: a 1 ms sampled velocity loop needs
+about Kd_i·dt·(M⁻¹)_ii < 2, which a shared Kd in N·m·s/rad breaks on light wrists and, near
+postures where two joint axes align, a diagonal M̂_ii breaks on the shoulder.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from .base import Controller, ControllerContext, Params, Reference, joint_vector
+from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
 
 __all__ = ["PDGravity", "PDGravityParams"]
 
@@ -28,15 +35,30 @@ class PDGravityParams(Params):
     Attributes:
         kp: stiffness Kp, > 0, scalar or per joint [N·m/rad].
         kd: damping Kd, > 0, scalar or per joint [N·m·s/rad].
+        per_inertia: kp, kd are per unit inertia [1/s², 1/s], scaled by 1/max_q (M̂⁻¹)_ii.
+        samples, seed: postures sampled for max_q (M̂⁻¹)_ii (with ``per_inertia``).
     """
 
     kp: float | list[float] | tuple[float, ...] = 200.0
     kd: float | list[float] | tuple[float, ...] = 20.0
+    per_inertia: bool = False
+    samples: int = 200
+    seed: int = 0
 
     def validate(self, n: int) -> None:
         """``kp`` and ``kd`` must be > 0 (scalar or n values)."""
         joint_vector(self.kp, n, "pd_gravity: kp")
         joint_vector(self.kd, n, "pd_gravity: kd")
+        require(
+            isinstance(self.per_inertia, bool),
+            f"pd_gravity: per_inertia must be true or false, got {self.per_inertia!r}",
+        )
+        require(
+            isinstance(self.samples, int) and not isinstance(self.samples, bool) and self.samples >= 1,
+            f"pd_gravity: samples must be an integer ≥ 1, got {self.samples!r}",
+        )
+        require(isinstance(self.seed, int) and not isinstance(self.seed, bool),
+                f"pd_gravity: seed must be an integer, got {self.seed!r}")
 
 
 class PDGravity(Controller):
@@ -56,8 +78,26 @@ class PDGravity(Controller):
         self.data = self.model.createData()
         self.kp = joint_vector(params.kp, self.n, "pd_gravity: kp")  # (n,) [N·m/rad]
         self.kd = joint_vector(params.kd, self.n, "pd_gravity: kd")  # (n,) [N·m·s/rad]
+        if params.per_inertia:
+            m = _effective_inertia(self.model, params.samples, params.seed)  # (n,) [kg·m²]
+            self.kp, self.kd = self.kp * m, self.kd * m
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """u = −Kp e − Kd ė + ĝ(q), (n,) [N·m]."""
         g = pin.computeGeneralizedGravity(self.model, self.data, q)  # (n,) [N·m]
         return g - self.kp * (q - ref.q) - self.kd * (v - ref.v)
+
+
+def _effective_inertia(model: pin.Model, samples: int, seed: int) -> np.ndarray:
+    """1 / max over ``samples`` seeded postures (and the neutral one) of (M̂⁻¹(q))_ii, (n,) [kg·m²]."""
+    from ..mismatch import joint_box
+
+    lo, hi = joint_box(model)
+    rng = np.random.default_rng(seed)
+    qs = np.vstack([np.clip(np.zeros(model.nq), lo, hi), rng.uniform(lo, hi, (samples, len(lo)))])
+    data = model.createData()
+    worst = np.zeros(model.nv)  # max_q (M̂⁻¹)_ii [1/(kg·m²)]
+    for q in qs:
+        pin.computeMinverse(model, data, q)
+        worst = np.maximum(worst, np.diag(data.Minv))  # the diagonal is filled
+    return 1.0 / worst
