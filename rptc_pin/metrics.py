@@ -13,10 +13,15 @@ import numpy as np
 from .log import SimLog
 
 __all__ = [
+    "LOST_EXCURSION",
+    "LOST_TRACKING",
     "SETTLING_THRESHOLDS",
+    "TARGET",
     "by_joint",
     "max_over_joints",
     "compute_metrics",
+    "limit_violations",
+    "run_verdict",
     "max_abs_torque",
     "saturation_fraction",
     "settling_time",
@@ -135,4 +140,148 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
             "t_ss": t_ss,
         }
     )
+    out["limits"] = limit_violations(log)
+    out["verdict"] = run_verdict(out)
     return out
+
+
+#: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.
+TARGET = {"rms_error_ss": 1e-3, "saturation_fraction": 0.05}
+
+#: A run whose steady-state error reaches this [rad] has lost the trajectory.
+LOST_TRACKING = 1.0
+
+#: A run whose position leaves a joint's range by more than this [rad or m] is lost, whatever
+#: its steady-state error: the arm would have hit its stops.
+LOST_EXCURSION = 1.0
+
+#: Excursions at or below this [rad, rad/s] are rounding, not violations.
+_LIMIT_TOL = 1e-9
+
+
+def _violations(t: np.ndarray, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, names) -> dict[str, Any]:
+    """Samples where some joint of x (T, n) leaves [lo, hi] (n,), the worst excursion beyond the
+    limit, its joint and the first time; ±inf bounds never constrain."""
+    over = np.maximum(by_joint(x) - hi[:, None], lo[:, None] - by_joint(x))  # (n, T), > 0 outside
+    over = np.where(np.isnan(over), np.inf, over)  # a NaN state is outside every limit
+    worst_t = over.max(axis=0)  # (T,)
+    bad = np.nonzero(worst_t > _LIMIT_TOL)[0]
+    if len(bad) == 0:
+        return {"count": 0, "worst_excursion": 0.0, "worst_joint": None, "first_time": None}
+    j = int(np.unravel_index(np.argmax(over), over.shape)[0])
+    return {
+        "count": int(len(bad)),
+        "worst_excursion": float(over.max()),
+        "worst_joint": str(names[j]) if names is not None and j < len(names) else j,
+        "first_time": float(t[bad[0]]),
+    }
+
+
+def limit_violations(log: SimLog) -> dict[str, Any] | None:
+    """Joint-position and joint-velocity limit violations of a run, from ``log.meta["limits"]``.
+
+    ``meta["limits"]`` holds ``lower``, ``upper`` (n,) [rad] (None for a joint without a range,
+    e.g. a continuous one) and ``velocity`` (n,) [rad/s] (None where the URDF gives none), as the
+    runner records them; ``meta["joint_names"]`` names the joints. Returns, for ``position`` and
+    ``velocity``: ``count`` (samples with some joint outside), ``worst_excursion`` (how far beyond
+    the limit, [rad] / [rad/s]), ``worst_joint`` (its name) and ``first_time`` [s]; None when the
+    log carries no limits.
+    """
+    lim = log.meta.get("limits")
+    if not lim:
+        return None
+    names = log.meta.get("joint_names")
+
+    def vec(key: str, fill: float) -> np.ndarray:
+        return np.array([fill if x is None else float(x) for x in lim[key]], dtype=float)
+
+    n = log.n
+    if len(log.t) == 0 or len(lim["lower"]) != n:
+        empty = {"count": 0, "worst_excursion": 0.0, "worst_joint": None, "first_time": None}
+        return {"position": dict(empty), "velocity": dict(empty)}
+    vmax = vec("velocity", np.inf)
+    return {
+        "position": _violations(log.t, log.q, vec("lower", -np.inf), vec("upper", np.inf), names),
+        "velocity": _violations(log.t, log.v, -vmax, vmax, names),
+    }
+
+
+def _fmt(x) -> str:
+    return f"{x:.2e}" if isinstance(x, (int, float)) and np.isfinite(x) else str(x)
+
+
+def run_verdict(run: dict[str, Any]) -> dict[str, Any]:
+    """THE verdict of one run's metrics (``compute_metrics`` output, or a ``metrics.json`` run):
+    the CLI table, report.md and metrics.json all show this one.
+
+    Returns ``{"status", "meets_target", "failed", "why"}``. ``status`` is, in this order:
+    ``diverged`` (the simulation stopped); ``lost`` (a joint left its range by more than
+    :data:`LOST_EXCURSION`, or the steady-state error reached :data:`LOST_TRACKING`);
+    ``no steady state`` (the run ended before t_ss); ``saturated`` (≥ 50 % of the samples);
+    ``meets target`` (:data:`TARGET`: steady-state RMS ≤ 1e-3 rad on every joint and saturated
+    < 5 % of the samples); else ``misses target``. ``failed`` is True for diverged and lost runs
+    (a sweep counts them as failures). ``why`` lists every miss, the limit violations and the margins.
+    """
+    limits = run.get("limits") or {}
+    pos, vel = limits.get("position") or {}, limits.get("velocity") or {}
+    notes = []
+    if pos.get("count"):
+        notes.append(
+            f"left the joint limits on {pos['count']} samples (worst {_fmt(pos['worst_excursion'])} rad beyond, "
+            f"{pos['worst_joint']}, first at t = {pos['first_time']:.3g} s)"
+        )
+    if vel.get("count"):
+        notes.append(
+            f"exceeded the velocity limits on {vel['count']} samples (worst {_fmt(vel['worst_excursion'])} rad/s "
+            f"beyond, {vel['worst_joint']}, first at t = {vel['first_time']:.3g} s)"
+        )
+
+    def out(status: str, why: list[str]) -> dict[str, Any]:
+        return {
+            "status": status,
+            "meets_target": status == "meets target",
+            "failed": status in ("diverged", "lost"),
+            "why": "; ".join(why + notes),
+        }
+
+    if run.get("diverged"):
+        t = run.get("t_fail")
+        return out("diverged", [f"diverged at t = {t:.3g} s" if _finite(t) else "diverged"])
+    rms = run.get("rms_error_ss")
+    worst, worst_abs = _worst(rms), _worst(run.get("max_abs_error_ss"))
+    sat = run.get("saturation_fraction") or 0.0
+    sat_miss = [] if sat < TARGET["saturation_fraction"] else [
+        f"saturated {100 * sat:.1f} % of the time (≥ {100 * TARGET['saturation_fraction']:g} %)"
+    ]
+    if (pos.get("worst_excursion") or 0.0) > LOST_EXCURSION:
+        return out("lost", [f"left the joint limits by more than {LOST_EXCURSION:g} rad", *sat_miss])
+    if rms and not (worst < LOST_TRACKING and worst_abs < LOST_TRACKING):
+        k = _argworst(rms)
+        return out("lost", [f"RMS e_ss {_fmt(rms[k])} rad on joint {k + 1}, lost the trajectory", *sat_miss])
+    if not rms:
+        return out("no steady state", ["no steady-state window"])
+    misses = []
+    if not worst <= TARGET["rms_error_ss"]:
+        k = _argworst(rms)
+        misses.append(f"RMS e_ss {_fmt(rms[k])} rad on joint {k + 1} > {TARGET['rms_error_ss']:g}")
+    misses += sat_miss
+    if sat >= 0.5:
+        return out("saturated", misses)
+    if misses:
+        return out("misses target", misses)
+    return out("meets target", [f"max RMS e_ss {_fmt(worst)} rad, saturated {100 * sat:.1f} %"])
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _worst(xs) -> float:
+    """max of a per-joint list; inf if any entry is missing or not finite; 0 for None/empty."""
+    if not xs:
+        return 0.0
+    return max(float(x) if _finite(x) else np.inf for x in xs)
+
+
+def _argworst(xs) -> int:
+    return max(range(len(xs)), key=lambda i: float(xs[i]) if _finite(xs[i]) else np.inf)

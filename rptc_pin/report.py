@@ -25,16 +25,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FIGURES", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
+from .metrics import LOST_TRACKING, TARGET, run_verdict
 
-#: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.
-TARGET = {"rms_error_ss": 1e-3, "saturation_fraction": 0.05}
+__all__ = ["FIGURES", "LOST_TRACKING", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
 
 #: Figure stems the runner writes per robot (prefixed ``<robot>_`` in multi-robot configs).
 FIGURES = ("tracking", "position_errors", "velocity_errors", "torques")
-
-#: A run whose steady-state error exceeds this [rad] has lost the trajectory.
-LOST_TRACKING = 1.0
 
 
 def robot_key(run: Mapping[str, Any]) -> str:
@@ -61,29 +57,9 @@ def _argmax(xs: Sequence[float]) -> int:
 
 
 def meets_target(run: Mapping[str, Any]) -> tuple[bool, str]:
-    """(ok, why): whether a run meets :data:`TARGET`; ``why`` lists every miss (or the margins)."""
-    if run.get("diverged"):
-        t = run.get("t_fail")
-        return False, f"diverged at t = {t:.3g} s" if _finite(t) else "diverged"
-    rms = run.get("rms_error_ss")
-    if not rms:
-        return False, "no steady-state window"
-    misses = []
-    worst = _max(rms)
-    if worst is None or not worst <= TARGET["rms_error_ss"]:
-        k = _argmax(rms)
-        lost = ", lost the trajectory" if not (_finite(worst) and worst < LOST_TRACKING) else ""
-        misses.append(
-            f"RMS e_ss {_e(rms[k])} rad on joint {k + 1} > {TARGET['rms_error_ss']:g}{lost}"
-        )
-    sat = run.get("saturation_fraction") or 0.0
-    if not sat < TARGET["saturation_fraction"]:
-        misses.append(
-            f"saturated {100 * sat:.1f} % of the time (≥ {100 * TARGET['saturation_fraction']:g} %)"
-        )
-    if misses:
-        return False, "; ".join(misses)
-    return True, f"max RMS e_ss {_e(worst)} rad, saturated {100 * sat:.1f} %"
+    """(ok, why): whether a run meets :data:`TARGET`, by :func:`rptc_pin.metrics.run_verdict`."""
+    v = run_verdict(dict(run))
+    return v["meets_target"], v["why"]
 
 
 def _e(x) -> str:
@@ -136,19 +112,32 @@ def _bounds_used(run: Mapping[str, Any]) -> str:
 
 
 def _status(run: Mapping[str, Any]) -> str:
-    if run.get("diverged"):
+    """The status cell: :func:`rptc_pin.metrics.run_verdict`'s status (failures in bold), and
+    the failure's cause for a diverged run."""
+    v = run_verdict(dict(run))
+    if v["status"] == "diverged":
         reason = " ".join(str(run.get("reason", "")).split())
         t = run.get("t_fail")
         return f"**diverged** at {_g(t)} s: {reason}" if reason else f"**diverged** at {_g(t)} s"
-    worst = _max(run.get("max_abs_error_ss"))
-    if worst is not None and not (_finite(worst) and worst < LOST_TRACKING):
-        return "**lost the trajectory**"
-    sat = run.get("saturation_fraction") or 0.0
-    if sat >= 0.5:
-        return f"**saturated** {100 * sat:.0f} % of the time"
-    if run.get("settling_time", {}).get("0.01") is None:
-        return "not settled (1e-2)"
-    return "ok"
+    if v["status"] in ("lost", "saturated"):
+        return f"**{v['status']}**" + (" the trajectory" if v["status"] == "lost" else "")
+    return v["status"]
+
+
+def _limits_cell(run: Mapping[str, Any]) -> str:
+    """Joint-limit and velocity-limit violations: samples, worst excursion, joint, first time."""
+    lim = run.get("limits")
+    if not lim:
+        return "—"
+    parts = []
+    for key, sym, unit in (("position", "q", "rad"), ("velocity", "q̇", "rad/s")):
+        d = lim.get(key) or {}
+        if d.get("count"):
+            parts.append(
+                f"{sym}: {d['count']} samples, {_g(d['worst_excursion'], 3)} {unit} beyond ({d['worst_joint']}), "
+                f"from {_g(d['first_time'], 3)} s"
+            )
+    return "; ".join(parts) or "inside"
 
 
 def _short_label(run: Mapping[str, Any], robot: str) -> str:
@@ -181,8 +170,8 @@ def _robot_section(
     out += [
         "| run | controller | ts(1e-2) [s] | ts(1e-3) [s] | Tc [s] | max RMS e_ss [rad]"
         " | max \\|e\\|_ss [rad]"
-        " | peak \\|τ\\| / limit [N·m] | saturated | σ | bounds used | status |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " | peak \\|τ\\| / limit [N·m] | saturated | limits | σ | bounds used | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
         st = run.get("settling_time") or {}
@@ -201,6 +190,7 @@ def _robot_section(
             _e(_max(run.get("max_abs_error_ss"))),
             _torque(run),
             "—" if sat is None else f"{100 * sat:.1f} %",
+            _limits_cell(run),
             _g(run.get("sigma")),
             _bounds_used(run),
             _status(run),

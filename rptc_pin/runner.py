@@ -138,7 +138,11 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "controller": run.controller,
         "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
         "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+        "joint_names": list(sc.robot.joint_names),
+        "limits": joint_limits(sc.robot),
     }
+    if sc.trajectory_fit is not None:
+        meta["trajectory_fit"] = sc.trajectory_fit.to_dict()
     for attr in _REPORTED:
         if hasattr(controller, attr):
             meta[attr] = float(getattr(controller, attr))
@@ -158,8 +162,6 @@ def run_one(
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
     controller, meta = build_controller(run, sc)
     meta = {"label": label or run.label, **meta}
-    if sc.trajectory_fit is not None:
-        meta["trajectory_fit"] = sc.trajectory_fit.to_dict()
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
@@ -179,6 +181,26 @@ def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None
         "substeps": cfg.substeps,
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
+    }
+
+
+def joint_limits(robot: Robot) -> dict[str, list[float | None]]:
+    """The limits a run is checked against (:func:`rptc_pin.metrics.limit_violations`): ``lower``,
+    ``upper`` [rad or m] from the URDF (None for a continuous joint or one without a range: the
+    one-turn sampling range is no limit) and ``velocity`` [rad/s or m/s] (None where none)."""
+    has_range = (
+        ~np.asarray(robot.continuous, dtype=bool)
+        & np.isclose(robot.model.lowerPositionLimit, robot.lower)
+        & np.isclose(robot.model.upperPositionLimit, robot.upper)
+    )
+
+    def vec(x: np.ndarray, keep: np.ndarray) -> list[float | None]:
+        return [float(v) if k and np.isfinite(v) else None for v, k in zip(x, keep, strict=True)]
+
+    return {
+        "lower": vec(robot.lower, has_range),
+        "upper": vec(robot.upper, has_range),
+        "velocity": vec(robot.velocity_limit, np.ones(robot.n, dtype=bool)),
     }
 
 
@@ -267,6 +289,7 @@ def run_config(
         logs_by_robot.setdefault(sc.robot.name, []).append(log)
         status = f"DIVERGED at t = {log.meta['t_fail']:.4g} s: {log.meta['reason']}" if log.diverged else (
             f"settled(1e-2) {_s(met['settling_time']['0.01'])}, rms e_ss max {_maxs(met['rms_error_ss'])} rad"
+            f" — {met['verdict']['status']}"
         )
         echo(f"[{i + 1}/{len(jobs)}] {label}: {status}  ({log.meta['sim_wall_s']:.2f} s)")
 
