@@ -125,7 +125,19 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolve_config(target: str, duration: float | None):
+def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
+    with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
+    cfg = _resolve_target(target, duration)
+    if args is None:
+        return cfg
+    from .overrides import parse_lock_list, with_locks, with_params
+
+    cfg = with_locks(cfg, parse_lock_list(getattr(args, "lock", None)), auto=not getattr(args, "no_auto_lock", False))
+    return with_params(cfg, getattr(args, "set", None) or ())
+
+
+def _resolve_target(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
@@ -188,7 +200,7 @@ def print_summary(result: dict) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
 
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
     result = run_config(cfg, out, plots=not args.no_plots)
@@ -225,9 +237,30 @@ def _cmd_export_html(args: argparse.Namespace) -> int:
 
 
 def _lock_arg(args: argparse.Namespace):
-    if getattr(args, "lock", None) is None:
-        return None
-    return tuple(x for x in args.lock.split(",") if x)
+    """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
+    from .overrides import lock_joints, parse_lock_list
+
+    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
+
+
+def add_override_options(sp: argparse.ArgumentParser) -> None:
+    """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.overrides`)."""
+    sp.add_argument("--lock", default=None, metavar="J1,J2",
+                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
+    sp.add_argument("--set", action="append", default=None, metavar="LABEL.KEY=VALUE",
+                    help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
+
+
+@_command("init")
+def _cmd_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .starter import write_starter
+
+    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    print(path)
+    return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -239,7 +272,9 @@ def _parser() -> argparse.ArgumentParser:
 
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
-        sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        sp.add_argument("--lock", default=None, metavar="J1,J2",
+                        help="joints to lock at 0, in addition to the automatic (gripper) locks")
+        sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -266,6 +301,12 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+    add_override_options(sp)
+
+    sp = sub.add_parser("init", help="write a commented starter config (TOML) for a robot")
+    sp.add_argument("robot", help="bundled name or URDF path")
+    sp.add_argument("--out", default=None, metavar="FILE",
+                    help="the file to write (default ./<robot>.toml; never overwritten)")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")

@@ -1173,6 +1173,9 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         "has a batched law, e.g. rptc, else 1; results do not depend on it)",
     )
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    from .cli import add_override_options
+
+    add_override_options(sp)  # --lock, --no-auto-lock, --set
     return sp
 
 
@@ -1259,7 +1262,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.samples < 1:
         raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     run = _pick_run(cfg, args.run)
     out = (
         Path(args.out)

@@ -214,7 +214,7 @@ def test_info_text_and_json_panda(capsys):
     d = json.loads(out)
     assert d["dof"] == 7
     assert d["locked_joints"] == ["panda_finger_joint1", "panda_finger_joint2"]
-    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--lock", ""])
+    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--no-auto-lock"])
     assert json.loads(out)["dof"] == 9
 
 
