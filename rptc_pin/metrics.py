@@ -140,6 +140,7 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
             "t_ss": t_ss,
         }
     )
+    out["final_abs_error"] = None if E is None or log.diverged else float(np.abs(E[:, -1]).max())  # [rad]
     out["limits"] = limit_violations(log)
     out["verdict"] = run_verdict(out)
     return out
@@ -216,7 +217,8 @@ def run_verdict(run: dict[str, Any]) -> dict[str, Any]:
 
     Returns ``{"status", "meets_target", "failed", "why"}``. ``status`` is, in this order:
     ``diverged`` (the simulation stopped); ``lost`` (a joint left its range by more than
-    :data:`LOST_EXCURSION`, or the steady-state error reached :data:`LOST_TRACKING`);
+    :data:`LOST_EXCURSION`, or the error max_i |e_i| at the end of the run, ``final_abs_error``,
+    is still :data:`LOST_TRACKING` or more: the run never came back to the trajectory);
     ``no steady state`` (the run ended before t_ss); ``saturated`` (≥ 50 % of the samples);
     ``meets target`` (:data:`TARGET`: steady-state RMS ≤ 1e-3 rad on every joint and saturated
     < 5 % of the samples); else ``misses target``. ``failed`` is True for diverged and lost runs
@@ -255,7 +257,10 @@ def run_verdict(run: dict[str, Any]) -> dict[str, Any]:
     ]
     if (pos.get("worst_excursion") or 0.0) > LOST_EXCURSION:
         return out("lost", [f"left the joint limits by more than {LOST_EXCURSION:g} rad", *sat_miss])
-    if rms and not (worst < LOST_TRACKING and worst_abs < LOST_TRACKING):
+    final = run.get("final_abs_error")
+    if final is not None and not (_finite(final) and final < LOST_TRACKING):
+        return out("lost", [f"|e| = {_fmt(final)} rad at the end of the run, lost the trajectory", *sat_miss])
+    if final is None and rms and not (worst < LOST_TRACKING and worst_abs < LOST_TRACKING):  # older results
         k = _argworst(rms)
         return out("lost", [f"RMS e_ss {_fmt(rms[k])} rad on joint {k + 1}, lost the trajectory", *sat_miss])
     if not rms:

@@ -128,7 +128,11 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
     (robot, controller, parameters used, and the bounds/gains the controller derived)."""
-    ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
+    # the limits the simulator applies (None: saturation off), which rptc_acc's scaling respects
+    ctx = ControllerContext(
+        nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.effort_limit,
+        velocity_limit=sc.robot.velocity_limit,
+    )  # fmt: skip
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
@@ -319,7 +323,7 @@ DEFAULT_EFFORT_FRACTION = 0.5
 #: model (CTC: three poles at −10 rad/s with integral action; PD+g: ω = 20 rad/s, ζ = 1 per
 #: unit of each joint's smallest effective nominal inertia).
 DEFAULT_RUNS = (
-    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},
+    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1, "params": {"surface_speed": "auto"}},
     {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
     {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
     {

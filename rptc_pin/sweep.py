@@ -99,6 +99,8 @@ _METRICS = (
     "reason",
     "sim_wall_s",
     "steps",
+    "limits",  # joint- and velocity-limit violations (metrics.limit_violations)
+    "verdict",  # metrics.run_verdict: "failed" also counts a run that left its joint range (lost)
 )
 
 

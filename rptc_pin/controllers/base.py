@@ -71,11 +71,13 @@ class ControllerContext:
         bounds: the :class:`~rptc_pin.bounds.InertiaBounds` of the nominal model, or None.
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
+        velocity_limit: (n,) [rad/s] of the URDF, ``inf`` where none, or None (for information).
     """
 
     nominal: pin.Model
     bounds: Any = None
     effort_limit: np.ndarray | None = None
+    velocity_limit: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -87,6 +87,15 @@ class RPTCAccParams(Params):
         d_bar: bound of the external disturbance |d_i| ≤ d̄_i [N·m] (scalar or per joint), used
             by the automatic ā0.
         samples, seed: posture samples and seed of the automatic estimates.
+        surface_speed: cap of the sliding surface's approach speed λ|e_i|^α [rad/s], scalar or
+            per joint: beyond e_max,i = (cap_i/λ_i)^(1/α) the surface (21) uses e_max,i (a
+            saturated sliding surface, docs/any-arm.md), so that a far initial state is
+            approached at a speed the joints have. ``"auto"``: half of each joint's velocity
+            limit (the context's; none where the URDF gives none); None: no cap, (21) as printed.
+        saturation: ``"scale"``: when u would exceed the effort limits the context gives (the
+            simulator's), the feedback part M̂ν is scaled down, one factor for every joint, so
+            that u = n̂ + s·M̂ν stays inside them and keeps its direction; ``"clip"``: u as the
+            law gives it (the actuator clips each joint on its own).
     """
 
     lam: float | tuple[float, ...] | list[float] = 50.0
@@ -106,9 +115,21 @@ class RPTCAccParams(Params):
     d_bar: float | tuple[float, ...] | list[float] = 0.0
     samples: int = 1000
     seed: int = 0
+    surface_speed: str | float | tuple[float, ...] | list[float] | None = None
+    saturation: str = "scale"
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc_acc: lam")
+        if self.surface_speed is not None and self.surface_speed != "auto":
+            require(
+                not isinstance(self.surface_speed, str),
+                f"rptc_acc: surface_speed must be 'auto', a number or {n} numbers > 0, got {self.surface_speed!r}",
+            )
+            joint_vector(self.surface_speed, n, "rptc_acc: surface_speed")
+        require(
+            self.saturation in ("scale", "clip"),
+            f"rptc_acc: saturation must be 'scale' or 'clip', got {self.saturation!r}",
+        )
         require(
             _num(self.alpha) and self.alpha > 1, f"rptc_acc: alpha must be > 1, got {self.alpha}"
         )
@@ -211,6 +232,13 @@ class RPTCAcc(Controller):
         self.alpha, self.r, self.Tc = float(p.alpha), float(p.r), float(p.Tc)
         self.half_kappa = 0.5 * float(p.kappa)
         self.bandwidth = float(p.bandwidth)
+        lim = context.effort_limit
+        self.effort_limit = np.full(n, np.inf) if lim is None else np.array(lim, dtype=float)  # (n,) [N·m]
+        # scale M̂ν into the limits the simulator applies (none known: nothing to scale)
+        self.scale_to_limits = p.saturation == "scale" and bool(np.any(np.isfinite(self.effort_limit)))
+        self.surface_speed = _surface_speed(p.surface_speed, context.velocity_limit, n)  # (n,) [rad/s]
+        # λ e_max^α = surface_speed: beyond e_max the surface asks for that approach speed, no more
+        self.e_max = (self.surface_speed / self.lam) ** (1.0 / self.alpha)  # (n,) [rad], inf: no cap
         self._P = _pack(self)  # scalar parameters and λ of the compiled law
         self._M = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
         self._last: dict[str, np.ndarray] = {}
@@ -326,22 +354,38 @@ class RPTCAcc(Controller):
         return self._last
 
 
+def _surface_speed(spec, velocity_limit, n: int) -> np.ndarray:
+    """The surface's speed cap per joint [rad/s] (inf: none) from the ``surface_speed`` parameter."""
+    if spec is None:
+        return np.full(n, np.inf)
+    if spec == "auto":
+        if velocity_limit is None:
+            return np.full(n, np.inf)
+        vmax = np.asarray(velocity_limit, dtype=float)
+        return np.where(np.isfinite(vmax) & (vmax > 0), 0.5 * vmax, np.inf)
+    return np.array(joint_vector(spec, n, "rptc_acc: surface_speed"))
+
+
 # --- the law, compiled ----------------------------------------------------------------------
 # One sample of the module docstring's law as scalar loops (numba, no fast-math), called by
 # compute_torque and fast_law alike, so the two agree to the last bit.
 
 _OK = -1.0  # status of a successful call; any other value is the offending exponent S^(r−1)
-# layout of the parameter vector P: 12 scalars, then λ per joint
-_C, _ALPHA, _R, _TC, _HALF_KAPPA, _BANDWIDTH, _SIGMA, _A0, _A1, _MREF, _UNIT, _HARD, _LAM = range(13)
+# layout of the parameter vector P: 13 scalars, then per joint λ, the effort limit [N·m] and the
+# surface's error cap e_max [rad]
+_C, _ALPHA, _R, _TC, _HALF_KAPPA, _BANDWIDTH, _SIGMA, _A0, _A1, _MREF, _UNIT, _HARD, _SCALE, _LAM = range(14)
 
 
 def _pack(c: RPTCAcc) -> np.ndarray:
-    P = np.empty(_LAM + c.n)
+    P = np.empty(_LAM + 3 * c.n)
     P[_C], P[_ALPHA], P[_R], P[_TC] = c.inertia_scale, c.alpha, c.r, c.Tc
     P[_HALF_KAPPA], P[_BANDWIDTH], P[_SIGMA] = c.half_kappa, c.bandwidth, c.sigma
     P[_A0], P[_A1], P[_MREF] = c.a0, c.a1, c.inertia_ref
     P[_UNIT], P[_HARD] = float(c.unit), float(c.hard)
-    P[_LAM:] = c.lam
+    P[_SCALE] = float(c.scale_to_limits)
+    P[_LAM : _LAM + c.n] = c.lam
+    P[_LAM + c.n : _LAM + 2 * c.n] = c.effort_limit
+    P[_LAM + 2 * c.n :] = c.e_max
     return P
 
 
@@ -382,8 +426,13 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
         abs_e = abs(e)
         pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
         lam = P[_LAM + i]
-        chi[i] = ed + lam * (pow_e * abs_e * _sign(e))  # (21)
-        nu[i] = ad[i] - lam * alpha * pow_e * ed
+        e_max = P[_LAM + 2 * n + i]  # the surface's cap (inf: none)
+        if abs_e > e_max:  # capped surface: χ = ė + λ e_max^α sgn(e), whose derivative is ë
+            chi[i] = ed + lam * (e_max**alpha * _sign(e))
+            nu[i] = ad[i]
+        else:
+            chi[i] = ed + lam * (pow_e * abs_e * _sign(e))  # (21)
+            nu[i] = ad[i] - lam * alpha * pow_e * ed
         ee += e * e
         ede += ed * e
         vv += v[i] * v[i]
@@ -452,21 +501,34 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
     w = (P[_A0] + P[_A1] * vv + sigma * na) / (1.0 - sigma)  # (25)
     bw = P[_BANDWIDTH]
     hk = bw / w if bw > 0.0 and w > 0.0 else hk0  # κ_w/2, so that (κ_w/2)·w = bandwidth
+    for i in range(n):  # n̂ = Ĉq̇ + ĝ into z (no longer needed)
+        acc = g[i]
+        for j in range(n):
+            acc += C[i, j] * v[j]
+        z[i] = acc
     if unit:
         f = w * _unit_factor(norm, hk, hard)  # w·φ(χ) = f·χ
         for i in range(n):
-            acc = g[i]
-            for j in range(n):
-                acc += C[i, j] * v[j]
-            u[i] = y[i] - f * mchi[i] + acc  # M̂ν + Ĉq̇ + ĝ, ν = ν_a − wφ(χ)
+            u[i] = y[i] - f * mchi[i] + z[i]  # M̂ν + Ĉq̇ + ĝ, ν = ν_a − wφ(χ)
     else:
         for i in range(n):
             nu[i] -= w * (_sign(chi[i]) if hard else math.tanh(hk * chi[i]))  # ν
         for i in range(n):
-            acc = g[i]
+            acc = z[i]
             for j in range(n):
-                acc += c * (Mu[i, j] if i <= j else Mu[j, i]) * nu[j] + C[i, j] * v[j]
+                acc += c * (Mu[i, j] if i <= j else Mu[j, i]) * nu[j]
             u[i] = acc  # M̂ν + Ĉq̇ + ĝ
+    if P[_SCALE] != 0.0:  # keep u inside the effort limits by scaling M̂ν, not clipping it
+        s = 1.0
+        for i in range(n):
+            lim = P[_LAM + n + i]
+            a = u[i] - z[i]  # (M̂ν)_i
+            if abs(u[i]) > lim:
+                s_i = (lim - (z[i] if a > 0.0 else -z[i])) / abs(a)  # |n̂_i + s·a_i| = lim
+                s = min(s, max(s_i, 0.0))
+        if s < 1.0:
+            for i in range(n):
+                u[i] = z[i] + s * (u[i] - z[i])
     L[n] = w
     L[n + 1] = 2.0 * hk
     return _OK
