@@ -186,7 +186,7 @@ def limit_violations(log: SimLog) -> dict[str, Any] | None:
     runner records them; ``meta["joint_names"]`` names the joints. Returns, for ``position`` and
     ``velocity``: ``count`` (samples with some joint outside), ``worst_excursion`` (how far beyond
     the limit, [rad] / [rad/s]), ``worst_joint`` (its name) and ``first_time`` [s]; None when the
-    log carries no limits.
+    log carries no limits or no sample.
     """
     lim = log.meta.get("limits")
     if not lim:
@@ -196,10 +196,8 @@ def limit_violations(log: SimLog) -> dict[str, Any] | None:
     def vec(key: str, fill: float) -> np.ndarray:
         return np.array([fill if x is None else float(x) for x in lim[key]], dtype=float)
 
-    n = log.n
-    if len(log.t) == 0 or len(lim["lower"]) != n:
-        empty = {"count": 0, "worst_excursion": 0.0, "worst_joint": None, "first_time": None}
-        return {"position": dict(empty), "velocity": dict(empty)}
+    if len(log.t) == 0 or len(lim["lower"]) != log.n:  # nothing to check
+        return None
     vmax = vec("velocity", np.inf)
     return {
         "position": _violations(log.t, log.q, vec("lower", -np.inf), vec("upper", np.inf), names),

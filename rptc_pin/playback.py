@@ -82,6 +82,7 @@ class _Run:
     t: np.ndarray  # (T,) [s] from 0, finite samples only
     q: np.ndarray  # (T, n) [rad]
     q_d: np.ndarray  # (T_d, n) [rad], sampled like q
+    note: str = ""  # shown in the legend, e.g. "diverged at t = 0.42 s"
 
     @property
     def duration(self) -> float:
@@ -120,6 +121,8 @@ def _slug(label: str, taken: set[str]) -> str:
 
 
 def _finite_prefix(*arrays: np.ndarray) -> int:
+    if any(a.size == 0 for a in arrays):  # an empty log (a run that diverged at t = 0)
+        return 0
     ok = np.ones(len(arrays[0]), dtype=bool)
     for a in arrays:
         ok &= np.all(np.isfinite(a.reshape(len(a), -1)), axis=1)
@@ -159,6 +162,7 @@ def _load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list
             raise ResultError(f"no run selected in '{d}'")
 
     out: list[_Run] = []
+    skipped: list[str] = []
     taken: set[str] = {"desired"}  # rptc/desired holds the desired paths
     for i, label in enumerate(chosen):
         log = SimLog.load(d / f"{label}.npz")
@@ -167,8 +171,9 @@ def _load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list
             raise ResultError(f"run '{label}': neither its log nor metrics.json names its robot")
         lock = log.meta.get("lock_joints", by_label[label].get("lock_joints"))
         k = _finite_prefix(log.t, log.q)
-        if k == 0:
-            raise ResultError(f"run '{label}': its log has no finite sample to show")
+        if k == 0:  # nothing to show: say so, show the others
+            skipped.append(label)
+            continue
         kd = _finite_prefix(log.t, log.q_d)
         t0 = float(log.t[0])
         out.append(
@@ -181,9 +186,40 @@ def _load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list
                 t=np.asarray(log.t[:k], dtype=float) - t0,
                 q=np.asarray(log.q[:k], dtype=float),
                 q_d=np.asarray(log.q_d[:kd], dtype=float),
+                note=_failure_note(log),
             )
         )
+    if skipped:
+        what = f"run(s) {', '.join(skipped)} diverged at t = 0 (no finite sample)"
+        if not out:
+            raise ResultError(f"nothing to show in '{d}': {what}")
+        print(f"rptc-pin: note: {what}: not shown", file=sys.stderr)
     return out
+
+
+def _failure_note(log: SimLog) -> str:
+    """The legend's mark of a failed run ("diverged at t = … s"), or ""."""
+    if not log.diverged:
+        return ""
+    t = log.meta.get("t_fail")
+    return f"diverged at t = {t:.3g} s" if isinstance(t, (int, float)) else "diverged"
+
+
+def playback_title(result_dir: str | Path) -> str:
+    """The playback's title: the config's name (and its robots) from metrics.json, not the folder's."""
+    d = Path(result_dir)
+    try:
+        metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+        name = str((metrics.get("config") or {}).get("name") or "")
+        robots = list(dict.fromkeys(str(r.get("robot_name") or Path(str(r.get("robot", ""))).stem)
+                                    for r in metrics.get("runs") or [] if isinstance(r, dict)))
+    except (OSError, ValueError, AttributeError):
+        name, robots = "", []
+    robots = [r for r in robots if r and r != name]
+    if not name:
+        name = ", ".join(robots) or d.resolve().name
+        robots = []
+    return f"rptc-pin playback: {name}" + (f" ({', '.join(robots)})" if robots else "")
 
 
 def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
@@ -469,7 +505,8 @@ def _legend(groups: list[_Group]) -> tuple[list[LegendEntry], list[str]]:
     for g in groups:
         for i, run in enumerate(g.runs):
             how = "solid robot" if i == 0 else "ghost"
-            entries.append(LegendEntry(run.color, f"{run.label} ({g.robot.name}, {how})"))
+            mark = f", {run.note}" if run.note else ""
+            entries.append(LegendEntry(run.color, f"{run.label} ({g.robot.name}, {how}{mark})"))
     entries.append(LegendEntry(DESIRED_COLOR, "desired end-effector path"))
     if len(groups) > 1:
         notes.append("robots side by side: " + ", ".join(g.robot.name for g in groups))
@@ -548,7 +585,7 @@ def export_html(
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     groups = _group_runs(_load_runs(result_dir, runs))
-    recorder = RecordingWindow(title=f"rptc-pin playback: {Path(result_dir).resolve().name}")
+    recorder = RecordingWindow(title=playback_title(result_dir))
     recorder.legend, recorder.notes = _legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):
         vis = meshcat.Visualizer(window=recorder)
@@ -792,7 +829,8 @@ def play(
         for g in groups:
             for i, run in enumerate(g.runs):
                 how = "solid robot" if i == 0 else "ghost"
-                print(f"  {run.label}: {g.robot.name}, {how}, trace #{run.color:06x}", flush=True)
+                mark = f", {run.note}" if run.note else ""
+                print(f"  {run.label}: {g.robot.name}, {how}{mark}, trace #{run.color:06x}", flush=True)
         if not headless and server is not None:
             if open_browser:
                 webbrowser.open(url, new=2)

@@ -302,7 +302,8 @@ def run_config(
             prefix = f"{robot_name}_" if len(logs_by_robot) > 1 else ""
             from .plots import save_figures
 
-            save_figures(logs, out_dir, t_ss=cfg.t_ss, prefix=prefix)
+            title = robot_name if cfg.name == robot_name else f"{cfg.name} ({robot_name})"
+            save_figures(logs, out_dir, t_ss=cfg.t_ss, prefix=prefix, title=title)
     return result
 
 
@@ -318,12 +319,19 @@ def _maxs(x) -> str:
 #: within this fraction of each joint's effort and velocity limits (:func:`fit_to_limits`).
 DEFAULT_EFFORT_FRACTION = 0.5
 
-#: The default run's runs, in order: the practical RPTC first (what ``sweep ROBOT`` judges),
-#: the paper's law as printed beside it, then the two references with gains from the nominal
-#: model (CTC: three poles at −10 rad/s with integral action; PD+g: ω = 20 rad/s, ζ = 1 per
-#: unit of each joint's smallest effective nominal inertia).
+#: The default run's runs, in order: the practical RPTC first (what ``sweep ROBOT`` judges; a
+#: steep surface, λ = 200, for light servo wrists, whose approach speed is capped at half the
+#: velocity limits so that far initial states stay sane), the paper's law as printed beside
+#: it, then the two references with gains from the nominal model (CTC: three poles at −10 rad/s
+#: with integral action; PD+g: ω = 20 rad/s, ζ = 1 per unit of each joint's smallest effective
+#: nominal inertia).
 DEFAULT_RUNS = (
-    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1, "params": {"surface_speed": "auto"}},
+    {
+        "label": "rptc_acc",
+        "controller": "rptc_acc",
+        "q0_offset": 0.1,
+        "params": {"lam": 200.0, "surface_speed": "auto"},
+    },
     {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
     {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
     {
@@ -359,7 +367,8 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
         "duration": duration,
         "t_ss": min(3.0, 0.3 * duration),
         "model": {"uncertainty": 0.2, "seed": 0},
-        "trajectory": {"kind": "sinusoid", "effort_fraction": DEFAULT_EFFORT_FRACTION},
+        # margin 0.15 rad: q0 = q_d(0) + 0.1 rad stays inside the joint limits
+        "trajectory": {"kind": "sinusoid", "effort_fraction": DEFAULT_EFFORT_FRACTION, "margin": 0.15},
         "disturbance": {"kind": "none"},
         "saturation": "auto",
         "runs": [dict(r) for r in DEFAULT_RUNS],
