@@ -46,6 +46,8 @@ CONFIGS = ("paper_fig2_5", "paper_fig6_8", "paper_fig9_10", "paper_fig11")
 SAMPLE_TIMES = (0.5, 2.0, 5.0, 10.0)  # [s] raw log samples stored per run
 SAMPLED = ("q", "v", "u", "u_cmd")  # log arrays sampled, plus every extra (χ, w, …)
 IGNORED = ("sim_wall_s",)  # metrics that are measurements, not results
+# metrics added after the reference was written: not in it (their values: tests/test_metrics.py)
+ADDED = ("final_abs_error", "limits", "verdict")
 TOL = 1e-9
 TOL_REACHING = 1e-3  # samples before every run has settled (t = 0.5 s), see the module docstring
 REACHING_SAMPLES = ("0.5",)
@@ -74,7 +76,7 @@ def compute(name: str, labels: set[str] | None = None) -> dict[str, dict[str, An
     out: dict[str, dict[str, Any]] = {}
     for run in cfg.runs:
         log = run_one(cfg, run, sc, label=run.label)
-        met = {k: v for k, v in compute_metrics(log, cfg.t_ss).items() if k not in IGNORED}
+        met = {k: v for k, v in compute_metrics(log, cfg.t_ss).items() if k not in IGNORED + ADDED}
         samples: dict[str, dict[str, list[float]]] = {}
         for ts in SAMPLE_TIMES:
             k = int(round(ts / cfg.dt))
