@@ -3,9 +3,9 @@
 For each arm it runs, as a user would, ``rptc-pin run URDF`` (the default config) and
 ``rptc-pin sweep URDF --samples N`` (the default sweep: ``rptc_acc`` from N random initial states),
 then prints one Markdown table row: DOF, ``rptc_acc``'s worst-joint steady-state RMS, its saturated
-fraction, its settling time ts(1e-3), the verdict of :func:`rptc_pin.report.run_verdict`, the CTC
-reference's RMS and verdict, and the sweep's diverged count. The target of issue 13: RMS ≤ 1e-3 rad,
-saturated < 5 %, no diverged sweep sample.
+fraction, its settling time ts(1e-3), the verdict of :func:`rptc_pin.metrics.run_verdict`, the CTC
+reference's RMS and verdict, and the sweep's diverged, lost (verdict) and settled (1e-3 rad)
+counts. The target of issue 13: RMS ≤ 1e-3 rad, saturated < 5 %, no diverged sweep sample.
 
     python benchmarks/default_arms.py [--duration 10] [--samples 32] [--only NAME ...] [--json FILE]
 
@@ -64,7 +64,7 @@ def _last_error(proc: subprocess.CompletedProcess) -> str:
 
 def measure(name: str, urdf: Path, out: Path, duration: float, samples: int) -> dict:
     """One arm: the default run, then the default sweep; a dict of the table's cells."""
-    from rptc_pin.report import run_verdict
+    from rptc_pin.metrics import run_verdict
 
     row: dict = {"robot": name, "urdf": str(urdf)}
     run_dir = out / f"{urdf.stem}-run"
@@ -95,6 +95,9 @@ def measure(name: str, urdf: Path, out: Path, duration: float, samples: int) -> 
             sw = json.loads((sweep_dir / "sweep.json").read_text(encoding="utf-8"))
             row["sweep_diverged"] = sw["diverged"]["count"]
             row["sweep_samples"] = sw["n_samples"]
+            recs = [json.loads(line) for line in (sweep_dir / "sweep_samples.jsonl").read_text().splitlines()]
+            row["sweep_lost"] = sum(1 for r in recs if (r.get("verdict") or {}).get("status") == "lost")
+            row["sweep_settled"] = sum(1 for r in recs if r["settling_time"]["0.001"] is not None)
     return row
 
 
@@ -105,12 +108,12 @@ def _cell(x, fmt: str) -> str:
 def table(rows: list[dict]) -> str:
     out = [
         "| robot | DOF | rptc_acc RMS e_ss [rad] | saturated | ts(1e-3) [s] | rptc_acc verdict "
-        "| ctc RMS e_ss [rad] | ctc verdict | sweep diverged |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| ctc RMS e_ss [rad] | ctc verdict | sweep diverged | sweep lost | sweep settled (1e-3) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "error" in r:
-            out.append(f"| {r['robot']} | — | load/run error: {r['error']} | | | | | | |")
+            out.append(f"| {r['robot']} | — | load/run error: {r['error']} | | | | | | | | |")
             continue
         sweep = r.get("sweep_error") or (
             f"{r['sweep_diverged']}/{r['sweep_samples']}" if "sweep_diverged" in r else "—"
@@ -118,7 +121,7 @@ def table(rows: list[dict]) -> str:
         out.append(
             f"| {r['robot']} | {r['dof']} | {_cell(r['rms_ss'], '.2e')} | {100 * r['saturation']:.1f} % "
             f"| {_cell(r['ts_1e-3'], '.3f')} | {r['verdict']} | {_cell(r.get('ctc_rms_ss'), '.2e')} "
-            f"| {r.get('ctc_verdict', '—')} | {sweep} |"
+            f"| {r.get('ctc_verdict', '—')} | {sweep} | {r.get('sweep_lost', '—')} | {r.get('sweep_settled', '—')} |"
         )
     return "\n".join(out)
 
