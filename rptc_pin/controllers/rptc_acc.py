@@ -88,10 +88,11 @@ class RPTCAccParams(Params):
             by the automatic ā0.
         samples, seed: posture samples and seed of the automatic estimates.
         surface_speed: cap of the sliding surface's approach speed λ|e_i|^α [rad/s], scalar or
-            per joint: beyond e_max,i = (cap_i/λ_i)^(1/α) the surface (21) uses e_max,i (a
-            saturated sliding surface, docs/any-arm.md), so that a far initial state is
-            approached at a speed the joints have. ``"auto"``: half of each joint's velocity
-            limit (the context's; none where the URDF gives none); None: no cap, (21) as printed.
+            per joint: beyond e_max,i = (cap_i/λ_i)^(1/α) the surface (21) and the ½‖e‖² of S
+            in (23) use ẽ_i = e_max,i sgn(e_i) (a saturated sliding surface, docs/paper-notes.md),
+            so that a far initial state is approached at a speed the joints have. ``"auto"``: half
+            of each joint's velocity limit (the context's; none where the URDF gives none); None:
+            no cap, (21) as printed.
         saturation: ``"scale"``: when u would exceed the effort limits the context gives (the
             simulator's), the feedback part M̂ν is scaled down, one factor for every joint, so
             that u = n̂ + s·M̂ν stays inside them and keeps its direction; ``"clip"``: u as the
@@ -427,14 +428,15 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
         pow_e = abs_e ** (alpha - 1.0)  # |e_i|^(α−1)
         lam = P[_LAM + i]
         e_max = P[_LAM + 2 * n + i]  # the surface's cap (inf: none)
-        if abs_e > e_max:  # capped surface: χ = ė + λ e_max^α sgn(e), whose derivative is ë
-            chi[i] = ed + lam * (e_max**alpha * _sign(e))
+        if abs_e > e_max:  # capped: e → ẽ = e_max sgn(e), constant, in χ (21) and in S (23)
+            chi[i] = ed + lam * (e_max**alpha * _sign(e))  # its derivative is ë
             nu[i] = ad[i]
+            ee += e_max * e_max  # ½‖ẽ‖² of S, whose derivative has no term of this joint
         else:
             chi[i] = ed + lam * (pow_e * abs_e * _sign(e))  # (21)
             nu[i] = ad[i] - lam * alpha * pow_e * ed
-        ee += e * e
-        ede += ed * e
+            ee += e * e
+            ede += ed * e
         vv += v[i] * v[i]
     for i in range(n):  # M̂ = c·M, symmetric from CRBA's upper triangle
         for j in range(n):
