@@ -14,7 +14,11 @@ Since λ(M⁻¹) = 1/λ(M): γ1 = 1 / max_q λmax(M(q)) and γ2 = 1 / min_q λmi
 How they are found:
 
 1. uniform samples of q inside the joint limits (continuous joints over one turn), M(q) from
-   Pinocchio's CRBA, eigenvalues of all samples at once (batched ``eigvalsh``);
+   Pinocchio's CRBA, batched ``eigvalsh``, in chunks of postures: memory is one chunk of mass
+   matrices (:data:`CHUNK_BYTES`) and only the running extremes and the worst postures are
+   kept, whatever the number of samples. The first chunks are timed; when the whole work is
+   estimated above :data:`PROGRESS_AFTER` the estimate is printed on stderr and a progress bar
+   follows;
 2. local refinement (bounded L-BFGS-B) from the few worst samples of each extreme, so the
    extremes are found, not just approximated;
 3. over the uncertainty set (every body's mass and inertia scaled within [1 − p, 1 + p]):
@@ -22,10 +26,17 @@ How they are found:
    positive semi-definite, so M grows monotonically (Loewner order) with every s_k. The
    extremes over the box are therefore at its two corners: λmax at all s_k = 1 + p, λmin at
    all s_k = 1 − p. No sampling of the factors is needed.
+
+The bounds come from the nominal model alone (what the controller believes); whether the
+assumption ‖E‖ ≤ σ (16) holds on the true plant is a separate check, :func:`check_assumption`,
+made by the runner, so that only the simulator and that check ever read the true plant.
 """
 
 from __future__ import annotations
 
+import sys
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,13 +46,160 @@ from .errors import BoundsError, ConfigError
 from .model_pair import ModelPair, scale_model
 from .robot import Robot
 
-__all__ = ["InertiaBounds", "compute_bounds", "mass_matrices", "sample_postures"]
+__all__ = [
+    "CHUNK_BYTES",
+    "DEFAULT_SAMPLES",
+    "PROGRESS_AFTER",
+    "AssumptionCheck",
+    "InertiaBounds",
+    "check_assumption",
+    "chunk_size",
+    "compute_bounds",
+    "mass_matrices",
+    "posture_chunks",
+    "sample_postures",
+    "sampled_mismatch",
+]
+
+
+#: Postures sampled by default for the bounds (and by a config's ``[bounds] samples``).
+DEFAULT_SAMPLES = 20000
+#: Memory for the mass matrices of one chunk of postures [bytes]: sampling runs in chunks, so a
+#: 200-DOF chain costs this much whatever the number of samples.
+CHUNK_BYTES = 64 * 2**20
+_PROBE = 32  # postures in the first chunk, timed for the estimate
+PROGRESS_AFTER = 2.0  #: [s] estimated work above which the estimate and a progress bar go to stderr
+_REFINE_ITERATIONS = 10  # L-BFGS-B iterations per start assumed by the estimate
 
 
 def sample_postures(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None) -> np.ndarray:
-    """Uniform postures inside [lower, upper], (samples, n)."""
+    """Uniform postures inside [lower, upper], (samples, n): the concatenation of
+    :func:`posture_chunks` (same seed, same numbers)."""
     rng = np.random.default_rng(seed)
     return rng.uniform(lower, upper, size=(samples, len(lower)))
+
+
+def chunk_size(n: int) -> int:
+    """Postures per chunk for an n-DOF model: their mass matrices fit in :data:`CHUNK_BYTES`."""
+    return max(1, CHUNK_BYTES // (8 * n * n))
+
+
+def posture_chunks(
+    lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None, chunk: int | None = None
+) -> Iterator[np.ndarray]:
+    """The postures of :func:`sample_postures` in consecutive chunks, (≤ chunk, n) each.
+
+    The first two chunks are small (``_PROBE`` postures to warm up, then ``8 · _PROBE``, timed
+    for the estimate); the generator draws the same numbers in the same order whatever the
+    chunk sizes."""
+    rng = np.random.default_rng(seed)
+    n = len(lower)
+    chunk = chunk or chunk_size(n)
+    start, k = 0, 0
+    while start < samples:
+        c = min((_PROBE, 8 * _PROBE)[k] if k < 2 else chunk, chunk, samples - start)
+        yield rng.uniform(lower, upper, size=(c, n))
+        start, k = start + c, k + 1
+
+
+class _Progress:
+    """A tqdm bar on stderr, shown only when the estimated work exceeds ``PROGRESS_AFTER``."""
+
+    def __init__(self) -> None:
+        self.bar = None
+
+    def start(self, estimate: float, total: int, what: str) -> None:
+        if estimate <= PROGRESS_AFTER or self.bar is not None:
+            return
+        from tqdm import tqdm
+
+        about = f", about {estimate:.0f} s estimated" if np.isfinite(estimate) else ""
+        print(f"rptc-pin: bounds: {what}{about}", file=sys.stderr, flush=True)
+        self.bar = tqdm(total=total, file=sys.stderr, leave=False, mininterval=1.0)
+
+    def update(self, k: int) -> None:
+        if self.bar is not None:
+            self.bar.update(k)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+@dataclass
+class _Worst:
+    """The ``keep`` most extreme values seen so far, with their sample index and posture."""
+
+    keep: int
+    sense: float  # +1 keeps the smallest values, −1 the largest
+    values: np.ndarray = field(default_factory=lambda: np.empty(0))
+    index: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    postures: np.ndarray | None = None
+
+    def add(self, values: np.ndarray, qs: np.ndarray, offset: int) -> None:
+        vals = np.concatenate([self.values, values])
+        idx = np.concatenate([self.index, offset + np.arange(len(values))])
+        q = qs if self.postures is None else np.vstack([self.postures, qs])
+        order = np.lexsort((idx, self.sense * vals))[: self.keep]  # ties: the earlier sample first
+        self.values, self.index, self.postures = vals[order], idx[order], q[order]
+
+
+def _scan_extremes(
+    light: pin.Model,
+    heavy: pin.Model,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    samples: int,
+    seed: int | None,
+    keep: int,
+    progress: _Progress,
+    passes: int,
+) -> tuple[_Worst, _Worst]:
+    """The ``keep`` smallest λmin(M_light(q)) and largest λmax(M_heavy(q)) over the sampled
+    postures, in chunks (memory: one chunk of mass matrices).
+
+    Raises:
+        BoundsError: M_light(q) is not positive definite (or not finite) at some sample.
+    """
+    low, high = _Worst(keep, 1.0), _Worst(keep, -1.0)
+    n = len(lower)
+    done = 0
+    for k, qs in enumerate(posture_chunks(lower, upper, samples, seed)):
+        t0 = time.perf_counter()
+        lam_light = np.linalg.eigvalsh(mass_matrices(light, qs))  # (c, n), ascending
+        lam_heavy = lam_light if heavy is light else np.linalg.eigvalsh(mass_matrices(heavy, qs))
+        if np.any(lam_light[:, 0] <= 0) or not np.all(np.isfinite(lam_light)):
+            k = int(np.argmin(lam_light[:, 0]))
+            raise BoundsError(f"M(q) is not positive definite at q = {np.round(qs[k], 4).tolist()}")
+        low.add(lam_light[:, 0], qs, done)
+        high.add(lam_heavy[:, -1], qs, done)
+        if k == 1:  # the timed probe: estimate the whole work from it
+            per = (time.perf_counter() - t0) / len(qs) / (1 if heavy is light else 2)  # [s] per M(q)
+            work = samples * passes + 2 * keep * _REFINE_ITERATIONS * (n + 1)
+            progress.start(
+                per * work, samples, f"{samples} postures of a {n}-DOF model, then refinement from {2 * keep}"
+            )
+        done += len(qs)
+        progress.update(len(qs))
+    return low, high
+
+
+def sampled_mismatch(
+    model: pin.Model, M0: float, lower: np.ndarray, upper: np.ndarray, samples: int, seed: int | None
+) -> tuple[float, np.ndarray]:
+    """max over the sampled postures of ‖I − M0·M⁻¹(q)‖ = max_i |1 − M0/λ_i(M(q))|, and where.
+
+    Same postures as :func:`sample_postures` (same seed), in chunks; the first posture with
+    the largest value is returned, (value, posture (n,))."""
+    best, best_q = -np.inf, None
+    for qs in posture_chunks(lower, upper, samples, seed):
+        lam = np.linalg.eigvalsh(mass_matrices(model, qs))
+        E = np.max(np.abs(1.0 - M0 / lam), axis=1)
+        k = int(np.argmax(E))
+        if E[k] > best:
+            best, best_q = float(E[k]), qs[k].copy()
+    return best, best_q
 
 
 def mass_matrices(model: pin.Model, qs: np.ndarray) -> np.ndarray:
@@ -70,6 +228,7 @@ def _refine(
     upper: np.ndarray,
     which: int,
     sense: float,
+    progress: _Progress | None = None,
 ) -> tuple[float, np.ndarray]:
     """Minimise ``sense · λ_which(M(q))`` from each start; best (value, q) in the original sense."""
     from scipy.optimize import minimize
@@ -77,6 +236,8 @@ def _refine(
     data = model.createData()
     best_val, best_q = np.inf, starts[0]
     for q0 in starts:
+        if progress is not None:
+            progress.update(1)
         res = minimize(
             lambda q: sense * _eig_extreme(model, data, q, which),
             q0,
@@ -95,7 +256,8 @@ def _refine(
 
 @dataclass(frozen=True)
 class InertiaBounds:
-    """Eigenvalue bounds of M⁻¹ over the joint space and what follows from them.
+    """Eigenvalue bounds of M⁻¹ over the joint space and what follows from them. Computed from
+    the nominal model (and the uncertainty box) only: what a controller may be given.
 
     Attributes:
         gamma1: sampled and refined min over q of λmin(M⁻¹(q)), no margin [1/(kg·m²)].
@@ -104,8 +266,8 @@ class InertiaBounds:
         samples: number of sampled postures.
         uncertainty: p of the uncertainty set the bounds cover (0: the model alone).
         margin: relative safety margin: the bounds used are γ1(1 − margin), γ2(1 + margin).
-        E_max_true: max over samples of ‖I − M0·M_true⁻¹(q)‖ for a given true plant, or None.
-        q_E_max: posture of ``E_max_true``.
+        lower, upper: the sampling box, (n,) [rad] (None when not recorded).
+        seed: seed of the posture sampler (with ``lower``, ``upper``, ``samples``: the postures).
     """
 
     gamma1: float
@@ -115,8 +277,9 @@ class InertiaBounds:
     samples: int
     uncertainty: float = 0.0
     margin: float = 0.0
-    E_max_true: float | None = None
-    q_E_max: np.ndarray | None = field(default=None)
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    seed: int | None = None
 
     @property
     def gamma1_used(self) -> float:
@@ -139,15 +302,8 @@ class InertiaBounds:
         g1, g2 = self.gamma1_used, self.gamma2_used
         return (g2 - g1) / (g1 + g2)
 
-    @property
-    def assumption_holds(self) -> bool | None:
-        """Whether ‖E‖ ≤ σ < 1 on the true plant (None when no true plant was given)."""
-        if self.E_max_true is None:
-            return None
-        return bool(self.E_max_true <= self.sigma + 1e-12 and self.sigma < 1.0)
-
     def to_dict(self) -> dict:
-        """JSON-friendly view: the sampled extremes, M0, σ, postures and the ‖E‖ check."""
+        """JSON-friendly view: the sampled extremes, M0, σ and the postures."""
         d = {
             "gamma1": self.gamma1,
             "gamma2": self.gamma2,
@@ -162,30 +318,55 @@ class InertiaBounds:
         if self.margin:
             d["gamma1_with_margin"] = self.gamma1_used
             d["gamma2_with_margin"] = self.gamma2_used
-        if self.E_max_true is not None:
-            d["E_max_true"] = self.E_max_true
-            d["q_E_max"] = [float(x) for x in self.q_E_max]
-            d["assumption_holds"] = self.assumption_holds
         return d
 
 
+@dataclass(frozen=True)
+class AssumptionCheck:
+    """The assumption ‖E(q)‖ = ‖I − M0·M_true⁻¹(q)‖ ≤ σ < 1 of (16) checked on a true plant.
+
+    Attributes:
+        E_max_true: max over the bounds' postures of ‖I − M0·M_true⁻¹(q)‖ [-].
+        q_E_max: the posture where it is attained, (n,) [rad].
+        sigma: σ of the bounds checked, eq. (17).
+    """
+
+    E_max_true: float
+    q_E_max: np.ndarray
+    sigma: float
+
+    @property
+    def holds(self) -> bool:
+        """Whether ‖E‖ ≤ σ < 1 on every checked posture (1e-12 of rounding allowed)."""
+        return bool(self.E_max_true <= self.sigma + 1e-12 and self.sigma < 1.0)
+
+    def to_dict(self) -> dict:
+        """The keys metrics.json's ``bounds`` entry carries beside the bounds."""
+        return {
+            "E_max_true": self.E_max_true,
+            "q_E_max": [float(x) for x in self.q_E_max],
+            "assumption_holds": self.holds,
+        }
+
+
 def compute_bounds(
-    source: Robot | ModelPair | pin.Model,
+    source: Robot | pin.Model,
     *,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
-    samples: int = 20000,
+    samples: int = DEFAULT_SAMPLES,
     seed: int | None = 0,
     uncertainty: float = 0.0,
     margin: float = 0.0,
     refine: int = 6,
 ) -> InertiaBounds:
-    """Sample the eigenvalue bounds γ1, γ2 of M⁻¹ over the joint space.
+    """Sample the eigenvalue bounds γ1, γ2 of M⁻¹ of a model (the controller's nominal one)
+    over the joint space and the uncertainty box. It never sees a true plant: that check is
+    :func:`check_assumption`.
 
     Args:
-        source: a :class:`Robot` (its URDF model), a :class:`ModelPair` (bounds of the
-            *nominal* model, and the ‖E‖ check on the *true* plant), or a bare Pinocchio model
-            (then ``lower``/``upper`` are required).
+        source: a :class:`Robot` (its URDF model and joint limits) or a Pinocchio model, e.g.
+            ``pair.nominal`` (then ``lower``/``upper`` are required).
         lower, upper: sampling box, (n,); by default the robot's joint limits.
         samples: number of uniform postures (≥ 1).
         seed: seed of the posture sampler.
@@ -199,6 +380,7 @@ def compute_bounds(
     Raises:
         ConfigError: bad ``samples``, ``uncertainty`` or ``margin``.
         BoundsError: M(q) is not positive definite at some sample.
+        TypeError: ``source`` is a :class:`ModelPair` (pass ``pair.nominal``).
     """
     if int(samples) < 1:
         raise ConfigError(f"samples must be ≥ 1, got {samples}")
@@ -206,11 +388,10 @@ def compute_bounds(
         raise ConfigError(f"uncertainty must be in [0, 1), got {uncertainty}")
     if not (0.0 <= margin < 1.0):
         raise ConfigError(f"margin must be in [0, 1), got {margin}")
-    true_model = None
     if isinstance(source, ModelPair):
-        model, true_model = source.nominal, source.true
-        robot: Robot | None = source.robot
-    elif isinstance(source, Robot):
+        raise TypeError("compute_bounds takes the nominal model (pair.nominal, with lower/upper), not a ModelPair; "
+                        "check the true plant with check_assumption(bounds, pair.true)")
+    if isinstance(source, Robot):
         model, robot = source.model, source
     else:
         model, robot = source, None
@@ -225,23 +406,28 @@ def compute_bounds(
     heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model  # λmax(M) corner
     light = scale_model(model, 1.0 - uncertainty) if uncertainty else model  # λmin(M) corner
 
-    qs = sample_postures(lower, upper, int(samples), seed)
-    lam_light = np.linalg.eigvalsh(mass_matrices(light, qs))  # (N, n), ascending
-    lam_heavy = lam_light if heavy is light else np.linalg.eigvalsh(mass_matrices(heavy, qs))
-    if np.any(lam_light[:, 0] <= 0) or not np.all(np.isfinite(lam_light)):
-        k = int(np.argmin(lam_light[:, 0]))
-        raise BoundsError(f"M(q) is not positive definite at q = {np.round(qs[k], 4).tolist()}")
-
-    k_min = np.argsort(lam_light[:, 0])[: max(refine, 1)]  # smallest λmin(M) → γ2
-    k_max = np.argsort(-lam_heavy[:, -1])[: max(refine, 1)]  # largest λmax(M) → γ1
+    keep = max(refine, 1)
+    progress = _Progress()
+    try:
+        low, high = _scan_extremes(
+            light, heavy, lower, upper, int(samples), seed, keep, progress, passes=1 if heavy is light else 2
+        )
+    finally:
+        shown = progress.bar is not None
+        progress.close()
     if refine > 0:
-        lam_min, q2 = _refine(light, qs[k_min], lower, upper, which=0, sense=1.0)
-        lam_max, q1 = _refine(heavy, qs[k_max], lower, upper, which=-1, sense=-1.0)
+        try:
+            if shown:
+                progress.start(np.inf, 2 * len(low.postures), f"refining from {2 * len(low.postures)} postures")
+            lam_min, q2 = _refine(light, low.postures, lower, upper, which=0, sense=1.0, progress=progress)
+            lam_max, q1 = _refine(heavy, high.postures, lower, upper, which=-1, sense=-1.0, progress=progress)
+        finally:
+            progress.close()
     else:
-        lam_min, q2 = float(lam_light[k_min[0], 0]), qs[k_min[0]]
-        lam_max, q1 = float(lam_heavy[k_max[0], -1]), qs[k_max[0]]
+        lam_min, q2 = float(low.values[0]), low.postures[0]
+        lam_max, q1 = float(high.values[0]), high.postures[0]
 
-    bounds = InertiaBounds(
+    return InertiaBounds(
         gamma1=1.0 / lam_max,
         gamma2=1.0 / lam_min,
         q_gamma1=np.array(q1),
@@ -249,12 +435,23 @@ def compute_bounds(
         samples=int(samples),
         uncertainty=float(uncertainty),
         margin=float(margin),
+        lower=lower.copy(),
+        upper=upper.copy(),
+        seed=seed,
     )
-    if true_model is None:
-        return bounds
 
-    # ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))|  (M0 is a scalar times I).
-    lam_true = np.linalg.eigvalsh(mass_matrices(true_model, qs))
-    E = np.max(np.abs(1.0 - bounds.M0 / lam_true), axis=1)
-    kE = int(np.argmax(E))
-    return InertiaBounds(**{**bounds.__dict__, "E_max_true": float(E[kE]), "q_E_max": qs[kE].copy()})
+
+def check_assumption(bounds: InertiaBounds, true_model: pin.Model) -> AssumptionCheck:
+    """Check ‖I − M0·M_true⁻¹(q)‖ ≤ σ (16) on a true plant, at the postures the bounds were
+    sampled at (same box, count and seed). The runner calls it and reports the result; no
+    controller ever sees it.
+
+    ‖I − M0·M_true⁻¹(q)‖ = max_i |1 − M0/λ_i(M_true(q))| since M0 is a scalar times I.
+
+    Raises:
+        ValueError: ``bounds`` does not record its sampling box (built by hand).
+    """
+    if bounds.lower is None or bounds.upper is None:
+        raise ValueError("check_assumption needs bounds that record their sampling box (from compute_bounds)")
+    E_max, q_E = sampled_mismatch(true_model, bounds.M0, bounds.lower, bounds.upper, bounds.samples, bounds.seed)
+    return AssumptionCheck(E_max_true=E_max, q_E_max=q_E, sigma=bounds.sigma)

@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from .config import Config, RobotSpec
+from .config import Config, FrozenTable, RobotSpec
 from .errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -93,13 +93,13 @@ def with_params(cfg: Config, settings: Sequence[str]) -> Config:
         if label not in runs:
             raise ConfigError(f"--set {text}: no run labelled {label!r} (runs: {', '.join(runs)})")
         run = runs[label]
-        runs[label] = dataclasses.replace(run, params={**run.params, key: value})
+        runs[label] = dataclasses.replace(run, params=FrozenTable({**run.params, key: value}))
     return _revalidated(dataclasses.replace(cfg, runs=tuple(runs[r.label] for r in cfg.runs)))
 
 
 def _revalidated(cfg: Config) -> Config:
     """Run the config loader's checks again on a changed config (DOF, parameters, lengths)."""
-    from .config import _check_params
+    from .config import _check_against_robots
 
-    _check_params(cfg)
+    _check_against_robots(cfg)
     return cfg

@@ -3,8 +3,9 @@
 Each error/torque figure has one panel pair per joint: the whole run, and a zoom on the
 steady-state window [t_ss, T]. Up to :data:`MAX_ROWS` joints are stacked; more joints fill
 further columns, and the figure size is capped (:data:`MAX_SIZE`), so a 15-DOF arm stays
-readable. Panels carry the joint names of the log (``meta["joint_names"]``). A dashed vertical
-line marks the predefined time Tc when the run is an RPTC run. A run that diverged is drawn up to
+readable. Panels carry the joint names of the log (``meta["joint_names"]``). Dashed vertical
+lines mark the predefined times Tc the runs' controllers declare (``log.meta["Tc"]``): black for a
+Tc several runs share, in the run's colour for one that only that run has. A run that diverged is drawn up to
 its failure, marked with a cross there and "(diverged at t = … s)" in the legend; one with no
 sample at all is still listed in the legend.
 """
@@ -24,12 +25,21 @@ __all__ = ["MAX_ROWS", "MAX_SIZE", "joint_name", "plot_errors", "plot_torques", 
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def _tc(logs: Sequence[SimLog]) -> float | None:
-    for log in logs:
+def _tc_lines(logs: Sequence[SimLog]) -> list[tuple[float, str, str]]:
+    """(Tc [s], colour, legend label) per distinct Tc of the runs (``meta["Tc"]``)."""
+    by_tc: dict[float, list[int]] = {}
+    for c, log in enumerate(logs):
         tc = log.meta.get("Tc")
-        if tc:
-            return float(tc)
-    return None
+        if tc is not None:
+            by_tc.setdefault(float(tc), []).append(c)
+    lines = []
+    for tc, runs in by_tc.items():
+        if len(runs) == 1 and len(logs) > 1:
+            c = runs[0]
+            lines.append((tc, _COLORS[c % len(_COLORS)], f"Tc = {tc:g} s ({logs[c].label})"))
+        else:
+            lines.append((tc, "k", f"Tc = {tc:g} s"))
+    return lines
 
 
 #: At most this many joints are stacked in one column of panels.
@@ -66,7 +76,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     height = min(MAX_SIZE[1], 1.9 * rows + 1.2)
     fig, axes = plt.subplots(rows, 2 * jcols, figsize=(width, height), squeeze=False,
                              gridspec_kw={"width_ratios": [1.2, 1.0] * jcols})
-    tc = _tc(logs)
+    tc_lines = _tc_lines(logs)
     small = jcols > 1
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
@@ -86,8 +96,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             m = log.t >= t_ss
             if m.any():
                 ax_zoom.plot(log.t[m], y[m], **style)
-        if tc is not None:
-            ax_full.axvline(tc, color="k", ls="--", lw=0.8)
+        for tc, color, _ in tc_lines:
+            ax_full.axvline(tc, color=color, ls="--", lw=0.8)
         name = joint_name(logs[0], i)
         ax_full.set_title(name, fontsize=8 if small else 9, loc="left")
         if c == 0:
@@ -107,9 +117,9 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
         handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], lw=1.1,
                                   marker="x" if log.diverged else None))
         labels.append(_failure_label(log))
-    if tc is not None:
-        handles.append(plt.Line2D([], [], color="k", ls="--", lw=0.8))
-        labels.append(f"Tc = {tc:g} s")
+    for _, color, text in tc_lines:
+        handles.append(plt.Line2D([], [], color=color, ls="--", lw=0.8))
+        labels.append(text)
     fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 6), frameon=False,
                bbox_to_anchor=(0.5, 0.965), fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.93))

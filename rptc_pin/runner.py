@@ -13,24 +13,24 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .bounds import InertiaBounds, compute_bounds
-from .config import Config, RobotSpec, RunSpec, load_robot_spec
+from ._simulate import simulate
+from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
+from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
-from .disturbances import make_disturbance
-from .errors import ResultError
+from .disturbances import Disturbance, make_disturbance
+from .errors import ResultError, SimulationError
 from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
-from .simulate import simulate
-from .trajectories import LimitFit, Sinusoid, fit_to_limits, make_trajectory
+from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -38,6 +38,7 @@ __all__ = [
     "build_scenario",
     "default_config",
     "prepare_out_dir",
+    "run_batch",
     "run_config",
     "run_one",
     "write_json",
@@ -46,60 +47,54 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scenario:
-    """Everything shared by the runs of one robot in a config."""
+    """Everything shared by the runs of one robot in a config.
+
+    Attributes:
+        robot: the loaded robot.
+        pair: the nominal model (the controllers') and the true plant (the simulator's).
+        bounds: bounds of M⁻¹ of the nominal model, the only bounds a controller is given.
+        assumption: the check of ‖E‖ ≤ σ (16) on the true plant, reported, never given to a
+            controller.
+        trajectory, disturbance: the reference and d(t).
+        effort_limit: (n,) [N·m] the simulator clips at, or None.
+    """
 
     robot: Robot
     pair: ModelPair
     bounds: InertiaBounds
-    trajectory: Any
-    disturbance: Any
+    assumption: AssumptionCheck
+    trajectory: Trajectory
+    disturbance: Disturbance
     effort_limit: np.ndarray | None
     trajectory_fit: LimitFit | None = None  # how the trajectory was fitted into the limits, if asked
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
-    """Load the robot, build the model pair, sample the bounds of the nominal model."""
+    """The robot (loaded once per process, :func:`~rptc_pin.config.load_robot_spec`), the model
+    pair, the bounds of the nominal model, the assumption checked on the true plant, the
+    trajectory, the disturbance and the effort limits."""
     robot = load_robot_spec(spec)
-    m = dict(cfg.model)
-    pair = make_model_pair(
-        robot,
-        nominal_scale=m.get("nominal_scale", 1.0),
-        true_scale=m.get("true_scale", 1.0),
-        uncertainty=float(m.get("uncertainty", 0.0)),
-        seed=m.get("seed", 0),
-    )
-    b = dict(cfg.bounds)
-    bounds = compute_bounds(
-        pair,
-        samples=int(b.get("samples", 20000)),
-        seed=b.get("seed", 0),
-        margin=float(b.get("margin", 0.0)),
-        uncertainty=float(b.get("uncertainty", 0.0)),
-    )
+    pair = make_model_pair(robot, **cfg.model.kwargs())
+    bounds = compute_bounds(pair.nominal, lower=robot.lower, upper=robot.upper, **cfg.bounds.kwargs())
+    assumption = check_assumption(bounds, pair.true)
     trajectory, fit = _fitted_trajectory(cfg, robot, pair)
-    disturbance = make_disturbance(dict(cfg.disturbance))
-    disturbance.evaluate(np.zeros(1), robot.n)  # fail now on a DOF mismatch, not mid-run
-    if cfg.saturation is False:
-        limit = None
-    elif cfg.effort_limit is not None:
-        if len(cfg.effort_limit) != robot.n:
-            from .errors import ConfigError
-
-            raise ConfigError(f"effort_limit needs {robot.n} values for {robot.name}, got {len(cfg.effort_limit)}")
-        limit = np.array(cfg.effort_limit)
-    else:
-        limit = np.array(robot.effort_limit)
-        if cfg.saturation is True and not np.any(np.isfinite(limit)):
-            from .errors import ConfigError
-
-            raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
-    return Scenario(robot, pair, bounds, trajectory, disturbance, limit, fit)
+    disturbance = make_disturbance(cfg.disturbance.to_dict())
+    return Scenario(
+        robot=robot,
+        pair=pair,
+        bounds=bounds,
+        assumption=assumption,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        effort_limit=effort_limit_for(cfg, robot),
+        trajectory_fit=fit,
+    )
 
 
 def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
     """The config's trajectory; with ``effort_fraction`` (a sinusoid only) fitted into that
     fraction of the effort and velocity limits on the nominal model (:func:`fit_to_limits`)."""
-    spec = dict(cfg.trajectory)
+    spec = cfg.trajectory.to_dict()
     fraction = spec.pop("effort_fraction", None)
     trajectory = make_trajectory(spec, robot.lower, robot.upper)
     if fraction is None:
@@ -127,11 +122,12 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller, parameters used, and the bounds/gains the controller derived)."""
+    (robot, controller name, the plug-in spec it was imported from, parameters used, and the
+    bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
     # the limits the simulator applies (None: saturation off), which rptc_acc's scaling respects
     ctx = ControllerContext(
         nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.effort_limit,
-        velocity_limit=sc.robot.velocity_limit,
+        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float),
     )  # fmt: skip
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -139,9 +135,9 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
-        "controller": run.controller,
-        "params": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in params.items()},
-        "Tc": float(params.get("Tc", 1.8)) if run.controller.startswith("rptc") else None,
+        "controller": controller.name,
+        **({} if run.controller == controller.name else {"controller_spec": run.controller}),
+        "params": params,
         "joint_names": list(sc.robot.joint_names),
         "limits": joint_limits(sc.robot),
     }
@@ -176,9 +172,9 @@ def run_one(
 
 
 def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
-    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate` and
-    :func:`rptc_pin.batch.simulate_batch` alike): duration [s] (default ``cfg.duration``), dt
-    [s], RK4 substeps, the disturbance and the effort limits."""
+    """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
+    initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
+    disturbance and the effort limits."""
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
@@ -206,6 +202,54 @@ def joint_limits(robot: Robot) -> dict[str, list[float | None]]:
         "upper": vec(robot.upper, has_range),
         "velocity": vec(robot.velocity_limit, np.ones(robot.n, dtype=bool)),
     }
+
+
+def run_batch(
+    cfg: Config,
+    run: RunSpec,
+    sc: Scenario,
+    *,
+    q0s: np.ndarray,
+    v0s: np.ndarray | None = None,
+    labels: Sequence[str] | None = None,
+    duration: float | None = None,
+    num_threads: int | None = None,
+) -> list[SimLog]:
+    """:func:`run_one` for B initial states of one run, stepped together.
+
+    Args:
+        cfg: the :class:`~rptc_pin.config.Config`.
+        run: the :class:`~rptc_pin.config.RunSpec` (controller and parameters).
+        sc: the :class:`Scenario` of the robot.
+        q0s, v0s: initial states, (B, n) [rad] and (B, n) [rad/s] (v0s defaults to the run's v0).
+        labels: one label per sample (default ``<run label>-<b>``).
+        duration: overrides ``cfg.duration``.
+        num_threads: threads of Pinocchio's batched calls (default: the usable cores).
+
+    Returns:
+        B logs with the meta of ``run_one`` (plus ``meta["batch"]``); sample b equals
+        ``run_one(cfg, run, sc, label=labels[b], q0=q0s[b], v0=v0s[b], duration=duration)``.
+    """
+    Q0 = np.atleast_2d(np.asarray(q0s, dtype=float))
+    B = Q0.shape[0]
+    if v0s is None:
+        V0 = np.tile(initial_state(run, sc)[1], (B, 1))
+    else:
+        V0 = np.atleast_2d(np.asarray(v0s, dtype=float))
+    labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
+    if len(labels) != B:
+        raise SimulationError(f"{len(labels)} labels for {B} initial states")
+    first, base = build_controller(run, sc)  # exactly what run_one builds
+    if type(first).has_batched_law():
+        controllers: Controller | list[Controller] = first
+    else:
+        ctx, params = first.context, run.params_for(sc.robot.name)
+        controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
+    metas = [{"label": lab, **base} for lab in labels]
+    return simulate(
+        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+    )  # fmt: skip
 
 
 #: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).
@@ -274,7 +318,7 @@ def run_config(
         if spec not in scenarios:
             echo(f"[{spec.name}] loading, model pair, bounds of M⁻¹ …")
             sc = scenarios[spec] = build_scenario(cfg, spec)
-            result["bounds"][sc.robot.name] = sc.bounds.to_dict()
+            result["bounds"][sc.robot.name] = {**sc.bounds.to_dict(), **sc.assumption.to_dict()}
             result["model_pair"][sc.robot.name] = sc.pair.describe()
             notice = sc.trajectory_fit.notice(sc.robot.joint_names) if sc.trajectory_fit else None
             if notice:
@@ -285,7 +329,7 @@ def run_config(
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in (*_REPORTED, "Tc", "trajectory_fit"):
+        for attr in (*_REPORTED, "trajectory_fit"):
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)

@@ -169,7 +169,8 @@ def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) 
     """Build a trajectory from a config table (``kind`` plus that kind's keys).
 
     Kinds: ``paper_exp`` (52), ``paper_sine`` (58), ``sinusoid`` (keys home, amplitude,
-    frequency [Hz], phase, margin; defaults keep it inside the joint limits), ``quintic``
+    frequency [Hz], phase, margin; defaults keep it inside the joint limits; ``effort_fraction``
+    is checked here and applied by the runner, :func:`fit_to_limits`), ``quintic``
     (keys start, goal, duration [s]).
     """
     spec = dict(spec)
@@ -187,7 +188,12 @@ def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) 
             raise ConfigError(f"trajectory '{kind}' is the paper's 2-DOF trajectory; the robot has {n} DOF")
         return PaperExp() if kind == "paper_exp" else PaperSine()
     if kind == "sinusoid":
-        _check({"home", "amplitude", "frequency", "phase", "margin"})
+        _check({"home", "amplitude", "frequency", "phase", "margin", "effort_fraction"})
+        fraction = spec.pop("effort_fraction", None)  # used by the runner's fit_to_limits
+        if fraction is not None and (
+            isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0 < fraction <= 1
+        ):
+            raise ConfigError(f"trajectory 'sinusoid': effort_fraction must be in (0, 1], got {fraction!r}")
         try:
             return Sinusoid.inside_limits(lower, upper, **{k: _vec(v, n, k) for k, v in spec.items()})
         except ValueError as exc:

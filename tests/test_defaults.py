@@ -115,8 +115,8 @@ def test_rptc_acc_capped_surface(ur5_robot):
 
 
 def test_ctc_integral_action_removes_a_gravity_error(paper_robot):
+    from rptc_pin import simulate
     from rptc_pin.model_pair import scale_model
-    from rptc_pin.simulate import simulate
     from rptc_pin.trajectories import PointToPoint
 
     nominal = scale_model(paper_robot.model, 0.8)  # the paper's wrong nominal model
@@ -191,6 +191,12 @@ def test_verdict_is_one_rule():
 # --- CLI: locks, --set, init -----------------------------------------------------------------
 
 
+def _erd_robots():
+    from rptc_pin.robot import _erd_share_dir
+
+    return _erd_share_dir() / "robots"
+
+
 def _cli(capsys, argv):
     rc = main(argv)
     out, err = capsys.readouterr()
@@ -202,8 +208,11 @@ def test_lock_adds_to_the_automatic_locks(capsys):
     d = json.loads(out)
     assert rc == 0 and d["dof"] == 6
     assert d["locked_joints"] == ["panda_finger_joint1", "panda_finger_joint2", "panda_joint7"]
-    rc, out, _ = _cli(capsys, ["info", "panda", "--json", "--no-auto-lock", "--lock", "panda_joint7"])
-    assert json.loads(out)["locked_joints"] == ["panda_joint7"]
+    so101 = str(_erd_robots() / "so_arm_description/urdf/so101.urdf")  # its gripper: locked automatically
+    rc, out, _ = _cli(capsys, ["info", so101, "--json"])
+    assert json.loads(out)["locked_joints"] == ["gripper"] and json.loads(out)["dof"] == 5
+    rc, out, _ = _cli(capsys, ["info", so101, "--json", "--no-auto-lock", "--lock", "wrist_roll"])
+    assert json.loads(out)["locked_joints"] == ["wrist_roll"] and json.loads(out)["dof"] == 5
 
 
 def test_set_is_validated_like_a_config_value():
