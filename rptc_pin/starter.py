@@ -85,6 +85,7 @@ def starter_toml(robot: str) -> str:
     rob = load_robot(robot)
     cfg = default_config(robot)
     rspec = cfg.robots[0].name
+    traj = cfg.trajectory.to_dict()
     lim = lambda x: "none" if not math.isfinite(x) else f"{x:.4g}"  # noqa: E731
     head = [
         f"# rptc-pin starter config for {rob.name} ({rob.urdf_path})",
@@ -125,7 +126,7 @@ def starter_toml(robot: str) -> str:
         _line("true_scale", 1.0, "true plant = URDF × this, before the perturbation. Default 1.0.", active=False),
         "",
         "[bounds]  # γ1, γ2 of M⁻¹ for the paper's RPTC (eqs. 14-17), sampled on the nominal model",
-        _line("samples", 20000, "uniform postures. Default 20000.", active=False),
+        _line("samples", cfg.bounds.samples, f"uniform postures. Default {cfg.bounds.samples}.", active=False),
         _line("seed", 0, "sampler seed. Default 0.", active=False),
         _line("margin", 0.0, "relative safety margin on γ1, γ2. Default 0.0.", active=False),
         _line("uncertainty", 0.0, "cover the ±p per-link set too. Default 0.0.", active=False),
@@ -136,12 +137,15 @@ def starter_toml(robot: str) -> str:
         _line("effort_fraction", DEFAULT_EFFORT_FRACTION,
               "fit q_d into this fraction of the effort and velocity limits on the nominal model (moves the home, "
               "scales the amplitude). Default: no fit.", active=True),
-        _line("margin", cfg.trajectory.get("margin", 0.05), "[rad] keep q_d this far inside the joint limits. "
-              "Default 0.05.", active="margin" in cfg.trajectory),
+        _line("margin", traj.get("margin", 0.05), "[rad] keep q_d this far inside the joint limits. "
+              "Default 0.05.", active="margin" in traj),
         _line("home", None, "[rad] one per joint. Default mid-range (0 for one-turn joints).", active=False),
         _line("amplitude", 0.3, "[rad] scalar or one per joint (clipped to the room). Default 0.3.", active=False),
         _line("frequency", 0.25, "[Hz] scalar or one per joint. Default 0.25.", active=False),
         _line("phase", None, "[rad] scalar or one per joint. Default π/4 + i·π/3 for joint i.", active=False),
+        "",
+        "[plant]",
+        _line("engine", cfg.plant.engine, '"pinocchio" (ABA + RK4) or "mujoco". Default "pinocchio".', active=False),
         "",
         "[disturbance]",
         _line("kind", "none", '"none", "paper", "sinusoids" (amplitude [N·m], frequency [Hz], phase [rad]), "noise".',

@@ -70,7 +70,7 @@ def test_default_config_leads_with_rptc_acc_and_its_fit_is_recorded():
     cfg = default_config("ur5", duration=1.0)
     assert [r.label for r in cfg.runs] == ["rptc_acc", "rptc_paper", "ctc", "pd_gravity"]
     assert cfg.runs[0].controller == "rptc_acc" and cfg.runs[1].controller == "rptc"
-    assert cfg.trajectory["effort_fraction"] == 0.5
+    assert cfg.trajectory.to_dict()["effort_fraction"] == 0.5
     assert DEFAULT_RUNS[2]["params"]["ki"] > 0  # CTC with integral action
 
 
@@ -221,7 +221,8 @@ def test_set_is_validated_like_a_config_value():
     cfg = default_config("paper_2dof", duration=1.0)
     out = with_params(cfg, ["rptc_acc.lam=80", "ctc.kp=[10, 20]", "rptc_acc.robust=sgn"])
     assert out.runs[0].params["lam"] == 80 and out.runs[0].params["robust"] == "sgn"
-    assert out.runs[2].params["kp"] == [10, 20] and cfg.runs[0].params["lam"] == 200.0  # input unchanged
+    assert out.runs[2].params_for("paper_2dof")["kp"] == [10, 20]
+    assert cfg.runs[0].params["lam"] == 200.0  # the input is unchanged
     with pytest.raises(ConfigError, match=r"rptc_acc: lam must be > 0"):
         with_params(cfg, ["rptc_acc.lam=-1"])
     with pytest.raises(ConfigError, match=r"unknown parameter\(s\) lamda"):
@@ -243,8 +244,8 @@ def test_init_writes_a_commented_starter_that_loads_into_the_default_run(tmp_pat
     assert all(line.startswith("#") or "#" in line or not line.strip() or line.startswith("[")
                for line in text.splitlines())  # every key carries a comment
     cfg, ref = load_config(path), default_config("ur5")
-    assert cfg.runs == ref.runs and dict(cfg.trajectory) == dict(ref.trajectory)
-    assert dict(cfg.model) == dict(ref.model) and cfg.duration == ref.duration
+    assert cfg.runs == ref.runs and cfg.trajectory == ref.trajectory and cfg.plant == ref.plant
+    assert cfg.model == ref.model and cfg.bounds == ref.bounds and cfg.duration == ref.duration
     before = path.read_bytes()
     rc, out, err = _cli(capsys, ["init", "ur5", "--out", str(path)])
     assert rc == 2 and "never overwrites" in err and path.read_bytes() == before
