@@ -164,7 +164,19 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolve_config(target: str, duration: float | None):
+def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
+    with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
+    cfg = _resolve_target(target, duration)
+    if args is None:
+        return cfg
+    from .overrides import parse_lock_list, with_locks, with_params
+
+    cfg = with_locks(cfg, parse_lock_list(getattr(args, "lock", None)), auto=not getattr(args, "no_auto_lock", False))
+    return with_params(cfg, getattr(args, "set", None) or ())
+
+
+def _resolve_target(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
@@ -189,12 +201,25 @@ def _peak(v) -> str:
     return "n/a" if not v else f"{max(v):.3g}"
 
 
+def _limits(r: dict) -> str:
+    """Limit violations of a run in a few characters: samples outside the position / velocity limits."""
+    lim = r.get("limits")
+    if not lim:
+        return "n/a"
+    q, v = (lim.get(k) or {} for k in ("position", "velocity"))
+    if not q.get("count") and not v.get("count"):
+        return "inside"
+    return f"q{q.get('count', 0)}/v{v.get('count', 0)}"
+
+
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout."""
+    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.metrics.run_verdict`'s."""
+    from .metrics import run_verdict
+
     rows = result["runs"]
     hdr = (
         f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
-        f"{'max|u|':>10}{'sat':>8}  status"
+        f"{'max|u|':>10}{'sat':>8}{'limits':>11}  status"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -202,18 +227,17 @@ def print_summary(result: dict) -> None:
         ts = r["settling_time"]
         f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
         g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
+        verdict = run_verdict(r)
+        status = verdict["status"]
         if r["diverged"]:
             status = f"diverged t={r['t_fail']:.3g}s"
-        elif ts["0.01"] is None:
-            status = "not settled"
-        else:
-            status = "ok"
         print(
             f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
             f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>7.1f}%  {status}"
+            f"{100 * r['saturation_fraction']:>7.1f}%{_limits(r):>11}  {status}"
         )
-    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
+    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m;")
+    print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
 
 
 def _with_strict_inertia(cfg):
@@ -248,7 +272,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .report import write_report
     from .runner import prepare_out_dir, run_config
 
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     if args.strict_inertia:
         cfg = _with_strict_inertia(cfg)
     if args.html:
@@ -332,6 +356,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("--q-box", type=float, default=None, metavar="B",
                     help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_override_options(sp)  # --lock, --no-auto-lock, --set
     return sp
 
 
@@ -350,7 +375,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
     check_samples(args.samples)
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     run = pick_run(cfg, args.run)
     out = Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-{run.label}"
     client = executor = name = None
@@ -379,9 +404,30 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _lock_arg(args: argparse.Namespace):
-    if getattr(args, "lock", None) is None:
-        return None
-    return tuple(x for x in args.lock.split(",") if x)
+    """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
+    from .overrides import lock_joints, parse_lock_list
+
+    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
+
+
+def add_override_options(sp: argparse.ArgumentParser) -> None:
+    """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.overrides`)."""
+    sp.add_argument("--lock", default=None, metavar="J1,J2",
+                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
+    sp.add_argument("--set", action="append", default=None, metavar="LABEL.KEY=VALUE",
+                    help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
+
+
+@_command("init")
+def _cmd_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .starter import write_starter
+
+    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    print(path)
+    return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -393,7 +439,9 @@ def _parser() -> argparse.ArgumentParser:
 
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
-        sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        sp.add_argument("--lock", default=None, metavar="J1,J2",
+                        help="joints to lock at 0, in addition to the automatic (gripper) locks")
+        sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
         strict_inertia_arg(sp)
 
     def mesh_args(sp):
@@ -436,6 +484,12 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
     strict_inertia_arg(sp)
     mesh_args(sp)
+    add_override_options(sp)
+
+    sp = sub.add_parser("init", help="write a commented starter config (TOML) for a robot")
+    sp.add_argument("robot", help="bundled name or URDF path")
+    sp.add_argument("--out", default=None, metavar="FILE",
+                    help="the file to write (default ./<robot>.toml; never overwritten)")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")

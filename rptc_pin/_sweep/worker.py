@@ -44,6 +44,8 @@ _METRICS = (
     "reason",
     "sim_wall_s",
     "steps",
+    "limits",  # joint- and velocity-limit violations (metrics.limit_violations)
+    "verdict",  # metrics.run_verdict: "failed" also counts a run that left its joint range (lost)
 )
 
 #: Scenarios used in this process, by :func:`plan.scenario_key` (a worker builds each at most once).

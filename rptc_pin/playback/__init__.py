@@ -16,6 +16,6 @@ from __future__ import annotations
 
 from .html import export_html
 from .live import play
-from .scene import DESIRED_COLOR, GHOST_OPACITY, PALETTE, TRACE_POINTS
+from .scene import DESIRED_COLOR, GHOST_OPACITY, PALETTE, TRACE_POINTS, playback_title
 
-__all__ = ["DESIRED_COLOR", "GHOST_OPACITY", "PALETTE", "TRACE_POINTS", "export_html", "play"]
+__all__ = ["DESIRED_COLOR", "GHOST_OPACITY", "PALETTE", "TRACE_POINTS", "export_html", "play", "playback_title"]

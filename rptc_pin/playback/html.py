@@ -20,7 +20,7 @@ from meshcat.animation import Animation
 from ..errors import ConfigError
 from ..html_export import RecordingWindow
 from ..outdir import atomic_write
-from .scene import Scene, build_scene, group_runs, legend, load_runs
+from .scene import Scene, build_scene, group_runs, legend, load_runs, playback_title
 
 __all__ = ["export_html"]
 
@@ -101,7 +101,7 @@ def export_html(
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
-    recorder = RecordingWindow(title=f"rptc-pin playback: {Path(result_dir).resolve().name}")
+    recorder = RecordingWindow(title=playback_title(result_dir))
     recorder.legend, recorder.notes = legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):
         vis = meshcat.Visualizer(window=recorder)

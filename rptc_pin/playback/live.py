@@ -263,7 +263,8 @@ def play(
         for g in groups:
             for i, run in enumerate(g.runs):
                 how = "solid robot" if i == 0 else "ghost"
-                print(f"  {run.label}: {g.robot.name}, {how}, trace #{run.color:06x}", flush=True)
+                mark = f", {run.note}" if run.note else ""
+                print(f"  {run.label}: {g.robot.name}, {how}{mark}, trace #{run.color:06x}", flush=True)
         if not headless and server is not None:
             if open_browser:
                 webbrowser.open(url, new=2)

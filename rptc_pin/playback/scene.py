@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,7 @@ __all__ = [
     "legend",
     "load_runs",
     "one_line",
+    "playback_title",
 ]
 
 #: Run colours, in run order (0xRRGGBB; matplotlib's tab10).
@@ -75,6 +77,7 @@ class _Run:
     t: np.ndarray  # (T,) [s] from 0, finite samples only
     q: np.ndarray  # (T, n) [rad]
     q_d: np.ndarray  # (T_d, n) [rad], sampled like q
+    note: str = ""  # shown in the legend, e.g. "diverged at t = 0.42 s"
 
     @property
     def duration(self) -> float:
@@ -113,6 +116,8 @@ def _slug(label: str, taken: set[str]) -> str:
 
 
 def _finite_prefix(*arrays: np.ndarray) -> int:
+    if any(a.size == 0 for a in arrays):  # an empty log (a run that diverged at t = 0)
+        return 0
     ok = np.ones(len(arrays[0]), dtype=bool)
     for a in arrays:
         ok &= np.all(np.isfinite(a.reshape(len(a), -1)), axis=1)
@@ -152,6 +157,7 @@ def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[
             raise ResultError(f"no run selected in '{d}'")
 
     out: list[_Run] = []
+    skipped: list[str] = []
     taken: set[str] = {"desired"}  # rptc/desired holds the desired paths
     for i, label in enumerate(chosen):
         log = SimLog.load(d / f"{label}.npz")
@@ -160,8 +166,9 @@ def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[
             raise ResultError(f"run '{label}': neither its log nor metrics.json names its robot")
         lock = log.meta.get("lock_joints", by_label[label].get("lock_joints"))
         k = _finite_prefix(log.t, log.q)
-        if k == 0:
-            raise ResultError(f"run '{label}': its log has no finite sample to show")
+        if k == 0:  # nothing to show: say so, show the others
+            skipped.append(label)
+            continue
         kd = _finite_prefix(log.t, log.q_d)
         t0 = float(log.t[0])
         out.append(
@@ -174,9 +181,40 @@ def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[
                 t=np.asarray(log.t[:k], dtype=float) - t0,
                 q=np.asarray(log.q[:k], dtype=float),
                 q_d=np.asarray(log.q_d[:kd], dtype=float),
+                note=_failure_note(log),
             )
         )
+    if skipped:
+        what = f"run(s) {', '.join(skipped)} diverged at t = 0 (no finite sample)"
+        if not out:
+            raise ResultError(f"nothing to show in '{d}': {what}")
+        print(f"rptc-pin: note: {what}: not shown", file=sys.stderr)
     return out
+
+
+def _failure_note(log: SimLog) -> str:
+    """The legend's mark of a failed run ("diverged at t = … s"), or ""."""
+    if not log.diverged:
+        return ""
+    t = log.meta.get("t_fail")
+    return f"diverged at t = {t:.3g} s" if isinstance(t, (int, float)) else "diverged"
+
+
+def playback_title(result_dir: str | Path) -> str:
+    """The playback's title: the config's name (and its robots) from metrics.json, not the folder's."""
+    d = Path(result_dir)
+    try:
+        metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+        name = str((metrics.get("config") or {}).get("name") or "")
+        robots = list(dict.fromkeys(str(r.get("robot_name") or Path(str(r.get("robot", ""))).stem)
+                                    for r in metrics.get("runs") or [] if isinstance(r, dict)))
+    except (OSError, ValueError, AttributeError):
+        name, robots = "", []
+    robots = [r for r in robots if r and r != name]
+    if not name:
+        name = ", ".join(robots) or d.resolve().name
+        robots = []
+    return f"rptc-pin playback: {name}" + (f" ({', '.join(robots)})" if robots else "")
 
 
 def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
@@ -465,7 +503,8 @@ def legend(groups: list[_Group]) -> tuple[list[LegendEntry], list[str]]:
     for g in groups:
         for i, run in enumerate(g.runs):
             how = "solid robot" if i == 0 else "ghost"
-            entries.append(LegendEntry(run.color, f"{run.label} ({g.robot.name}, {how})"))
+            mark = f", {run.note}" if run.note else ""
+            entries.append(LegendEntry(run.color, f"{run.label} ({g.robot.name}, {how}{mark})"))
     entries.append(LegendEntry(DESIRED_COLOR, "desired end-effector path"))
     if len(groups) > 1:
         notes.append("robots side by side: " + ", ".join(g.robot.name for g in groups))
