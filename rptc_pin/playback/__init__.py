@@ -9,13 +9,26 @@ desired paths, robots side by side, the camera framed on the motion):
 * :func:`export_html` (:mod:`.html`) writes the scene and the whole motion as a meshcat
   animation in one HTML file that opens from ``file://`` with no server and no network.
 
-With the environment variable ``RPTC_HEADLESS=1`` nothing opens a browser or waits for one.
+In a Jupyter kernel :func:`play` shows the viewer in the cell and returns a
+:class:`LivePlayback` at once (:mod:`.jupyter`); :func:`inline_html` shows an exported file in
+the cell. With the environment variable ``RPTC_HEADLESS=1`` nothing opens a browser or waits
+for one.
 """
 
 from __future__ import annotations
 
 from .html import export_html
+from .jupyter import LivePlayback, inline_html
 from .live import play
 from .scene import DESIRED_COLOR, GHOST_OPACITY, PALETTE, TRACE_POINTS
 
-__all__ = ["DESIRED_COLOR", "GHOST_OPACITY", "PALETTE", "TRACE_POINTS", "export_html", "play"]
+__all__ = [
+    "DESIRED_COLOR",
+    "GHOST_OPACITY",
+    "PALETTE",
+    "TRACE_POINTS",
+    "LivePlayback",
+    "export_html",
+    "inline_html",
+    "play",
+]

@@ -3,7 +3,8 @@
 :func:`play` starts a meshcat server on 127.0.0.1 (or connects to a running one) and streams
 the logged motion to it in real time (or ``speed`` times faster), decimated to ``fps`` frames
 per second. With the environment variable ``RPTC_HEADLESS=1`` nothing opens a browser or waits
-for one.
+for one. In a Jupyter kernel it hands the playback to :mod:`.jupyter` (the viewer in the cell,
+the motion in the background) and returns at once.
 """
 
 from __future__ import annotations
@@ -14,10 +15,12 @@ import os
 import selectors
 import subprocess
 import sys
+import threading
 import time
 import webbrowser
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import meshcat
 import numpy as np
@@ -25,6 +28,9 @@ import zmq
 
 from ..errors import ConfigError, RptcError
 from .scene import Scene, build_scene, group_runs, load_runs, one_line
+
+if TYPE_CHECKING:
+    from .jupyter import LivePlayback
 
 __all__ = ["play"]
 
@@ -158,11 +164,14 @@ def _headless() -> bool:
     return os.environ.get("RPTC_HEADLESS", "").strip().lower() not in ("", "0", "false", "no")
 
 
-def _stream(scene: Scene, speed: float, fps: float, loop: bool) -> int:
+def _stream(
+    scene: Scene, speed: float, fps: float, loop: bool, stop: threading.Event | None = None
+) -> int:
     """Show the motion in real time × speed; returns the number of frames shown.
 
     Frame k is due at wall time k / fps after the start and shows log time k·speed / fps;
-    frames that are already late are skipped, so the motion keeps its real pace.
+    frames that are already late are skipped, so the motion keeps its real pace. ``stop``
+    (the Jupyter handle's) ends the playback at the next frame once it is set.
     """
     duration = max(run.duration for g in scene.groups for run in g.runs)  # [s]
     period = 1.0 / fps  # [s] wall time between frames
@@ -179,8 +188,12 @@ def _stream(scene: Scene, speed: float, fps: float, loop: bool) -> int:
             if tau >= duration:
                 break
             k = max(k + 1, int((time.perf_counter() - start) / period) + 1)
-            time.sleep(max(0.0, start + k * period - time.perf_counter()))
-        if not loop:
+            delay = max(0.0, start + k * period - time.perf_counter())  # [s]
+            if stop is None:
+                time.sleep(delay)
+            elif stop.wait(delay):
+                return shown
+        if not loop or (stop is not None and stop.is_set()):
             return shown
 
 
@@ -194,7 +207,7 @@ def play(
     *,
     fps: float = 30,
     keep_alive: bool | None = None,
-) -> str:
+) -> str | LivePlayback:
     """Play the runs of a result directory in a meshcat viewer, live.
 
     Starts a meshcat server on 127.0.0.1 (or connects to the one at ``zmq_url``), prints its
@@ -207,6 +220,12 @@ def play(
     Ctrl-C (see ``keep_alive``); with ``zmq_url`` (your own server, whose page you have open)
     the motion starts at once. With ``RPTC_HEADLESS=1`` it never opens, waits for or blocks on
     anything: it plays once (``loop`` is ignored) and stops the server it started.
+
+    In a Jupyter kernel (unless ``RPTC_HEADLESS=1``) it never blocks the cell: it shows the
+    viewer in the cell's output and returns a :class:`~.jupyter.LivePlayback` at once, which
+    plays the motion in the background as soon as the viewer has connected and offers
+    ``replay()``, ``stop()`` and ``wait()``; the server stays up until ``stop()`` or the end
+    of the kernel (``keep_alive=False``: until the end of the motion).
 
     Args:
         result_dir: a result directory (``metrics.json`` and ``<label>.npz`` per run).
@@ -221,7 +240,8 @@ def play(
             Ctrl-C; default True unless headless.
 
     Returns:
-        The viewer's URL.
+        The viewer's URL; in a Jupyter kernel, the :class:`~.jupyter.LivePlayback` (its
+        ``url`` is the viewer's URL).
 
     Raises:
         ResultError: the directory, its metrics.json or a log is missing, or a run label is
@@ -238,6 +258,7 @@ def play(
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
     groups = group_runs(load_runs(result_dir, runs))
+    from .jupyter import LivePlayback, in_jupyter_kernel  # built on this module
 
     server = None
     vis = None
@@ -260,6 +281,15 @@ def play(
             for i, run in enumerate(g.runs):
                 how = "solid robot" if i == 0 else "ghost"
                 print(f"  {run.label}: {g.robot.name}, {how}, trace #{run.color:06x}", flush=True)
+        if not headless and in_jupyter_kernel():
+            if open_browser:
+                webbrowser.open(url, new=2)
+            handle = LivePlayback(scene, vis, server, speed=speed, fps=fps, loop=loop,
+                                  keep_alive=keep_alive is not False)
+            server = vis = None  # the handle owns them now: not closed below
+            handle.show()
+            handle.replay()  # starts the background thread
+            return handle
         if not headless and server is not None:
             if open_browser:
                 webbrowser.open(url, new=2)

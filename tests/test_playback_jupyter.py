@@ -1,0 +1,109 @@
+"""Live playback in a Jupyter kernel: the cell returns at once, the viewer is in the cell's output.
+
+The notebook is run cell by cell with nbclient on the ``python3`` kernel, without
+``RPTC_HEADLESS``. A websocket client stands in for the browser that would render the
+cell's iframe; it connects only after ``play``'s cell has returned, so a ``play`` that waited
+for a browser (or for the motion) would never let that cell finish.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import threading
+import time
+
+import numpy as np
+import pytest
+import umsgpack
+from nbformat.v4 import new_code_cell, new_notebook
+from test_playback import write_result_dir
+from test_playback_live import final_pose, port_open, transforms
+
+from rptc_pin.log import SimLog
+
+PLAY_CELL_BUDGET = 30.0  # [s] for play()'s cell on a loaded machine; a blocking play never returns
+
+
+def stdout(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.outputs if o.get("name") == "stdout")
+
+
+def html_outputs(cell) -> list[str]:
+    return [o["data"]["text/html"] for o in cell.outputs if "text/html" in o.get("data", {})]
+
+
+def browser(ws_url: str, received: list[bytes]) -> threading.Thread:
+    """A websocket client on the viewer's server, as the page in the iframe opens one."""
+    from tornado.websocket import websocket_connect
+
+    async def view():
+        ws = await websocket_connect(ws_url, max_message_size=1 << 28)
+        while (msg := await ws.read_message()) is not None:  # None: the server stopped
+            received.append(msg)
+
+    thread = threading.Thread(target=lambda: asyncio.run(view()), daemon=True)
+    thread.start()
+    return thread
+
+
+@pytest.mark.slow
+def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
+    tmp_path, monkeypatch, paper_robot
+):
+    result = write_result_dir(
+        tmp_path / "result", [(paper_robot, "RPTC", 0.3), (paper_robot, "PSMC", 0.6)], T=2.0
+    )
+    monkeypatch.delenv("RPTC_HEADLESS", raising=False)  # the kernel inherits this environment
+    nb = new_notebook(
+        cells=[
+            new_code_cell("import time\nfrom rptc_pin.playback import play"),
+            new_code_cell(
+                "t0 = time.perf_counter()\n"
+                f"live = play({str(result)!r}, speed=4.0)\n"  # 2 s of log in 0.5 s
+                "print(f'play returned in {time.perf_counter() - t0:.2f} s:', live.state)"
+            ),
+            new_code_cell("print(live.wait(timeout=60), live.state, live.error)"),
+            new_code_cell("live.stop()\nprint(live.state)"),
+        ],
+        metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}},
+    )
+    from nbclient import NotebookClient
+
+    client = NotebookClient(
+        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    received: list[bytes] = []
+    with client.setup_kernel():
+        client.execute_cell(nb.cells[0], 0)
+        t0 = time.perf_counter()
+        client.execute_cell(nb.cells[1], 1)
+        wall = time.perf_counter() - t0
+        out = stdout(nb.cells[1])
+        assert wall < PLAY_CELL_BUDGET, f"play()'s cell took {wall:.1f} s: {out}"
+        assert "waiting for a viewer" in out, out  # returned before any browser connected
+        url = re.search(r"meshcat viewer: (http://127\.0\.0\.1:\d+/static/)", out).group(1)
+        (viewer,) = html_outputs(nb.cells[1])
+        assert f'<iframe src="{url}"' in viewer  # the live viewer, inline
+
+        page = browser(url.replace("http://", "ws://").replace("/static/", "/"), received)
+        client.execute_cell(nb.cells[2], 2)
+        assert stdout(nb.cells[2]).split() == ["True", "finished", "None"], stdout(nb.cells[2])
+        client.execute_cell(nb.cells[3], 3)
+        assert stdout(nb.cells[3]).strip() == "stopped"
+    page.join(timeout=10)
+    assert not page.is_alive(), "stop() did not close the viewer's server"
+    assert not port_open(url)
+
+    commands = [umsgpack.unpackb(m) for m in received]
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert "/meshcat/rptc/PSMC/visuals/link2_1" in objects  # the scene reached the viewer
+    path = "/meshcat/rptc/PSMC/visuals/link2_1"
+    streamed = [c for c in commands if c["path"] == path and c["type"] == "set_transform"]
+    assert len(streamed) >= 3  # the scene's pose, then one per frame (about 15 here)
+    np.testing.assert_allclose(
+        transforms(commands)[path],
+        final_pose(paper_robot, SimLog.load(result / "PSMC.npz"), "link2_1"),
+        atol=1e-6,
+    )  # the motion was played to its end, after the viewer connected
+
