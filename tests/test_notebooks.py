@@ -1,11 +1,13 @@
-"""The notebooks under ``notebooks/`` run headless from top to bottom and are stored stripped.
+"""The notebooks under ``notebooks/`` run from top to bottom as a user runs them, and are stored stripped.
 
 Every ``notebooks/*.ipynb`` is picked up (a new notebook needs no change here):
 
 * ``test_notebook_executes`` (slow) runs it with nbclient on the ``python3`` kernel, in the
-  notebooks folder (so relative paths such as ``../configs`` resolve as they do in Jupyter), with
-  ``RPTC_HEADLESS=1`` (nothing may block or open a browser) and ``MPLBACKEND=Agg``; any cell
-  error fails the test with the cell's traceback;
+  notebooks folder (so relative paths such as ``../configs`` resolve as they do in Jupyter),
+  in the environment of a user's Jupyter: without ``RPTC_HEADLESS`` (so a cell that waited for
+  a browser would hang the test until its timeout) and without ``MPLBACKEND`` (the kernel picks
+  its inline backend), even when this process has them set. Any cell error fails the test with
+  the cell's traceback; the wall time of each notebook is printed (``pytest -s``);
 * ``test_notebook_is_stripped`` checks that the file in the repository holds no outputs and no
   execution counts (in Jupyter: Edit → Clear Outputs of All Cells, then save), so diffs show
   the code and nothing else.
@@ -13,6 +15,7 @@ Every ``notebooks/*.ipynb`` is picked up (a new notebook needs no change here):
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -23,6 +26,7 @@ NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 CELL_TIMEOUT = 300  # [s] per cell
 KERNEL = "python3"
+NOT_IN_KERNEL_ENV = ("RPTC_HEADLESS", "MPLBACKEND")  # a user's Jupyter has neither
 
 
 def _ids(paths: list[Path]) -> list[str]:
@@ -49,11 +53,10 @@ def test_notebook_is_stripped(path: Path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
-def test_notebook_executes(path: Path, monkeypatch):
+def test_notebook_executes(path: Path):
     from nbclient import NotebookClient
 
-    monkeypatch.setenv("RPTC_HEADLESS", "1")  # the kernel inherits this environment
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    kernel_env = {k: v for k, v in os.environ.items() if k not in NOT_IN_KERNEL_ENV}
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(
         nb,
@@ -63,7 +66,7 @@ def test_notebook_executes(path: Path, monkeypatch):
         resources={"metadata": {"path": str(NOTEBOOK_DIR)}},  # the kernel's working directory
     )
     t0 = time.perf_counter()
-    client.execute()  # raises CellExecutionError (with the traceback) on the first failing cell
+    client.execute(env=kernel_env)  # raises CellExecutionError (with the traceback) on the first failing cell
     wall = time.perf_counter() - t0
     errors = [
         out

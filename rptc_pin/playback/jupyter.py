@@ -199,7 +199,8 @@ def inline_html(path: str | Path, height: int = VIEWER_HEIGHT):
         page = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ResultError(f"cannot read the playback file {path}: {one_line(exc)}") from None
-    return HTML(
-        f'<iframe srcdoc="{html.escape(page, quote=True)}" '
-        f'style="width: 100%; height: {int(height)}px; border: none"></iframe>'
+    return HTML(  # in a <div>: IPython warns about bare iframes
+        f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
+        f'<iframe srcdoc="{html.escape(page, quote=True)}" style="width: 100%; height: 100%; border: none">'
+        "</iframe></div>"
     )
