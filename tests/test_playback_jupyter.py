@@ -1,6 +1,6 @@
-"""Live playback in a Jupyter kernel: the cell returns at once, the viewer is in the cell's output.
+"""Playback in a Jupyter notebook: the live viewer and the exported file in a cell's output.
 
-The notebook is run cell by cell with nbclient on the ``python3`` kernel, without
+For the live playback, the notebook is run cell by cell with nbclient on the ``python3`` kernel, without
 ``RPTC_HEADLESS``. A websocket client stands in for the browser that would render the
 cell's iframe; it connects only after ``play``'s cell has returned, so a ``play`` that waited
 for a browser (or for the motion) would never let that cell finish.
@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import asyncio
 import re
+import shutil
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from test_playback import write_result_dir
 from test_playback_live import final_pose, port_open, transforms
 
 from rptc_pin.log import SimLog
+from rptc_pin.playback import export_html, inline_html
 
 PLAY_CELL_BUDGET = 30.0  # [s] for play()'s cell on a loaded machine; a blocking play never returns
 
@@ -107,3 +110,31 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
         atol=1e-6,
     )  # the motion was played to its end, after the viewer connected
 
+
+
+@pytest.mark.browser
+def test_inline_html_draws_the_exported_page_in_a_cell_output(tmp_path, monkeypatch, paper_robot):
+    """The HTML that ``inline_html`` gives a notebook, in headless Chromium: the page inside the
+    iframe's ``srcdoc`` loads nothing remote, runs without error and draws the robot."""
+    import test_playback_browser as browser_test
+
+    chromium = next(filter(None, map(shutil.which, browser_test.CHROMIUM_NAMES)), None)
+    assert chromium, "headless Chromium is required (apt-get install chromium; .ci/run does so)"
+    page = export_html(write_result_dir(tmp_path / "run", [(paper_robot, "RPTC", 0.3)]))
+    empty = browser_test.empty_twin(page, tmp_path / "empty.html")
+
+    def cell_output(path: Path) -> Path:  # the cell's HTML output as the notebook page holds it
+        out = tmp_path / f"cell-{path.stem}.html"
+        body = inline_html(path, height=600).data  # the window is 800 × 600
+        out.write_text(f"<!DOCTYPE html><html><body style='margin: 0'>{body}</body></html>", encoding="utf-8")
+        return out
+
+    # the first frame of the animation, asked of the viewer inside the iframe
+    inner = 'document.querySelector("iframe").contentWindow.viewer'
+    monkeypatch.setattr(browser_test, "FIRST_FRAME_JS", browser_test.FIRST_FRAME_JS.replace("window.viewer", inner))
+    shots = browser_test.screenshots(
+        chromium, {"inline": cell_output(page), "inline-empty": cell_output(empty)}, tmp_path
+    )
+    for name, (_, log) in shots.items():
+        browser_test.assert_no_js_error(log, name)  # includes remote_loads=0
+    browser_test.assert_robot_drawn(shots["inline"][0], shots["inline-empty"][0], "inline", min_share=0.005)
