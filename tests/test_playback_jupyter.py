@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import umsgpack
 from nbformat.v4 import new_code_cell, new_notebook
@@ -34,6 +35,15 @@ def stdout(cell) -> str:
 
 def html_outputs(cell) -> list[str]:
     return [o["data"]["text/html"] for o in cell.outputs if "text/html" in o.get("data", {})]
+
+
+def pose(robot, q: np.ndarray, name: str) -> np.ndarray:
+    """The placement of visual ``name`` at configuration q, (4, 4)."""
+    geom = robot.build_visual_model()
+    data, gdata = robot.model.createData(), geom.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, geom, gdata)
+    return gdata.oMg[geom.getGeometryId(name)].homogeneous
 
 
 def browser(ws_url: str, received: list[bytes]) -> threading.Thread:
@@ -67,6 +77,7 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
                 "print(f'play returned in {time.perf_counter() - t0:.2f} s:', live.state)"
             ),
             new_code_cell("print(live.wait(timeout=60), live.state, live.error)"),
+            new_code_cell("live.replay(speed=8.0)\nprint(live.wait(timeout=60), live.state, live.speed)"),
             new_code_cell("live.stop()\nprint(live.state)"),
         ],
         metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}},
@@ -93,7 +104,9 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
         client.execute_cell(nb.cells[2], 2)
         assert stdout(nb.cells[2]).split() == ["True", "finished", "None"], stdout(nb.cells[2])
         client.execute_cell(nb.cells[3], 3)
-        assert stdout(nb.cells[3]).strip() == "stopped"
+        assert stdout(nb.cells[3]).split() == ["True", "finished", "8.0"], stdout(nb.cells[3])
+        client.execute_cell(nb.cells[4], 4)
+        assert stdout(nb.cells[4]).strip() == "stopped"
     page.join(timeout=10)
     assert not page.is_alive(), "stop() did not close the viewer's server"
     assert not port_open(url)
@@ -104,11 +117,16 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
     path = "/meshcat/rptc/PSMC/visuals/link2_1"
     streamed = [c for c in commands if c["path"] == path and c["type"] == "set_transform"]
     assert len(streamed) >= 3  # the scene's pose, then one per frame (about 15 here)
+    log = SimLog.load(result / "PSMC.npz")
     np.testing.assert_allclose(
-        transforms(commands)[path],
-        final_pose(paper_robot, SimLog.load(result / "PSMC.npz"), "link2_1"),
-        atol=1e-6,
+        transforms(commands)[path], final_pose(paper_robot, log, "link2_1"), atol=1e-6
     )  # the motion was played to its end, after the viewer connected
+    poses = [np.array(c["matrix"]).reshape(4, 4).T for c in streamed]
+    start, end = pose(paper_robot, log.q[0], "link2_1"), final_pose(paper_robot, log, "link2_1")
+    first_end = next(i for i, m in enumerate(poses) if np.allclose(m, end, atol=1e-6))
+    assert any(np.allclose(m, start, atol=1e-6) for m in poses[first_end + 1 :]), (
+        "replay() did not play the motion again from its start"
+    )
 
 
 

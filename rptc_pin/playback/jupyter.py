@@ -132,15 +132,14 @@ class LivePlayback:
             if not (math.isfinite(speed) and speed > 0):
                 raise ConfigError(f"speed must be > 0, got {speed}")
             self.speed = float(speed)
-        with self._lock:
-            if self._released:
-                raise RptcError("this playback was stopped (its server is gone); call play() again")
-            if not self._viewer_seen and self.running:
-                return
-            self._halt.set()
-            if self._thread is not None:
-                self._thread.join()
-            self._start()
+        if not self._viewer_seen and self.running:
+            return
+        self._halt.set()  # the current playback ends at its next frame
+        if self._thread is not None:
+            self._thread.join()  # (not under the lock: a failing thread takes it to release)
+        if self._released:
+            raise RptcError("this playback was stopped (its server is gone); call play() again")
+        self._start()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the motion has played to its end (or ``timeout`` [s]); True if it has."""
