@@ -26,6 +26,11 @@ from test_playback_live import final_pose, port_open, transforms
 from rptc_pin.log import SimLog
 from rptc_pin.playback import export_html, inline_html
 
+# For the browser test's first-frame script (which pauses ``window.viewer``): the viewer inside the cell's iframe.
+VIEWER_OF_THE_IFRAME = (
+    "<script>Object.defineProperty(window, 'viewer', "
+    "{get: () => document.querySelector('iframe').contentWindow.viewer});</script>"
+)
 PLAY_CELL_BUDGET = 30.0  # [s] for play()'s cell on a loaded machine; a blocking play never returns
 
 
@@ -131,7 +136,7 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
 
 
 @pytest.mark.browser
-def test_inline_html_draws_the_exported_page_in_a_cell_output(tmp_path, monkeypatch, paper_robot):
+def test_inline_html_draws_the_exported_page_in_a_cell_output(tmp_path, paper_robot):
     """The HTML that ``inline_html`` gives a notebook, in headless Chromium: the page inside the
     iframe's ``srcdoc`` loads nothing remote, runs without error and draws the robot."""
     import test_playback_browser as browser_test
@@ -144,12 +149,10 @@ def test_inline_html_draws_the_exported_page_in_a_cell_output(tmp_path, monkeypa
     def cell_output(path: Path) -> Path:  # the cell's HTML output as the notebook page holds it
         out = tmp_path / f"cell-{path.stem}.html"
         body = inline_html(path, height=600).data  # the window is 800 × 600
-        out.write_text(f"<!DOCTYPE html><html><body style='margin: 0'>{body}</body></html>", encoding="utf-8")
+        out.write_text(f"<!DOCTYPE html><html><body style='margin: 0'>{body}{VIEWER_OF_THE_IFRAME}</body></html>",
+                       encoding="utf-8")  # fmt: skip
         return out
 
-    # the first frame of the animation, asked of the viewer inside the iframe
-    inner = 'document.querySelector("iframe").contentWindow.viewer'
-    monkeypatch.setattr(browser_test, "FIRST_FRAME_JS", browser_test.FIRST_FRAME_JS.replace("window.viewer", inner))
     shots = browser_test.screenshots(
         chromium, {"inline": cell_output(page), "inline-empty": cell_output(empty)}, tmp_path
     )
