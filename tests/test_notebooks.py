@@ -6,8 +6,9 @@ Every ``notebooks/*.ipynb`` is picked up (a new notebook needs no change here):
   notebooks folder (so relative paths such as ``../configs`` resolve as they do in Jupyter),
   in the environment of a user's Jupyter: without ``RPTC_HEADLESS`` (so a cell that waited for
   a browser would hang the test until its timeout) and without ``MPLBACKEND`` (the kernel picks
-  its inline backend), even when this process has them set. Any cell error fails the test with
-  the cell's traceback; the wall time of each notebook is printed (``pytest -s``);
+  its inline backend), even when this process has them set (a probe cell appended in memory
+  checks what the kernel ran with). Any cell error fails the test with the cell's traceback;
+  the wall time of each notebook is printed (``pytest -s``);
 * ``test_notebook_is_stripped`` checks that the file in the repository holds no outputs and no
   execution counts (in Jupyter: Edit → Clear Outputs of All Cells, then save), so diffs show
   the code and nothing else.
@@ -58,6 +59,9 @@ def test_notebook_executes(path: Path):
 
     kernel_env = {k: v for k, v in os.environ.items() if k not in NOT_IN_KERNEL_ENV}
     nb = nbformat.read(path, as_version=4)
+    # in memory only: what the kernel ran with (ipykernel sets its inline backend itself)
+    env_probe = "import os, matplotlib; print(os.environ.get('RPTC_HEADLESS'), matplotlib.get_backend())"
+    nb.cells.append(nbformat.v4.new_code_cell(env_probe))
     client = NotebookClient(
         nb,
         timeout=CELL_TIMEOUT,
@@ -76,4 +80,6 @@ def test_notebook_executes(path: Path):
         if out.get("output_type") == "error"
     ]
     assert not errors, f"{path.name}: {errors[0].get('ename')}: {errors[0].get('evalue')}"
+    ran_with = nb.cells[-1].outputs[0]["text"].split()
+    assert ran_with == ["None", "module://matplotlib_inline.backend_inline"], f"the kernel ran with {ran_with}"
     print(f"{path.name}: executed in {wall:.1f} s")
