@@ -159,3 +159,61 @@ def test_inline_html_draws_the_exported_page_in_a_cell_output(tmp_path, paper_ro
     for name, (_, log) in shots.items():
         browser_test.assert_no_js_error(log, name)  # includes remote_loads=0
     browser_test.assert_robot_drawn(shots["inline"][0], shots["inline-empty"][0], "inline", min_share=0.005)
+
+
+@pytest.mark.browser
+def test_the_live_viewer_in_a_cell_output_plays_in_chromium_from_loopback_only(tmp_path, monkeypatch, paper_robot):
+    """The cell output of ``play`` in a kernel, rendered by headless Chromium as the notebook
+    page would: the viewer inside it connects, so the motion plays to its end, and every
+    request the page makes goes to the meshcat server on 127.0.0.1."""
+    import test_playback_browser as browser_test
+
+    chromium = next(filter(None, map(shutil.which, browser_test.CHROMIUM_NAMES)), None)
+    assert chromium, "headless Chromium is required (apt-get install chromium; .ci/run does so)"
+    result = write_result_dir(tmp_path / "result", [(paper_robot, "RPTC", 0.3)], T=2.0)
+    monkeypatch.delenv("RPTC_HEADLESS", raising=False)  # the kernel inherits this environment
+    nb = new_notebook(
+        cells=[
+            new_code_cell(f"from rptc_pin.playback import play\nlive = play({str(result)!r}, speed=2.0)"),
+            new_code_cell("print(live.wait(timeout=120), live.state, live.error)\nlive.stop()"),
+        ],
+    )
+    from nbclient import NotebookClient
+
+    client = NotebookClient(
+        nb, timeout=180, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    with client.setup_kernel():
+        client.execute_cell(nb.cells[0], 0)
+        (viewer,) = html_outputs(nb.cells[0])
+        page = tmp_path / "cell.html"
+        page.write_text(f"<!DOCTYPE html><html><body style='margin: 0'>{viewer}</body></html>", encoding="utf-8")
+        cdp = browser_test.DevTools(chromium, tmp_path / "profile")
+        try:
+            target = cdp.call("Target.createTarget", {"url": "about:blank"})["targetId"]
+            session = cdp.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+            cdp.call("Network.enable", {}, session)
+            # the iframe (another origin) is a target of its own: paused at its start until its
+            # requests are watched too
+            auto = {"autoAttach": True, "waitForDebuggerOnStart": True, "flatten": True}
+            cdp.call("Target.setAutoAttach", auto, session)
+            cdp.call("Page.navigate", {"url": page.as_uri()}, session)
+            iframe = cdp.wait_event(
+                lambda e: e.get("method") == "Target.attachedToTarget" and e.get("sessionId") == session
+            )
+            frame = iframe["params"]["sessionId"]
+            cdp.call("Network.enable", {}, frame)
+            cdp.call("Runtime.runIfWaitingForDebugger", {}, frame)
+            client.execute_cell(nb.cells[1], 1)  # returns once the motion has played in the browser
+            cdp.call("Runtime.evaluate", {"expression": "1"}, session)  # collects the pending events
+        finally:
+            cdp.close()
+    assert stdout(nb.cells[1]).split() == ["True", "finished", "None"], stdout(nb.cells[1])
+    urls = [
+        e["params"]["request"]["url"] if "request" in e["params"] else e["params"]["url"]
+        for e in cdp.events
+        if e.get("method") in ("Network.requestWillBeSent", "Network.webSocketCreated")
+    ]
+    assert any(u.startswith("ws://127.0.0.1:") for u in urls), urls  # the viewer's websocket
+    remote = [u for u in urls if not re.match(r"(https?|wss?)://127\.0\.0\.1:\d+/|file:|data:|blob:", u)]
+    assert not remote, f"the live viewer reached beyond the loopback: {remote}"
