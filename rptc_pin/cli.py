@@ -8,9 +8,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 
-from .errors import ConfigError, RptcError
+from .errors import ConfigError, RptcError, RptcWarning
 
 __all__ = ["main"]
 
@@ -29,13 +30,41 @@ def _fmt_vec(v, digits: int = 4) -> str:
     return "[" + ", ".join(f"{x:.{digits}g}" for x in v) + "]"
 
 
+@_command("crosscheck")
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import Tolerances, crosscheck, format_table
+
+    cfg = _resolve_config(args.target, args.duration)
+    tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
+    result = crosscheck(cfg, states=args.states, tolerances=tol,
+                        echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0 if result["ok"] else 1
+
+
+def _add_crosscheck_parser(sub) -> None:
+    sp = sub.add_parser(
+        "crosscheck", help="check the Pinocchio plant against MuJoCo: models and closed loops",
+        description="Model check (M(q), C q̇ + g at random states) and closed-loop check (every run on both "
+        "engines). Exit 0 within the tolerances, 1 when one is exceeded, 2 on an error. See docs/engines.md.",
+    )  # fmt: skip
+    sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
+    sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
+    sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
+    sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
+                    help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)")
+    sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
+                    help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+
+
 @_command("info")
 def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     if args.json:
         print(
             json.dumps(
@@ -53,6 +82,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
                     "armature": robot.armature.tolist(),
                     "locked_joints": list(robot.locked_joints),
                     "gravity": robot.gravity,
+                    "limbs": [list(lb) for lb in robot.limbs],
+                    "notices": list(robot.notices),
                 },
                 indent=2,
             )
@@ -62,6 +93,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"DOF       {robot.n}   gravity {robot.gravity:g} m/s² along -z")
     if robot.locked_joints:
         print(f"locked    {', '.join(robot.locked_joints)}")
+    if len(robot.limbs) > 1:
+        for k, limb in enumerate(robot.limbs, start=1):
+            print(f"limb {k:<4} {','.join(limb)}")
     print()
     hdr = f"{'joint':<24}{'lower':>9}{'upper':>9}{'effort':>9}{'vel':>8}{'mass[kg]':>10}{'armature':>10}"
     print(hdr)
@@ -84,7 +118,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from .model_pair import make_model_pair, scale_model
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args))
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     t0 = time.perf_counter()
     true_model = None
     if args.true_uncertainty is not None:
@@ -182,6 +216,32 @@ def print_summary(result: dict) -> None:
     print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
 
 
+def _with_strict_inertia(cfg):
+    """The config with ``strict_inertia = true`` on every robot it names."""
+    import dataclasses
+
+    def strict(spec):
+        return None if spec is None else dataclasses.replace(spec, strict_inertia=True)
+
+    return dataclasses.replace(
+        cfg,
+        robots=tuple(strict(r) for r in cfg.robots),
+        runs=tuple(dataclasses.replace(r, robot=strict(r.robot)) for r in cfg.runs),
+    )
+
+
+def _mesh_kwargs(args: argparse.Namespace) -> dict:
+    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
+
+
+def _check_meshes(cfg, args: argparse.Namespace) -> None:
+    """Build every robot's visual geometry once: its meshes are found and readable."""
+    from .config import load_robot_spec
+
+    for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
+        load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
+
+
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .outdir import locked
@@ -189,6 +249,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration)
+    if args.strict_inertia:
+        cfg = _with_strict_inertia(cfg)
+    if args.html:
+        _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     with locked(out):  # one writer: a second run into the same folder fails at once
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
@@ -197,7 +261,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.html:
             from .playback import export_html
 
-            path = export_html(out)
+            path = export_html(out, **_mesh_kwargs(args))
             print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
     print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
@@ -210,7 +274,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from .playback import play
 
     play(args.dir, runs=args.run, speed=args.speed, zmq_url=args.zmq_url, loop=args.loop,
-         open_browser=args.open)
+         open_browser=args.open, **_mesh_kwargs(args))
     return 0
 
 
@@ -218,7 +282,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps)
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -265,6 +329,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("--batch", type=_count, default=None, metavar="B",
                     help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
                     "has a batched law, e.g. rptc, else 1; results do not depend on it)")
+    sp.add_argument("--q-box", type=float, default=None, metavar="B",
+                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     return sp
 
@@ -295,7 +361,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         name = f"dask {args.scheduler}"
     try:
         result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
-                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, plots=not args.no_plots,
+                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, q_box=args.q_box,
+                       plots=not args.no_plots,
                        executor_name=name, batch=args.batch)  # fmt: skip
     except KeyboardInterrupt as exc:
         path = out / store.SAMPLES_FILE
@@ -327,6 +394,17 @@ def _parser() -> argparse.ArgumentParser:
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
         sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        strict_inertia_arg(sp)
+
+    def mesh_args(sp):
+        sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
+                        help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
+        sp.add_argument("--allow-outside-meshes", action="store_true",
+                        help="let playback read mesh files outside the robot's package roots")
+
+    def strict_inertia_arg(sp):
+        sp.add_argument("--strict-inertia", action="store_true",
+                        help="refuse a slightly non-physical link inertia instead of repairing it")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -346,6 +424,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
+    _add_crosscheck_parser(sub)
+
     sp = sub.add_parser("run", help="run a config (TOML path or bundled name) or the default run of a robot")
     sp.add_argument("target", help="config.toml, a bundled config (paper_fig2_5, …) or a robot (name or URDF)")
     sp.add_argument("--out", default=None, help="result directory (default results/<config name>/)")
@@ -354,6 +434,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+    strict_inertia_arg(sp)
+    mesh_args(sp)
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -362,15 +444,25 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--zmq-url", default=None, help="connect to a running meshcat-server")
     sp.add_argument("--loop", action="store_true", help="replay until interrupted")
     sp.add_argument("--open", action="store_true", help="open the viewer in a browser")
+    mesh_args(sp)
 
     sp = sub.add_parser("export-html", help="write DIR/playback.html, a self-contained meshcat animation")
     sp.add_argument("dir", help="result directory")
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    mesh_args(sp)
 
     add_sweep_parser(sub)
     return p
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """rptc-pin's own notices as one line on stderr; any other warning as Python prints it."""
+    if issubclass(category, RptcWarning):
+        print(f"rptc-pin: warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _default(message, category, filename, lineno, file, line)
 
 
 class Terminated(KeyboardInterrupt):
@@ -425,6 +517,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Exit codes: 0 success, 1 ``run --strict`` with a diverged run, 2 an error (one line on
     stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
     """
+    warnings.showwarning = _show_warning
     previous = _install_signal_handlers()
     try:
         # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)

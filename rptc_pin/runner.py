@@ -16,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
+from ._integrate import Plant
 from ._simulate import simulate
 from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
@@ -55,6 +57,8 @@ class Scenario:
             controller.
         trajectory, disturbance: the reference and d(t).
         effort_limit: (n,) [N·m] the simulator clips at, or None.
+        plant: the true plant of another engine (``[plant] engine``: a
+            :class:`~rptc_pin.mujoco_plant.MujocoPlant` of ``pair.true``), or None for Pinocchio's.
     """
 
     robot: Robot
@@ -64,6 +68,12 @@ class Scenario:
     trajectory: Trajectory
     disturbance: Disturbance
     effort_limit: np.ndarray | None
+    plant: Plant | None = None
+
+    @property
+    def true_plant(self) -> pin.Model | Plant:
+        """What the simulator integrates: ``plant``, or the Pinocchio true model ``pair.true``."""
+        return self.plant if self.plant is not None else self.pair.true
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -76,6 +86,11 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     assumption = check_assumption(bounds, pair.true)
     trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
     disturbance = make_disturbance(cfg.disturbance.to_dict())
+    plant = None
+    if cfg.plant.engine == "mujoco":  # the same true model, integrated by MuJoCo (docs/engines.md)
+        from .mujoco_plant import build_mujoco_plant
+
+        plant = build_mujoco_plant(robot, pair.true)
     return Scenario(
         robot=robot,
         pair=pair,
@@ -84,6 +99,7 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         trajectory=trajectory,
         disturbance=disturbance,
         effort_limit=effort_limit_for(cfg, robot),
+        plant=plant,
     )
 
 
@@ -100,8 +116,8 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
     """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller name, the plug-in spec it was imported from, parameters used, the
-    predefined time Tc and the bounds/gains the controller derived)."""
+    (robot, controller name, the plug-in spec it was imported from, parameters used, and the
+    bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
     ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -112,7 +128,6 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
-        "Tc": controller.predefined_time,
     }
     for attr in _REPORTED:
         if hasattr(controller, attr):
@@ -137,7 +152,7 @@ def run_one(
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
     return simulate(
-        sc.pair.true, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
+        sc.true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
         **simulation_settings(cfg, sc, duration),
     )  # fmt: skip
 
@@ -198,7 +213,7 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        sc.true_plant, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
         num_threads=num_threads, **simulation_settings(cfg, sc, duration),
     )  # fmt: skip
 

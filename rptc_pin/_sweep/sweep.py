@@ -54,7 +54,7 @@ __all__ = ["sweep"]
 #: sweep.json["sweep"]: the header keys that describe the sweep.
 _DESCRIBE = (
     "config", "source", "config_digest", "fingerprint", "run", "controller", "robot", "seed", "duration",
-    "dt", "t_ss", "velocity_box", "lower", "upper",
+    "dt", "t_ss", "velocity_box", "q_box", "lower", "upper",
 )  # fmt: skip
 
 
@@ -70,6 +70,7 @@ def sweep(
     seed: int = 0,
     duration: float | None = None,
     velocity_box: float | Sequence[float] = DEFAULT_VELOCITY_BOX,
+    q_box: float | Sequence[float] | None = None,
     progress: bool = True,
     plots: bool = True,
     executor_name: str | None = None,
@@ -91,6 +92,8 @@ def sweep(
         seed: sweep seed (integer ≥ 0); sample i's state depends on (seed, i) only.
         duration: override of the run duration [s].
         velocity_box: half-width of the uniform v0 box, scalar or (n,) [rad/s]; 0 → v0 = 0.
+        q_box: half-width b of the q0 box around q_d(0), scalar or (n,) [rad]: q0 uniform in
+            [q_d(0) − b, q_d(0) + b] ∩ joint limits; None: the whole joint limits.
         progress: show a tqdm bar when stderr is a terminal (never when RPTC_HEADLESS=1).
         plots: write the two figures.
         executor_name: how to describe ``executor`` in sweep.json (default its class name).
@@ -122,7 +125,7 @@ def sweep(
         cfg = cfg.with_duration(duration)
     run = pick_run(cfg, run_label)
     spec = pick_robot(cfg, run, robot)
-    header, limits = _plan(cfg, run, spec, seed, velocity_box, samples, batch)
+    header, limits = _plan(cfg, run, spec, seed, velocity_box, q_box, samples, batch)
     out_dir = Path(out_dir)
     with locked(out_dir):
         done = _resume(out_dir, header, limits, samples, echo)
@@ -215,7 +218,8 @@ def _check_counts(*, samples, seed, workers, batch) -> None:
     check_samples(samples)
 
 
-def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, samples: int, batch: int | None):
+def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q_box, samples: int,
+          batch: int | None):  # fmt: skip
     """The sweep's header (what its samples depend on, with their fingerprint) and the joint
     limits the initial states are drawn in, after checking that one chunk fits in memory."""
     rob = load_robot_spec(spec)
@@ -223,6 +227,12 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
         raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
     vb = velocity_box_of(velocity_box, rob.n)
+    qb = None if q_box is None else velocity_box_of(q_box, rob.n, "q_box", "rad")
+    if qb is not None:  # the box of initial errors around q_d(0), inside the joint limits
+        from ..trajectories import make_trajectory
+
+        q_d0 = make_trajectory(cfg.trajectory.to_dict(), rob.lower, rob.upper).evaluate(np.zeros(1))[0][0]
+        lower, upper = np.maximum(lower, q_d0 - np.asarray(qb)), np.minimum(upper, q_d0 + np.asarray(qb))
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=rob.n,
                    disturbance=cfg.disturbance.kind != "none",
                    batch=min(batch or 1, samples))  # fmt: skip
@@ -232,7 +242,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
         "config": cfg.name,
         "source": cfg.source,
         "config_digest": config_digest(cfg),
-        "fingerprint": fingerprint(cfg, run, spec, seed, vb),
+        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb),
         "run": run.label,
         "controller": run.controller,
         "robot": spec.name,
@@ -241,6 +251,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, s
         "dt": cfg.dt,
         "t_ss": cfg.t_ss,
         "velocity_box": vb,
+        "q_box": qb,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
     }

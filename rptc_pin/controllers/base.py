@@ -26,8 +26,10 @@ A compiled law must compute what ``compute_torque`` computes (the tests hold RPT
 bit). A subclass that overrides ``compute_torque`` must not inherit a compiled law of another
 law: the laws below check it explicitly (``type(self).compute_torque is RPTC.compute_torque``).
 
-Adding a controller means adding one file under ``rptc_pin/controllers/`` and one line in the
-registry of ``rptc_pin/controllers/__init__.py``.
+Adding a built-in controller means adding one file under ``rptc_pin/controllers/`` and one
+line in the registry of ``rptc_pin/controllers/__init__.py``; a controller outside the package
+is named by a config as ``"module:Class"`` or ``"file.py:Class"``
+(:mod:`rptc_pin.controllers.plugin`). Either way the class follows this interface.
 """
 
 from __future__ import annotations
@@ -252,13 +254,6 @@ class Controller(ABC):
         self.n = context.nominal.nv
         params.validate(self.n)
 
-    @property
-    def predefined_time(self) -> float | None:
-        """The time [s] within which the law promises convergence (RPTC's Tc of (23)), or None
-        for a law without one. The simulator records it as ``log.meta["Tc"]``; metrics, report,
-        plots and sweeps judge settling against that value only."""
-        return None
-
     @abstractmethod
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """Torque to apply over the next sample, (n,) [N·m].
@@ -277,6 +272,15 @@ class Controller(ABC):
     def internals(self) -> dict[str, np.ndarray]:
         """Internal signals of the last :meth:`compute_torque` call worth logging (e.g. χ)."""
         return {}
+
+    @property
+    def predefined_time(self) -> float | None:
+        """The predefined (or prescribed) time Tc [s] the law guarantees, None if it has none.
+
+        The simulator records it as ``log.meta["Tc"]``; metrics, report, plots and sweeps judge
+        settling against that value only.
+        """
+        return None
 
     def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
         """The optional fast path: this law bound to ``reference`` and to the simulator's

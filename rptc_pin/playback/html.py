@@ -70,6 +70,9 @@ def export_html(
     runs: Sequence[str] | None = None,
     out: str | Path | None = None,
     fps: float = 30,
+    *,
+    package_dirs: Sequence[str | Path] = (),
+    allow_outside_meshes: bool = False,
 ) -> Path:
     """Write the runs' playback as one self-contained HTML file (no server, no network).
 
@@ -83,6 +86,8 @@ def export_html(
         runs: labels of the runs to show, in this order; default all, in metrics order.
         out: the file to write; default ``<result_dir>/playback.html``.
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
         The path written.
@@ -95,7 +100,7 @@ def export_html(
     """
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
-    groups = group_runs(load_runs(result_dir, runs))
+    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
     recorder = RecordingWindow(title=f"rptc-pin playback: {Path(result_dir).resolve().name}")
     recorder.legend, recorder.notes = legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):

@@ -207,6 +207,8 @@ def play(
     *,
     fps: float = 30,
     keep_alive: bool | None = None,
+    package_dirs: Sequence[str | Path] = (),
+    allow_outside_meshes: bool = False,
 ) -> str | LivePlayback:
     """Play the runs of a result directory in a meshcat viewer, live.
 
@@ -238,6 +240,8 @@ def play(
         fps: frames per second sent to the viewer, in [1, 120].
         keep_alive: keep a server that ``play`` started running after the motion, until
             Ctrl-C; default True unless headless.
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
         The viewer's URL; in a Jupyter kernel, the :class:`~.jupyter.LivePlayback` (its
@@ -257,7 +261,7 @@ def play(
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
-    groups = group_runs(load_runs(result_dir, runs))
+    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
     from .jupyter import LivePlayback, in_jupyter_kernel  # built on this module
 
     server = None
