@@ -81,5 +81,5 @@ def test_notebook_executes(path: Path):
     ]
     assert not errors, f"{path.name}: {errors[0].get('ename')}: {errors[0].get('evalue')}"
     ran_with = nb.cells[-1].outputs[0]["text"].split()
-    assert ran_with == ["None", "module://matplotlib_inline.backend_inline"], f"the kernel ran with {ran_with}"
+    assert ran_with[0] == "None" and "inline" in ran_with[1], f"the kernel ran with {ran_with}"  # no Agg
     print(f"{path.name}: executed in {wall:.1f} s")
