@@ -262,7 +262,7 @@ def play(
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
     groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
-    from .jupyter import LivePlayback, in_jupyter_kernel  # built on this module
+    from .jupyter import LivePlayback, in_jupyter_kernel  # here: jupyter.py imports this module
 
     server = None
     vis = None
@@ -290,8 +290,8 @@ def play(
                 webbrowser.open(url, new=2)
             handle = LivePlayback(scene, vis, server, speed=speed, fps=fps, loop=loop,
                                   keep_alive=keep_alive is not False)
-            server = vis = None  # the handle owns them now: not closed below
             handle.show()
+            server = vis = None  # the handle owns them now: not closed below
             handle.replay()  # starts the background thread
             return handle
         if not headless and server is not None:
