@@ -331,7 +331,7 @@ def _count(text: str) -> int:
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``rptc-pin sweep`` to an argparse sub-parser collection; returns the sub-parser."""
-    from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX
+    from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX, VELOCITY_BOX_RULE
 
     sp = subparsers.add_parser(
         "sweep", help="run one run of a config from N random initial states (process pool or Dask)"
@@ -339,7 +339,9 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("target", metavar="CONFIG_OR_ROBOT",
                     help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)")
     sp.add_argument("--samples", type=_count, required=True, metavar="N", help="number of initial states")
-    sp.add_argument("--run", default=None, metavar="LABEL", help="which run of the config (default the first)")
+    sp.add_argument("--run", default=None, metavar="LABEL",
+                    help="which run of the config (default the first); 'all': every run, one after the other, "
+                    "each into its own sub-folder DIR/<label>/")
     sp.add_argument("--workers", type=_count, default=None, metavar="W",
                     help="processes of the local pool (default: all CPUs; 1 = serial in this process)")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -347,9 +349,11 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--seed", type=_count, default=0, metavar="S", help="seed of the initial states (default 0)")
     sp.add_argument("--out", default=None, metavar="DIR",
-                    help="result directory (default results/<config>-sweep-<run>/); rerun to resume")
+                    help="result directory (default results/<config>-sweep-<run>/, with --run all "
+                    "results/<config>-sweep-all/); rerun to resume")
     sp.add_argument("--velocity-box", type=float, default=DEFAULT_VELOCITY_BOX, metavar="V",
-                    help=f"v0 uniform in [-V, V] rad/s (default {DEFAULT_VELOCITY_BOX:g}; 0 = at rest)")
+                    help=f"v0 uniform in [-V, V] rad/s (default per joint {VELOCITY_BOX_RULE} of the URDF "
+                    "velocity limits; 0 = at rest)")
     sp.add_argument("--batch", type=_count, default=None, metavar="B",
                     help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
                     "has a batched law, e.g. rptc, else 1; results do not depend on it)")
@@ -376,8 +380,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
     check_samples(args.samples)
     cfg = _resolve_config(args.target, args.duration, args)
-    run = pick_run(cfg, args.run)
-    out = Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-{run.label}"
+    if args.run == "all":  # every run, one after the other, each into DIR/<label>/
+        runs = list(cfg.runs)
+        base = Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-all"
+        outs = [base / run.label for run in runs]
+    else:
+        runs = [pick_run(cfg, args.run)]
+        outs = [Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-{runs[0].label}"]
     client = executor = name = None
     if args.scheduler:
         if args.workers is not None:
@@ -385,21 +394,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         client, executor = dask_executor(args.scheduler, quiet=True)
         name = f"dask {args.scheduler}"
     try:
-        result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
-                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, q_box=args.q_box,
-                       plots=not args.no_plots,
-                       executor_name=name, batch=args.batch)  # fmt: skip
-    except KeyboardInterrupt as exc:
-        path = out / store.SAMPLES_FILE
-        print(f"rptc-pin: {_interruption(exc)}; {store.count_records(path)} finished sample(s) are kept in "
-              f"'{path}': run the same command again to resume", file=sys.stderr)  # fmt: skip
-        return _exit_code(exc)
+        for i, (run, out) in enumerate(zip(runs, outs, strict=True)):
+            try:
+                result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor,
+                               workers=args.workers, seed=args.seed, out_dir=out, velocity_box=args.velocity_box,
+                               q_box=args.q_box, plots=not args.no_plots, executor_name=name,
+                               batch=args.batch)  # fmt: skip
+            except KeyboardInterrupt as exc:
+                path = out / store.SAMPLES_FILE
+                print(f"rptc-pin: {_interruption(exc)}; {store.count_records(path)} finished sample(s) are kept in "
+                      f"'{path}': run the same command again to resume", file=sys.stderr)  # fmt: skip
+                return _exit_code(exc)
+            print(("\n" if i else "") + "\n".join(verdict_lines(result)))
+            print(f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
+                  + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}") + ")")
     finally:
         if client is not None:
             client.close()
-    print("\n".join(verdict_lines(result)))
-    print(f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
-          + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}") + ")")
     return 0
 
 

@@ -382,3 +382,40 @@ def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
     assert got.bounds.gamma1 == sc.bounds.gamma1 and got.bounds.gamma2 == sc.bounds.gamma2
     strip = lambda recs: [{k: v for k, v in r.items() if k not in _TIMING} for r in recs]  # noqa: E731
     assert strip(run_chunk(shipped)) == strip(run_chunk(built_here))
+
+
+def test_default_velocity_box_is_half_the_velocity_limit_capped_at_one():
+    from rptc_pin._sweep.plan import default_velocity_box
+
+    assert default_velocity_box([0.63, 2.0, np.inf, 1.5]) == [0.315, 1.0, 1.0, 0.75]
+    assert default_velocity_box([np.inf, 3.0]) == 1.0  # one number when every joint gets the same
+
+
+def test_lost_samples_count_as_failed_beside_the_diverged(serial):
+    """A run that left its joint range is not 'diverged' (the simulation went on), but it failed:
+    sweep.json counts it under ``failed`` and the printed verdict names it."""
+    from rptc_pin._sweep.summary import verdict_lines
+
+    recs = [dict(r) for r in serial[1]["samples"]]
+    assert not any(r["diverged"] for r in recs)
+    recs[2] = {**recs[2], "verdict": {**recs[2]["verdict"], "status": "lost", "failed": True}}
+    s = summarize(recs, tc=serial[1]["Tc"])
+    assert s["diverged"]["count"] == 0
+    assert s["failed"] == {"count": 1, "fraction": 1 / N, "indices": [2], "diverged": 0, "lost": 1,
+                           "lost_indices": [2]}  # fmt: skip
+    lines = verdict_lines({**serial[1], **s})
+    assert any(line.startswith("lost: 1 sample(s) [2]") and "failed (diverged or lost): 1/6" in line for line in lines)
+
+
+def test_run_all_sweeps_every_run_into_its_own_folder(tmp_path, capsys):
+    cfg = load_config(CONFIG)
+    argv = ["sweep", str(CONFIG), "--samples", "2", "--duration", "0.05", "--workers", "1", "--run", "all",
+            "--out", str(tmp_path / "all"), "--no-plots"]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    for run in cfg.runs:
+        res = json.loads((tmp_path / "all" / run.label / "sweep.json").read_text())
+        assert res["sweep"]["run"] == run.label and res["n_samples"] == 2
+        meta = json.loads((tmp_path / "all" / run.label / "sweep_meta.json").read_text())
+        assert meta["velocity_box_rule"].startswith("min(1, 0.5·v_max)")
+        assert f"/{run.label} on " in printed

@@ -40,11 +40,18 @@ __all__ = [
     "pick_robot",
     "pick_run",
     "sample_state",
+    "default_velocity_box",
     "velocity_box_of",
 ]
 
-#: Half-width of the default initial-velocity box [rad/s].
-DEFAULT_VELOCITY_BOX = 1.0
+#: The default initial-velocity box (``velocity_box=None``): per joint the half-width
+#: min(VELOCITY_BOX_CAP, VELOCITY_BOX_FRACTION · v_max) [rad/s], so that no sample starts beyond
+#: (or at) a joint's URDF velocity limit v_max; VELOCITY_BOX_CAP where the URDF gives none.
+DEFAULT_VELOCITY_BOX = None
+VELOCITY_BOX_CAP = 1.0  # [rad/s]
+VELOCITY_BOX_FRACTION = 0.5
+#: sweep_meta.json["velocity_box_rule"] of the default box.
+VELOCITY_BOX_RULE = f"min({VELOCITY_BOX_CAP:g}, {VELOCITY_BOX_FRACTION:g}·v_max) per joint"
 #: Samples per task by default when the run's controller has a batched law (see ``sweep``).
 DEFAULT_BATCH = 64
 #: The most samples one sweep takes: its records and summary are held in memory (≈ 2 kB each).
@@ -185,6 +192,16 @@ def pick_robot(cfg: Config, run: RunSpec, robot: str | None) -> RobotSpec:
         if s.name == robot or Path(s.name).stem == robot:
             return s
     raise ConfigError(f"run {run.label}: no robot {robot!r} (robots: {', '.join(s.name for s in specs)})")
+
+
+def default_velocity_box(velocity_limit) -> float | list[float]:
+    """The default v0 box of a robot with URDF velocity limits ``velocity_limit`` (n,) [rad/s]
+    (``inf`` where none): min(VELOCITY_BOX_CAP, VELOCITY_BOX_FRACTION · v_max) per joint; one
+    number when every joint gets the same."""
+    vmax = np.asarray(velocity_limit, dtype=float)  # (n,) [rad/s]
+    vb = np.where(np.isfinite(vmax) & (vmax > 0), np.minimum(VELOCITY_BOX_CAP, VELOCITY_BOX_FRACTION * vmax),
+                  VELOCITY_BOX_CAP)  # fmt: skip
+    return float(vb[0]) if vb.size and np.all(vb == vb[0]) else vb.tolist()
 
 
 def velocity_box_of(velocity_box, n: int, key: str = "velocity_box", unit: str = "rad/s") -> float | list[float]:

@@ -165,10 +165,34 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
         if div
         else None,
     }
+    out["failed"] = _failed_summary(recs)
     out["initial_error_norm_range"] = [float(e_norm.min()), float(e_norm.max())] if n else None
     out["worst_cases"] = [_worst_entry(r) for r in sorted(recs, key=_worst_key)[:N_WORST]]
     out["verdict"] = _verdict(out)
     return out
+
+
+def _status(rec: dict[str, Any]) -> str | None:
+    verdict = rec.get("verdict")
+    return verdict.get("status") if isinstance(verdict, dict) else None
+
+
+def _failed_summary(recs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The samples whose run failed (:func:`rptc_pin.metrics.run_verdict`): diverged, or lost (the
+    simulation went on but the arm left its joint range or never came back to the trajectory).
+    ``diverged`` alone misses the lost ones; this counts both and says which is which."""
+    div = [r["index"] for r in recs if r["diverged"]]
+    lost = [r["index"] for r in recs if not r["diverged"] and _status(r) == "lost"]
+    n = len(recs)
+    failed = sorted(div + lost)
+    return {
+        "count": len(failed),
+        "fraction": len(failed) / n if n else None,
+        "indices": failed,
+        "diverged": len(div),
+        "lost": len(lost),
+        "lost_indices": lost,
+    }
 
 
 def _fraction_by(tc: float | None, times: Sequence[float | None]) -> float | None:
@@ -202,7 +226,9 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
             late = st["settled"] - round(frac * n)
             bound = (
                 f"{round(frac * n)}/{n} settled by Tc = {tc:g} s ({late} later, "
-                f"{st['never']} never, of which {s['diverged']['count']} diverged)"
+                f"{st['never']} never, of which {s['diverged']['count']} diverged"
+                + (f", {s['failed']['lost']} lost" if s.get("failed", {}).get("lost") else "")
+                + ")"
             )
         dep = (
             "no rank correlation measurable"
@@ -286,6 +312,13 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
             f"diverged: {d['count']} sample(s) {d['indices'][:10]}"
             f"{' …' if d['count'] > 10 else ''}: "
             + "; ".join(f"{n}× {r}" for r, n in d["reasons"].items())
+        )
+    f = result.get("failed") or {}
+    if f.get("lost"):
+        lines.append(
+            f"lost: {f['lost']} sample(s) {f['lost_indices'][:10]}{' …' if f['lost'] > 10 else ''} "
+            "(the run went on but left the joint range or never came back to the trajectory); "
+            f"failed (diverged or lost): {f['count']}/{n}"
         )
     for k in KEYS:
         lines.append("verdict  " + result["verdict"][k]["summary"])

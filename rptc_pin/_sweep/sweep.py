@@ -37,9 +37,11 @@ from .executors import execute, start_pool, stop_pool
 from .figures import save_sweep_figures
 from .plan import (
     DEFAULT_VELOCITY_BOX,
+    VELOCITY_BOX_RULE,
     chunk_size,
     chunks,
     config_digest,
+    default_velocity_box,
     fingerprint,
     make_tasks,
     pick_robot,
@@ -54,7 +56,7 @@ __all__ = ["sweep"]
 #: sweep.json["sweep"]: the header keys that describe the sweep.
 _DESCRIBE = (
     "config", "source", "config_digest", "fingerprint", "run", "controller", "robot", "seed", "duration",
-    "dt", "t_ss", "velocity_box", "q_box", "lower", "upper",
+    "dt", "t_ss", "velocity_box", "velocity_box_rule", "q_box", "lower", "upper",
 )  # fmt: skip
 
 
@@ -69,7 +71,7 @@ def sweep(
     workers: int | None = None,
     seed: int = 0,
     duration: float | None = None,
-    velocity_box: float | Sequence[float] = DEFAULT_VELOCITY_BOX,
+    velocity_box: float | Sequence[float] | None = DEFAULT_VELOCITY_BOX,
     q_box: float | Sequence[float] | None = None,
     progress: bool = True,
     plots: bool = True,
@@ -91,7 +93,10 @@ def sweep(
         workers: size of the default process pool (default ``os.cpu_count()``).
         seed: sweep seed (integer ≥ 0); sample i's state depends on (seed, i) only.
         duration: override of the run duration [s].
-        velocity_box: half-width of the uniform v0 box, scalar or (n,) [rad/s]; 0 → v0 = 0.
+        velocity_box: half-width of the uniform v0 box, scalar or (n,) [rad/s]; 0 → v0 = 0;
+            None (default): per joint min(1, 0.5·v_max) of the URDF velocity limits
+            (:func:`~rptc_pin._sweep.plan.default_velocity_box`; the rule is recorded in
+            sweep_meta.json as ``velocity_box_rule``).
         q_box: half-width b of the q0 box around q_d(0), scalar or (n,) [rad]: q0 uniform in
             [q_d(0) − b, q_d(0) + b] ∩ joint limits; None: the whole joint limits.
         progress: show a tqdm bar when stderr is a terminal (never when RPTC_HEADLESS=1).
@@ -226,7 +231,10 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
     lower, upper = np.asarray(rob.lower, dtype=float), np.asarray(rob.upper, dtype=float)
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
         raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
-    vb = velocity_box_of(velocity_box, rob.n)
+    if velocity_box is None:
+        vb, rule = default_velocity_box(rob.velocity_limit), VELOCITY_BOX_RULE
+    else:
+        vb, rule = velocity_box_of(velocity_box, rob.n), "given"
     qb = None if q_box is None else velocity_box_of(q_box, rob.n, "q_box", "rad")
     if qb is not None:  # the box of initial errors around q_d(0), inside the joint limits
         from ..trajectories import make_trajectory
@@ -251,6 +259,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "dt": cfg.dt,
         "t_ss": cfg.t_ss,
         "velocity_box": vb,
+        "velocity_box_rule": rule,
         "q_box": qb,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
