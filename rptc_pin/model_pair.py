@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .errors import ConfigError
+from .errors import ConfigError, RobotLoadError
 from .robot import Robot
 
 __all__ = ["ModelPair", "link_names", "make_model_pair", "random_link_factors", "scale_model"]
@@ -69,16 +69,31 @@ def scale_model(
         factors: one factor for all bodies, one per body (joint order), or ``{joint_name: f}``.
         armature_factor: optional factor(s) for the joint armature; ``None`` keeps it.
 
+    The bodies are scaled in place of a copy, not rebuilt through ``pin.Inertia(mass, lever,
+    inertia)``: that constructor refuses any principal moment below 0, even −5e-20 of rounding
+    on a point mass, which :mod:`rptc_pin.inertia` accepts by its documented tolerance when the
+    robot is loaded; a factor f > 0 keeps what was accepted there.
+
     Returns:
         A new :class:`pinocchio.Model`.
+
+    Raises:
+        RobotLoadError: Pinocchio refuses a scaled body (one line naming the link and the cause).
     """
     f = _factor_vector(model, factors, "mass scale")
     out = pin.Model(model)
     for j in range(1, model.njoints):
         body = model.inertias[j]  # mass [kg], COM lever (3,) [m], inertia about the COM (3, 3) [kg·m²]
-        out.inertias[j] = pin.Inertia(
-            body.mass * f[j - 1], body.lever.copy(), np.asarray(body.inertia, dtype=float) * f[j - 1]
-        )
+        try:
+            scaled = pin.Inertia(body)  # a copy
+            scaled.mass = body.mass * f[j - 1]
+            scaled.inertia = np.asarray(body.inertia, dtype=float) * f[j - 1]
+            out.inertias[j] = scaled
+        except Exception as exc:  # Pinocchio's own checks: a one-line error naming the link
+            raise RobotLoadError(
+                f"link of joint {model.names[j]!r}: its inertia cannot be scaled by {f[j - 1]:g} "
+                f"(mass {body.mass:g} kg): {' '.join(str(exc).split())}"
+            ) from None
     if armature_factor is not None:
         a = np.asarray(armature_factor, dtype=float)
         if a.ndim > 1 or a.size not in (1, model.nv):

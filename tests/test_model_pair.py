@@ -365,3 +365,29 @@ def test_armature_is_not_scaled_unless_asked(paper_robot):
     for bad in (0.0, -1.0, [1.0, 0.0], [1.0, 1.0, 1.0]):
         with pytest.raises(ConfigError, match="armature"):
             scale_model(paper_robot.model, 1.0, armature_factor=bad)
+
+
+def test_a_point_mass_link_with_rounding_below_zero_scales(tmp_path):
+    """A URDF point mass whose principal moments are −5e-20 (rounding; icub's r_hip_roll) is
+    accepted by the loader's tolerance; scaling it must not trip Pinocchio's stricter check, and
+    the scaled bodies make M(q) − A exactly f·(M(q) − A) (A the unscaled armature)."""
+    import xml.etree.ElementTree as ET
+
+    from rptc_pin.robot import load_robot, resolve_robot_path
+
+    root = ET.parse(resolve_robot_path("ur5")[0]).getroot()
+    link = next(lk for lk in root.findall("link") if lk.get("name") == "forearm_link")
+    el = link.find("inertial/inertia")
+    for k, v in {"ixx": "-5.42101e-20", "iyy": "-5.42101e-20", "izz": "0", "ixy": "0", "ixz": "0", "iyz": "0"}.items():
+        el.set(k, v)
+    path = tmp_path / "point_mass.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    robot = load_robot(path)
+    pair = make_model_pair(robot, nominal_scale=0.8)
+    A = np.diag(robot.model.armature)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, robot.model.nq)
+        Mn = pin.crba(pair.nominal, pair.nominal.createData(), q)
+        Mt = pin.crba(pair.true, pair.true.createData(), q)
+        np.testing.assert_allclose(np.triu(Mn) - A, 0.8 * (np.triu(Mt) - A), rtol=1e-12, atol=1e-14)
