@@ -62,9 +62,17 @@ def _add_crosscheck_parser(sub) -> None:
 def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .overrides import automatic_locks
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
+    locks = _lock_arg(args)
+    robot = load_robot(args.robot, lock_joints=locks, strict_inertia=args.strict_inertia)
+    if locks is None:  # the loader's default: every lock is automatic
+        auto = robot.locked_joints
+    else:
+        auto = () if args.no_auto_lock else automatic_locks(args.robot)
+    auto_locked = [j for j in robot.locked_joints if j in auto]
+    given = [j for j in robot.locked_joints if j not in auto]
     if args.json:
         print(
             json.dumps(
@@ -81,6 +89,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
                     "masses": robot.link_masses.tolist(),
                     "armature": robot.armature.tolist(),
                     "locked_joints": list(robot.locked_joints),
+                    "auto_locked_joints": auto_locked,
                     "gravity": robot.gravity,
                     "limbs": [list(lb) for lb in robot.limbs],
                     "notices": list(robot.notices),
@@ -91,8 +100,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
         return 0
     print(f"robot     {robot.name}  ({robot.urdf_path})")
     print(f"DOF       {robot.n}   gravity {robot.gravity:g} m/s² along -z")
-    if robot.locked_joints:
-        print(f"locked    {', '.join(robot.locked_joints)}")
+    if auto_locked:
+        print(f"auto-lock {len(auto_locked)} joint(s), hand/gripper by name or the bundled robot's extra "
+              f"(--no-auto-lock keeps them): {', '.join(auto_locked)}")
+    if given:
+        print(f"locked    {', '.join(given)}")
     if len(robot.limbs) > 1:
         for k, limb in enumerate(robot.limbs, start=1):
             print(f"limb {k:<4} {','.join(limb)}")

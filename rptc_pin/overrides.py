@@ -5,7 +5,7 @@ Both return a new :class:`~rptc_pin.config.Config` validated as a loaded one is 
 one-line :class:`~rptc_pin.errors.ConfigError` for a bad key or value); the input is not changed.
 
 Locks: a robot's automatic locks are the loader's (the bundled robot's extra joints, or every
-joint named like a gripper's, :data:`rptc_pin.robot.DEFAULT_LOCK_PATTERN`), or the config's
+joint named like a hand's or a gripper's, :func:`rptc_pin.robot.is_hand_joint`), or the config's
 ``lock_joints`` when it names them; ``--lock`` *adds* joints to those, ``--no-auto-lock`` drops
 the automatic ones (``--no-auto-lock --lock J`` locks exactly J).
 """

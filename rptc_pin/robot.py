@@ -58,6 +58,33 @@ __all__ = [
 
 #: Joint names matching this pattern are locked by default (gripper fingers and the like).
 DEFAULT_LOCK_PATTERN = re.compile(r"finger|gripper|knuckle", re.IGNORECASE)
+#: Words (of a joint name cut at ``_``, digits and camelCase) that make a joint a hand's and
+#: locked by default: the hand itself and the parts no arm joint is named after.
+HAND_WORDS = frozenset({"hand", "thumb", "palm", "pinky", "phalanx"})
+#: Finger names that are also ordinary words ("middle_cervical_X" of a human model): a hand's
+#: only next to a phalanx or hand-motion word (``Left_index_q1``, ``hand_ring_flex_1_joint``).
+FINGER_NAMES = frozenset({"index", "middle", "ring", "little"})
+_PHALANX_WORDS = frozenset({"flex", "abd", "mcp", "pip", "dip", "proximal", "distal", "tip", "virtual"})
+#: A joint that names one of these is an arm's, never locked by the hand words (a wrist that
+#: carries a hand, ``hand_wrist_joint``); the finger/gripper/knuckle pattern still applies.
+ARM_WORDS = frozenset({"wrist", "elbow", "shoulder", "forearm", "arm"})
+_WORD = re.compile(r"[A-Z]?[a-z]+|[A-Z]+(?![a-z])|\d+")
+
+
+def is_hand_joint(name: str) -> bool:
+    """Whether the loader locks joint ``name`` by default: it matches
+    :data:`DEFAULT_LOCK_PATTERN` (finger, gripper, knuckle), or it names no arm part
+    (:data:`ARM_WORDS`) and names a hand part (:data:`HAND_WORDS`) or a finger
+    (:data:`FINGER_NAMES`) with a phalanx word or a joint number (``q1``)."""
+    if DEFAULT_LOCK_PATTERN.search(name):
+        return True
+    words = [w.lower() for w in _WORD.findall(name)]
+    if ARM_WORDS.intersection(words):
+        return False
+    if HAND_WORDS.intersection(words):
+        return True
+    phalanx = _PHALANX_WORDS.intersection(words) or re.search(r"(?:^|_)q\d", name)
+    return bool(FINGER_NAMES.intersection(words) and phalanx)
 
 _PI = float(np.pi)
 
@@ -697,7 +724,7 @@ def _choose_locks(
         if bundled is not None and bundled.lock is not None:
             lock = list(bundled.lock)
         else:
-            lock = [n for n in names if DEFAULT_LOCK_PATTERN.search(n)]
+            lock = [n for n in names if is_hand_joint(n)]
     else:
         lock = list(dict.fromkeys(lock_joints))
     unknown = [n for n in lock if n not in names]
@@ -778,7 +805,7 @@ def load_robot(
         robot: a bundled name (see :func:`bundled_robot_names`) or a path to a ``.urdf`` file.
         lock_joints: joint names to lock at their reference value (0 clipped into the limits).
             ``None`` locks the bundled robot's extra joints, or for a URDF path every joint whose
-            name looks like a gripper's (``finger``, ``gripper``, ``knuckle``). ``()`` locks none.
+            name is a hand's or a gripper's (:func:`is_hand_joint`). ``()`` locks none.
             The mimic joints of a locked joint are locked with it, where the mimic rule puts them.
         gravity: magnitude of gravity along −z [m/s²]; default 9.81 (9.8 for ``paper_2dof``).
         srdf: an SRDF with ``rotor_params`` to read the joint armature from; by default the

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from rptc_pin.errors import RobotLoadError, RptcError
+from rptc_pin.errors import RobotLoadError, RobotLoadWarning, RptcError
 from rptc_pin.robot import bundled_robot_names, load_robot
 
 PI = np.pi
@@ -342,3 +343,55 @@ def test_srdf_beside_the_urdf_sets_armature(tmp_path):
     np.testing.assert_allclose(r.model.armature, r.armature, rtol=0)
     with pytest.raises(RobotLoadError, match="SRDF"):
         load_robot(path, srdf=tmp_path / "missing.srdf")
+
+
+_ERD_ARMS = {  # URDF under example-robot-data/robots → the joints the automatic locks must take
+    "ur_description/urdf/ur3_robot.urdf": [],
+    "ur_description/urdf/ur5_robot.urdf": [],
+    "ur_description/urdf/ur10_robot.urdf": [],
+    "panda_description/urdf/panda.urdf": ["panda_finger_joint1", "panda_finger_joint2"],
+    "kinova_description/robots/kinova.urdf": [],
+    "xarm_description/urdf/xarm7.urdf": [],
+    "z1_description/urdf/z1.urdf": ["jointGripper"],
+    "so_arm_description/urdf/so100.urdf": ["gripper"],
+    "so_arm_description/urdf/so101.urdf": ["gripper"],
+    "talos_data/robots/talos_left_arm.urdf": ["gripper_left_joint"],
+    "baxter_description/urdf/baxter.urdf": ["l_gripper_l_finger_joint", "l_gripper_r_finger_joint",
+                                            "r_gripper_l_finger_joint", "r_gripper_r_finger_joint"],
+    # a human model's spine joints named "middle_…" are not a hand's middle finger
+    "human_description/robots/human.urdf": [],
+}
+
+
+@pytest.mark.parametrize("rel", sorted(_ERD_ARMS))
+def test_automatic_locks_keep_every_arm_joint_of_the_wheel_arms(rel):
+    """The names come from Pinocchio's own model of the wheel's URDF; only the gripper's joints go."""
+    from rptc_pin.robot import is_hand_joint, resolve_robot_path
+
+    root = resolve_robot_path("ur5")[0].parents[2]  # .../example-robot-data/robots
+    model = pin.buildModelFromUrdf(str(root / rel))
+    names = [model.names[j] for j in range(1, model.njoints)]
+    assert [n for n in names if is_hand_joint(n)] == _ERD_ARMS[rel]
+
+
+def test_hand_joints_are_locked_by_default_and_info_lists_them(capsys):
+    """TIAGo with its hand loads with the DOF of TIAGo without it (the same joints), and ``info``
+    says which joints the automatic locks took."""
+    import json
+
+    from rptc_pin.cli import main
+    from rptc_pin.robot import is_hand_joint, resolve_robot_path
+
+    robots = resolve_robot_path("ur5")[0].parents[2] / "tiago_description" / "robots"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotLoadWarning)  # the base fixed, welded antennas
+        no_hand = load_robot(robots / "tiago_no_hand.urdf")
+    assert main(["info", str(robots / "tiago.urdf"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["joints"] == list(no_hand.joint_names) and d["dof"] == 12
+    assert d["auto_locked_joints"] == d["locked_joints"] and len(d["locked_joints"]) == 36
+    assert all(j.startswith("hand_") for j in d["locked_joints"])
+    for name in ("Left_index_q1", "LThumb2", "RHand", "hand_right_mrl_joint", "left_hand_palm_joint"):
+        assert is_hand_joint(name), name
+    for name in ("arm_7_joint", "LWristYaw", "middle_thoracic_X", "hand_wrist_joint", "ring_gear_joint"):
+        assert not is_hand_joint(name), name
