@@ -145,6 +145,8 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
         "label": meta.get("label", ""),
         "robot": meta.get("robot", ""),
         "controller": meta.get("controller", ""),
+        "joint_names": meta.get("joint_names"),
+        "plant": meta.get("plant"),  # the true plant's describe(): its engine and integrator
     }
     E = by_joint(log.e) if len(log.t) else None  # (n, T), shared by the metrics below
     if log.diverged or E is None:

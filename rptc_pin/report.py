@@ -86,6 +86,12 @@ def _g(x, digits: int = 4) -> str:
     return "—" if x is None or not _finite(x) else f"{x:.{digits}g}"
 
 
+def _joint(run: Mapping[str, Any], k: int) -> str:
+    """Joint k (0-based) of a run by its robot's name (``joint_names``), else ``j<k+1>``."""
+    names = run.get("joint_names") or ()
+    return str(names[k]) if k < len(names) else f"j{k + 1}"
+
+
 def _torque(run: Mapping[str, Any]) -> str:
     peaks = run.get("max_abs_torque")
     if not peaks:
@@ -97,9 +103,9 @@ def _torque(run: Mapping[str, Any]) -> str:
     ]
     if any(r is not None for r in ratios):
         k = max((i for i, r in enumerate(ratios) if r is not None), key=lambda i: ratios[i])
-        return f"{peaks[k]:.3g} / {lim[k]:.3g} (j{k + 1}, {100 * ratios[k]:.0f} %)"
+        return f"{peaks[k]:.3g} / {lim[k]:.3g} ({_joint(run, k)}, {100 * ratios[k]:.0f} %)"
     k = _argmax(peaks)
-    return f"{_g(peaks[k], 3)} (j{k + 1}, no limit)"
+    return f"{_g(peaks[k], 3)} ({_joint(run, k)}, no limit)"
 
 
 def _bounds_used(run: Mapping[str, Any]) -> str:
@@ -180,7 +186,7 @@ def _robot_section(
         tc = run.get("Tc")
         rms = run.get("rms_error_ss")
         worst = _max(rms)
-        joint = f" (j{_argmax(rms) + 1})" if rms else ""
+        joint = f" ({_joint(run, _argmax(rms))})" if rms else ""
         sat = run.get("saturation_fraction")
         cells = [
             _short_label(run, robot),
@@ -200,8 +206,9 @@ def _robot_section(
         out.append("| " + " | ".join(cells) + " |")
     n = max((len(r.get("rms_error_ss") or []) for r in runs), default=0)
     if n:
+        named = max(runs, key=lambda r: len(r.get("joint_names") or ()))  # the robot's names, j1… without
         out += ["", "Steady-state RMS error per joint [rad]:", ""]
-        out.append("| run | " + " | ".join(f"j{i + 1}" for i in range(n)) + " |")
+        out.append("| run | " + " | ".join(_joint(named, i) for i in range(n)) + " |")
         out.append("|---|" + "---|" * n)
         for run in runs:
             rms = run.get("rms_error_ss") or []

@@ -145,3 +145,13 @@ def test_compare_arms_end_to_end(tmp_path):
     text = report.read_text(encoding="utf-8")
     for rb in robots:
         assert f"## {rb}" in text and f"**Verdict ({rb})**" in text
+
+
+def test_tables_name_the_joints_of_the_robot():
+    """The per-joint table, the worst joint and the torque peak use metrics.json's joint_names."""
+    names = ["shoulder_pan_joint", "elbow_joint"]
+    run = _run("rptc_acc", "ur5", "rptc_acc", rms=[2e-4, 8e-4], joint_names=names)
+    text = render_report({**RESULT, "bounds": {}, "runs": [run]}, {})
+    assert "| run | shoulder_pan_joint | elbow_joint |" in text
+    assert "8.00e-04 (elbow_joint)" in text and "10 / 87 (shoulder_pan_joint, 11 %)" in text
+    assert "| j1 |" not in text and "(j2)" not in text
