@@ -419,3 +419,36 @@ def test_run_all_sweeps_every_run_into_its_own_folder(tmp_path, capsys):
         meta = json.loads((tmp_path / "all" / run.label / "sweep_meta.json").read_text())
         assert meta["velocity_box_rule"].startswith("min(1, 0.5·v_max)")
         assert f"/{run.label} on " in printed
+
+
+def test_a_dask_sweep_on_the_mujoco_plant_records_its_engine(tmp_path):
+    """``[plant] engine = "mujoco"`` through a Dask worker process: the records equal a serial
+    sweep's, sweep.json and the printed verdict name the engine, and the samples agree with the
+    Pinocchio plant's within the engines' rounding (docs/engines.md)."""
+    pytest.importorskip("mujoco")
+    import distributed
+
+    from rptc_pin._sweep.summary import verdict_lines
+    from rptc_pin.config import config_from_dict
+
+    def cfg_of(engine):
+        data = {
+            "name": "mj", "robots": ["paper_2dof"], "duration": 0.3, "t_ss": 0.1, "trajectory": {"kind": "sinusoid"},
+            "plant": {"engine": engine}, "bounds": {"samples": 200},
+            "runs": [{"label": "ctc", "controller": "ctc", "params": {"kp": 100.0, "kd": 20.0}}],
+        }  # fmt: skip
+        return config_from_dict(data, name="mj")
+
+    kw = dict(samples=3, seed=1, progress=False, plots=False)
+    ref = sweep(cfg_of("mujoco"), out_dir=tmp_path / "serial", workers=1, **kw)
+    pin_ref = sweep(cfg_of("pinocchio"), out_dir=tmp_path / "pin", workers=1, **kw)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)  # fmt: skip
+    with cluster, distributed.Client(cluster) as client:
+        res = sweep(cfg_of("mujoco"), out_dir=tmp_path / "dask", executor=client.get_executor(), **kw)
+    assert res["sweep"]["plant"] == {"engine": "mujoco"} and pin_ref["sweep"]["plant"] == {"engine": "pinocchio"}
+    assert _per_sample(res) == _per_sample(ref)
+    mj = np.array([r["rms_error_ss"] for r in res["samples"]])
+    pn = np.array([r["rms_error_ss"] for r in pin_ref["samples"]])
+    np.testing.assert_allclose(mj, pn, rtol=1e-8, atol=1e-12)
+    assert "plant mujoco" in verdict_lines(res)[0]

@@ -279,6 +279,7 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
         f"{s['config']}/{s['run']} on {s['robot']}: {result['n_samples']} initial states "
         f"(seed {s['seed']}, {vbox_text(s['velocity_box'])}), T = {s['duration']:g} s"
         + (f", Tc = {tc:g} s" if tc is not None else "")
+        + (f", plant {s['plant']['engine']}" if isinstance(s.get("plant"), dict) else "")
     )
     hdr = (
         f"{'':<6}{'threshold':>10}{'by Tc':>8}{'settled':>9}{'min':>8}{'median':>8}{'p95':>8}"

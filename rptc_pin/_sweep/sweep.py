@@ -56,7 +56,7 @@ __all__ = ["sweep"]
 #: sweep.json["sweep"]: the header keys that describe the sweep.
 _DESCRIBE = (
     "config", "source", "config_digest", "fingerprint", "run", "controller", "robot", "seed", "duration",
-    "dt", "t_ss", "velocity_box", "velocity_box_rule", "q_box", "lower", "upper",
+    "dt", "t_ss", "plant", "velocity_box", "velocity_box_rule", "q_box", "lower", "upper",
 )  # fmt: skip
 
 
@@ -258,6 +258,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "duration": cfg.duration,
         "dt": cfg.dt,
         "t_ss": cfg.t_ss,
+        "plant": cfg.plant.to_dict(),  # which engine integrates the true plant ([plant] engine)
         "velocity_box": vb,
         "velocity_box_rule": rule,
         "q_box": qb,
