@@ -37,6 +37,10 @@ for one state, ``pinocchio.aba`` on (n,) views, its q̈ read from the plant data
 buffer; for B states, ``pinocchio.abaInParallel`` on (n, m) column-major views. ABA runs in the
 WORLD convention in both, the one ``abaInParallel`` runs, so that a state gives the same bits
 alone and in a batch.
+
+The module is longer than ≈ 600 lines on purpose: the loop and the plant seam it drives are one
+concept (only the simulator touches the plant), and the RK4 plant's call sequence is tuned
+against that loop, so the two are read together.
 """
 
 from __future__ import annotations

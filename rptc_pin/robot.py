@@ -22,31 +22,43 @@ or by a path to a URDF file. Loading does, in order (the rules: ``docs/urdf-load
 
 The result is a frozen :class:`Robot`. Its Pinocchio model is never modified by rptc-pin:
 perturbations (:mod:`rptc_pin.model_pair`) build new models.
+
+The text work of steps 1–3 (checks, joint rewriting, locks in the XML, parser noise) lives in
+:mod:`rptc_pin.urdf_text`, the inertia rules of step 4 in :mod:`rptc_pin.inertia`. This module
+stays near 700 lines on purpose: :func:`load_robot`'s steps, the :class:`Robot` they build, the
+bundled robots and the rule of the automatic locks are one concept, read in one file.
 """
 
 from __future__ import annotations
 
 import contextlib
-import math
-import os
 import re
 import signal
-import sys
-import tempfile
 import threading
-import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import RobotLoadError, RobotLoadWarning
+from .errors import RobotLoadError
 from .inertia import SLIGHT, judge_inertia
 from .meshes import package_search_dirs
+from .urdf_text import (
+    Joints,
+    c_stderr_captured,
+    check_finite,
+    lock_in_xml,
+    locks_with_mimics,
+    rewrite_joints,
+    root_links,
+    warn_load,
+    welded_links,
+    with_said,
+)
 
 __all__ = [
     "BUNDLED_ROBOTS",
@@ -274,7 +286,7 @@ class Robot:
             allow_outside=allow_outside_meshes,
             label=f"robot '{self.name}'",
         )
-        with _c_stderr_captured() as said:
+        with c_stderr_captured() as said:
             try:
                 geom = pin.buildGeomFromUrdfString(self.model, plan.xml, pin.GeometryType.VISUAL, None, [])
                 failure = None
@@ -282,7 +294,7 @@ class Robot:
                 failure = exc
         if failure is not None:
             raise RobotLoadError(
-                _with_said(f"robot '{self.name}': cannot build visual geometry: {_one_line(failure)}", said)
+                with_said(f"robot '{self.name}': cannot build visual geometry: {_one_line(failure)}", said)
             ) from None
         return geom
 
@@ -310,256 +322,6 @@ def _ctrl_c_deferred():
 
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
-
-
-# --------------------------------------------------------------------------- C-level stderr
-
-_URDFDOM_WHERE = re.compile(r"\s*at line \d+ in \S+")
-_FD2_LOCK = threading.RLock()
-
-
-@contextlib.contextmanager
-def _c_stderr_captured():
-    """Redirect file descriptor 2 (C/C++ stderr) to a temporary file for the block.
-
-    urdfdom and assimp print their diagnostics straight to fd 2 (``Error: … at line N in
-    /project/urdfdom/…``), around our one-line message. Yields a list that receives, when the
-    block ends, what they printed as one line (source locations dropped, ``;``-separated)."""
-    said: list[str] = []
-    with _FD2_LOCK:  # fd 2 is per process: one redirection at a time (threads of a sweep)
-        with contextlib.suppress(AttributeError, OSError, ValueError):
-            sys.stderr.flush()
-        try:
-            saved = os.dup(2)
-        except OSError:  # no fd 2 at all (a daemon): nothing to capture
-            yield said
-            return
-        with tempfile.TemporaryFile() as tmp:
-            os.dup2(tmp.fileno(), 2)
-            try:
-                yield said
-            finally:
-                with contextlib.suppress(AttributeError, OSError, ValueError):
-                    sys.stderr.flush()
-                os.dup2(saved, 2)
-                os.close(saved)
-                tmp.seek(0)
-                text = _URDFDOM_WHERE.sub("", tmp.read().decode("utf-8", "replace"))
-                parts = [" ".join(p.split()) for p in re.split(r"(?:^|\n)\s*(?:Error|Warning|Info):\s*", text)]
-                said.append("; ".join(p for p in parts if p))
-
-
-def _with_said(message: str, said: list[str]) -> str:
-    return f"{message} (parser said: {said[0]})" if said and said[0] else message
-
-
-# --------------------------------------------------------------------------- URDF checks
-
-#: The attributes that hold numbers (one or several, space separated), by element tag.
-_NUMERIC_ATTRS = {
-    "origin": ("xyz", "rpy"),
-    "mass": ("value",),
-    "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
-    "axis": ("xyz",),
-    "limit": ("lower", "upper", "effort", "velocity"),
-    "dynamics": ("damping", "friction"),
-    "mimic": ("multiplier", "offset"),
-    "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
-    "calibration": ("rising", "falling", "reference_position"),
-    "box": ("size",),
-    "cylinder": ("radius", "length"),
-    "capsule": ("radius", "length"),
-    "sphere": ("radius",),
-    "mesh": ("scale",),
-    "color": ("rgba",),
-}
-
-
-def _check_finite(label: str, xml_root: ET.Element) -> None:
-    """Every number of every link, joint and material is a finite float, or a one-line error
-    naming the element (``link 'l2' <inertial/origin>``) and the attribute."""
-
-    def walk(el: ET.Element, path: str, owner: str) -> None:
-        for attr in _NUMERIC_ATTRS.get(el.tag, ()):
-            text = el.get(attr)
-            if text is None:
-                continue
-            for tok in text.split():
-                try:
-                    x = float(tok)
-                except ValueError:
-                    raise RobotLoadError(
-                        f"{label}: {owner} <{path}> {attr}=\"{text}\" is not a number"
-                    ) from None
-                if not math.isfinite(x):
-                    raise RobotLoadError(f"{label}: {owner} <{path}> {attr}=\"{text}\" is not finite")
-        for child in el:
-            if isinstance(child.tag, str):
-                walk(child, f"{path}/{child.tag}", owner)
-
-    for top in xml_root:
-        if top.tag in ("link", "joint", "material"):
-            walk(top, top.tag, f"{top.tag} '{top.get('name', '?')}'")
-
-
-def _warn(message: str) -> None:
-    warnings.warn(message, RobotLoadWarning, stacklevel=3)
-
-
-@dataclass
-class _Joints:
-    """What the joint pass found in the URDF."""
-
-    continuous: list[str] = field(default_factory=list)
-    movable: list[str] = field(default_factory=list)  # document order
-    fixed_base: list[str] = field(default_factory=list)  # floating/planar root joints made fixed
-    mimic: dict[str, tuple[str, float, float]] = field(default_factory=dict)  # j: (primary, k, offset)
-    limits: dict[str, tuple[float, float]] = field(default_factory=dict)  # j: (lower, upper)
-
-
-def _root_links(xml_root: ET.Element) -> list[str]:
-    children = {c.get("link") for c in xml_root.findall("joint/child")}
-    return [lk.get("name") for lk in xml_root.findall("link") if lk.get("name") not in children]
-
-
-def _rewrite_joints(urdf_label: str, xml_root: ET.Element) -> _Joints:
-    """Continuous joints made revolute in [-π, π]; a floating or planar joint at the root made
-    fixed (noted); one elsewhere, or an unknown type, refused; mimic joints collected."""
-    out = _Joints()
-    roots = set(_root_links(xml_root))
-    for joint in xml_root.findall("joint"):
-        jname = joint.get("name", "?")
-        jtype = joint.get("type", "")
-        if jtype in ("floating", "planar"):
-            parent = joint.find("parent")
-            if parent is not None and parent.get("link") in roots:
-                joint.set("type", "fixed")
-                out.fixed_base.append(jname)
-                continue
-            raise RobotLoadError(
-                f"{urdf_label}: joint '{jname}' is {jtype} inside the robot; rptc-pin handles "
-                "revolute, continuous and prismatic joints (remove it or make it fixed)"
-            )
-        if jtype not in ("revolute", "continuous", "prismatic", "fixed"):
-            raise RobotLoadError(f"{urdf_label}: joint '{jname}' has unknown type '{jtype}'")
-        if jtype == "fixed":
-            continue
-        out.movable.append(jname)
-        limit = joint.find("limit")
-        lo, hi = -_PI, _PI
-        if jtype == "continuous":
-            out.continuous.append(jname)
-            joint.set("type", "revolute")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
-            limit.set("lower", repr(-_PI))
-            limit.set("upper", repr(_PI))
-        elif limit is not None:
-            try:
-                lo, hi = float(limit.get("lower", 0.0)), float(limit.get("upper", 0.0))
-            except ValueError:
-                raise RobotLoadError(f"{urdf_label}: joint '{jname}' has unreadable limits") from None
-            if lo > hi:
-                raise RobotLoadError(
-                    f"{urdf_label}: joint '{jname}' has lower limit {lo:g} > upper limit {hi:g}"
-                )
-        out.limits[jname] = (lo, hi)
-        mimic = joint.find("mimic")
-        if mimic is not None:
-            out.mimic[jname] = (
-                mimic.get("joint", ""),
-                float(mimic.get("multiplier", 1.0)),
-                float(mimic.get("offset", 0.0)),
-            )
-    for jname, (primary, _, _) in out.mimic.items():
-        if primary in out.mimic:
-            raise RobotLoadError(f"{urdf_label}: joint '{jname}' mimics '{primary}', itself a mimic joint")
-    return out
-
-
-def _locks_with_mimics(urdf_label: str, lock: list[str], joints: _Joints) -> list[str]:
-    """The joints to lock: ``lock`` plus the mimic joints of every locked joint (they follow it).
-
-    A mimic joint cannot move in rptc-pin (Pinocchio's forward dynamics, ``aba``, has no mimic
-    joint), nor be locked while the joint it follows moves (the coupling would break): both are
-    refused in one line rather than turned into independent joints."""
-    locked = set(lock)
-    out = list(lock)
-    for jname, (primary, _, _) in joints.mimic.items():
-        if primary in locked and jname not in locked:
-            out.append(jname)
-            locked.add(jname)
-    for jname, (primary, k, off) in joints.mimic.items():
-        if primary not in joints.limits:
-            if jname in locked:  # nothing to follow: locked where it is
-                continue
-            raise RobotLoadError(
-                f"{urdf_label}: joint '{jname}' mimics '{primary}', which is not a movable joint of the "
-                f"URDF: fix the mimic rule, or lock '{jname}' (lock_joints / --lock)"
-            )
-        if primary not in locked:
-            how = f"q = {k:g}·q_{primary} {'+' if off >= 0 else '−'} {abs(off):g}"
-            state = "is locked while" if jname in locked else "would move while"
-            raise RobotLoadError(
-                f"{urdf_label}: joint '{jname}' mimics '{primary}' ({how}) and {state} '{primary}' "
-                f"moves: rptc-pin cannot simulate mimic joints; lock '{primary}' (its mimic joints "
-                "follow it) with lock_joints / --lock"
-            )
-    return out
-
-
-def _joint_motion(joint: ET.Element, value: float) -> pin.SE3:
-    """The motion of a revolute/prismatic joint at ``value`` [rad or m], in its own frame."""
-    axis_el = joint.find("axis")
-    axis = np.array([float(x) for x in axis_el.get("xyz").split()]) if axis_el is not None else np.array([1.0, 0, 0])
-    axis = axis / np.linalg.norm(axis)
-    if joint.get("type") == "prismatic":
-        return pin.SE3(np.eye(3), axis * value)
-    return pin.SE3(pin.AngleAxis(value, axis).matrix(), np.zeros(3))
-
-
-def _lock_in_xml(xml_root: ET.Element, values: dict[str, float]) -> None:
-    """Make each joint of ``values`` fixed at that value: its origin absorbs the joint motion.
-
-    Locking in the URDF text (instead of ``pinocchio.buildReducedModel``, which looks frames up
-    by name alone and fails when a link and a joint share one) gives the model and the visual
-    geometry from the same text, with the same frames."""
-    for joint in xml_root.findall("joint"):
-        jname = joint.get("name")
-        if jname not in values:
-            continue
-        value = values[jname]
-        if value != 0.0:
-            origin = joint.find("origin")
-            if origin is None:
-                origin = ET.SubElement(joint, "origin")
-            xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
-            rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
-            placed = pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz) * _joint_motion(joint, value)
-            origin.set("xyz", " ".join(repr(float(x)) for x in placed.translation))
-            origin.set("rpy", " ".join(repr(float(x)) for x in pin.rpy.matrixToRpy(placed.rotation)))
-        joint.set("type", "fixed")
-        for tag in ("mimic", "limit", "axis", "dynamics", "safety_controller", "calibration"):
-            for el in joint.findall(tag):
-                joint.remove(el)
-
-
-def _welded_links(xml_root: ET.Element) -> set[str]:
-    """Links no joint moves: the root(s) and what fixed joints attach to them."""
-    welded = set(_root_links(xml_root))
-    fixed = [
-        (j.find("parent").get("link"), j.find("child").get("link"))
-        for j in xml_root.findall("joint")
-        if j.get("type") == "fixed" and j.find("parent") is not None and j.find("child") is not None
-    ]
-    grew = True
-    while grew:
-        grew = False
-        for parent, child in fixed:
-            if parent in welded and child not in welded:
-                welded.add(child)
-                grew = True
-    return welded
 
 
 def _inertia_scale(model: pin.Model, xml_root: ET.Element) -> float:
@@ -652,13 +414,13 @@ def _check_inertials(
 
 
 def _build_model(urdf_label: str, xml: str) -> pin.Model:
-    with _c_stderr_captured() as said:
+    with c_stderr_captured() as said:
         try:
             return pin.buildModelFromXML(xml)
         except Exception as exc:
             failure = exc
     raise RobotLoadError(
-        _with_said(f"{urdf_label}: Pinocchio cannot build the model: {_one_line(failure)}", said)
+        with_said(f"{urdf_label}: Pinocchio cannot build the model: {_one_line(failure)}", said)
     ) from None
 
 
@@ -687,7 +449,7 @@ def _read_urdf(label: str, urdf_path: Path) -> ET.Element:
         raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
     if xml_root.find("link") is None:
         raise RobotLoadError(f"{label}: the URDF has no <link>")
-    _check_finite(label, xml_root)
+    check_finite(label, xml_root)
     return xml_root
 
 
@@ -696,7 +458,7 @@ def _parse_structure(label: str, urdf_path: Path):
     with _ctrl_c_deferred():
         import yourdfpy
 
-        with _c_stderr_captured() as said:
+        with c_stderr_captured() as said:
             try:
                 parsed = yourdfpy.URDF.load(
                     str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
@@ -705,7 +467,7 @@ def _parse_structure(label: str, urdf_path: Path):
             except Exception as exc:
                 failure = exc
         if failure is not None:
-            raise RobotLoadError(_with_said(f"{label}: invalid URDF: {_one_line(failure)}", said)) from None
+            raise RobotLoadError(with_said(f"{label}: invalid URDF: {_one_line(failure)}", said)) from None
     link_names = {lk.name for lk in parsed.robot.links}
     for j in parsed.robot.joints:
         for end in (j.parent, j.child):
@@ -715,7 +477,7 @@ def _parse_structure(label: str, urdf_path: Path):
 
 
 def _choose_locks(
-    label: str, full: pin.Model, lock_joints: Sequence[str] | None, bundled: _Bundled | None, joints: _Joints
+    label: str, full: pin.Model, lock_joints: Sequence[str] | None, bundled: _Bundled | None, joints: Joints
 ) -> tuple[list[str], dict[str, float]]:
     """The joints to lock and their values: 0 clipped into the limits, a mimic joint where its
     rule puts it (see :func:`load_robot`)."""
@@ -739,9 +501,9 @@ def _choose_locks(
         lock = list(dict.fromkeys(
             lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]
         ))
-        if len(_locks_with_mimics(label, lock, joints)) == len(names):
+        if len(locks_with_mimics(label, lock, joints)) == len(names):
             lock = []
-    lock = _locks_with_mimics(label, lock, joints)
+    lock = locks_with_mimics(label, lock, joints)
     if len(lock) == len(names):
         raise RobotLoadError(f"{label}: locking {', '.join(lock)} leaves no movable joint")
     q_ref = np.clip(np.zeros(full.nq), full.lowerPositionLimit, full.upperPositionLimit)
@@ -755,7 +517,7 @@ def _choose_locks(
 
 def _load_armature(label: str, model: pin.Model, srdf_path: Path) -> None:
     """Set the model's armature from the SRDF's rotor_params (finite, ≥ 0)."""
-    with _c_stderr_captured() as said:
+    with c_stderr_captured() as said:
         try:
             pin.loadRotorParameters(model, str(srdf_path), False)
             failure = None
@@ -763,7 +525,7 @@ def _load_armature(label: str, model: pin.Model, srdf_path: Path) -> None:
             failure = exc
     if failure is not None:
         raise RobotLoadError(
-            _with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
+            with_said(f"{label}: cannot read rotor_params of '{srdf_path}': {_one_line(failure)}", said)
         ) from None
     arm = model.armature  # (n,) [kg·m²]
     bad = [model.names[j] for j in range(1, model.njoints) if not (np.isfinite(arm[j - 1]) and arm[j - 1] >= 0)]
@@ -832,15 +594,15 @@ def load_robot(
     name = str(robot) if bundled else urdf_path.stem
     xml_root = _read_urdf(label, urdf_path)
     parsed = _parse_structure(label, urdf_path)
-    joints = _rewrite_joints(label, xml_root)
+    joints = rewrite_joints(label, xml_root)
     if not joints.movable:
         raise RobotLoadError(f"{label}: the URDF has no movable joint")
     full = _build_model(label, ET.tostring(xml_root, encoding="unicode"))
     lock, values = _choose_locks(label, full, lock_joints, bundled, joints)
-    _lock_in_xml(xml_root, values)
+    lock_in_xml(xml_root, values)
 
     notices = _check_inertials(
-        label, xml_root, _welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
+        label, xml_root, welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
     )
     xml = ET.tostring(xml_root, encoding="unicode")
     model = _build_model(label, xml)
@@ -859,7 +621,7 @@ def load_robot(
 
     limbs = _limbs(model)
     if joints.fixed_base or len(limbs) > 1:
-        notices.append(_base_notice(label, _root_links(xml_root)[0], joints.fixed_base, limbs))
+        notices.append(_base_notice(label, root_links(xml_root)[0], joints.fixed_base, limbs))
 
     kept = [model.names[j] for j in range(1, model.njoints)]
     parsed_joints = {j.name: j for j in parsed.robot.joints}
@@ -911,7 +673,7 @@ def load_robot(
     )
     _check_moves_mass(label, robot_obj)
     for line in notices:  # the robot loads: say what was changed or assumed
-        _warn(line)
+        warn_load(line)
     return robot_obj
 
 

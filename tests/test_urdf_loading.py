@@ -21,7 +21,8 @@ import pytest
 from rptc_pin.cli import main
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning, RptcError
 from rptc_pin.inertia import judge_inertia, nearest_physical
-from rptc_pin.robot import _c_stderr_captured, load_robot, resolve_robot_path
+from rptc_pin.robot import load_robot, resolve_robot_path
+from rptc_pin.urdf_text import c_stderr_captured
 
 
 def _sym(M):
@@ -331,7 +332,7 @@ def test_c_level_stderr_is_captured_into_the_message(tmp_path, capfd):
     assert "\n" not in msg
     assert re.search(r"parser said: .*elbow_joint.*does not specify limits", msg), msg
     assert "/project/urdfdom" not in msg
-    with _c_stderr_captured() as said:
+    with c_stderr_captured() as said:
         os.write(2, b"Error:   first\n at line 3 in /x/y.cpp\nError: second\n")
     assert said == ["first; second"]
     assert capfd.readouterr().err == ""
