@@ -389,6 +389,9 @@ def test_default_velocity_box_is_half_the_velocity_limit_capped_at_one():
 
     assert default_velocity_box([0.63, 2.0, np.inf, 1.5]) == [0.315, 1.0, 1.0, 0.75]
     assert default_velocity_box([np.inf, 3.0]) == 1.0  # one number when every joint gets the same
+    from rptc_pin._sweep.summary import vbox_text
+
+    assert vbox_text([np.pi / 10, 1.0]) == "|v0_i| ≤ [0.314, 1] rad/s"
 
 
 def test_lost_samples_count_as_failed_beside_the_diverged(serial):

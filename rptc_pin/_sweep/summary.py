@@ -266,7 +266,7 @@ def vbox_text(vb) -> str:
     """The velocity box in words (for titles and the verdict)."""
     if isinstance(vb, (int, float)):
         return "v0 = 0" if vb == 0 else f"|v0_i| ≤ {vb:g} rad/s"
-    return f"|v0_i| ≤ {vb} rad/s"
+    return f"|v0_i| ≤ [{', '.join(f'{float(v):.3g}' for v in vb)}] rad/s"
 
 
 def verdict_lines(result: dict[str, Any]) -> list[str]:
