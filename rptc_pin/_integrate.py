@@ -87,12 +87,15 @@ class PlantRun(ABC):
         torque: (B, n) [N·m], the held torque of running row i in row i, written by the
             simulator's hold before every :meth:`stepper` call.
         d: the external torque at the sample times, (steps + 1, n) [N·m], for the log.
+        extras: signals of the plant worth logging, name → (B, T, m) array filled at
+            ``[rows[i], k]`` (e.g. the applied and the friction torque); empty by default.
     """
 
     q: np.ndarray
     v: np.ndarray
     torque: np.ndarray
     d: np.ndarray
+    extras: dict[str, np.ndarray] = {}
 
     @abstractmethod
     def stepper(self, m: int) -> Callable[[int], int]:
@@ -143,17 +146,29 @@ class PinocchioPlant(Plant):
 
     Args:
         model: the TRUE model (only the simulator sees it).
+        effects: joint friction and actuator dynamics of the true plant
+            (:class:`~rptc_pin.plant_effects.PlantEffects`), or None. An inactive set (all
+            off) runs the effect-free stepper, unchanged to the bit.
     """
 
-    def __init__(self, model: pin.Model) -> None:
+    def __init__(self, model: pin.Model, effects: Any = None) -> None:
         self.model = model
         self.n = model.nv
+        self.effects = effects if effects is not None and effects.active else None
 
     def describe(self) -> dict[str, Any]:
-        return {"engine": "pinocchio", "integrator": "rk4"}
+        out: dict[str, Any] = {"engine": "pinocchio", "integrator": "rk4"}
+        if self.effects is not None:
+            out["effects"] = self.effects.describe()
+        return out
 
     def start(self, q0, v0, *, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads):
-        return _RK4Run(self.model, q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads)
+        args = (q0, v0, dt, substeps, steps, disturbance, X, rows, amax, state_limit, num_threads)
+        if self.effects is None:
+            return _RK4Run(self.model, *args)
+        from .plant_effects import make_effects_run
+
+        return make_effects_run(_RK4Run, self.model, self.effects, *args)
 
 
 class _RK4Run(PlantRun):
@@ -264,8 +279,17 @@ def integrate(
     rows: np.ndarray,
     amax: np.ndarray,
     state_limit: float = STATE_LIMIT,
+    measure: Callable[[int, int], Any] | None = None,
+    delay: int = 0,
 ) -> LoopResult:
     """Step ``law`` and the plant ``run`` together over the samples ``t`` (see the module docstring).
+
+    The loop side between plant and law, chosen once per run (the effect-free loop is the same
+    code with neither): ``measure(k, m)`` fills the buffers the law reads (the sensors,
+    :mod:`rptc_pin.sensors`) from the plant's true state before the law's step; ``delay`` = d
+    samples between the measurement a torque is computed from and the sample it is held over:
+    u held over [t_k, t_k+1) is clip(u_cmd[k − d]) (u_cmd[0] before the first d samples, the
+    loop having run on its first command), while the log's u_cmd[k] stays what the law gave at t_k.
 
     Args:
         law: the law bound to the reference and to ``run``'s state views.
@@ -284,6 +308,20 @@ def integrate(
     ok = np.zeros(B, dtype=bool)
     U, Ua, step, failure = law.torque, run.torque, law.step, law.failure
     hold = entry_point(_hold, 0, 0, U, lim, UU, rows, Ua, ok)
+    if delay > 0:  # a ring of the last d + 1 commands per log row
+        ring = np.zeros((B, int(delay) + 1, U.shape[1]))
+        held = entry_point(_hold_delayed, 0, 0, U, lim, UU, rows, Ua, ok, ring)
+
+        def hold(k, m, U, lim, UU, rows, Ua, ok):
+            return held(k, m, U, lim, UU, rows, Ua, ok, ring)
+
+    if measure is not None:
+        law_step = step
+
+        def step(k: int, m: int) -> int:
+            measure(k, m)
+            return law_step(k, m)
+
     m = B
     advance = run.stepper(m)
 
@@ -390,6 +428,46 @@ def _hold(k, m, U, lim, UU, rows, Ua, ok) -> int:
             log[i] = x
             if sat:
                 y = min(max(x, -lim[i]), lim[i])  # as numpy.clip
+                log[2 * n + i] = 1.0 if y != x else 0.0
+                x = y
+            else:
+                log[2 * n + i] = 0.0
+            log[n + i] = x
+            Ua[b, i] = x
+    return bad
+
+
+@njit(cache=True)
+def _hold_delayed(k, m, U, lim, UU, rows, Ua, ok, ring) -> int:
+    """:func:`_hold` with a computation delay of d = ring.shape[1] − 1 samples: u_cmd[k] = U[b]
+    is checked and logged, pushed into the ring of log row rows[b] (filled with it at k = 0),
+    and the command of sample k − d is clipped, logged as u and held."""
+    n = U.shape[1]
+    slots = ring.shape[1]
+    sat = lim.shape[0] > 0
+    bad = 0
+    for b in range(m):
+        ok[b] = True
+        for i in range(n):
+            if not math.isfinite(U[b, i]):
+                ok[b] = False
+        if not ok[b]:
+            bad += 1
+            continue
+        r = rows[b]
+        log = UU[r, k]
+        w = k % slots
+        for i in range(n):
+            log[i] = U[b, i]
+            if k == 0:
+                for j in range(slots):
+                    ring[r, j, i] = U[b, i]
+            ring[r, w, i] = U[b, i]
+        old = (k + 1) % slots  # the slot of sample k − d
+        for i in range(n):
+            x = ring[r, old, i]
+            if sat:
+                y = min(max(x, -lim[i]), lim[i])
                 log[2 * n + i] = 1.0 if y != x else 0.0
                 x = y
             else:

@@ -28,6 +28,7 @@ from .controllers.base import CompiledLaw, Controller, Reference, SampledReferen
 from .disturbances import Disturbance, NoDisturbance
 from .errors import DivergenceError, SimulationError
 from .log import SimLog, batch_buffer
+from .sensors import Sensor
 from .trajectories import Trajectory
 
 __all__ = ["STATE_LIMIT", "default_threads", "load_kernels", "simulate"]
@@ -48,6 +49,9 @@ def simulate(
     meta: dict[str, Any] | Sequence[dict[str, Any]] | None = None,
     log_internals: bool = True,
     num_threads: int | None = None,
+    sensor: Sensor | None = None,
+    sensor_seed: int | Sequence[int] = 0,
+    delay_samples: int = 0,
 ) -> SimLog | list[SimLog]:
     """Run the closed loop from one initial state, or from B of them at once.
 
@@ -67,6 +71,13 @@ def simulate(
         meta: extra entries for the logs' meta (label, robot, …): one dict, or B dicts.
         log_internals: also log the controller's internals (e.g. χ) at every sample.
         num_threads: threads of Pinocchio's batched calls for B > 1 (default: the usable cores).
+        sensor: what the controller measures (:class:`~rptc_pin.sensors.Sensor`); None or an
+            ideal one: the true state. Metrics and the log's q, v stay the true state; a
+            non-ideal sensor adds extras ``q_meas``, ``v_meas``.
+        sensor_seed: noise seed of the sensor, one for all states or B of them (state b of a
+            batch measures what a single run with seed ``sensor_seed[b]`` measures).
+        delay_samples: samples between the measurement a torque is computed from and the
+            sample it is applied at (0: applied over the sample that follows the measurement).
 
     Returns:
         For q0 (n,): the :class:`~rptc_pin.log.SimLog` (``meta["diverged"]`` tells whether it
@@ -95,6 +106,11 @@ def simulate(
     sat_on = effort_limit is not None and bool(np.any(np.isfinite(effort_limit)))
     lim = np.ascontiguousarray(effort_limit, dtype=np.float64) if sat_on else np.empty(0)  # (n,) [N·m]
     threads = 1 if B == 1 else max(1, int(num_threads or default_threads()))
+    if isinstance(delay_samples, bool) or int(delay_samples) != delay_samples or delay_samples < 0:
+        raise SimulationError(f"delay_samples must be an integer ≥ 0, got {delay_samples!r}")
+    seeds = [int(sensor_seed)] * B if isinstance(sensor_seed, (int, np.integer)) else [int(s) for s in sensor_seed]
+    if len(seeds) != B:
+        raise SimulationError(f"{len(seeds)} sensor seeds for {B} initial states")
 
     # --- buffers, allocated once: per log row b and sample k ---
     X = batch_buffer(B, T, 2 * n)  # [q | q̇], (B, T, 2n)
@@ -106,7 +122,13 @@ def simulate(
         Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance,
         X=X, rows=rows, amax=amax, state_limit=STATE_LIMIT, num_threads=threads,
     )  # fmt: skip
-    state = StateViews(run.q, run.v, rows, threads)
+    measure, io_extras = None, dict(run.extras)
+    if sensor is None or sensor.ideal:  # the law reads the plant's own state buffers
+        state = StateViews(run.q, run.v, rows, threads)
+    else:
+        Qm, Vm, measure, sensor_logs = sensor.bind(run.q, run.v, rows, dt=dt, T=T, seeds=seeds)
+        state = StateViews(Qm, Vm, rows, threads)
+        io_extras.update(sensor_logs)
 
     for c in ctrls:
         c.reset()
@@ -115,7 +137,10 @@ def simulate(
         if len(ctrls) < B:
             ctrls = ctrls + [_copy(ctrls[0]) for _ in range(B - 1)]
         law = _python_law(ctrls, ref, state, log_internals)
-    res = integrate(law, run, t=t, lim=lim, UU=UU, rows=rows, amax=amax, state_limit=STATE_LIMIT)
+    res = integrate(
+        law, run, t=t, lim=lim, UU=UU, rows=rows, amax=amax, state_limit=STATE_LIMIT,
+        measure=measure, delay=int(delay_samples),
+    )  # fmt: skip
 
     common = {
         "dt": dt,
@@ -128,6 +153,10 @@ def simulate(
         "disturbance": disturbance.describe(),
         "plant": plant.describe(),
     }
+    if measure is not None:
+        common["sensor"] = sensor.describe()
+    if delay_samples:
+        common["delay_samples"] = int(delay_samples)
     logs = []
     for b in range(B):
         c = ctrls[b] if len(ctrls) == B else ctrls[0]
@@ -148,9 +177,12 @@ def simulate(
                 "v0": V0[b].tolist(),
             }
         )
+        if measure is not None:
+            info["sensor_seed"] = seeds[b]
         if not single:
             info["batch"] = {"size": B, "wall_s": res.wall, "num_threads": threads}
         extras = {name: buf[b] for name, buf in law.internals.items()} if log_internals else {}
+        extras.update({name: buf[b] for name, buf in io_extras.items()})
         logs.append(_log(ref, X[b], UU[b], run.d, extras, keep, info, n, copy=single))
     return logs[0] if single else logs
 

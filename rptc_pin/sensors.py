@@ -1,0 +1,149 @@
+"""Sensors: what the controller measures of the true state (the loop side, between plant and law).
+
+At every sample t_k, for each joint i (true state q_i, q̇_i of the plant):
+
+* position: q_m = Δ·round((q_i + σ·ν_k,i) / Δ) with Δ = 2π / ``encoder_counts`` (no rounding
+  for 0 counts) and ν a seeded standard normal (σ = ``position_noise`` [rad], 0: none);
+* velocity, by ``velocity``:
+  ``"true"`` q̇_i itself; ``"difference"`` the backward difference (q_m[k] − q_m[k−1]) / dt;
+  ``"filter"`` that difference through a first-order low-pass of cut-off f_c [Hz], discretised
+  exactly for a held input: v̂[k] = v̂[k−1] + α (Δq_m/dt − v̂[k−1]), α = 1 − exp(−2π f_c dt).
+  At k = 0 the estimate is the true initial velocity (the estimator starts on the known state).
+
+Controllers receive only (q_m, v̂); metrics use the true state; the log keeps both (extras
+``q_meas``, ``v_meas``). The noise of run b is ``numpy.random.default_rng(seed_b)``'s standard
+normals, (T, n) in sample order, so a run gives the same measurements alone and in a batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from ._jit import entry_point
+from .log import batch_buffer
+
+__all__ = ["VELOCITY_MODES", "Sensor"]
+
+VELOCITY_MODES = ("true", "difference", "filter")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Sensor:
+    """Encoder, noise and velocity estimate (ideal by default).
+
+    Attributes:
+        encoder_counts: counts per revolution, ≥ 0 (0: ideal, no quantization).
+        position_noise: σ ≥ 0 [rad] of the additive Gaussian noise on the position.
+        velocity: "true" | "difference" | "filter".
+        filter_hz: f_c > 0 [Hz] of the "filter" estimate.
+    """
+
+    encoder_counts: int = 0
+    position_noise: float = 0.0
+    velocity: str = "true"
+    filter_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        c = self.encoder_counts
+        if isinstance(c, bool) or int(c) != c or c < 0:
+            raise ValueError(f"encoder_counts must be an integer ≥ 0, got {self.encoder_counts!r}")
+        if not (math.isfinite(self.position_noise) and self.position_noise >= 0):
+            raise ValueError(f"position_noise must be ≥ 0 rad, got {self.position_noise!r}")
+        if self.velocity not in VELOCITY_MODES:
+            raise ValueError(f"velocity must be one of {', '.join(VELOCITY_MODES)}, got {self.velocity!r}")
+        f = self.filter_hz
+        if self.velocity == "filter" and not (f is not None and math.isfinite(f) and f > 0):
+            raise ValueError(f"velocity filter needs a cut-off > 0 Hz, got {self.filter_hz!r}")
+
+    @property
+    def ideal(self) -> bool:
+        """The controller reads the true state (the loop binds it to the plant's buffers)."""
+        return self.encoder_counts == 0 and self.position_noise == 0 and self.velocity == "true"
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "encoder_counts": int(self.encoder_counts),
+            "position_noise": float(self.position_noise),
+            "velocity": self.velocity,
+            "filter_hz": self.filter_hz,
+        }
+
+    def bind(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        rows: np.ndarray,
+        *,
+        dt: float,
+        T: int,
+        seeds: Sequence[int],
+    ) -> tuple[np.ndarray, np.ndarray, Callable[[int, int], Any], dict[str, np.ndarray]]:
+        """The measured buffers of B states and the ``measure(k, m)`` that fills them.
+
+        Args:
+            q, v: (B, n) the plant's true state views [rad], [rad/s].
+            rows: (B,) the log rows of the running rows (compacted by the loop).
+            dt: sampling period [s]; T: samples per run.
+            seeds: B noise seeds, one per log row.
+
+        Returns:
+            (Qm, Vm, measure, extras): Qm, Vm (B, n) views the law reads, laid out as the
+            plant's views (rows of one (B, 2, n) array); extras ``q_meas``, ``v_meas`` (B, T, n).
+        """
+        B, n = q.shape
+        if len(seeds) != B:
+            raise ValueError(f"{len(seeds)} sensor seeds for {B} states")
+        buf = np.zeros((B, 2, n))
+        Qm, Vm = buf[:, 0], buf[:, 1]
+        delta = 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0  # [rad]
+        sigma = float(self.position_noise)
+        if sigma > 0:
+            N = batch_buffer(B, T, n)
+            for b, s in enumerate(seeds):
+                N[b] = np.random.default_rng(int(s)).standard_normal((T, n))
+        else:
+            N = batch_buffer(1, 1, n)
+        mode = VELOCITY_MODES.index(self.velocity)
+        alpha = 1.0 - math.exp(-2.0 * math.pi * self.filter_hz * dt) if mode == 2 else 1.0
+        prev = np.zeros((B, n))  # last measured position per log row [rad]
+        vf = np.zeros((B, n))  # last velocity estimate per log row [rad/s]
+        logs = {"q_meas": batch_buffer(B, T, n), "v_meas": batch_buffer(B, T, n)}
+        lq, lv = logs["q_meas"], logs["v_meas"]
+        kernel = entry_point(_measure, 0, 0, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv)
+
+        def measure(k: int, m: int) -> None:
+            kernel(k, m, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv)
+
+        return Qm, Vm, measure, logs
+
+
+@njit(cache=True)
+def _measure(k, m, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv) -> None:
+    """The measurements of sample k for the m running rows (see the module docstring)."""
+    n = q.shape[1]
+    for b in range(m):
+        r = rows[b]
+        for i in range(n):
+            x = q[b, i]
+            if sigma > 0.0:
+                x += sigma * N[r, k, i]
+            if delta > 0.0:
+                x = delta * np.rint(x / delta)
+            if mode == 0 or k == 0:
+                w = v[b, i]
+            else:
+                w = (x - prev[r, i]) / dt
+                if mode == 2:
+                    w = vf[r, i] + alpha * (w - vf[r, i])
+            prev[r, i] = x
+            vf[r, i] = w
+            Qm[b, i] = x
+            Vm[b, i] = w
+            lq[r, k, i] = x
+            lv[r, k, i] = w

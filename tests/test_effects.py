@@ -1,0 +1,227 @@
+"""Plant effects and sensors against independent references: friction, actuator, delay, encoder."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rptc_pin import simulate
+from rptc_pin._integrate import PinocchioPlant
+from rptc_pin.controllers import make_controller
+from rptc_pin.controllers.base import Controller, ControllerContext, Params
+from rptc_pin.plant_effects import PlantEffects
+from rptc_pin.robot import load_robot
+from rptc_pin.sensors import Sensor
+from rptc_pin.trajectories import PaperExp, PointToPoint
+
+
+class Replay(Controller):
+    """Returns a stored torque sequence, one row per call (the state is ignored)."""
+
+    name = "replay"
+    Params = Params
+
+    def __init__(self, context, torques):
+        super().__init__(context, Params())
+        self.torques = np.asarray(torques)
+        self.k = 0
+        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def reset(self):
+        self.k = 0
+        self.seen = []
+
+    def compute_torque(self, t, q, v, ref):
+        self.seen.append((q.copy(), v.copy()))
+        u = self.torques[min(self.k, len(self.torques) - 1)]
+        self.k += 1
+        return u
+
+
+@pytest.fixture(scope="module")
+def free_joint():
+    """joint1 of the paper arm alone (joint2 locked), no gravity: a constant inertia J."""
+    robot = load_robot("paper_2dof", lock_joints=["joint2"], gravity=0.0)
+    assert robot.n == 1
+    return robot
+
+
+def _hold(q, n):
+    q = np.asarray(q, dtype=float)
+    return PointToPoint(start=q, goal=q, duration=1.0)
+
+
+def test_coulomb_friction_stops_pd_gravity_inside_the_stiction_band(paper_robot):
+    """PD + exact gravity regulating a posture: at rest, −Kp e + τ_f = 0 with |τ_f,i| ≤ F_c,i, so
+    every joint stops with |e_i| ≤ F_c,i / Kp,i (and stays exactly at rest); without friction e → 0."""
+    model = paper_robot.model
+    kp = np.array([60.0, 40.0])
+    fc = np.array([3.0, 2.0])  # [N·m], band 0.05 and 0.05 rad
+    goal = np.array([0.4, -0.3])
+    ctx = ControllerContext(nominal=model)
+    out = {}
+    for label, eff in (("friction", PlantEffects(coulomb=fc)), ("none", None)):
+        ctrl = make_controller("pd_gravity", ctx, {"kp": kp.tolist(), "kd": [50.0, 30.0]})
+        out[label] = simulate(PinocchioPlant(model, eff), ctrl, _hold(goal, 2), q0=goal + [0.3, 0.25],
+                              duration=6.0, dt=1e-3)
+    log = out["friction"]
+    assert not log.diverged
+    e_end = log.e[-1]
+    assert np.all(np.abs(e_end) <= fc / kp * (1 + 1e-9)), (e_end, fc / kp)
+    assert np.all(np.abs(e_end) > 1e-3)  # the band matters: friction stops it well away from 0
+    last = log.t >= 5.0  # at rest over the last second: positions constant, velocities exactly 0
+    assert np.all(log.v[last] == 0.0)
+    assert np.ptp(log.q[last], axis=0).max() == 0.0
+    # the logged friction torque is the holding torque: Kp e (exact gravity, q̇ = 0)
+    np.testing.assert_allclose(log.extras["tau_friction"][-2], kp * e_end, rtol=1e-6, atol=1e-9)
+    assert np.max(np.abs(out["none"].e[-1])) < 1e-3 * np.min(fc / kp)  # still converging to 0
+
+
+def test_coulomb_friction_releases_a_joint_beyond_its_band(paper_robot):
+    """Gravity alone on the arm at rest: a joint whose holding torque exceeds F_c slides, one
+    whose holding torque is inside stays put (the holding torque at rest is g(q))."""
+    import pinocchio as pin
+
+    model = paper_robot.model
+    q0 = np.array([0.3, 0.0])
+    g = pin.computeGeneralizedGravity(model, model.createData(), q0)
+    fc = np.abs(g) * np.array([0.5, 2.0])  # joint 1 below its holding torque, joint 2 above
+    zero = Replay(ControllerContext(nominal=model), np.zeros((1, 2)))
+    log = simulate(PinocchioPlant(model, PlantEffects(coulomb=fc)), zero, _hold(q0, 2), q0=q0, duration=0.05)
+    assert abs(log.q[-1, 0] - q0[0]) > 1e-6  # slid
+    # joint 2 stays while its required holding torque (which moves as joint 1 falls) stays inside
+    held = np.abs(log.extras["tau_friction"][:-1, 1]) <= fc[1] * (1 + 1e-12)
+    assert held.all()
+    assert np.all(log.v[:, 1] == 0.0)
+
+
+def test_viscous_friction_decays_a_free_joint_exponentially(free_joint):
+    """Zero torque, no gravity, one joint of inertia J: q̇(t) = q̇0 exp(−b t / J)."""
+    import pinocchio as pin
+
+    model = free_joint.model
+    J = float(pin.crba(model, model.createData(), np.zeros(1))[0, 0])
+    b = 0.5 * J  # a time constant of 2 s
+    zero = Replay(ControllerContext(nominal=model), np.zeros((1, 1)))
+    log = simulate(PinocchioPlant(model, PlantEffects(viscous=[b])), zero, _hold([0.0], 1),
+                   q0=[0.0], v0=[2.0], duration=3.0, dt=1e-3)
+    v_ref = 2.0 * np.exp(-b * log.t / J)
+    q_ref = 2.0 * J / b * (1 - np.exp(-b * log.t / J))
+    np.testing.assert_allclose(log.v[:, 0], v_ref, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(log.q[:, 0], q_ref, rtol=1e-11, atol=1e-14)
+
+
+def test_actuator_lag_and_rate_limit_against_the_closed_form(free_joint):
+    """A torque step c held from t = dt on a free joint: the applied torque is c(1 − e^(−s/T_a))
+    (lag) or min(R s, c) (rate limit), s = t − dt; q̇ is its integral over J."""
+    import pinocchio as pin
+
+    model = free_joint.model
+    J = float(pin.crba(model, model.createData(), np.zeros(1))[0, 0])
+    c, dt = 2.0, 1e-3
+    torques = np.vstack([np.zeros((1, 1)), np.full((1, 1), c)])
+    for eff, a_ref, v_ref in (
+        (PlantEffects(actuator_lag=0.02), lambda s: c * (1 - np.exp(-s / 0.02)),
+         lambda s: c / J * (s - 0.02 * (1 - np.exp(-s / 0.02)))),
+        (PlantEffects(torque_rate_limit=40.0), lambda s: np.minimum(40.0 * s, c),
+         lambda s: np.where(s < 0.05, 20.0 * s**2, 20.0 * 0.05**2 + c * (s - 0.05)) / J),
+    ):
+        ctrl = Replay(ControllerContext(nominal=model), torques)
+        log = simulate(PinocchioPlant(model, eff), ctrl, _hold([0.0], 1), q0=[0.0], duration=0.2, dt=dt)
+        s = np.maximum(log.t - dt, 0.0)
+        np.testing.assert_allclose(log.extras["tau_applied"][:-1, 0], a_ref(s)[:-1], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(log.v[:, 0], v_ref(s), rtol=1e-6, atol=1e-12)  # rate limit: a kink inside a sample
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_delay_equals_the_torque_sequence_shifted(paper_robot, d):
+    """A run with delay d equals a delay-free run of a controller replaying the first run's
+    commands shifted by d samples (the first command before that)."""
+    model = paper_robot.model
+    ctx = ControllerContext(nominal=model)
+    pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
+    a = simulate(model, pd, PaperExp(), q0=[0.2, -0.1], duration=0.5, delay_samples=d)
+    shifted = np.vstack([np.repeat(a.u_cmd[:1], d, axis=0), a.u_cmd[:-d]])
+    np.testing.assert_array_equal(a.u, shifted)
+    b = simulate(model, Replay(ctx, shifted), PaperExp(), q0=[0.2, -0.1], duration=0.5)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.v, b.v)
+
+
+def test_encoder_quantization_and_difference_velocity(paper_robot):
+    """q_m is a multiple of 2π/counts, the rounding of the true q; the difference velocity is
+    (q_m[k] − q_m[k−1]) / dt and the filtered one its first-order recursion; the controller
+    sees exactly these."""
+    model = paper_robot.model
+    ctx = ControllerContext(nominal=model)
+    counts, dt, fc = 2**12, 1e-3, 50.0
+    delta = 2 * math.pi / counts
+    for velocity in ("difference", "filter"):
+        pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
+        sensor = Sensor(encoder_counts=counts, velocity=velocity, filter_hz=fc if velocity == "filter" else None)
+        log = simulate(model, pd, PaperExp(), q0=[0.2, -0.1], v0=[0.5, 0.0], duration=0.5, dt=dt, sensor=sensor)
+        qm, vm = log.extras["q_meas"], log.extras["v_meas"]
+        steps = qm / delta
+        np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(qm, delta * np.round(log.q / delta))
+        diff = (qm[1:] - qm[:-1]) / dt
+        if velocity == "difference":
+            np.testing.assert_array_equal(vm[1:], diff)
+        else:
+            alpha = 1 - math.exp(-2 * math.pi * fc * dt)
+            ref = [log.v[0]]
+            for x in diff:
+                ref.append(ref[-1] + alpha * (x - ref[-1]))
+            np.testing.assert_allclose(vm, np.array(ref), rtol=1e-13, atol=1e-12)
+        np.testing.assert_array_equal(vm[0], [0.5, 0.0])
+        rec = Replay(ctx, np.zeros((1, 2)))
+        log2 = simulate(model, rec, PaperExp(), q0=[0.2, -0.1], duration=0.05, dt=dt, sensor=sensor)
+        seen_q = np.array([s[0] for s in rec.seen])
+        np.testing.assert_array_equal(seen_q, log2.extras["q_meas"])
+        assert not np.array_equal(seen_q, log2.q)
+
+
+def test_position_noise_is_seeded(paper_robot):
+    model = paper_robot.model
+    ctx = ControllerContext(nominal=model)
+    sensor = Sensor(position_noise=1e-3)
+    logs = [
+        simulate(model, Replay(ctx, np.zeros((1, 2))), PaperExp(), q0=[0.2, -0.1], duration=0.1,
+                 sensor=sensor, sensor_seed=s)
+        for s in (7, 7, 8)
+    ]
+    noise = logs[0].extras["q_meas"] - logs[0].q
+    assert 0.7e-3 < noise.std() < 1.3e-3
+    np.testing.assert_array_equal(logs[0].extras["q_meas"], logs[1].extras["q_meas"])
+    assert not np.array_equal(logs[0].extras["q_meas"], logs[2].extras["q_meas"])
+
+
+EVERYTHING = dict(
+    viscous=[0.3, 0.2], coulomb=[2.0, 1.0], actuator_lag=0.005, torque_rate_limit=5e3,
+)
+
+
+@pytest.mark.parametrize("controller", ["rptc_acc", "pd_gravity"])
+def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controller):
+    from rptc_pin.bounds import compute_bounds
+    from rptc_pin.model_pair import make_model_pair
+
+    pair = make_model_pair(paper_robot, nominal_scale=0.9)
+    ctx = ControllerContext(nominal=pair.nominal, bounds=compute_bounds(pair, samples=2000, seed=0))
+    params = {} if controller == "rptc_acc" else {"kp": 80.0, "kd": 12.0}
+    plant = PinocchioPlant(pair.true, PlantEffects(**EVERYTHING))
+    sensor = Sensor(encoder_counts=2**14, position_noise=1e-5, velocity="filter", filter_hz=80.0)
+    Q0 = np.array([[0.2, -0.1], [-0.5, 0.4], [1.0, 0.0]])
+    seeds = [3, 4, 5]
+    kw = dict(duration=1.0, sensor=sensor, delay_samples=1, effort_limit=np.array([60.0, 30.0]))
+    batch = simulate(plant, make_controller(controller, ctx, params), PaperExp(), q0=Q0, sensor_seed=seeds, **kw)
+    for b in range(3):
+        one = simulate(plant, make_controller(controller, ctx, params), PaperExp(), q0=Q0[b],
+                       sensor_seed=seeds[b], **kw)
+        assert not one.diverged
+        for name in ("q", "v", "u", "u_cmd"):
+            np.testing.assert_allclose(getattr(batch[b], name), getattr(one, name), rtol=0, atol=1e-10)
+        for name in ("q_meas", "v_meas", "tau_friction", "tau_applied"):
+            np.testing.assert_allclose(batch[b].extras[name], one.extras[name], rtol=0, atol=1e-10, equal_nan=True)
