@@ -19,6 +19,12 @@ Keys (units in brackets; defaults after ``=``)::
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
     saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
     effort_limit = [...] [N·m]           (override the URDF's effort limits, one per joint)
+    [plant]       engine = "pinocchio", viscous = 0 [N·m·s/rad], coulomb = 0 [N·m]
+                  (one number, one per joint, or "urdf": the URDF's <dynamics damping friction>),
+                  actuator_lag = 0 [s], torque_rate_limit [N·m/s] (none), delay_samples = 0,
+                  random_friction = 0 (± fraction per joint drawn by ``sweep --random-plants``)
+    [sensor]      encoder_counts = 0 (per revolution; 0 ideal), position_noise = 0 [rad],
+                  velocity = "true" | "difference" | { filter = <Hz> }, seed = 0
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params)
@@ -42,6 +48,8 @@ else:  # pragma: no cover
 
 __all__ = [
     "Config",
+    "PlantSpec",
+    "SensorSpec",
     "RobotSpec",
     "RunSpec",
     "bundled_config_dir",
@@ -99,6 +107,96 @@ class RunSpec:
         }
 
 
+JointValues = float | tuple[float, ...] | str  # one for every joint, one per joint, or "urdf"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PlantSpec:
+    """``[plant]``: what integrates the true plant and what acts on it besides the rigid body
+    (the controller never sees any of it; :mod:`rptc_pin.plant_effects`).
+
+    Attributes:
+        engine: ``"pinocchio"`` (ABA + RK4).
+        viscous: b ≥ 0 [N·m·s/rad], one number, one per joint, or ``"urdf"`` (the URDF's
+            ``<dynamics damping>``, 0 where absent).
+        coulomb: F_c ≥ 0 [N·m], the same forms (``"urdf"``: ``<dynamics friction>``).
+        actuator_lag: T_a ≥ 0 [s] of the applied torque.
+        torque_rate_limit: > 0 [N·m/s], or None for none.
+        delay_samples: ≥ 0 samples between a measurement and the torque computed from it.
+        random_friction: p ∈ [0, 1): ``sweep --random-plants`` draws every joint's b and F_c
+            per sample uniformly in [1 − p, 1 + p] times the values above.
+    """
+
+    engine: str = "pinocchio"
+    viscous: JointValues = 0.0
+    coulomb: JointValues = 0.0
+    actuator_lag: float = 0.0
+    torque_rate_limit: float | None = None
+    delay_samples: int = 0
+    random_friction: float = 0.0
+
+    def friction(self, robot) -> tuple[Any, Any]:
+        """(b, F_c) of ``robot``, each (n,) [N·m·s/rad], [N·m]."""
+        import numpy as np
+
+        n = robot.n
+        out = []
+        for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
+            x = getattr(self, key)
+            if x == "urdf":
+                out.append(np.array(urdf, dtype=float))
+            else:
+                arr = np.asarray(x, dtype=float).reshape(-1)
+                arr = np.full(n, arr[0]) if arr.size == 1 else arr
+                if arr.shape != (n,):
+                    raise ConfigError(f"[plant] {key} needs 1 or {n} values for {robot.name}, got {arr.size}")
+                out.append(arr.copy())
+        return out[0], out[1]
+
+    def effects(self, robot, *, friction: tuple[Any, Any] | None = None):
+        """The :class:`~rptc_pin.plant_effects.PlantEffects` of ``robot`` (``friction``: (b, F_c)
+        to use instead of :meth:`friction`, e.g. a random plant's draw)."""
+        from .plant_effects import PlantEffects
+
+        b, fc = self.friction(robot) if friction is None else friction
+        rate = math.inf if self.torque_rate_limit is None else self.torque_rate_limit
+        return PlantEffects(viscous=b, coulomb=fc, actuator_lag=self.actuator_lag, torque_rate_limit=rate)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: _plain(v) for k, v in dataclasses.asdict(self).items()}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SensorSpec:
+    """``[sensor]``: what the controller measures (:mod:`rptc_pin.sensors`).
+
+    Attributes:
+        encoder_counts: counts per revolution, integer ≥ 0 (0: no quantization).
+        position_noise: σ ≥ 0 [rad] of Gaussian position noise.
+        velocity: ``"true"``, ``"difference"`` or ``"filter"`` (TOML ``{ filter = <Hz> }``).
+        filter_hz: cut-off > 0 [Hz] of the ``"filter"`` estimate.
+        seed: noise seed.
+    """
+
+    encoder_counts: int = 0
+    position_noise: float = 0.0
+    velocity: str = "true"
+    filter_hz: float | None = None
+    seed: int = 0
+
+    def sensor(self):
+        """The :class:`~rptc_pin.sensors.Sensor`."""
+        from .sensors import Sensor
+
+        return Sensor(encoder_counts=self.encoder_counts, position_noise=self.position_noise,
+                      velocity=self.velocity, filter_hz=self.filter_hz)
+
+    def to_dict(self) -> dict[str, Any]:
+        v: Any = {"filter": self.filter_hz} if self.velocity == "filter" else self.velocity
+        return {"encoder_counts": self.encoder_counts, "position_noise": self.position_noise, "velocity": v,
+                "seed": self.seed}
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Config:
     """A validated scenario with its runs. Build with :func:`load_config` or :func:`config_from_dict`."""
@@ -117,6 +215,8 @@ class Config:
     disturbance: Mapping[str, Any] = dataclasses.field(default_factory=lambda: {"kind": "none"})
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
+    plant: PlantSpec = PlantSpec()
+    sensor: SensorSpec = SensorSpec()
     source: str | None = None
 
     def with_duration(self, duration: float) -> Config:
@@ -141,13 +241,15 @@ class Config:
             "disturbance": _plain(self.disturbance),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
+            "plant": self.plant.to_dict(),
+            "sensor": self.sensor.to_dict(),
             "runs": [r.to_dict() for r in self.runs],
         }
 
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "saturation", "effort_limit", "runs",
+    "bounds", "trajectory", "disturbance", "saturation", "effort_limit", "runs", "plant", "sensor",
 }
 _MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
 _BOUNDS = {"samples", "seed", "margin", "uncertainty"}
@@ -215,6 +317,64 @@ def _vector(x, key: str) -> tuple[float, ...]:
     if not all(math.isfinite(v) for v in x):
         raise ConfigError(f"{key} must be finite, got {x!r}")
     return tuple(float(v) for v in x)
+
+
+def _nonneg(x, key: str, *, integer: bool = False) -> float:
+    ok = not isinstance(x, bool) and isinstance(x, int if integer else (int, float)) and math.isfinite(x) and x >= 0
+    if not ok:
+        raise ConfigError(f"{key} must be {'an integer' if integer else 'a number'} ≥ 0, got {x!r}")
+    return int(x) if integer else float(x)
+
+
+def _plant_spec(x) -> PlantSpec:
+    p = _table(x, "plant")
+    _unknown("[plant]", p, {f.name for f in dataclasses.fields(PlantSpec)})
+    d = PlantSpec()
+    engine = p.get("engine", d.engine)
+    if engine != "pinocchio":
+        raise ConfigError(f"[plant] engine must be \"pinocchio\", got {engine!r}")
+    friction = {}
+    for key in ("viscous", "coulomb"):
+        v = p.get(key, 0.0)
+        if v == "urdf":
+            friction[key] = "urdf"
+        elif isinstance(v, list):
+            friction[key] = tuple(_nonneg(e, f"[plant] {key}[{i}]") for i, e in enumerate(v))
+        else:
+            friction[key] = _nonneg(v, f"[plant] {key} [N·m{'·s/rad' if key == 'viscous' else ''}]")
+    rate = p.get("torque_rate_limit")
+    if rate is not None:
+        rate = _positive(rate, "[plant] torque_rate_limit [N·m/s]")
+    rf = _nonneg(p.get("random_friction", 0.0), "[plant] random_friction")
+    if rf >= 1:
+        raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
+    return PlantSpec(
+        engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
+        torque_rate_limit=rate, delay_samples=_nonneg(p.get("delay_samples", 0), "[plant] delay_samples", integer=True),
+        random_friction=rf,
+    )
+
+
+def _sensor_spec(x) -> SensorSpec:
+    s = _table(x, "sensor")
+    _unknown("[sensor]", s, {"encoder_counts", "position_noise", "velocity", "seed"})
+    vel, hz = s.get("velocity", "true"), None
+    if isinstance(vel, Mapping):
+        _unknown("[sensor] velocity", vel, {"filter"})
+        if "filter" not in vel:
+            raise ConfigError("[sensor] velocity table needs filter = <cut-off in Hz>")
+        hz = _positive(vel["filter"], "[sensor] velocity filter [Hz]")
+        vel = "filter"
+    elif vel not in ("true", "difference"):
+        raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
+    seed = s.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"[sensor] seed must be an integer, got {seed!r}")
+    return SensorSpec(
+        encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
+        position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
+        velocity=vel, filter_hz=hz, seed=seed,
+    )
 
 
 def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
@@ -324,6 +484,8 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         disturbance=disturbance,
         saturation=saturation,
         effort_limit=effort_limit,
+        plant=_plant_spec(data.get("plant", {})),
+        sensor=_sensor_spec(data.get("sensor", {})),
         source=source,
     )
     _check_params(cfg)
@@ -353,6 +515,10 @@ def _check_params(cfg: Config) -> None:
                 p.validate(n)
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+            for key in ("viscous", "coulomb"):
+                vec = getattr(cfg.plant, key)
+                if isinstance(vec, tuple) and len(vec) not in (1, n):
+                    raise ConfigError(f"[plant] {key} needs 1 or {n} values for {spec.name}, got {len(vec)}")
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")

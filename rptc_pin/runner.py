@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ._integrate import PinocchioPlant
 from ._simulate import simulate
 from .bounds import InertiaBounds, compute_bounds
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
@@ -55,6 +56,12 @@ class Scenario:
     trajectory: Any
     disturbance: Any
     effort_limit: np.ndarray | None
+    effects: Any = None  # PlantEffects of the true plant (friction, actuator), or None
+
+    def plant(self, model: Any = None, effects: Any = None) -> PinocchioPlant:
+        """The true plant the simulator integrates: ``pair.true`` (or ``model``, e.g. a random
+        plant's draw) with the scenario's effects (or ``effects``)."""
+        return PinocchioPlant(self.pair.true if model is None else model, self.effects if effects is None else effects)
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -93,7 +100,8 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
             from .errors import ConfigError
 
             raise ConfigError(f"saturation = true but {robot.name}'s URDF gives no effort limits")
-    return Scenario(robot, pair, bounds, trajectory, disturbance, limit)
+    effects = cfg.plant.effects(robot)
+    return Scenario(robot, pair, bounds, trajectory, disturbance, limit, effects if effects.active else None)
 
 
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -136,29 +144,38 @@ def run_one(
     q0: np.ndarray | None = None,
     v0: np.ndarray | None = None,
     duration: float | None = None,
+    draw: Any = None,
 ) -> SimLog:
-    """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
+    """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps;
+    ``draw``: a :class:`~rptc_pin.plant_draw.PlantDraw` replacing the true plant, its effects and
+    the sensor's noise seed)."""
     controller, meta = build_controller(run, sc)
     meta = {"label": label or run.label, **meta}
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
-    return simulate(
-        sc.pair.true, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
-        **simulation_settings(cfg, sc, duration),
-    )  # fmt: skip
+    settings = simulation_settings(cfg, sc, duration)
+    plant = sc.plant()
+    if draw is not None:  # a random plant of a sweep sample (rptc_pin.plant_draw)
+        plant = sc.plant(draw.model, draw.effects)
+        settings["sensor_seed"] = draw.noise_seed
+        meta["plant_draw"] = draw.describe()
+    return simulate(plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta, **settings)
 
 
 def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
     """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
     initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
-    disturbance and the effort limits."""
+    disturbance, the effort limits, the sensor (and its noise seed) and the computation delay."""
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
         "substeps": cfg.substeps,
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
+        "sensor": cfg.sensor.sensor(),
+        "sensor_seed": cfg.sensor.seed,
+        "delay_samples": cfg.plant.delay_samples,
     }
 
 
@@ -205,7 +222,7 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        sc.pair.true, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        sc.plant(), controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
         num_threads=num_threads, **simulation_settings(cfg, sc, duration),
     )  # fmt: skip
 
