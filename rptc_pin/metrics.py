@@ -16,7 +16,12 @@ __all__ = [
     "SETTLING_THRESHOLDS",
     "by_joint",
     "max_over_joints",
+    "CHATTER_CUTOFF_HZ",
     "compute_metrics",
+    "error_integrals",
+    "control_energy",
+    "chattering",
+    "performance_metrics",
     "max_abs_torque",
     "saturation_fraction",
     "settling_time",
@@ -135,4 +140,74 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
             "t_ss": t_ss,
         }
     )
+    return out
+
+
+# --- integral, energy and chattering metrics (on the true state) ---------------------------------
+
+#: The frequency [Hz] above which torque power counts as chattering (:func:`chattering`): well
+#: above the closed-loop bandwidth of the tracking laws here (a few Hz) and below the 500 Hz
+#: Nyquist frequency of the 1 kHz loop.
+CHATTER_CUTOFF_HZ = 50.0
+
+
+def _window(log: SimLog, t_ss: float | None) -> slice | None:
+    """The samples of the whole run (t_ss None) or of [t_ss, T]; None if fewer than 2."""
+    k0 = 0 if t_ss is None else _window_start(log, t_ss)
+    return slice(k0, len(log.t)) if len(log.t) - k0 >= 2 else None
+
+
+def error_integrals(log: SimLog, t_ss: float | None = None) -> dict[str, list[float] | None]:
+    """IAE ∫|e_i| dt [rad·s], ISE ∫e_i² dt [rad²·s] and ITAE ∫t|e_i| dt [rad·s²] per joint, by the
+    trapezoidal rule over the samples of the whole run (t_ss None) or of [t_ss, T] (t absolute)."""
+    w = _window(log, t_ss)
+    if w is None or log.diverged:
+        return {"iae": None, "ise": None, "itae": None}
+    t, E = log.t[w], np.abs(by_joint(log.e[w]))  # (T_w,), (n, T_w)
+    return {
+        "iae": np.trapezoid(E, t, axis=1).tolist(),
+        "ise": np.trapezoid(E**2, t, axis=1).tolist(),
+        "itae": np.trapezoid(E * t, t, axis=1).tolist(),
+    }
+
+
+def control_energy(log: SimLog, t_ss: float | None = None) -> float | None:
+    """∫‖u‖² dt [N²·m²·s] of the applied torque: exact for the zero-order hold, Σ_k ‖u_k‖² dt over
+    the samples held within the window (the last sample's torque is never held)."""
+    w = _window(log, t_ss)
+    if w is None or log.diverged:
+        return None
+    u = by_joint(log.u[w])[:, :-1]  # (n, T_w − 1)
+    dt = np.diff(log.t[w])
+    return float(np.sum(u**2 * dt))
+
+
+def chattering(log: SimLog, t_ss: float | None = None, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> dict[str, Any]:
+    """Chattering of the applied torque per joint: its total variation per second
+    Σ_k |u_i[k+1] − u_i[k]| / (t_end − t_start) [N·m/s], and the share of its power (mean
+    removed, periodogram of the window) above ``cutoff_hz`` [Hz], in [0, 1] (0 for a constant torque)."""
+    w = _window(log, t_ss)
+    if w is None or log.diverged:
+        return {"torque_tv_rate": None, "hf_power_share": None, "chatter_cutoff_hz": cutoff_hz}
+    t, u = log.t[w], by_joint(log.u[w])
+    tv = np.sum(np.abs(np.diff(u, axis=1)), axis=1) / (t[-1] - t[0])
+    P = np.abs(np.fft.rfft(u - u.mean(axis=1, keepdims=True), axis=1)) ** 2  # (n, F)
+    f = np.fft.rfftfreq(u.shape[1], d=float(t[1] - t[0]))
+    total = P[:, 1:].sum(axis=1)
+    high = P[:, f > cutoff_hz].sum(axis=1)
+    share = np.divide(high, total, out=np.zeros_like(total), where=total > 0)
+    return {"torque_tv_rate": tv.tolist(), "hf_power_share": share.tolist(), "chatter_cutoff_hz": cutoff_hz}
+
+
+def performance_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
+    """IAE/ISE/ITAE, control energy and chattering over the whole run and over [t_ss, T] (keys
+    with the suffix ``_ss``), all on the true state and the applied torque."""
+    out: dict[str, Any] = {}
+    for suffix, window in (("", None), ("_ss", t_ss)):
+        ch = chattering(log, window)
+        out.update({f"{k}{suffix}": v for k, v in error_integrals(log, window).items()})
+        out[f"energy{suffix}"] = control_energy(log, window)
+        out[f"torque_tv_rate{suffix}"] = ch["torque_tv_rate"]
+        out[f"hf_power_share{suffix}"] = ch["hf_power_share"]
+    out["chatter_cutoff_hz"] = CHATTER_CUTOFF_HZ
     return out

@@ -28,7 +28,7 @@ from .disturbances import make_disturbance
 from .errors import ResultError, SimulationError
 from .jsonutil import json_default
 from .log import SimLog
-from .metrics import compute_metrics
+from .metrics import compute_metrics, performance_metrics
 from .model_pair import ModelPair, make_model_pair
 from .robot import Robot
 from .trajectories import make_trajectory
@@ -300,6 +300,7 @@ def run_config(
         log = run_one(cfg, run, sc, label=label)
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
+        met.update(performance_metrics(log, cfg.t_ss))
         met["effort_limit"] = log.meta.get("effort_limit")
         for attr in (*_REPORTED, "Tc"):
             if log.meta.get(attr) is not None:
