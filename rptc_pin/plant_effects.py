@@ -136,87 +136,86 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
     return _EffectsRun()
 
 
+# rows of an effects run's per-state array W (B, _TAU + 2·substeps + 1, 3n), besides the RK4
+# stages 0 … 3: the friction torque of the current RK4 step (Coulomb or holding) [N·m], the stuck
+# flags, the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m] (first n columns), then
+# from _TAU on the applied (+ external) torque at each stage time of the sample [N·m]. One array,
+# so that every compiled call between two ABA calls takes few arguments (each costs ≈ 0.1 µs).
+_FR, _SG, _TS, _VISC, _FC, _TAU = 4, 5, 6, 7, 8, 9
+
+
 def _setup(run, effects: PlantEffects) -> None:
-    """Buffers of the effects (on top of the RK4 run's)."""
-    B, n, model = run.B, run.n, run.model
-    run.visc, run.fc = effects.vectors(n)  # (n,) [N·m·s/rad], [N·m]
-    run.has_coulomb = bool(np.any(run.fc > 0))
-    run.lag = float(effects.actuator_lag)
-    run.rate = float(effects.torque_rate_limit)
-    run.dt = run.h * run.substeps
-    stride = 2 * run.substeps
-    run.S = np.arange(stride + 1) * (0.5 * run.h)  # stage time offsets within a sample [s]
-    run.ACT = np.zeros((B, n))  # actuator output per LOG row at the sample start [N·m]
-    run.FR = np.zeros((B, n))  # Coulomb/holding torque of the current RK4 step per running row [N·m]
-    run.SG = np.zeros((B, n))  # 1.0 where the joint is stuck over the current RK4 step
-    run.TS = np.zeros((B, n))  # the torque of one RK4 stage [N·m]
-    T = run.X.shape[1]
+    """The effects' buffers on top of the RK4 run's (its stage array is widened to W)."""
     from .log import batch_buffer
 
+    B, n, model = run.B, run.n, run.model
+    stride = 2 * run.substeps
+    visc, fc = effects.vectors(n)  # (n,) [N·m·s/rad], [N·m]
+    run.has_coulomb = bool(np.any(fc > 0))
+    W = np.zeros((B, _TAU + stride + 1, 3 * n))
+    W[:, :4] = run.WB
+    W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
+    run.WB = W
+    run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
+    # actuator parameters: T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
+    run.P = np.concatenate([[effects.actuator_lag, effects.torque_rate_limit], np.arange(stride + 1) * (0.5 * run.h)])
+    run.ACT = np.zeros((B, n))  # actuator output per LOG row at the sample start [N·m]
+    T = run.X.shape[1]
     run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
     run.minv_data = model.createData()
     A = run.ddq if B == 1 else run.A
-    Dz = run.D if run.has_d else np.zeros((1, n))
-    run.Dz = Dz
+    run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.fx = (
-        entry_point(_actuate, 0, 0, run.torque, run.ACT, run.rows, run.lag, run.rate, run.S, run.TAU, Dz, 0,
-                    run.has_d, run.extras["tau_applied"]),
-        entry_point(_fric_start, 0, run.WB, run.fc, run.FR, run.SG, STICK_VELOCITY),
-        entry_point(_stage_torque, 0, run.WB, 0, run.TAU, 0, run.FR, run.visc, run.TS),
-        entry_point(_stick, 0, np.zeros((n, n)), A, run.FR, run.SG, run.fc),
-        entry_point(_final_fric, run.WB, A, 1.0, run.X, run.rows, 0, run.amax, 1.0, run.SG, run.FR),
-        entry_point(_log_friction, 0, 0, run.FR, run.SG, run.visc, run.WB, run.rows, run.extras["tau_friction"]),
+        entry_point(_actuate, 0, 0, run.torque, run.ACT, run.rows, run.P, W, run.Dz, 0, run.extras["tau_applied"]),
+        entry_point(_fric_begin, 0, W, 1.0, 0),
+        entry_point(_stage_next, W, A, 0, 0.5, 0),
+        entry_point(_stick, 0, np.zeros((n, n)), A, W),
+        entry_point(_final_fric, W, A, 1.0, run.X, run.rows, 0, run.amax, 1.0, run.extras["tau_friction"], 0),
     )
 
 
 def _stepper(run, m: int) -> Callable[[int], int]:
     """``advance(k)`` of an effects run (see the module docstring), for the m running rows."""
-    n, h, WB, TAU, U, TS = run.n, run.h, run.WB, run.TAU, run.torque, run.TS
+    n, h, W, U = run.n, run.h, run.WB, run.torque
     half_h, sixth_h = 0.5 * h, h / 6.0
-    stage, _final_plain, _add_d = run.kernels
-    actuate, fric_start, stage_torque, stick, final, log_fric = run.fx
-    X, rows, amax, limit = run.X, run.rows, run.amax, run.limit
-    ACT, FR, SG, visc, fc = run.ACT, run.FR, run.SG, run.visc, run.fc
-    lag, rate, S, Dz = run.lag, run.rate, run.S, run.Dz
-    has_d, stride, substeps, has_coulomb = run.has_d, 2 * run.substeps, run.substeps, run.has_coulomb
+    actuate, begin, stage, stick, final = run.fx
+    X, rows, amax, limit, ACT, P, Dz = run.X, run.rows, run.amax, run.limit, run.ACT, run.P, run.Dz
+    stride = 2 * run.substeps
+    eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
     if run.B == 1:
         aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.ddq
-        qv = [(WB[0, j, :n], WB[0, j, n : 2 * n]) for j in range(4)]
-        ts = TS[0]
+        qv = [(W[0, j, :n], W[0, j, n : 2 * n]) for j in range(4)]
+        ts = W[0, _TS, :n]
     else:
         A = run.A[:m]
         aba, p1, p2, out = pin.abaInParallel, run.threads, run.pool, A.T
-        qv = [(WB[:m, j, :n].T, WB[:m, j, n : 2 * n].T) for j in range(4)]
-        ts = TS[:m].T
+        qv = [(W[:m, j, :n].T, W[:m, j, n : 2 * n].T) for j in range(4)]
+        ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-    Q0 = WB[:, 0, :n]
+    Q0, SG = W[:, 0, :n], W[:, _SG, :n]
+    # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and whether it logs
+    plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
     def advance(k: int) -> int:
-        actuate(m, k, U, ACT, rows, lag, rate, S, TAU, Dz, stride * k, has_d, app)
+        actuate(m, k, U, ACT, rows, P, W, Dz, stride * k, app)
         beyond = 0
-        for s in range(substeps):
-            j0 = 2 * s
-            cand = fric_start(m, WB, fc, FR, SG, STICK_VELOCITY) if has_coulomb else 0
-            stage_torque(m, WB, 0, TAU, j0, FR, visc, TS)
-            aba(p1, p2, q0, v0, ts, out)
-            if cand:
+        for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
+            if begin(m, W, eps, ta):
+                aba(p1, p2, q0, v0, ts, out)
                 for i in range(m):
                     if SG[i].any():
-                        stick(i, minverse(model, mdata, Q0[i]), A, FR, SG, fc)
-            if s == 0:
-                log_fric(m, k, FR, SG, visc, WB, rows, frl)
-            stage(WB, A, 0, half_h)
-            stage_torque(m, WB, 1, TAU, j0 + 1, FR, visc, TS)
+                        stick(i, minverse(model, mdata, Q0[i]), A, W)
+            else:
+                aba(p1, p2, q0, v0, ts, out)
+            stage(W, A, 0, half_h, tb)
             aba(p1, p2, q1, v1, ts, out)
-            stage(WB, A, 1, half_h)
-            stage_torque(m, WB, 2, TAU, j0 + 1, FR, visc, TS)
+            stage(W, A, 1, half_h, tb)
             aba(p1, p2, q2, v2, ts, out)
-            stage(WB, A, 2, h)
-            stage_torque(m, WB, 3, TAU, j0 + 2, FR, visc, TS)
+            stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            beyond = final(WB, A, sixth_h, X, rows, k + 1, amax, limit, SG, FR)
+            beyond = final(W, A, sixth_h, X, rows, k + 1, amax, limit, frl, k if first else -1)
         return beyond
 
     return advance
@@ -249,12 +248,16 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
 
 
 @njit(cache=True)
-def _actuate(m, k, U, ACT, rows, lag, rate, S, TAU, D, i0, has_d, app) -> None:
-    """The applied torque (+ the external torque) of the m running rows at the stage times S of
-    sample k into TAU[b, j]; the actuator state of log row rows[b] moves to the sample's end; its
-    value at t_k is logged in app[rows[b], k]. At k = 0 the actuator starts on the command."""
+def _actuate(m, k, U, ACT, rows, P, W, D, i0, app) -> None:
+    """The applied torque (+ the external torque D, if any) of the m running rows at the stage
+    times P[2:] of sample k into W[b, _TAU + j]; the actuator state of log row rows[b] moves to
+    the sample's end; its value at t_k is logged in app[rows[b], k]. At k = 0 the actuator
+    starts on the command."""
     n = U.shape[1]
-    dt = S[S.shape[0] - 1]
+    lag, rate = P[0], P[1]
+    J = P.shape[0] - 2
+    dt = P[P.shape[0] - 1]
+    has_d = D.shape[0] > 0
     for b in range(m):
         r = rows[b]
         for i in range(n):
@@ -263,62 +266,72 @@ def _actuate(m, k, U, ACT, rows, lag, rate, S, TAU, D, i0, has_d, app) -> None:
                 ACT[r, i] = c
             a0 = ACT[r, i]
             app[r, k, i] = a0
-            for j in range(S.shape[0]):
-                x = _actuator_at(a0, c, S[j], lag, rate)
+            for j in range(J):
+                x = _actuator_at(a0, c, P[2 + j], lag, rate)
                 if has_d:
                     x += D[i0 + j, i]
-                TAU[b, j, i] = x
+                W[b, _TAU + j, i] = x
             ACT[r, i] = _actuator_at(a0, c, dt, lag, rate)
 
 
 @njit(cache=True)
-def _fric_start(m, WB, fc, FR, SG, eps) -> int:
+def _fric_begin(m, W, eps, jt) -> int:
     """Start of an RK4 step: joints with F_c > 0 and |q̇| < eps become stuck candidates (q̇ := 0,
-    SG = 1, FR = 0); sliding joints get FR = −F_c·sign(q̇). Returns how many rows have a candidate."""
-    n = fc.shape[0]
+    stuck, friction 0 for now); sliding joints get −F_c·sign(q̇). The stage-0 torque
+    W[b, jt] + friction − b ⊙ q̇ into the stage-torque row. Returns how many rows have a candidate."""
+    n = W.shape[2] // 3
     rows_c = 0
     for b in range(m):
-        W = WB[b]
+        Wb = W[b]
         any_c = False
         for i in range(n):
-            v = W[0, n + i]
-            if fc[i] > 0.0 and abs(v) < eps:
-                W[0, n + i] = 0.0
-                SG[b, i] = 1.0
-                FR[b, i] = 0.0
+            v = Wb[0, n + i]
+            fc = Wb[_FC, i]
+            if abs(v) < eps and fc > 0.0:
+                Wb[0, n + i] = 0.0
+                Wb[_SG, i] = 1.0
+                Wb[_FR, i] = 0.0
                 any_c = True
             else:
-                SG[b, i] = 0.0
-                FR[b, i] = -fc[i] if v > 0 else (fc[i] if v < 0 else 0.0)
+                Wb[_SG, i] = 0.0
+                Wb[_FR, i] = -fc if v > 0 else (fc if v < 0 else 0.0)
+            Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * Wb[0, n + i]
         if any_c:
             rows_c += 1
     return rows_c
 
 
 @njit(cache=True)
-def _stage_torque(m, WB, j, TAU, jt, FR, visc, TS) -> None:
-    """TS[b] = TAU[b, jt] + FR[b] − b ⊙ q̇_j: the joint torque at RK4 stage j."""
-    n = visc.shape[0]
-    for b in range(m):
+def _stage_next(W, A, j, c, jt) -> None:
+    """``_integrate._stage`` (store q̈_j = A[b], build stage j+1), then the joint torque of stage
+    j+1 into the stage-torque row: W[b, jt] + friction − b ⊙ q̇_{j+1}."""
+    n = A.shape[1]
+    for b in range(A.shape[0]):
+        Wb, a = W[b], A[b]
         for i in range(n):
-            TS[b, i] = TAU[b, jt, i] + FR[b, i] - visc[i] * WB[b, j, n + i]
+            Wb[j, 2 * n + i] = a[i]
+            Wb[j + 1, i] = Wb[0, i] + c * Wb[j, n + i]
+            vn = Wb[0, n + i] + c * a[i]
+            Wb[j + 1, n + i] = vn
+            Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * vn
 
 
 @njit(cache=True)
-def _stick(b, Minv, A, FR, SG, fc) -> None:
+def _stick(b, Minv, A, W) -> None:
     """Resolve the stuck candidates (SG[b] = 1) of row b: holding torques within the friction
     band, releasing the worst joint until they are (see the module docstring). A[b] is the
     stage-0 acceleration computed with FR[b] = 0 on the candidates; it becomes the constrained
     one (exactly 0 on the stuck joints). Minv: M⁻¹ of the true plant (its upper triangle is read)."""
-    n = fc.shape[0]
+    n = A.shape[1]
     a = A[b]
+    FR, SG, fc = W[b, _FR], W[b, _SG], W[b, _FC]
     idx = np.empty(n, dtype=np.int64)
     L = np.empty((n, n))
     y = np.empty(n)
     for _ in range(n + 1):
         ns = 0
         for i in range(n):
-            if SG[b, i] != 0.0:
+            if SG[i] != 0.0:
                 idx[ns] = i
                 ns += 1
         if ns == 0:
@@ -352,7 +365,7 @@ def _stick(b, Minv, A, FR, SG, fc) -> None:
         if worst < 0:  # every holding torque inside its band: hold
             for r in range(ns):
                 i = idx[r]
-                FR[b, i] = y[r]
+                FR[i] = y[r]
                 for p in range(n):
                     a[p] += Minv[min(p, i), max(p, i)] * y[r]
             for r in range(ns):
@@ -360,40 +373,35 @@ def _stick(b, Minv, A, FR, SG, fc) -> None:
             return
         i = idx[worst]  # release: it slides against its holding torque's direction of motion
         f = fc[i] if y[worst] > 0 else -fc[i]
-        SG[b, i] = 0.0
-        FR[b, i] = f
+        SG[i] = 0.0
+        FR[i] = f
         for p in range(n):
             a[p] += Minv[min(p, i), max(p, i)] * f
 
 
 @njit(cache=True)
-def _log_friction(m, k, FR, SG, visc, WB, rows, out) -> None:
-    """The friction torque at t_k (Coulomb or holding, plus viscous) into out[rows[b], k]."""
-    n = visc.shape[0]
-    for b in range(m):
-        for i in range(n):
-            out[rows[b], k, i] = FR[b, i] - visc[i] * WB[b, 0, n + i]
-
-
-@njit(cache=True)
-def _final_fric(WB, A, sixth_h, X, rows, k, amax, limit, SG, FR) -> int:
+def _final_fric(WB, A, sixth_h, X, rows, k, amax, limit, frl, klog) -> int:
     """The last RK4 stage (as ``_integrate._final``) with the friction events: stuck joints are
     put back to (q at the step's start, 0), a sliding joint whose velocity turned against its
-    direction of motion (−sign FR) stops at 0."""
+    direction of motion (−sign of its friction) stops at 0. With klog ≥ 0 the friction torque at
+    the step's start (friction − b ⊙ q̇) goes into frl[rows[b], klog]."""
     n = A.shape[1]
     beyond = 0
     for b in range(A.shape[0]):
         W, a, x_log = WB[b], A[b], X[rows[b], k]
+        FR, SG = W[_FR], W[_SG]
         top = 0.0
         nan = False
         for i in range(n):
             qi, vi = W[0, i], W[0, n + i]
-            if SG[b, i] != 0.0:
+            if klog >= 0:
+                frl[rows[b], klog, i] = FR[i] - W[_VISC, i] * vi
+            if SG[i] != 0.0:
                 qn, vn = qi, 0.0
             else:
                 qn = qi + sixth_h * (vi + 2.0 * (W[1, n + i] + W[2, n + i]) + W[3, n + i])
                 vn = vi + sixth_h * (W[0, 2 * n + i] + 2.0 * (W[1, 2 * n + i] + W[2, 2 * n + i]) + a[i])
-                if vn * FR[b, i] > 0.0:  # moved against its sliding direction s = −sign(FR)
+                if vn * FR[i] > 0.0:  # moved against its sliding direction s = −sign(FR)
                     vn = 0.0
             W[0, i], W[0, n + i] = qn, vn
             x_log[i], x_log[n + i] = qn, vn

@@ -111,24 +111,27 @@ class Sensor:
             N = batch_buffer(1, 1, n)
         mode = VELOCITY_MODES.index(self.velocity)
         alpha = 1.0 - math.exp(-2.0 * math.pi * self.filter_hz * dt) if mode == 2 else 1.0
-        prev = np.zeros((B, n))  # last measured position per log row [rad]
-        vf = np.zeros((B, n))  # last velocity estimate per log row [rad/s]
-        logs = {"q_meas": batch_buffer(B, T, n), "v_meas": batch_buffer(B, T, n)}
-        lq, lv = logs["q_meas"], logs["v_meas"]
-        kernel = entry_point(_measure, 0, 0, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv)
+        P = np.array([sigma, delta, float(mode), alpha, dt])  # one array: few kernel arguments
+        state = np.zeros((B, 2, n))  # per log row: last measured position [rad], last estimate [rad/s]
+        L = batch_buffer(B, T, 2 * n)  # logged [q_m | v̂] per run and sample
+        logs = {"q_meas": L[..., :n], "v_meas": L[..., n:]}
+        kernel = entry_point(_measure, 0, 0, q, v, buf, rows, N, P, state, L)
 
         def measure(k: int, m: int) -> None:
-            kernel(k, m, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv)
+            kernel(k, m, q, v, buf, rows, N, P, state, L)
 
         return Qm, Vm, measure, logs
 
 
 @njit(cache=True)
-def _measure(k, m, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, vf, lq, lv) -> None:
-    """The measurements of sample k for the m running rows (see the module docstring)."""
+def _measure(k, m, q, v, buf, rows, N, P, state, L) -> None:
+    """The measurements of sample k for the m running rows into buf[b] = [q_m | v̂] and
+    L[rows[b], k] (see the module docstring); P = [σ, Δ, velocity mode, α, dt]."""
     n = q.shape[1]
+    sigma, delta, mode, alpha, dt = P[0], P[1], int(P[2]), P[3], P[4]
     for b in range(m):
         r = rows[b]
+        prev, vf, log = state[r, 0], state[r, 1], L[r, k]
         for i in range(n):
             x = q[b, i]
             if sigma > 0.0:
@@ -138,12 +141,12 @@ def _measure(k, m, q, v, Qm, Vm, rows, N, sigma, delta, mode, alpha, dt, prev, v
             if mode == 0 or k == 0:
                 w = v[b, i]
             else:
-                w = (x - prev[r, i]) / dt
+                w = (x - prev[i]) / dt
                 if mode == 2:
-                    w = vf[r, i] + alpha * (w - vf[r, i])
-            prev[r, i] = x
-            vf[r, i] = w
-            Qm[b, i] = x
-            Vm[b, i] = w
-            lq[r, k, i] = x
-            lv[r, k, i] = w
+                    w = vf[i] + alpha * (w - vf[i])
+            prev[i] = x
+            vf[i] = w
+            buf[b, 0, i] = x
+            buf[b, 1, i] = w
+            log[i] = x
+            log[n + i] = w
