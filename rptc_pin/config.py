@@ -27,7 +27,8 @@ Keys (units in brackets; defaults after ``=``)::
                   velocity = "true" | "difference" | { filter = <Hz> }, seed = 0
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
-                  robot_params = { <robot> = {...} } (per-robot overrides of params)
+                  robot_params = { <robot> = {...} } (per-robot overrides of params),
+                  ideal = false (true: this run ignores [plant] effects and [sensor])
 """
 
 from __future__ import annotations
@@ -89,6 +90,7 @@ class RunSpec:
     q0_offset: float | tuple[float, ...] = 0.0
     robot: RobotSpec | None = None  # set when the config has `robots = [...]`
     robot_params: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    ideal: bool = False  # ignore [plant] effects and [sensor]: the rigid true plant, exact state
 
     def params_for(self, robot_name: str) -> dict[str, Any]:
         """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF stem)."""
@@ -104,6 +106,7 @@ class RunSpec:
             "v0": None if self.v0 is None else list(self.v0),
             "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
             "robot": None if self.robot is None else self.robot.name,
+            "ideal": self.ideal,
         }
 
 
@@ -125,6 +128,10 @@ class PlantSpec:
         delay_samples: ≥ 0 samples between a measurement and the torque computed from it.
         random_friction: p ∈ [0, 1): ``sweep --random-plants`` draws every joint's b and F_c
             per sample uniformly in [1 − p, 1 + p] times the values above.
+        robots: per-robot overrides of ``viscous``/``coulomb`` (``[plant.robots.<name>]``).
+
+    ``viscous``/``coulomb`` may also be a percentage string, ``"2%"``: that share of each
+    joint's URDF effort limit (per rad/s for ``viscous``).
     """
 
     engine: str = "pinocchio"
@@ -134,6 +141,7 @@ class PlantSpec:
     torque_rate_limit: float | None = None
     delay_samples: int = 0
     random_friction: float = 0.0
+    robots: Mapping[str, Mapping[str, JointValues]] = dataclasses.field(default_factory=dict)
 
     def friction(self, robot) -> tuple[Any, Any]:
         """(b, F_c) of ``robot``, each (n,) [N·m·s/rad], [N·m]."""
@@ -141,10 +149,16 @@ class PlantSpec:
 
         n = robot.n
         out = []
+        over = self.robots.get(robot.name, {})
         for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
-            x = getattr(self, key)
+            x = over.get(key, getattr(self, key))
             if x == "urdf":
                 out.append(np.array(urdf, dtype=float))
+            elif isinstance(x, str):  # "p%" of the effort limit
+                limit = np.asarray(robot.effort_limit, dtype=float)
+                if not np.all(np.isfinite(limit)):
+                    raise ConfigError(f"[plant] {key} = {x!r} needs effort limits, {robot.name}'s URDF lacks some")
+                out.append(float(x[:-1]) / 100.0 * limit)
             else:
                 arr = np.asarray(x, dtype=float).reshape(-1)
                 arr = np.full(n, arr[0]) if arr.size == 1 else arr
@@ -163,7 +177,7 @@ class PlantSpec:
         return PlantEffects(viscous=b, coulomb=fc, actuator_lag=self.actuator_lag, torque_rate_limit=rate)
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: _plain(v) for k, v in dataclasses.asdict(self).items()}
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -254,7 +268,7 @@ _TOP = {
 _MODEL = {"nominal_scale", "true_scale", "uncertainty", "seed"}
 _BOUNDS = {"samples", "seed", "margin", "uncertainty"}
 _ROBOT = {"name", "lock_joints", "gravity", "srdf"}
-_RUN = {"label", "controller", "params", "robot_params", "q0", "v0", "q0_offset", "robot"}
+_RUN = {"label", "controller", "params", "robot_params", "q0", "v0", "q0_offset", "robot", "ideal"}
 
 
 def _plain(x):
@@ -326,6 +340,24 @@ def _nonneg(x, key: str, *, integer: bool = False) -> float:
     return int(x) if integer else float(x)
 
 
+def _joint_values(v, key: str) -> JointValues:
+    """A friction value: a number ≥ 0, a list of them, "urdf" or a percentage "p%" (p ≥ 0)."""
+    unit = "[N·m·s/rad]" if key.endswith("viscous") else "[N·m]"
+    if v == "urdf":
+        return "urdf"
+    if isinstance(v, str):
+        try:
+            ok = v.endswith("%") and math.isfinite(float(v[:-1])) and float(v[:-1]) >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"{key} must be a number, a list, \"urdf\" or a percentage like \"2%\", got {v!r}")
+        return v
+    if isinstance(v, list):
+        return tuple(_nonneg(e, f"{key}[{i}]") for i, e in enumerate(v))
+    return _nonneg(v, f"{key} {unit}")
+
+
 def _plant_spec(x) -> PlantSpec:
     p = _table(x, "plant")
     _unknown("[plant]", p, {f.name for f in dataclasses.fields(PlantSpec)})
@@ -333,15 +365,13 @@ def _plant_spec(x) -> PlantSpec:
     engine = p.get("engine", d.engine)
     if engine != "pinocchio":
         raise ConfigError(f"[plant] engine must be \"pinocchio\", got {engine!r}")
-    friction = {}
-    for key in ("viscous", "coulomb"):
-        v = p.get(key, 0.0)
-        if v == "urdf":
-            friction[key] = "urdf"
-        elif isinstance(v, list):
-            friction[key] = tuple(_nonneg(e, f"[plant] {key}[{i}]") for i, e in enumerate(v))
-        else:
-            friction[key] = _nonneg(v, f"[plant] {key} [N·m{'·s/rad' if key == 'viscous' else ''}]")
+    friction: dict[str, Any] = {k: _joint_values(p.get(k, 0.0), f"[plant] {k}") for k in ("viscous", "coulomb")}
+    robots = _table(p.get("robots", {}), "plant.robots")
+    for name, over in robots.items():
+        over = _table(over, f"plant.robots.{name}")
+        _unknown(f"[plant.robots.{name}]", over, {"viscous", "coulomb"})
+        robots[name] = {k: _joint_values(v, f"[plant.robots.{name}] {k}") for k, v in over.items()}
+    friction["robots"] = robots
     rate = p.get("torque_rate_limit")
     if rate is not None:
         rate = _positive(rate, "[plant] torque_rate_limit [N·m/s]")
@@ -466,8 +496,11 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         off = r.get("q0_offset", 0.0)
         off = _vector(off, f"{where} q0_offset") if isinstance(off, list) else float(off)
         run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+        ideal = r.get("ideal", False)
+        if not isinstance(ideal, bool):
+            raise ConfigError(f"{where}: ideal must be true or false, got {ideal!r}")
         runs.append(RunSpec(label=label, controller=ctrl, params=params, q0=q0, v0=v0, q0_offset=off,
-                            robot=run_robot, robot_params=robot_params))
+                            robot=run_robot, robot_params=robot_params, ideal=ideal))
 
     cfg = Config(
         name=str(data.get("name", name)),
@@ -516,7 +549,7 @@ def _check_params(cfg: Config) -> None:
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
             for key in ("viscous", "coulomb"):
-                vec = getattr(cfg.plant, key)
+                vec = cfg.plant.robots.get(robot_key(spec), {}).get(key, getattr(cfg.plant, key))
                 if isinstance(vec, tuple) and len(vec) not in (1, n):
                     raise ConfigError(f"[plant] {key} needs 1 or {n} values for {spec.name}, got {len(vec)}")
             for key, vec in (("q0", run.q0), ("v0", run.v0)):

@@ -154,8 +154,8 @@ def run_one(
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
-    settings = simulation_settings(cfg, sc, duration)
-    plant = sc.plant()
+    settings = simulation_settings(cfg, sc, duration, run)
+    plant = PinocchioPlant(sc.pair.true) if run.ideal else sc.plant()
     if draw is not None:  # a random plant of a sweep sample (rptc_pin.plant_draw)
         plant = sc.plant(draw.model, draw.effects)
         settings["sensor_seed"] = draw.noise_seed
@@ -163,19 +163,23 @@ def run_one(
     return simulate(plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta, **settings)
 
 
-def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
+def simulation_settings(
+    cfg: Config, sc: Scenario, duration: float | None = None, run: RunSpec | None = None
+) -> dict[str, Any]:
     """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
     initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
-    disturbance, the effort limits, the sensor (and its noise seed) and the computation delay."""
+    disturbance, the effort limits, the sensor (and its noise seed) and the computation delay
+    (none for an ``ideal`` run)."""
+    ideal = run is not None and run.ideal
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
         "substeps": cfg.substeps,
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
-        "sensor": cfg.sensor.sensor(),
+        "sensor": None if ideal else cfg.sensor.sensor(),
         "sensor_seed": cfg.sensor.seed,
-        "delay_samples": cfg.plant.delay_samples,
+        "delay_samples": 0 if ideal else cfg.plant.delay_samples,
     }
 
 
@@ -222,8 +226,8 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        sc.plant(), controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
-        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+        PinocchioPlant(sc.pair.true) if run.ideal else sc.plant(), controllers, sc.trajectory, q0=Q0, v0=V0,
+        meta=metas, num_threads=num_threads, **simulation_settings(cfg, sc, duration, run),
     )  # fmt: skip
 
 

@@ -28,6 +28,9 @@ def _cfg(**tables):
         ({"plant": {"torque_rate_limit": 0}}, "torque_rate_limit [N·m/s] must be a number > 0"),
         ({"plant": {"delay_samples": 1.5}}, "delay_samples must be an integer ≥ 0"),
         ({"plant": {"random_friction": 1.0}}, "random_friction must be in [0, 1)"),
+        ({"plant": {"coulomb": "two"}}, "or a percentage like"),
+        ({"plant": {"robots": {"paper_2dof": {"coulomb": [1.0, 2.0, 3.0]}}}}, "coulomb needs 1 or 2 values"),
+        ({"plant": {"robots": {"paper_2dof": {"lag": 1.0}}}}, "unknown key(s) lag"),
         ({"sensor": {"encoder_counts": -4}}, "encoder_counts must be an integer ≥ 0"),
         ({"sensor": {"position_noise": -1e-3}}, "position_noise [rad] must be a number ≥ 0"),
         ({"sensor": {"velocity": "kalman"}}, "velocity must be"),
@@ -51,6 +54,11 @@ def test_effects_off_by_default_and_urdf_friction_on_request(panda_robot):
     b, fc = spec.friction(panda_robot)
     np.testing.assert_array_equal(b, panda_robot.model.damping)  # the URDF's <dynamics damping>
     np.testing.assert_array_equal(fc, np.full(7, 0.5))
+    plant = {"coulomb": "2%", "robots": {"panda": {"viscous": 0.1}}}
+    spec = config_from_dict({**BASE, "robot": "panda", "plant": plant}).plant
+    b, fc = spec.friction(panda_robot)
+    np.testing.assert_allclose(fc, 0.02 * panda_robot.effort_limit)
+    np.testing.assert_array_equal(b, np.full(7, 0.1))
 
 
 def test_a_random_plant_is_a_function_of_its_seed(paper_robot):
