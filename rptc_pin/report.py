@@ -215,6 +215,8 @@ def _robot_section(
             rms = run.get("rms_error_ss") or []
             cells = [_e(x) for x in rms] + ["—"] * (n - len(rms))
             out.append(f"| {_short_label(run, robot)} | " + " | ".join(cells) + " |")
+    if any("energy" in r for r in runs):
+        out += _ranking(robot, runs)
     if figures:
         out += ["", "Figures: " + ", ".join(f"[{Path(f).stem}]({f})" for f in figures), ""]
         pos = [f for f in figures if Path(f).stem.endswith("position_errors")]
@@ -236,6 +238,45 @@ def _robot_section(
             + ".",
         ]
     out.append("")
+    return out
+
+
+def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
+    """Runs ranked by steady-state error, with their ranks by settling time, energy and chattering
+    (:func:`rptc_pin.metrics.performance_metrics`; unavailable values rank last)."""
+
+    def key(x):
+        return x if _finite(x) else math.inf
+
+    crit = {
+        "e_ss": lambda r: key(_max(r.get("rms_error_ss"))),
+        "ts": lambda r: key((r.get("settling_time") or {}).get("0.01")),
+        "energy": lambda r: key(r.get("energy")),
+        "chatter": lambda r: key(_max(r.get("torque_tv_rate_ss"))),
+    }
+    rank = {c: {id(r): i + 1 for i, r in enumerate(sorted(runs, key=f))} for c, f in crit.items()}
+    out = [
+        "",
+        f"Ranking ({robot}), by max RMS e_ss; # = rank by that column (1 = best). IAE: Σ_i over the run;"
+        " energy ∫‖u‖² dt; chattering: max_i torque variation per second in the steady state and the"
+        f" share of torque power above {_g(runs[0].get('chatter_cutoff_hz'))} Hz:",
+        "",
+        "| run | max RMS e_ss [rad] | # | ts(1e-2) [s] | # | IAE [rad·s] | energy [N²m²s] | #"
+        " | TV/s [N·m/s] | HF share | # | saturated |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(runs, key=crit["e_ss"]):
+        i = id(r)
+        iae = r.get("iae")
+        sat = r.get("saturation_fraction")
+        cells = [
+            _short_label(r, robot), _e(_max(r.get("rms_error_ss"))), str(rank["e_ss"][i]),
+            _g((r.get("settling_time") or {}).get("0.01")), str(rank["ts"][i]),
+            _e(sum(iae)) if iae else "—", _e(r.get("energy")), str(rank["energy"][i]),
+            _e(_max(r.get("torque_tv_rate_ss"))), _g(_max(r.get("hf_power_share_ss")), 2), str(rank["chatter"][i]),
+            "—" if sat is None else f"{100 * sat:.1f} %",
+        ]
+        out.append("| " + " | ".join(cells) + " |")
     return out
 
 
