@@ -106,7 +106,7 @@ class RunSpec:
             "v0": None if self.v0 is None else list(self.v0),
             "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
             "robot": None if self.robot is None else self.robot.name,
-            "ideal": self.ideal,
+            "ideal": self.ideal or None,
         }
 
 
@@ -255,8 +255,9 @@ class Config:
             "disturbance": _plain(self.disturbance),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
-            "plant": self.plant.to_dict(),
-            "sensor": self.sensor.to_dict(),
+            # None when all default, so that digests of configs without them stay what they were
+            "plant": None if self.plant == PlantSpec() else self.plant.to_dict(),
+            "sensor": None if self.sensor == SensorSpec() else self.sensor.to_dict(),
             "runs": [r.to_dict() for r in self.runs],
         }
 

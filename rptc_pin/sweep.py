@@ -51,7 +51,7 @@ from . import __version__
 from .config import Config, RobotSpec, RunSpec, load_robot_spec
 from .errors import ConfigError, ResultError, SimulationError
 from .jsonutil import json_default
-from .metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics
+from .metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, performance_metrics
 from .runner import Scenario, build_scenario, run_one, write_json
 
 __all__ = [
@@ -152,6 +152,7 @@ class SweepTask(NamedTuple):
     v0: tuple[float, ...]  # (n,) [rad/s]
     key: str  # digest of what the scenario depends on: the worker's cache key
     scenario: Scenario | None = None
+    plant_seed: int | None = None  # --random-plants: the sample's plant is draw_plant(…, (plant_seed, index))
 
 
 def _scenario_key(cfg: Config, spec: RobotSpec) -> str:
@@ -162,6 +163,7 @@ def _scenario_key(cfg: Config, spec: RobotSpec) -> str:
         "trajectory": cfg.trajectory,
         "disturbance": cfg.disturbance,
         "saturation": cfg.saturation,
+        "plant": cfg.plant.to_dict(),
     }
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -194,6 +196,7 @@ def make_tasks(
     upper: np.ndarray,
     velocity_box: float | Sequence[float],
     scenario: Scenario | None = None,
+    random_plants: bool = False,
 ) -> list[SweepTask]:
     """The tasks of the given sample indices (initial states from :func:`sample_state`), each
     carrying ``scenario`` when given (``build_scenario(cfg, spec)``, see :class:`SweepTask`)."""
@@ -203,7 +206,8 @@ def make_tasks(
         q0, v0 = sample_state(seed, i, lower, upper, velocity_box)
         tasks.append(
             SweepTask(
-                cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario
+                cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario,
+                seed if random_plants else None,
             )
         )
     return tasks
@@ -257,6 +261,11 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
     each threshold (``chi_settling_time``, ``V_settling_time``; None = never).
     """
     cfg, sc, run = _task_run(task)
+    draw = None
+    if task.plant_seed is not None:  # its own true plant, friction and noise seed
+        from .plant_draw import draw_plant
+
+        draw = draw_plant(sc.robot, cfg.model, cfg.plant, (task.plant_seed, task.index))
     log = run_one(
         cfg,
         run,
@@ -265,8 +274,12 @@ def run_sample(task: SweepTask) -> dict[str, Any]:
         q0=np.array(task.q0),
         v0=np.array(task.v0),
         duration=cfg.duration,
+        draw=draw,
     )
-    return _record(task, sc, log)
+    rec = _record(task, sc, log)
+    if draw is not None:
+        rec["plant_draw"] = draw.describe()
+    return rec
 
 
 def run_chunk(tasks: Sequence[SweepTask]) -> list[dict[str, Any]]:
@@ -278,8 +291,8 @@ def run_chunk(tasks: Sequence[SweepTask]) -> list[dict[str, Any]]:
     :func:`run_sample` (only ``sim_wall_s`` differs: the batch's wall time divided by its size).
     """
     tasks = list(tasks)
-    if len(tasks) == 1:
-        return [run_sample(tasks[0])]
+    if len(tasks) == 1 or tasks[0].plant_seed is not None:  # one true plant per sample: run alone
+        return [run_sample(t) for t in tasks]
     from .runner import run_batch
 
     cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
@@ -320,6 +333,8 @@ def _record(task: SweepTask, sc: Scenario, log) -> dict[str, Any]:
         "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
     }
     rec.update({k: met[k] for k in _METRICS})
+    perf = performance_metrics(log, cfg.t_ss)
+    rec.update({k: perf[k] for k in ("iae", "energy", "torque_tv_rate_ss", "hf_power_share_ss")})
     chi = log.extras.get("chi")
     if chi is not None and len(chi):
         chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint
@@ -395,7 +410,7 @@ def _check_header(out_dir: Path, header: dict[str, Any]) -> None:
             old = json.loads(meta_path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ResultError(f"'{meta_path}' is not a sweep header: {exc}") from None
-        for key in ("format", "run", "robot", "seed", "duration", "velocity_box", "config_digest"):
+        for key in ("format", "run", "robot", "seed", "duration", "velocity_box", "config_digest", "random_plants"):
             if old.get(key) == header[key]:
                 continue
             if key == "config_digest":
@@ -880,8 +895,14 @@ def sweep(
     executor_name: str | None = None,
     echo: Callable[[str], None] | None = None,
     batch: int | None = None,
+    random_plants: bool = False,
 ) -> dict[str, Any]:
     """Run one run of ``cfg`` from ``samples`` random initial states; write and return sweep.json.
+
+    With ``random_plants`` every sample also runs against its own true plant
+    (:func:`rptc_pin.plant_draw.draw_plant` from (seed, index): inertias in the ``[model]``
+    uncertainty box, friction within ``[plant] random_friction``, its own sensor-noise seed),
+    recorded in its record's ``plant_draw``; such samples run one per task.
 
     Args:
         cfg: the validated config.
@@ -956,6 +977,7 @@ def sweep(
         "lower": lower.tolist(),
         "upper": upper.tolist(),
         "Tc": tc,
+        "random_plants": True if random_plants else None,
     }
     _check_header(out_dir, header)
     samples_path = out_dir / SAMPLES_FILE
@@ -973,6 +995,7 @@ def sweep(
         echo(f"rptc-pin: resuming {out_dir}: {resumed}/{samples} samples already done")
 
     size = batch if batch is not None else (DEFAULT_BATCH if has_batch_law(run.controller) else 1)
+    size = 1 if random_plants else size
     own_pool = None
     nproc = 1
     ready: list[cf.Future] = []
@@ -1007,7 +1030,8 @@ def sweep(
         raise
     pool_start_s = time.perf_counter() - t_start if ready else None
     tasks = make_tasks(
-        cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb, scenario=scenario
+        cfg, run, spec, todo, seed=seed, lower=lower, upper=upper, velocity_box=vb, scenario=scenario,
+        random_plants=random_plants,
     )
     chunks = _chunks(tasks, size)
     ex = executor if executor is not None else own_pool
@@ -1169,6 +1193,12 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
         "has a batched law, e.g. rptc, else 1; results do not depend on it)",
     )
+    sp.add_argument(
+        "--random-plants",
+        action="store_true",
+        help="each sample also draws its own true plant ([model] uncertainty box), friction "
+        "([plant] random_friction) and sensor-noise seed, recorded in its record",
+    )
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     return sp
 
@@ -1291,6 +1321,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             plots=not args.no_plots,
             executor_name=name,
             batch=args.batch,
+            random_plants=args.random_plants,
         )
     except KeyboardInterrupt:
         path = out / SAMPLES_FILE
