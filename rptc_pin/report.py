@@ -254,7 +254,8 @@ def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
         "energy": lambda r: key(r.get("energy")),
         "chatter": lambda r: key(_max(r.get("torque_tv_rate_ss"))),
     }
-    rank = {c: {id(r): i + 1 for i, r in enumerate(sorted(runs, key=f))} for c, f in crit.items()}
+    # competition ranking: equal values (e.g. two runs that never settle) share the better rank
+    rank = {c: {id(r): 1 + sum(f(o) < f(r) for o in runs) for r in runs} for c, f in crit.items()}
     out = [
         "",
         f"Ranking ({robot}), by max RMS e_ss; # = rank by that column (1 = best). IAE: Σ_i over the run;"
@@ -271,7 +272,7 @@ def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
         sat = r.get("saturation_fraction")
         cells = [
             _short_label(r, robot), _e(_max(r.get("rms_error_ss"))), str(rank["e_ss"][i]),
-            _g((r.get("settling_time") or {}).get("0.01")), str(rank["ts"][i]),
+            _t((r.get("settling_time") or {}).get("0.01"), None), str(rank["ts"][i]),
             _e(sum(iae)) if iae else "—", _e(r.get("energy")), str(rank["energy"][i]),
             _e(_max(r.get("torque_tv_rate_ss"))), _g(_max(r.get("hf_power_share_ss")), 2), str(rank["chatter"][i]),
             "—" if sat is None else f"{100 * sat:.1f} %",
