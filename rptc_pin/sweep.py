@@ -1194,6 +1194,9 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         "has a batched law, e.g. rptc, else 1; results do not depend on it)",
     )
     sp.add_argument(
+        "--robot", default=None, metavar="NAME", help="which robot of a multi-robot config (default the first)"
+    )
+    sp.add_argument(
         "--random-plants",
         action="store_true",
         help="each sample also draws its own true plant ([model] uncertainty box), friction "
@@ -1313,6 +1316,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             cfg,
             samples=args.samples,
             run_label=run.label,
+            robot=args.robot,
             executor=executor,
             workers=args.workers,
             seed=args.seed,
