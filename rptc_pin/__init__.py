@@ -19,6 +19,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "InertiaBounds": "bounds",
     "compute_bounds": "bounds",
+    "check_assumption": "bounds",
     "Config": "config",
     "config_from_dict": "config",
     "load_config": "config",
@@ -96,6 +97,7 @@ __all__ = [
     "Trajectory",
     "__version__",
     "bundled_robot_names",
+    "check_assumption",
     "compute_bounds",
     "compute_metrics",
     "config_from_dict",
@@ -131,7 +133,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
     from ._simulate import simulate
-    from .bounds import InertiaBounds, compute_bounds
+    from .bounds import InertiaBounds, check_assumption, compute_bounds
     from .config import Config, config_from_dict, load_config
     from .controllers import CONTROLLERS, Controller, ControllerContext, Reference, make_controller
     from .controllers.base import CompiledLaw, SampledReference, StateViews

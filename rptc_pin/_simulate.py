@@ -76,8 +76,10 @@ def simulate(
             non-ideal sensor adds extras ``q_meas``, ``v_meas``.
         sensor_seed: noise seed of the sensor, one for all states or B of them (state b of a
             batch measures what a single run with seed ``sensor_seed[b]`` measures).
-        delay_samples: samples between the measurement a torque is computed from and the
-            sample it is applied at (0: applied over the sample that follows the measurement).
+        delay_samples: samples d between the measurement a torque is computed from and the
+            sample it is commanded at (0: over the sample that follows the measurement). With
+            d > 0 the log's u_cmd[k] is the law's torque of sample k − d and the extra
+            ``u_law`` the law's own torque at every sample.
 
     Returns:
         For q0 (n,): the :class:`~rptc_pin.log.SimLog` (``meta["diverged"]`` tells whether it
@@ -117,10 +119,9 @@ def simulate(
     X[:, 0, :n], X[:, 0, n:] = Q0, V0
     UU = batch_buffer(B, T, 3 * n)  # [u_cmd | u | clipped (0/1)], (B, T, 3n)
     rows = np.arange(B, dtype=np.int64)  # log row of each running row
-    amax = np.zeros(B)
     run = plant.start(
-        Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance,
-        X=X, rows=rows, amax=amax, state_limit=STATE_LIMIT, num_threads=threads,
+        Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance, effort_limit=lim,
+        X=X, UU=UU, rows=rows, state_limit=STATE_LIMIT, num_threads=threads,
     )  # fmt: skip
     measure, io_extras = None, dict(run.extras)
     if sensor is None or sensor.ideal:  # the law reads the plant's own state buffers
@@ -137,10 +138,11 @@ def simulate(
         if len(ctrls) < B:
             ctrls = ctrls + [_copy(ctrls[0]) for _ in range(B - 1)]
         law = _python_law(ctrls, ref, state, log_internals)
-    res = integrate(
-        law, run, t=t, lim=lim, UU=UU, rows=rows, amax=amax, state_limit=STATE_LIMIT,
-        measure=measure, delay=int(delay_samples),
-    )  # fmt: skip
+    delay = None
+    if delay_samples:  # the law's own torques, the commands delayed
+        io_extras["u_law"] = batch_buffer(B, T, n)
+        delay = (int(delay_samples), io_extras["u_law"])
+    res = integrate(law, run, t=t, X=X, rows=rows, state_limit=STATE_LIMIT, measure=measure, delay=delay)
 
     common = {
         "dt": dt,

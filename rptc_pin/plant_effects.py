@@ -47,6 +47,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ._integrate import _hold
 from ._jit import entry_point
 
 __all__ = ["STICK_VELOCITY", "PlantEffects"]
@@ -123,15 +124,16 @@ class PlantEffects:
 
 def make_effects_run(base_cls, model, effects: PlantEffects, *args):
     """A :class:`~rptc_pin._integrate.PlantRun` of ``model`` with ``effects`` (``base_cls`` is
-    the effect-free RK4 run it extends; ``args`` are its constructor's)."""
+    the effect-free RK4 run it extends, whose hold, buffers and compaction it keeps; ``args`` are
+    its constructor's)."""
 
     class _EffectsRun(base_cls):
         def __init__(self) -> None:
             super().__init__(model, *args)
             _setup(self, effects)
 
-        def stepper(self, m: int) -> Callable[[int], int]:
-            return _stepper(self, m)
+        def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+            return _stepper(self, m, command)
 
     return _EffectsRun()
 
@@ -163,29 +165,31 @@ def _setup(run, effects: PlantEffects) -> None:
     T = run.X.shape[1]
     run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
     run.minv_data = model.createData()
-    A = run.ddq if B == 1 else run.A
+    run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.fx = (
-        entry_point(_actuate, 0, 0, run.torque, run.ACT, run.rows, run.P, W, run.Dz, 0, run.extras["tau_applied"]),
+        entry_point(_hold, 0, 0, run.applied, run.lim, run.UU, run.rows, run.applied),
+        entry_point(_actuate, 0, 0, run.applied, run.ACT, run.rows, run.P, W, run.Dz, 0, run.extras["tau_applied"]),
         entry_point(_fric_begin, 0, W, 1.0, 0),
-        entry_point(_stage_next, W, A, 0, 0.5, 0),
-        entry_point(_stick, 0, np.zeros((n, n)), A, W),
-        entry_point(_final_fric, W, A, 1.0, run.X, run.rows, 0, run.amax, 1.0, run.extras["tau_friction"], 0),
+        entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
+        entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
+        entry_point(_final_fric, W, run.A1, 1.0, run.X, run.rows, 0, 1.0, run.extras["tau_friction"], 0),
     )
 
 
-def _stepper(run, m: int) -> Callable[[int], int]:
-    """``advance(k)`` of an effects run (see the module docstring), for the m running rows."""
-    n, h, W, U = run.n, run.h, run.WB, run.torque
+def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
+    """``advance(k)`` of an effects run (see the module docstring), for the m running rows: the
+    zero-order hold of ``command`` (check, clip, log), the actuator, then RK4 with friction."""
+    n, h, W, Ua = run.n, run.h, run.WB, run.applied
     half_h, sixth_h = 0.5 * h, h / 6.0
-    actuate, begin, stage, stick, final = run.fx
-    X, rows, amax, limit, ACT, P, Dz = run.X, run.rows, run.amax, run.limit, run.ACT, run.P, run.Dz
+    hold, actuate, begin, stage, stick, final = run.fx
+    X, UU, lim, rows, limit, ACT, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.ACT, run.P, run.Dz
     stride = 2 * run.substeps
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
     if run.B == 1:
-        aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.ddq
+        aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.A1
         qv = [(W[0, j, :n], W[0, j, n : 2 * n]) for j in range(4)]
         ts = W[0, _TS, :n]
     else:
@@ -199,8 +203,8 @@ def _stepper(run, m: int) -> Callable[[int], int]:
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
     def advance(k: int) -> int:
-        actuate(m, k, U, ACT, rows, P, W, Dz, stride * k, app)
-        beyond = 0
+        bad = hold(k, m, command, lim, UU, rows, Ua)
+        actuate(m, k, Ua, ACT, rows, P, W, Dz, stride * k, app)
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
@@ -215,8 +219,8 @@ def _stepper(run, m: int) -> Callable[[int], int]:
             aba(p1, p2, q2, v2, ts, out)
             stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            beyond = final(W, A, sixth_h, X, rows, k + 1, amax, limit, frl, k if first else -1)
-        return beyond
+            bad += final(W, A, sixth_h, X, rows, k + 1, limit, frl, k if first else -1)
+        return bad
 
     return advance
 
@@ -380,18 +384,18 @@ def _stick(b, Minv, A, W) -> None:
 
 
 @njit(cache=True)
-def _final_fric(WB, A, sixth_h, X, rows, k, amax, limit, frl, klog) -> int:
+def _final_fric(WB, A, sixth_h, X, rows, k, limit, frl, klog) -> int:
     """The last RK4 stage (as ``_integrate._final``) with the friction events: stuck joints are
     put back to (q at the step's start, 0), a sliding joint whose velocity turned against its
     direction of motion (−sign of its friction) stops at 0. With klog ≥ 0 the friction torque at
-    the step's start (friction − b ⊙ q̇) goes into frl[rows[b], klog]."""
+    the step's start (friction − b ⊙ q̇) goes into frl[rows[b], klog]. Returns how many rows are
+    beyond ``limit`` or NaN."""
     n = A.shape[1]
     beyond = 0
     for b in range(A.shape[0]):
         W, a, x_log = WB[b], A[b], X[rows[b], k]
         FR, SG = W[_FR], W[_SG]
-        top = 0.0
-        nan = False
+        out = False
         for i in range(n):
             qi, vi = W[0, i], W[0, n + i]
             if klog >= 0:
@@ -405,12 +409,8 @@ def _final_fric(WB, A, sixth_h, X, rows, k, amax, limit, frl, klog) -> int:
                     vn = 0.0
             W[0, i], W[0, n + i] = qn, vn
             x_log[i], x_log[n + i] = qn, vn
-            for x in (abs(qn), abs(vn)):
-                if x != x:
-                    nan = True
-                elif x > top:
-                    top = x
-        amax[b] = math.nan if nan else top
-        if not amax[b] <= limit:
+            if not (abs(qn) <= limit and abs(vn) <= limit):  # catches NaN too
+                out = True
+        if out:
             beyond += 1
     return beyond

@@ -143,7 +143,9 @@ def test_delay_equals_the_torque_sequence_shifted(paper_robot, d):
     ctx = ControllerContext(nominal=model)
     pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
     a = simulate(model, pd, PaperExp(), q0=[0.2, -0.1], duration=0.5, delay_samples=d)
-    shifted = np.vstack([np.repeat(a.u_cmd[:1], d, axis=0), a.u_cmd[:-d]])
+    law = a.extras["u_law"]  # the law's torque at every sample
+    shifted = np.vstack([np.repeat(law[:1], d, axis=0), law[:-d]])
+    np.testing.assert_array_equal(a.u_cmd, shifted)
     np.testing.assert_array_equal(a.u, shifted)
     b = simulate(model, Replay(ctx, shifted), PaperExp(), q0=[0.2, -0.1], duration=0.5)
     np.testing.assert_array_equal(a.q, b.q)
@@ -209,7 +211,8 @@ def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controlle
     from rptc_pin.model_pair import make_model_pair
 
     pair = make_model_pair(paper_robot, nominal_scale=0.9)
-    ctx = ControllerContext(nominal=pair.nominal, bounds=compute_bounds(pair, samples=2000, seed=0))
+    bounds = compute_bounds(pair.nominal, lower=paper_robot.lower, upper=paper_robot.upper, samples=2000, seed=0)
+    ctx = ControllerContext(nominal=pair.nominal, bounds=bounds)
     params = {} if controller == "rptc_acc" else {"kp": 80.0, "kd": 12.0}
     plant = PinocchioPlant(pair.true, PlantEffects(**EVERYTHING))
     sensor = Sensor(encoder_counts=2**14, position_noise=1e-5, velocity="filter", filter_hz=80.0)
