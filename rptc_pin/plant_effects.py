@@ -47,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from ._integrate import _hold
+from ._integrate import _hold1
 from ._jit import entry_point
 
 __all__ = ["STICK_VELOCITY", "PlantEffects"]
@@ -168,8 +168,8 @@ def _setup(run, effects: PlantEffects) -> None:
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.fx = (
-        entry_point(_hold, 0, 0, run.applied, run.lim, run.UU, run.rows, run.applied),
-        entry_point(_actuate, 0, 0, run.applied, run.ACT, run.rows, run.P, W, run.Dz, 0, run.extras["tau_applied"]),
+        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, run.applied, run.ACT, run.P, W,
+                    run.Dz, run.extras["tau_applied"]),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
@@ -182,9 +182,8 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     zero-order hold of ``command`` (check, clip, log), the actuator, then RK4 with friction."""
     n, h, W, Ua = run.n, run.h, run.WB, run.applied
     half_h, sixth_h = 0.5 * h, h / 6.0
-    hold, actuate, begin, stage, stick, final = run.fx
+    hold_actuate, begin, stage, stick, final = run.fx
     X, UU, lim, rows, limit, ACT, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.ACT, run.P, run.Dz
-    stride = 2 * run.substeps
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
@@ -203,8 +202,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
     def advance(k: int) -> int:
-        bad = hold(k, m, command, lim, UU, rows, Ua)
-        actuate(m, k, Ua, ACT, rows, P, W, Dz, stride * k, app)
+        bad = hold_actuate(k, m, command, lim, UU, rows, Ua, ACT, P, W, Dz, app)
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
@@ -252,20 +250,25 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
 
 
 @njit(cache=True)
-def _actuate(m, k, U, ACT, rows, P, W, D, i0, app) -> None:
-    """The applied torque (+ the external torque D, if any) of the m running rows at the stage
-    times P[2:] of sample k into W[b, _TAU + j]; the actuator state of log row rows[b] moves to
-    the sample's end; its value at t_k is logged in app[rows[b], k]. At k = 0 the actuator
-    starts on the command."""
+def _hold_actuate(k, m, U, lim, UU, rows, Ua, ACT, P, W, D, app) -> int:
+    """The zero-order hold of the m commands U (``_integrate._hold1``: check, clip, log into
+    UU[rows[b], k], held torque Ua[b]), then the actuator: the applied torque (+ the external
+    torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j], the actuator
+    state of log row rows[b] moved to the sample's end, its value at t_k logged in
+    app[rows[b], k]. At k = 0 the actuator starts on the held command. Returns how many
+    commands are not finite."""
     n = U.shape[1]
     lag, rate = P[0], P[1]
     J = P.shape[0] - 2
     dt = P[P.shape[0] - 1]
     has_d = D.shape[0] > 0
+    i0 = (J - 1) * k  # the first stage-time row of sample k in D
+    bad = 0
     for b in range(m):
         r = rows[b]
+        bad += _hold1(k, 1, U[b], lim, UU[r], 0, Ua[b])
         for i in range(n):
-            c = U[b, i]
+            c = Ua[b, i]
             if k == 0:
                 ACT[r, i] = c
             a0 = ACT[r, i]
@@ -276,6 +279,7 @@ def _actuate(m, k, U, ACT, rows, P, W, D, i0, app) -> None:
                     x += D[i0 + j, i]
                 W[b, _TAU + j, i] = x
             ACT[r, i] = _actuator_at(a0, c, dt, lag, rate)
+    return bad
 
 
 @njit(cache=True)
