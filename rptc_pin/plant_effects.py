@@ -197,7 +197,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         qv = [(W[:m, j, :n].T, W[:m, j, n : 2 * n].T) for j in range(4)]
         ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-    Q0, SG = W[:, 0, :n], W[:, _SG, :n]
+    Q0, one = W[:, 0, :n], run.B == 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and whether it logs
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
@@ -206,9 +206,12 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
-                for i in range(m):
-                    if SG[i].any():
-                        stick(i, minverse(model, mdata, Q0[i]), A, W)
+                if one:
+                    stick(0, minverse(model, mdata, Q0[0]), A, W)
+                else:
+                    for i in range(m):
+                        if W[i, _SG, n]:  # the row's flag: some joint of it is a candidate
+                            stick(i, minverse(model, mdata, Q0[i]), A, W)
             else:
                 aba(p1, p2, q0, v0, ts, out)
             stage(W, A, 0, half_h, tb)
@@ -286,7 +289,8 @@ def _hold_actuate(k, m, U, lim, UU, rows, Ua, ACT, P, W, D, app) -> int:
 def _fric_begin(m, W, eps, jt) -> int:
     """Start of an RK4 step: joints with F_c > 0 and |q̇| < eps become stuck candidates (q̇ := 0,
     stuck, friction 0 for now); sliding joints get −F_c·sign(q̇). The stage-0 torque
-    W[b, jt] + friction − b ⊙ q̇ into the stage-torque row. Returns how many rows have a candidate."""
+    W[b, jt] + friction − b ⊙ q̇ into the stage-torque row; W[b, _SG, n] = 1 when row b has a
+    candidate. Returns how many rows have one."""
     n = W.shape[2] // 3
     rows_c = 0
     for b in range(m):
@@ -304,6 +308,7 @@ def _fric_begin(m, W, eps, jt) -> int:
                 Wb[_SG, i] = 0.0
                 Wb[_FR, i] = -fc if v > 0 else (fc if v < 0 else 0.0)
             Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * Wb[0, n + i]
+        Wb[_SG, n] = 1.0 if any_c else 0.0  # the row's flag (a spare column of the row)
         if any_c:
             rows_c += 1
     return rows_c
