@@ -71,3 +71,14 @@ def test_a_random_plant_is_a_function_of_its_seed(paper_robot):
         assert np.all(np.abs(d.true_factors - 1) <= 0.2)
         assert np.all(np.abs(d.coulomb / [2.0, 1.0] - 1) <= 0.3)
     np.testing.assert_allclose(a.model.inertias[1].mass, paper_robot.model.inertias[1].mass * a.true_factors[0])
+
+
+def test_a_bad_plant_key_is_one_line_and_exit_2_from_the_cli(tmp_path, capsys):
+    from rptc_pin.cli import main
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('robot = "paper_2dof"\n[plant]\ncoulomb = [1.0, -0.5]\n[[runs]]\ncontroller = "ctc"\n')
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rptc-pin: error:") and "coulomb[1]" in err[0]
+    assert not (tmp_path / "out").exists()
