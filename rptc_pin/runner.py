@@ -18,14 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from ._integrate import PinocchioPlant
+from ._integrate import PinocchioPlant, Plant
 from ._simulate import simulate
 from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import Disturbance, make_disturbance
-from .errors import ResultError, SimulationError
+from .errors import ConfigError, ResultError, SimulationError
 from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics, performance_metrics
@@ -58,6 +59,8 @@ class Scenario:
             controller.
         trajectory, disturbance: the reference and d(t).
         effort_limit: (n,) [N·m] the simulator clips at, or None.
+        plant: the true plant of another engine (``[plant] engine``: a
+            :class:`~rptc_pin.mujoco_plant.MujocoPlant` of ``pair.true``), or None for Pinocchio's.
     """
 
     robot: Robot
@@ -67,12 +70,28 @@ class Scenario:
     trajectory: Trajectory
     disturbance: Disturbance
     effort_limit: np.ndarray | None
-    effects: Any = None  # PlantEffects of the true plant (friction, actuator), or None
+    plant: Plant | None = None
+    effects: Any = None  # PlantEffects of the Pinocchio true plant (friction, actuator), or None
 
-    def plant(self, model: Any = None, effects: Any = None) -> PinocchioPlant:
-        """The true plant the simulator integrates: ``pair.true`` (or ``model``, e.g. a random
-        plant's draw) with the scenario's effects (or ``effects``)."""
-        return PinocchioPlant(self.pair.true if model is None else model, self.effects if effects is None else effects)
+    @property
+    def true_plant(self) -> pin.Model | Plant:
+        """What the simulator integrates: ``plant``, or the Pinocchio true model ``pair.true``
+        (with the scenario's effects, if any)."""
+        if self.plant is not None:
+            return self.plant
+        return self.pair.true if self.effects is None else PinocchioPlant(self.pair.true, self.effects)
+
+    def plant_for(self, run: RunSpec, draw: Any = None) -> pin.Model | Plant:
+        """The true plant of ``run``: :attr:`true_plant`; an ``ideal`` run's without the effects;
+        a random plant's ``draw`` (:class:`~rptc_pin.plant_draw.PlantDraw`) replaces the model
+        and the effects."""
+        if draw is not None:
+            if self.plant is not None:
+                raise ConfigError("sweep --random-plants needs [plant] engine = \"pinocchio\"")
+            return PinocchioPlant(draw.model, draw.effects)
+        if run.ideal:
+            return self.plant if self.plant is not None else self.pair.true
+        return self.true_plant
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -85,6 +104,14 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     assumption = check_assumption(bounds, pair.true)
     trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
     disturbance = make_disturbance(cfg.disturbance.to_dict())
+    plant = None
+    effects = _active(cfg.plant.effects(robot))
+    if cfg.plant.engine == "mujoco" and effects is not None:
+        raise ConfigError("[plant] friction, actuator_lag and torque_rate_limit need engine = \"pinocchio\" (for now)")
+    if cfg.plant.engine == "mujoco":  # the same true model, integrated by MuJoCo (docs/engines.md)
+        from .mujoco_plant import build_mujoco_plant
+
+        plant = build_mujoco_plant(robot, pair.true)
     return Scenario(
         robot=robot,
         pair=pair,
@@ -93,7 +120,8 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         trajectory=trajectory,
         disturbance=disturbance,
         effort_limit=effort_limit_for(cfg, robot),
-        effects=_active(cfg.plant.effects(robot)),
+        plant=plant,
+        effects=effects,
     )
 
 
@@ -154,12 +182,10 @@ def run_one(
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
     settings = simulation_settings(cfg, sc, duration, run)
-    plant = PinocchioPlant(sc.pair.true) if run.ideal else sc.plant()
     if draw is not None:  # a random plant of a sweep sample (rptc_pin.plant_draw)
-        plant = PinocchioPlant(draw.model, draw.effects)
         settings["sensor_seed"] = draw.noise_seed
         meta["plant_draw"] = draw.describe()
-    return simulate(plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta, **settings)
+    return simulate(sc.plant_for(run, draw), controller, sc.trajectory, q0=q0, v0=v0, meta=meta, **settings)
 
 
 def simulation_settings(
@@ -225,8 +251,8 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        PinocchioPlant(sc.pair.true) if run.ideal else sc.plant(), controllers, sc.trajectory, q0=Q0, v0=V0,
-        meta=metas, num_threads=num_threads, **simulation_settings(cfg, sc, duration, run),
+        sc.plant_for(run), controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration, run),
     )  # fmt: skip
 
 

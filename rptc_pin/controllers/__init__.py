@@ -19,6 +19,7 @@ from .pd_gravity import PDGravity
 from .plugin import is_plugin_spec, load_plugin
 from .prsc import PRSC
 from .psmc import PSMC
+from .pttc import PTTC
 from .rptc import RPTC
 from .rptc_acc import RPTCAcc
 
@@ -38,6 +39,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     RPTCAcc.name: RPTCAcc,
     PSMC.name: PSMC,
     PRSC.name: PRSC,
+    PTTC.name: PTTC,
     FTSMC.name: FTSMC,
     ComputedTorque.name: ComputedTorque,
     PDGravity.name: PDGravity,
