@@ -9,7 +9,7 @@ their ratio (median over repetitions). The floor is what no Python simulator can
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step), called back to back on preallocated arrays. Then the batched throughput
 (``rptc_pin.runner.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
-the throughput of a real Panda sweep (``rptc_pin.sweep.sweep``, its own ``traj_steps_per_s``),
+the throughput of a real Panda sweep (``rptc_pin.sweep``, its own ``traj_steps_per_s``),
 the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
 
 The machine may be shared: each number is a median over repetitions, the floor is re-measured
@@ -34,11 +34,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rptc_pin._simulate import default_threads  # noqa: E402
+from rptc_pin._sweep.plan import DEFAULT_BATCH  # noqa: E402
 from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
 from rptc_pin.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
-from rptc_pin.sweep import DEFAULT_BATCH  # noqa: E402
 
 TABLE1 = {
     "lam": [5.0, 5.0],
@@ -282,8 +282,8 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
     sweep, start to end."""
     import tempfile
 
+    from rptc_pin import sweep
     from rptc_pin.runner import default_config
-    from rptc_pin.sweep import sweep
 
     cfg = default_config("panda")
     _, sc = scenario("panda", 1.0)

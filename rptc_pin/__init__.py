@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 
 # name -> submodule: imported when first used (PEP 562), so that ``import rptc_pin.cli`` (the
 # console script) is light and a Ctrl-C while the heavy modules load (numba, Pinocchio) reaches
-# the CLI's handler instead of printing a traceback. (``sweep`` joins when the sweep package lands.)
+# the CLI's handler instead of printing a traceback.
 _EXPORTS = {
     "InertiaBounds": "bounds",
     "compute_bounds": "bounds",
@@ -63,6 +63,7 @@ _EXPORTS = {
     "Sinusoid": "trajectories",
     "Trajectory": "trajectories",
     "make_trajectory": "trajectories",
+    "sweep": "_sweep.sweep",
 }
 
 __all__ = [
@@ -113,6 +114,7 @@ __all__ = [
     "run_one",
     "scale_model",
     "simulate",
+    "sweep",
 ]
 
 
@@ -133,6 +135,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
     from ._simulate import simulate
+    from ._sweep.sweep import sweep
     from .bounds import InertiaBounds, check_assumption, compute_bounds
     from .config import Config, config_from_dict, load_config
     from .controllers import CONTROLLERS, Controller, ControllerContext, Reference, make_controller

@@ -11,7 +11,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 
-from .errors import RptcError, RptcWarning
+from .errors import ConfigError, RptcError, RptcWarning
 
 __all__ = ["main"]
 
@@ -164,10 +164,23 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
-def _resolve_config(target: str, duration: float | None):
+def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
+    with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
+    cfg = _resolve_target(target, duration)
+    if args is None:
+        return cfg
+    from .overrides import parse_lock_list, with_locks, with_params
+
+    cfg = with_locks(cfg, parse_lock_list(getattr(args, "lock", None)), auto=not getattr(args, "no_auto_lock", False))
+    return with_params(cfg, getattr(args, "set", None) or ())
+
+
+def _resolve_target(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
+    from .budget import check_run_size
     from .config import bundled_config_dir, load_config
     from .runner import default_config
 
@@ -177,19 +190,36 @@ def _resolve_config(target: str, duration: float | None):
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
         cfg = load_config(bundled) if bundled.exists() else default_config(target)
-    return cfg.with_duration(duration) if duration is not None else cfg
+    cfg = cfg.with_duration(duration) if duration is not None else cfg
+    # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
+    check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
+                   disturbance=cfg.disturbance.kind != "none")  # fmt: skip
+    return cfg
 
 
 def _peak(v) -> str:
     return "n/a" if not v else f"{max(v):.3g}"
 
 
+def _limits(r: dict) -> str:
+    """Limit violations of a run in a few characters: samples outside the position / velocity limits."""
+    lim = r.get("limits")
+    if not lim:
+        return "n/a"
+    q, v = (lim.get(k) or {} for k in ("position", "velocity"))
+    if not q.get("count") and not v.get("count"):
+        return "inside"
+    return f"q{q.get('count', 0)}/v{v.get('count', 0)}"
+
+
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout."""
+    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.metrics.run_verdict`'s."""
+    from .metrics import run_verdict
+
     rows = result["runs"]
     hdr = (
         f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
-        f"{'max|u|':>10}{'sat':>8}  status"
+        f"{'max|u|':>10}{'sat':>8}{'limits':>11}  status"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -197,18 +227,17 @@ def print_summary(result: dict) -> None:
         ts = r["settling_time"]
         f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
         g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
+        verdict = run_verdict(r)
+        status = verdict["status"]
         if r["diverged"]:
             status = f"diverged t={r['t_fail']:.3g}s"
-        elif ts["0.01"] is None:
-            status = "not settled"
-        else:
-            status = "ok"
         print(
             f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
             f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>7.1f}%  {status}"
+            f"{100 * r['saturation_fraction']:>7.1f}%{_limits(r):>11}  {status}"
         )
-    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m")
+    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m;")
+    print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
 
 
 def _with_strict_inertia(cfg):
@@ -239,24 +268,25 @@ def _check_meshes(cfg, args: argparse.Namespace) -> None:
 
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .outdir import locked
+    from .report import write_report
     from .runner import prepare_out_dir, run_config
 
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     if args.strict_inertia:
         cfg = _with_strict_inertia(cfg)
     if args.html:
         _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
-    print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
-    result = run_config(cfg, out, plots=not args.no_plots)
-    from .report import write_report
+    with locked(out):  # one writer: a second run into the same folder fails at once
+        print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
+        result = run_config(cfg, out, plots=not args.no_plots)
+        write_report(result, out)
+        if args.html:
+            from .playback import export_html
 
-    write_report(result, out)
-    if args.html:
-        from .playback import export_html
-
-        path = export_html(out, **_mesh_kwargs(args))
-        print(f"rptc-pin: playback written to {path}", file=sys.stderr)
+            path = export_html(out, **_mesh_kwargs(args))
+            print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
     print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
           + ("" if args.no_plots else ", figures *.png") + ")")
@@ -281,10 +311,129 @@ def _cmd_export_html(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- sweep
+
+
+def _count(text: str) -> int:
+    """An integer option that may be written as ``1e9`` (its value must be integral)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not x.is_integer():
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
+    return int(x)
+
+
+def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``rptc-pin sweep`` to an argparse sub-parser collection; returns the sub-parser."""
+    from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX
+
+    sp = subparsers.add_parser(
+        "sweep", help="run one run of a config from N random initial states (process pool or Dask)"
+    )
+    sp.add_argument("target", metavar="CONFIG_OR_ROBOT",
+                    help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)")
+    sp.add_argument("--samples", type=_count, required=True, metavar="N", help="number of initial states")
+    sp.add_argument("--run", default=None, metavar="LABEL", help="which run of the config (default the first)")
+    sp.add_argument("--workers", type=_count, default=None, metavar="W",
+                    help="processes of the local pool (default: all CPUs; 1 = serial in this process)")
+    sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run on an existing Dask cluster, e.g. tcp://host:8786 (pip install rptc-pin[dask])")
+    sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
+    sp.add_argument("--seed", type=_count, default=0, metavar="S", help="seed of the initial states (default 0)")
+    sp.add_argument("--out", default=None, metavar="DIR",
+                    help="result directory (default results/<config>-sweep-<run>/); rerun to resume")
+    sp.add_argument("--velocity-box", type=float, default=DEFAULT_VELOCITY_BOX, metavar="V",
+                    help=f"v0 uniform in [-V, V] rad/s (default {DEFAULT_VELOCITY_BOX:g}; 0 = at rest)")
+    sp.add_argument("--batch", type=_count, default=None, metavar="B",
+                    help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
+                    "has a batched law, e.g. rptc, else 1; results do not depend on it)")
+    sp.add_argument("--q-box", type=float, default=None, metavar="B",
+                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
+    sp.add_argument("--robot", default=None, metavar="NAME",
+                    help="which robot of a multi-robot config (default the first)")
+    sp.add_argument("--random-plants", action="store_true",
+                    help="each sample also draws its own true plant ([model] uncertainty box), friction "
+                    "([plant] random_friction) and sensor-noise seed, recorded in its record")
+    sp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_override_options(sp)  # --lock, --no-auto-lock, --set
+    return sp
+
+
+@_command("sweep")
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``rptc-pin sweep``: resolve the config as ``run`` does, sweep, print the verdict."""
+    from pathlib import Path
+
+    from ._sweep import store
+    from ._sweep.executors import dask_executor
+    from ._sweep.plan import pick_run
+    from ._sweep.summary import verdict_lines
+    from ._sweep.sweep import sweep
+    from .budget import check_samples
+
+    if args.samples < 1:
+        raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
+    check_samples(args.samples)
+    cfg = _resolve_config(args.target, args.duration, args)
+    run = pick_run(cfg, args.run)
+    out = Path(args.out) if args.out is not None else Path("results") / f"{cfg.name}-sweep-{run.label}"
+    client = executor = name = None
+    if args.scheduler:
+        if args.workers is not None:
+            print("rptc-pin: note: --workers is ignored with --scheduler (the cluster has its own)", file=sys.stderr)
+        client, executor = dask_executor(args.scheduler, quiet=True)
+        name = f"dask {args.scheduler}"
+    try:
+        result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor, workers=args.workers,
+                       seed=args.seed, out_dir=out, velocity_box=args.velocity_box, q_box=args.q_box,
+                       plots=not args.no_plots,
+                       executor_name=name, batch=args.batch, robot=args.robot,
+                       random_plants=args.random_plants)  # fmt: skip
+    except KeyboardInterrupt as exc:
+        path = out / store.SAMPLES_FILE
+        print(f"rptc-pin: {_interruption(exc)}; {store.count_records(path)} finished sample(s) are kept in "
+              f"'{path}': run the same command again to resume", file=sys.stderr)  # fmt: skip
+        return _exit_code(exc)
+    finally:
+        if client is not None:
+            client.close()
+    print("\n".join(verdict_lines(result)))
+    print(f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
+          + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}") + ")")
+    return 0
+
+
 def _lock_arg(args: argparse.Namespace):
-    if getattr(args, "lock", None) is None:
-        return None
-    return tuple(x for x in args.lock.split(",") if x)
+    """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
+    from .overrides import lock_joints, parse_lock_list
+
+    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
+
+
+def add_override_options(sp: argparse.ArgumentParser) -> None:
+    """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.overrides`)."""
+    sp.add_argument("--lock", default=None, metavar="J1,J2",
+                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
+    sp.add_argument("--set", action="append", default=None, metavar="LABEL.KEY=VALUE",
+                    help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
+
+
+@_command("init")
+def _cmd_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .starter import write_starter
+
+    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    print(path)
+    return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -296,7 +445,9 @@ def _parser() -> argparse.ArgumentParser:
 
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
-        sp.add_argument("--lock", default=None, metavar="J1,J2", help="joints to lock at 0 ('' locks none)")
+        sp.add_argument("--lock", default=None, metavar="J1,J2",
+                        help="joints to lock at 0, in addition to the automatic (gripper) locks")
+        sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
         strict_inertia_arg(sp)
 
     def mesh_args(sp):
@@ -339,6 +490,12 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
     strict_inertia_arg(sp)
     mesh_args(sp)
+    add_override_options(sp)
+
+    sp = sub.add_parser("init", help="write a commented starter config (TOML) for a robot")
+    sp.add_argument("robot", help="bundled name or URDF path")
+    sp.add_argument("--out", default=None, metavar="FILE",
+                    help="the file to write (default ./<robot>.toml; never overwritten)")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -356,10 +513,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
     mesh_args(sp)
 
-    from .sweep import add_sweep_parser, cmd_sweep
-
     add_sweep_parser(sub)
-    _COMMANDS["sweep"] = cmd_sweep
     return p
 
 
@@ -371,11 +525,62 @@ def _show_warning(message, category, filename, lineno, file=None, line=None, _de
         _default(message, category, filename, lineno, file, line)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread like Ctrl-C's KeyboardInterrupt, so that every
+    command stops the same way: what completed is kept, workers and servers are stopped, one
+    line is printed, and the exit code is 128 + the signal number (143, 129; Ctrl-C: 130)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame) -> None:
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # one is enough: the clean-up must not be cut short
+        signal.signal(sig, signal.SIG_IGN)
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP raise :class:`Terminated` (where they have their default action);
+    returns the previous handlers, which ``main`` puts back when it returns."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is signal.SIG_DFL:
+            old[sig] = signal.signal(sig, _on_signal)
+    return old
+
+
+def _interruption(exc: BaseException) -> str:
+    """How a command was stopped, in words: "interrupted" (Ctrl-C) or "terminated by SIGTERM"."""
+    if isinstance(exc, Terminated):
+        import signal
+
+        return f"terminated by {signal.Signals(exc.signum).name}"
+    return "interrupted"
+
+
+def _exit_code(exc: BaseException) -> int:
+    return 128 + exc.signum if isinstance(exc, Terminated) else 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``rptc-pin`` console script."""
+    """Entry point of the ``rptc-pin`` console script.
+
+    Exit codes: 0 success, 1 ``run --strict`` with a diverged run, 2 an error (one line on
+    stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
+    """
     warnings.showwarning = _show_warning
+    previous = _install_signal_handlers()
     try:
-        # inside the handlers: building the parser imports the heavy modules (a Ctrl-C there too)
+        # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)
         args = _parser().parse_args(argv)
         import matplotlib
 
@@ -384,11 +589,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RptcError as exc:
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("rptc-pin: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"rptc-pin: {_interruption(exc)}", file=sys.stderr)
+        return _exit_code(exc)
     except BrokenPipeError:
         return 0
+    finally:
+        import signal
+
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,8 +10,6 @@ Everything a run writes goes into one result directory; ``metrics.json`` is rewr
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -27,12 +25,12 @@ from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spe
 from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import Disturbance, make_disturbance
 from .errors import ConfigError, ResultError, SimulationError
-from .jsonutil import json_default
 from .log import SimLog
 from .metrics import compute_metrics, performance_metrics
 from .model_pair import ModelPair, make_model_pair
+from .outdir import check_writable, is_empty, locked, write_json
 from .robot import Robot
-from .trajectories import Trajectory, make_trajectory
+from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -61,6 +59,7 @@ class Scenario:
         effort_limit: (n,) [N·m] the simulator clips at, or None.
         plant: the true plant of another engine (``[plant] engine``: a
             :class:`~rptc_pin.mujoco_plant.MujocoPlant` of ``pair.true``), or None for Pinocchio's.
+        trajectory_fit: how the trajectory was fitted into the limits (``effort_fraction``), or None.
     """
 
     robot: Robot
@@ -72,6 +71,7 @@ class Scenario:
     effort_limit: np.ndarray | None
     plant: Plant | None = None
     effects: Any = None  # PlantEffects of the Pinocchio true plant (friction, actuator), or None
+    trajectory_fit: LimitFit | None = None  # how the trajectory was fitted into the limits, if asked
 
     @property
     def true_plant(self) -> pin.Model | Plant:
@@ -102,7 +102,7 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     pair = make_model_pair(robot, **cfg.model.kwargs())
     bounds = compute_bounds(pair.nominal, lower=robot.lower, upper=robot.upper, **cfg.bounds.kwargs())
     assumption = check_assumption(bounds, pair.true)
-    trajectory = make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+    trajectory, fit = _fitted_trajectory(cfg, robot, pair)
     disturbance = make_disturbance(cfg.disturbance.to_dict())
     plant = None
     effects = _active(cfg.plant.effects(robot))
@@ -122,12 +122,29 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         effort_limit=effort_limit_for(cfg, robot),
         plant=plant,
         effects=effects,
+        trajectory_fit=fit,
     )
 
 
 def _active(effects):
     """The effects if any is on, else None (the effect-free plant)."""
     return effects if effects.active else None
+
+
+def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
+    """The config's trajectory; with ``effort_fraction`` (a sinusoid only) fitted into that
+    fraction of the effort and velocity limits on the nominal model (:func:`fit_to_limits`)."""
+    spec = cfg.trajectory.to_dict()
+    fraction = spec.pop("effort_fraction", None)
+    trajectory = make_trajectory(spec, robot.lower, robot.upper)
+    if fraction is None:
+        return trajectory, None
+    if not isinstance(trajectory, Sinusoid):
+        raise ConfigError(f"trajectory: effort_fraction applies to kind 'sinusoid' only, not '{trajectory.kind}'")
+    return fit_to_limits(
+        trajectory, pair.nominal, robot.lower, robot.upper, robot.effort_limit, robot.velocity_limit,
+        fraction=fraction, duration=cfg.duration, margin=float(spec.get("margin", 0.05)),
+    )  # fmt: skip
 
 
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -145,7 +162,11 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
     """The run's controller on the scenario's nominal model, and the log meta describing it
     (robot, controller name, the plug-in spec it was imported from, parameters used, and the
     bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
-    ctx = ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
+    # the limits the simulator applies (None: saturation off), which rptc_acc's scaling respects
+    ctx = ControllerContext(
+        nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.effort_limit,
+        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float),
+    )  # fmt: skip
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
@@ -155,7 +176,11 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
+        "joint_names": list(sc.robot.joint_names),
+        "limits": joint_limits(sc.robot),
     }
+    if sc.trajectory_fit is not None:
+        meta["trajectory_fit"] = sc.trajectory_fit.to_dict()
     for attr in _REPORTED:
         if hasattr(controller, attr):
             meta[attr] = float(getattr(controller, attr))
@@ -205,6 +230,26 @@ def simulation_settings(
         "sensor": None if ideal else cfg.sensor.sensor(),
         "sensor_seed": cfg.sensor.seed,
         "delay_samples": 0 if ideal else cfg.plant.delay_samples,
+    }
+
+
+def joint_limits(robot: Robot) -> dict[str, list[float | None]]:
+    """The limits a run is checked against (:func:`rptc_pin.metrics.limit_violations`): ``lower``,
+    ``upper`` [rad or m] from the URDF (None for a continuous joint or one without a range: the
+    one-turn sampling range is no limit) and ``velocity`` [rad/s or m/s] (None where none)."""
+    has_range = (
+        ~np.asarray(robot.continuous, dtype=bool)
+        & np.isclose(robot.model.lowerPositionLimit, robot.lower)
+        & np.isclose(robot.model.upperPositionLimit, robot.upper)
+    )
+
+    def vec(x: np.ndarray, keep: np.ndarray) -> list[float | None]:
+        return [float(v) if k and np.isfinite(v) else None for v, k in zip(x, keep, strict=True)]
+
+    return {
+        "lower": vec(robot.lower, has_range),
+        "upper": vec(robot.upper, has_range),
+        "velocity": vec(robot.velocity_limit, np.ones(robot.n, dtype=bool)),
     }
 
 
@@ -266,32 +311,26 @@ def _bundled() -> set[str]:
     return set(BUNDLED_ROBOTS)
 
 
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (temp file + rename), so a crash never leaves half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=json_default) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:
     """The result directory: ``--out`` as given, or ``results/<name>/`` (never silently overwritten).
 
     An explicit ``out`` that already holds results needs ``force``; the default location gets
-    a numbered suffix (``results/<name>-2/``) instead of overwriting.
+    a numbered suffix (``results/<name>-2/``) instead of overwriting. The folder is created and
+    checked for writability here, before any work (ResultError otherwise).
     """
     if out is not None:
         path = Path(out)
-        if path.exists() and any(path.iterdir()) and not force:
+        if path.exists() and not path.is_dir():
+            raise ResultError(f"--out '{path}' is a file, not a folder")
+        if not is_empty(path) and not force:
             raise ResultError(f"'{path}' already holds results; choose another --out or pass --force")
-        path.mkdir(parents=True, exist_ok=True)
-        return path
+        return check_writable(path)
     path = root / name
     k = 2
-    while path.exists() and any(path.iterdir()):
+    while path.exists() and not (path.is_dir() and is_empty(path)):
         path = root / f"{name}-{k}"
         k += 1
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return check_writable(path)
 
 
 def run_config(
@@ -304,11 +343,14 @@ def run_config(
     """Run every run of ``cfg``; write logs, ``metrics.json`` and figures into ``out_dir``.
 
     Returns the ``metrics.json`` content. Runs that diverge are flagged and saved; the other
-    runs still run.
+    runs still run. ``out_dir`` is locked meanwhile (:func:`rptc_pin.outdir.locked`): another
+    process that wants to write there gets a one-line ResultError.
     """
-    echo = echo or (lambda s: print(s, file=sys.stderr))
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    with locked(out_dir):
+        return _run_all(cfg, Path(out_dir), plots=plots, echo=echo or (lambda s: print(s, file=sys.stderr)))
+
+
+def _run_all(cfg: Config, out_dir: Path, *, plots: bool, echo: Callable[[str], None]) -> dict[str, Any]:
     multi = len(cfg.robots) > 1 or any(r.robot is not None for r in cfg.runs)
     scenarios: dict[RobotSpec, Scenario] = {}
     result: dict[str, Any] = {"config": cfg.to_dict(), "bounds": {}, "model_pair": {}, "runs": []}
@@ -324,6 +366,9 @@ def run_config(
             sc = scenarios[spec] = build_scenario(cfg, spec)
             result["bounds"][sc.robot.name] = {**sc.bounds.to_dict(), **sc.assumption.to_dict()}
             result["model_pair"][sc.robot.name] = sc.pair.describe()
+            notice = sc.trajectory_fit.notice(sc.robot.joint_names) if sc.trajectory_fit else None
+            if notice:
+                echo(f"[{spec.name}] note: {notice}")
         sc = scenarios[spec]
         label = f"{sc.robot.name}-{run.label}" if multi else run.label
         log = run_one(cfg, run, sc, label=label)
@@ -331,7 +376,7 @@ def run_config(
         met = compute_metrics(log, cfg.t_ss)
         met.update(performance_metrics(log, cfg.t_ss))
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in _REPORTED:
+        for attr in (*_REPORTED, "trajectory_fit"):
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)
@@ -339,6 +384,7 @@ def run_config(
         logs_by_robot.setdefault(sc.robot.name, []).append(log)
         status = f"DIVERGED at t = {log.meta['t_fail']:.4g} s: {log.meta['reason']}" if log.diverged else (
             f"settled(1e-2) {_s(met['settling_time']['0.01'])}, rms e_ss max {_maxs(met['rms_error_ss'])} rad"
+            f" — {met['verdict']['status']}"
         )
         echo(f"[{i + 1}/{len(jobs)}] {label}: {status}  ({log.meta['sim_wall_s']:.2f} s)")
 
@@ -347,7 +393,8 @@ def run_config(
             prefix = f"{robot_name}_" if len(logs_by_robot) > 1 else ""
             from .plots import save_figures
 
-            save_figures(logs, out_dir, t_ss=cfg.t_ss, prefix=prefix)
+            title = robot_name if cfg.name == robot_name else f"{cfg.name} ({robot_name})"
+            save_figures(logs, out_dir, t_ss=cfg.t_ss, prefix=prefix, title=title)
     return result
 
 
@@ -359,30 +406,62 @@ def _maxs(x) -> str:
     return "n/a" if x is None else f"{max(x):.2e}"
 
 
-def default_config(robot: str, *, duration: float = 10.0) -> Config:
-    """The "point at a URDF and run" config: the faithful RPTC (automatic bounds), the
-    acceleration-level RPTC of docs/any-arm.md (automatic σ, ā0, ā1) and computed torque, on a
-    sinusoid inside the limits, ±20 % per-link inertia perturbation, saturation at the URDF
-    effort limits."""
+#: The default run's trajectory budget: its nominal feed-forward torque and its velocity stay
+#: within this fraction of each joint's effort and velocity limits (:func:`fit_to_limits`).
+DEFAULT_EFFORT_FRACTION = 0.5
+
+#: The default run's runs, in order: the practical RPTC first (what ``sweep ROBOT`` judges; a
+#: steep surface, λ = 200, for light servo wrists, whose approach speed is capped at half the
+#: velocity limits so that far initial states stay sane), the paper's law as printed beside
+#: it, then the two references with gains from the nominal model (CTC: three poles at −10 rad/s
+#: with integral action; PD+g: ω = 20 rad/s, ζ = 1 per unit of each joint's smallest effective
+#: nominal inertia).
+DEFAULT_RUNS = (
+    {
+        "label": "rptc_acc",
+        "controller": "rptc_acc",
+        "q0_offset": 0.1,
+        "params": {"lam": 200.0, "surface_speed": "auto"},
+    },
+    {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
+    {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
+    {
+        "label": "pd_gravity",
+        "controller": "pd_gravity",
+        "q0_offset": 0.1,
+        "params": {"kp": 400.0, "kd": 40.0, "per_inertia": True},
+    },
+)
+
+
+def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None) -> Config:
+    """The "point at a URDF and run" config.
+
+    Runs (:data:`DEFAULT_RUNS`): ``rptc_acc``, the acceleration-level RPTC of docs/any-arm.md
+    (automatic σ, c, ā0, ā1); ``rptc_paper``, the faithful RPTC of the paper (automatic bounds);
+    computed torque with integral action and PD + gravity with inertia-scaled gains as
+    references. Scenario: a sinusoid inside the joint limits fitted into
+    :data:`DEFAULT_EFFORT_FRACTION` of the effort and velocity limits on the nominal model,
+    ±20 % per-link inertia perturbation of the true plant, saturation at the URDF effort limits.
+    ``lock_joints`` (None: the loader's automatic locks) is passed to the robot loader.
+    """
     from .config import config_from_dict
 
     name = Path(robot).stem if robot.endswith(".urdf") else robot
     if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
         robot = str(Path(robot).resolve())
+    robot_entry: Any = robot if lock_joints is None else {"name": robot, "lock_joints": list(lock_joints)}
     data = {
         "name": name,
-        "description": f"default run of {robot}: RPTC (faithful and acceleration-level) vs computed torque",
-        "robot": robot,
+        "description": f"default run of {name}: practical RPTC (rptc_acc), the paper's RPTC, CTC and PD+g references",
+        "robot": robot_entry,
         "duration": duration,
         "t_ss": min(3.0, 0.3 * duration),
         "model": {"uncertainty": 0.2, "seed": 0},
-        "trajectory": {"kind": "sinusoid"},
+        # margin 0.15 rad: q0 = q_d(0) + 0.1 rad stays inside the joint limits
+        "trajectory": {"kind": "sinusoid", "effort_fraction": DEFAULT_EFFORT_FRACTION, "margin": 0.15},
         "disturbance": {"kind": "none"},
         "saturation": "auto",
-        "runs": [
-            {"label": "rptc", "controller": "rptc", "q0_offset": 0.1},
-            {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},
-            {"label": "ctc", "controller": "ctc", "q0_offset": 0.1},
-        ],
+        "runs": [dict(r) for r in DEFAULT_RUNS],
     }
     return config_from_dict(data, name=name, source=f"default for {robot}")

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rptc_pin import sweep
 from rptc_pin.config import config_from_dict, load_config
 from rptc_pin.errors import ConfigError
 from rptc_pin.runner import build_scenario, run_config, run_one
-from rptc_pin.sweep import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "my_controller.toml"

@@ -171,8 +171,8 @@ def test_bad_parameters_name_the_condition(paper_robot, params, condition):
 @pytest.mark.slow
 def test_paper_arm_sweep_settles_by_tc(tmp_path):
     """N = 50 initial states of the config's box: every one below 1e-3 rad by Tc, none diverged."""
+    from rptc_pin import sweep
     from rptc_pin.config import load_config
-    from rptc_pin.sweep import sweep
 
     cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof.toml")
     res = sweep(
@@ -187,9 +187,9 @@ def test_paper_arm_sweep_settles_by_tc(tmp_path):
 
 def test_sweep_q_box_draws_initial_errors_around_the_reference(tmp_path):
     """``q_box``: q0 inside q_d(0) ± b ∩ joint limits; a rerun with another box is refused."""
+    from rptc_pin import sweep
     from rptc_pin.config import load_config
     from rptc_pin.errors import ResultError
-    from rptc_pin.sweep import sweep
 
     cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof.toml")
     kw = dict(samples=6, duration=0.01, velocity_box=0.1, workers=1, progress=False, plots=False)

@@ -6,11 +6,12 @@ import json
 
 import numpy as np
 
+from rptc_pin._sweep.store import SAMPLES_FILE
+from rptc_pin._sweep.sweep import sweep
 from rptc_pin.config import config_from_dict
 from rptc_pin.plant_draw import draw_plant
 from rptc_pin.robot import load_robot
 from rptc_pin.runner import build_scenario, run_one
-from rptc_pin.sweep import SAMPLES_FILE, sweep
 
 CFG = {
     "robot": "paper_2dof", "duration": 0.3, "t_ss": 0.1,
@@ -53,5 +54,5 @@ def test_random_plant_sweep_records_reproducible_draws_and_resumes(tmp_path):
 
     from rptc_pin.errors import ResultError
 
-    with pytest.raises(ResultError, match="random_plants"):
+    with pytest.raises(ResultError, match="random_plants|fingerprint"):
         sweep(cfg, samples=4, out_dir=out, workers=1, seed=4, progress=False, plots=False)

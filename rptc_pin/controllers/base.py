@@ -155,6 +155,7 @@ class ControllerContext:
             uncertainty box it covers), or None; it holds nothing about the true plant.
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
+        velocity_limit: (n,) [rad/s] of the URDF, ``inf`` where none, or None (for information).
 
     Raises:
         TypeError: a field of another type (the context is what a plug-in controller sees).
@@ -163,6 +164,7 @@ class ControllerContext:
     nominal: pin.Model
     bounds: InertiaBounds | None = None
     effort_limit: np.ndarray | None = None
+    velocity_limit: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.nominal, pin.Model):
@@ -171,6 +173,8 @@ class ControllerContext:
             raise TypeError(f"ControllerContext.bounds must be InertiaBounds or None, got {type(self.bounds).__name__}")
         if self.effort_limit is not None and not isinstance(self.effort_limit, np.ndarray):
             raise TypeError("ControllerContext.effort_limit must be an (n,) numpy array or None")
+        if self.velocity_limit is not None and not isinstance(self.velocity_limit, np.ndarray):
+            raise TypeError("ControllerContext.velocity_limit must be an (n,) numpy array or None")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

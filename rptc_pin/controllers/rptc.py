@@ -311,8 +311,8 @@ def load_batch_kernel():
     """The compiled entry point of the batched kernel (:func:`_step_batch`), compiled or loaded
     from numba's cache now, for the arguments :meth:`RPTC.compiled_law` passes: states as strided
     (m, n) views (any strides: typed as such, which C-ordered arrays also satisfy) and logs as
-    ``batch_buffer`` lays them out. Sweep workers call it when they start, so that their first
-    chunk does not pay it."""
+    ``batch_buffer`` lays them out. Sweep workers call it when they start (:func:`rptc_pin.sweep`), so that their
+    first chunk does not pay it."""
     L = batch_buffer(2, 2, 2)  # a strided (B, T, m) buffer (T = 1 or B = 1 would be C-ordered)
     Q = np.zeros((2, 2, 1))[:, 0]  # a strided (m, n) view
     M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
