@@ -221,9 +221,7 @@ class PinocchioPlant(Plant):
         args = (q0, v0, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads)
         if self.effects is None:
             return _RK4Run(self.model, *args)
-        from .plant_effects import make_effects_run
-
-        return make_effects_run(_RK4Run, self.model, self.effects, *args)
+        return self.effects.make_run(_RK4Run, self.model, *args)  # the RK4 run with friction and actuator
 
 
 class _RK4Run(PlantRun):

@@ -111,6 +111,12 @@ class PlantEffects:
             out.append(np.ascontiguousarray(x))
         return out[0], out[1]
 
+    def make_run(self, base_cls, model, *args):
+        """The :class:`~rptc_pin._integrate.PlantRun` of ``model`` with these effects: ``base_cls``
+        (the effect-free RK4 run) extended, ``args`` its constructor's (what
+        :meth:`~rptc_pin._integrate.PinocchioPlant.start` calls)."""
+        return make_effects_run(base_cls, model, self, *args)
+
     def describe(self) -> dict[str, Any]:
         """JSON-friendly record (the log's ``meta["plant"]["effects"]``)."""
         return {
