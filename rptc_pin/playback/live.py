@@ -3,7 +3,8 @@
 :func:`play` starts a meshcat server on 127.0.0.1 (or connects to a running one) and streams
 the logged motion to it in real time (or ``speed`` times faster), decimated to ``fps`` frames
 per second. With the environment variable ``RPTC_HEADLESS=1`` nothing opens a browser or waits
-for one.
+for one. In a Jupyter kernel it hands the playback to :mod:`.jupyter` (the viewer in the cell,
+the motion in the background) and returns at once.
 """
 
 from __future__ import annotations
@@ -18,17 +19,21 @@ import time
 import webbrowser
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import meshcat
 import numpy as np
 import zmq
 
 from ..errors import ConfigError, RptcError
-from .scene import Scene, build_scene, group_runs, load_runs, one_line
+from .scene import build_scene, group_runs, load_runs, one_line
+from .stream import _SERVER_TIMEOUT, _stream
+
+if TYPE_CHECKING:
+    from .jupyter import LivePlayback
 
 __all__ = ["play"]
 
-_SERVER_TIMEOUT = 20.0  # [s] to start or reach a meshcat server
 
 # --------------------------------------------------------------------------- live playback
 
@@ -158,32 +163,6 @@ def _headless() -> bool:
     return os.environ.get("RPTC_HEADLESS", "").strip().lower() not in ("", "0", "false", "no")
 
 
-def _stream(scene: Scene, speed: float, fps: float, loop: bool) -> int:
-    """Show the motion in real time × speed; returns the number of frames shown.
-
-    Frame k is due at wall time k / fps after the start and shows log time k·speed / fps;
-    frames that are already late are skipped, so the motion keeps its real pace.
-    """
-    duration = max(run.duration for g in scene.groups for run in g.runs)  # [s]
-    period = 1.0 / fps  # [s] wall time between frames
-    shown = 0
-    while True:
-        start = time.perf_counter()
-        k = 0
-        while True:
-            tau = min(k * period * speed, duration)  # [s] log time
-            for g in scene.groups:
-                for run in g.runs:
-                    scene.visualizers[run.label].display(run.q_at(tau))
-            shown += 1
-            if tau >= duration:
-                break
-            k = max(k + 1, int((time.perf_counter() - start) / period) + 1)
-            time.sleep(max(0.0, start + k * period - time.perf_counter()))
-        if not loop:
-            return shown
-
-
 def play(
     result_dir: str | Path,
     runs: Sequence[str] | None = None,
@@ -196,7 +175,7 @@ def play(
     keep_alive: bool | None = None,
     package_dirs: Sequence[str | Path] = (),
     allow_outside_meshes: bool = False,
-) -> str:
+) -> str | LivePlayback:
     """Play the runs of a result directory in a meshcat viewer, live.
 
     Starts a meshcat server on 127.0.0.1 (or connects to the one at ``zmq_url``), prints its
@@ -209,6 +188,12 @@ def play(
     Ctrl-C (see ``keep_alive``); with ``zmq_url`` (your own server, whose page you have open)
     the motion starts at once. With ``RPTC_HEADLESS=1`` it never opens, waits for or blocks on
     anything: it plays once (``loop`` is ignored) and stops the server it started.
+
+    In a Jupyter kernel (unless ``RPTC_HEADLESS=1``) it never blocks the cell: it shows the
+    viewer in the cell's output and returns a :class:`~.jupyter.LivePlayback` at once, which
+    plays the motion in the background as soon as the viewer has connected and offers
+    ``replay()``, ``stop()`` and ``wait()``; the server stays up until ``stop()`` or the end
+    of the kernel (``keep_alive=False``: until the end of the motion).
 
     Args:
         result_dir: a result directory (``metrics.json`` and ``<label>.npz`` per run).
@@ -225,7 +210,8 @@ def play(
         allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
-        The viewer's URL.
+        The viewer's URL; in a Jupyter kernel, the :class:`~.jupyter.LivePlayback` (its
+        ``url`` is the viewer's URL).
 
     Raises:
         ResultError: the directory, its metrics.json or a log is missing, or a run label is
@@ -242,6 +228,7 @@ def play(
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
     groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
+    from .jupyter import LivePlayback, in_jupyter_kernel  # here: jupyter.py imports this module
 
     server = None
     vis = None
@@ -265,6 +252,15 @@ def play(
                 how = "solid robot" if i == 0 else "ghost"
                 mark = f", {run.note}" if run.note else ""
                 print(f"  {run.label}: {g.robot.name}, {how}{mark}, trace #{run.color:06x}", flush=True)
+        if not headless and in_jupyter_kernel():
+            if open_browser:
+                webbrowser.open(url, new=2)
+            handle = LivePlayback(scene, vis, server, speed=speed, fps=fps, loop=loop,
+                                  keep_alive=keep_alive is not False)
+            handle.show()
+            server = vis = None  # the handle owns them now: not closed below
+            handle.replay()  # starts the background thread
+            return handle
         if not headless and server is not None:
             if open_browser:
                 webbrowser.open(url, new=2)
