@@ -49,7 +49,8 @@ import math
 import os
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -96,11 +97,14 @@ class PlantRun(ABC):
         q, v: (B, n) views of the current states [rad], [rad/s]; rows 0 … m−1 are the running
             states. Laws read them (:class:`~rptc_pin.controllers.base.StateViews`).
         d: the external torque at the sample times, (steps + 1, n) [N·m], for the log.
+        extras: signals of the plant worth logging, name → (B, T, m) array filled at
+            ``[rows[i], k]`` (e.g. the applied and the friction torque); none by default.
     """
 
     q: np.ndarray
     v: np.ndarray
     d: np.ndarray
+    extras: Mapping[str, np.ndarray] = MappingProxyType({})
 
     @abstractmethod
     def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
@@ -201,19 +205,27 @@ class PinocchioPlant(Plant):
 
     Args:
         model: the TRUE model (only the simulator sees it).
+        effects: joint friction and actuator dynamics of the true plant
+            (:class:`~rptc_pin.plant_effects.PlantEffects`), or None. An inactive set (all
+            off) runs the effect-free stepper, unchanged to the bit.
     """
 
-    def __init__(self, model: pin.Model) -> None:
+    def __init__(self, model: pin.Model, effects: Any = None) -> None:
         self.model = model
         self.n = model.nv
+        self.effects = effects if effects is not None and effects.active else None
 
     def describe(self) -> dict[str, Any]:
-        return {"engine": "pinocchio", "integrator": "rk4"}
+        out: dict[str, Any] = {"engine": "pinocchio", "integrator": "rk4"}
+        if self.effects is not None:
+            out["effects"] = self.effects.describe()
+        return out
 
     def start(self, q0, v0, *, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads):
-        return _RK4Run(
-            self.model, q0, v0, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads
-        )
+        args = (q0, v0, dt, substeps, steps, disturbance, effort_limit, X, UU, rows, state_limit, num_threads)
+        if self.effects is None:
+            return _RK4Run(self.model, *args)
+        return self.effects.make_run(_RK4Run, self.model, *args)  # the RK4 run with friction and actuator
 
 
 class _RK4Run(PlantRun):
@@ -359,8 +371,19 @@ def integrate(
     X: np.ndarray,
     rows: np.ndarray,
     state_limit: float = STATE_LIMIT,
+    measure: Callable[[int, int], Any] | None = None,
+    delay: tuple[int, np.ndarray] | None = None,
 ) -> LoopResult:
     """Step ``law`` and the plant ``run`` together over the samples ``t`` (see the module docstring).
+
+    The loop side between plant and law, chosen once per run (the effect-free loop is the same
+    code with neither): ``measure(k, m)`` fills the buffers the law reads (the sensors,
+    :mod:`rptc_pin.sensors`) from the plant's true state before the law's step; ``delay`` =
+    (d, L): d samples between the measurement a torque is computed from and the sample it is
+    commanded at. The plant is then given, at sample k, the law's torque of sample k − d (of
+    sample 0 before that: the loop ran on its first command), so the log's u_cmd is the delayed
+    command; the law's own torque at every sample goes into L ((B, T, n), the extra ``u_law``).
+    A non-finite torque of the law is passed on at once (the run stops where the law failed).
 
     Args:
         law: the law bound to the reference and to ``run``'s state views.
@@ -375,6 +398,26 @@ def integrate(
     B = rows.shape[0]
     res = LoopResult(B)
     U, step, failure = law.torque, law.step, law.failure
+    law_torque = U
+    if measure is not None:
+        law_step = step
+
+        def step(k: int, m: int) -> int:
+            measure(k, m)
+            return law_step(k, m)
+
+    if delay is not None:  # a ring of the law's last d + 1 torques per log row
+        d, L = delay
+        ring = np.zeros((B, int(d) + 1, U.shape[1]))
+        U = np.zeros_like(law_torque)  # the delayed commands the plant holds
+        shift = entry_point(_delay, 0, 0, law_torque, rows, ring, U, L)
+        delayed_step = step
+
+        def step(k: int, m: int) -> int:
+            failed = delayed_step(k, m)
+            shift(k, m, law_torque, rows, ring, U, L)
+            return failed
+
     m = B
     advance = run.stepper(m, U)
 
@@ -383,6 +426,8 @@ def integrate(
         keep = np.setdiff1d(np.arange(m), np.asarray(dead, dtype=np.int64))
         rows[: len(keep)] = rows[keep]
         U[: len(keep)] = U[keep]  # the commands of this sample, not yet held
+        if law_torque is not U:
+            law_torque[: len(keep)] = law_torque[keep]
         run.compact(keep)
         return len(keep)
 
@@ -514,6 +559,31 @@ def _hold(k, m, U, lim, UU, rows, applied) -> int:
 #: The zero-order hold of m commands, a compiled kernel any plant may call:
 #: ``hold(k, m, U, lim, UU, rows, applied) -> number not finite`` (see :func:`_hold`).
 hold = _hold
+
+
+@njit(cache=True)
+def _delay(k, m, U, rows, ring, out, L) -> None:
+    """The delay line of d = ring.shape[1] − 1 samples for the m running rows: the law's torque
+    U[b] of sample k is logged in L[rows[b], k] and pushed into the ring of log row rows[b]
+    (filled with it at k = 0); out[b] = its torque of sample k − d, or U[b] itself when that is
+    not finite (the run then stops at k)."""
+    n = U.shape[1]
+    slots = ring.shape[1]
+    w, old = k % slots, (k + 1) % slots  # the slots of samples k and k − d
+    for b in range(m):
+        r = rows[b]
+        finite = True
+        for i in range(n):
+            x = U[b, i]
+            L[r, k, i] = x
+            if not math.isfinite(x):
+                finite = False
+            if k == 0:
+                for j in range(slots):
+                    ring[r, j, i] = x
+            ring[r, w, i] = x
+        for i in range(n):
+            out[b, i] = ring[r, old, i] if finite else U[b, i]
 
 
 @njit(cache=True)

@@ -371,6 +371,11 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                     "has a batched law, e.g. rptc, else 1; results do not depend on it)")
     sp.add_argument("--q-box", type=float, default=None, metavar="B",
                     help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
+    sp.add_argument("--robot", default=None, metavar="NAME",
+                    help="which robot of a multi-robot config (default the first)")
+    sp.add_argument("--random-plants", action="store_true",
+                    help="each sample also draws its own true plant ([model] uncertainty box), friction "
+                    "([plant] random_friction) and sensor-noise seed, recorded in its record")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     add_override_options(sp)  # --lock, --no-auto-lock, --set
     return sp
@@ -411,7 +416,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 result = sweep(cfg, samples=args.samples, run_label=run.label, executor=executor,
                                workers=args.workers, seed=args.seed, out_dir=out, velocity_box=args.velocity_box,
                                q_box=args.q_box, plots=not args.no_plots, executor_name=name,
-                               batch=args.batch)  # fmt: skip
+                               batch=args.batch, robot=args.robot, random_plants=args.random_plants)  # fmt: skip
             except KeyboardInterrupt as exc:
                 path = out / store.SAMPLES_FILE
                 print(f"rptc-pin: {_interruption(exc)}; {store.count_records(path)} finished sample(s) are kept in "

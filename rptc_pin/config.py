@@ -22,12 +22,18 @@ Keys (units in brackets; the defaults are the specs' fields)::
     [bounds]      samples, seed, margin, uncertainty                 (BoundsSpec)
     [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
-    [plant]       engine = "pinocchio" | "mujoco"                    (PlantSpec)
+    [plant]       engine = "pinocchio" | "mujoco", viscous [N·m·s/rad], coulomb [N·m] (one number,
+                  one per joint, "urdf": the URDF's <dynamics damping friction>, or "p%" of the
+                  effort limit), actuator_lag [s], torque_rate_limit [N·m/s], delay_samples,
+                  random_friction, [plant.robots.<name>] viscous/coulomb    (PlantSpec)
+    [sensor]      encoder_counts, position_noise [rad],
+                  velocity = "true" | "difference" | { filter = <Hz> }, seed    (SensorSpec)
     saturation = "auto" | true | false   (auto: on where the URDF gives effort limits)
     effort_limit = [...] [N·m]           (override the URDF's effort limits, one per joint)
     [[runs]]      label, controller, params = {...}, q0 [rad], v0 [rad/s],
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
-                  robot_params = { <robot> = {...} } (per-robot overrides of params)
+                  robot_params = { <robot> = {...} } (per-robot overrides of params),
+                  ideal = false (true: this run ignores [plant] effects and [sensor])
 
 The module is longer than most (about 700 lines) on purpose: each spec's fields (types,
 defaults) and the parsing rules of its table sit side by side, so one key reads in one place.
@@ -66,6 +72,7 @@ __all__ = [
     "PlantSpec",
     "RobotSpec",
     "RunSpec",
+    "SensorSpec",
     "TrajectorySpec",
     "bundled_config_dir",
     "config_from_dict",
@@ -239,18 +246,112 @@ class DisturbanceSpec:
         return {"kind": self.kind, **_plain(self.options)}
 
 
+JointValues = float | tuple[float, ...] | str  # one for every joint, one per joint, "urdf" or "p%"
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class PlantSpec:
-    """``[plant]``: what integrates the true plant.
+    """``[plant]``: what integrates the true plant and what acts on it besides the rigid body
+    (the controller never sees any of it; :mod:`rptc_pin.plant_effects`).
 
     Attributes:
         engine: ``"pinocchio"`` (ABA + RK4) or ``"mujoco"`` (one of :data:`ENGINES`).
+        viscous: b ≥ 0 [N·m·s/rad]: one number, one per joint, ``"urdf"`` (the URDF's
+            ``<dynamics damping>``, 0 where absent) or ``"p%"`` (p % of each joint's effort
+            limit per rad/s).
+        coulomb: F_c ≥ 0 [N·m], the same forms (``"urdf"``: ``<dynamics friction>``).
+        actuator_lag: T_a ≥ 0 [s] of the applied torque.
+        torque_rate_limit: > 0 [N·m/s], or None for none.
+        delay_samples: ≥ 0 samples between a measurement and the torque computed from it.
+        random_friction: r ∈ [0, 1): ``sweep --random-plants`` draws every joint's b and F_c
+            per sample uniformly in [1 − r, 1 + r] times the values above.
+        robots: per-robot ``viscous``/``coulomb`` (``[plant.robots.<name>]``).
     """
 
     engine: str = "pinocchio"
+    viscous: JointValues = 0.0
+    coulomb: JointValues = 0.0
+    actuator_lag: float = 0.0
+    torque_rate_limit: float | None = None
+    delay_samples: int = 0
+    random_friction: float = 0.0
+    robots: FrozenTable = dataclasses.field(default_factory=FrozenTable)
+
+    def friction(self, robot) -> tuple[np.ndarray, np.ndarray]:
+        """(b, F_c) of ``robot``, each (n,) [N·m·s/rad], [N·m].
+
+        Raises:
+            ConfigError: a list of the wrong length, or a percentage without effort limits.
+        """
+        n = robot.n
+        over = self.robots.get(robot_key_of(robot), {})
+        out = []
+        for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
+            x = over.get(key, getattr(self, key))
+            if x == "urdf":
+                out.append(np.array(urdf, dtype=float))
+            elif isinstance(x, str):  # "p%" of the effort limit
+                limit = np.asarray(robot.effort_limit, dtype=float)
+                if not np.all(np.isfinite(limit)):
+                    raise ConfigError(f"[plant] {key} = {x!r} needs effort limits, {robot.name}'s URDF lacks some")
+                out.append(float(x[:-1]) / 100.0 * limit)
+            else:
+                arr = np.asarray(x, dtype=float).reshape(-1)
+                arr = np.full(n, arr[0]) if arr.size == 1 else arr
+                if arr.shape != (n,):
+                    raise ConfigError(f"[plant] {key} needs 1 or {n} values for {robot.name}, got {arr.size}")
+                out.append(arr.copy())
+        return out[0], out[1]
+
+    def effects(self, robot, *, friction: tuple[np.ndarray, np.ndarray] | None = None):
+        """The :class:`~rptc_pin.plant_effects.PlantEffects` of ``robot`` (``friction``: (b, F_c)
+        to use instead of :meth:`friction`, e.g. a random plant's draw)."""
+        from .plant_effects import PlantEffects
+
+        b, fc = self.friction(robot) if friction is None else friction
+        rate = math.inf if self.torque_rate_limit is None else self.torque_rate_limit
+        return PlantEffects(viscous=b, coulomb=fc, actuator_lag=self.actuator_lag, torque_rate_limit=rate)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        # the keys at their defaults are left out, so digests of configs without them stay
+        return {k: v for k, v in out.items() if k == "engine" or v != _plain(getattr(PlantSpec(), k))}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SensorSpec:
+    """``[sensor]``: what the controller measures (:mod:`rptc_pin.sensors`).
+
+    Attributes:
+        encoder_counts: counts per revolution, integer ≥ 0 (0: no quantization).
+        position_noise: σ ≥ 0 [rad] of Gaussian position noise.
+        velocity: ``"true"``, ``"difference"`` or ``"filter"`` (TOML ``{ filter = <Hz> }``).
+        filter_hz: cut-off > 0 [Hz] of the ``"filter"`` estimate.
+        seed: noise seed.
+    """
+
+    encoder_counts: int = 0
+    position_noise: float = 0.0
+    velocity: str = "true"
+    filter_hz: float | None = None
+    seed: int = 0
+
+    def sensor(self):
+        """The :class:`~rptc_pin.sensors.Sensor`."""
+        from .sensors import Sensor
+
+        return Sensor(encoder_counts=self.encoder_counts, position_noise=self.position_noise,
+                      velocity=self.velocity, filter_hz=self.filter_hz)
+
+    def to_dict(self) -> dict[str, Any]:
+        v: Any = {"filter": self.filter_hz} if self.velocity == "filter" else self.velocity
+        return {"encoder_counts": self.encoder_counts, "position_noise": self.position_noise, "velocity": v,
+                "seed": self.seed}
+
+
+def robot_key_of(robot) -> str:
+    """The name ``[plant.robots.<name>]`` and ``robot_params`` use for a loaded robot."""
+    return Path(robot.name).stem if str(robot.name).endswith(".urdf") else robot.name
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -270,6 +371,7 @@ class RunSpec:
     q0_offset: float | tuple[float, ...] = 0.0
     robot: RobotSpec | None = None  # set when the run names its own robot
     robot_params: FrozenTable = dataclasses.field(default_factory=FrozenTable)
+    ideal: bool = False  # ignore [plant] effects and [sensor]: the rigid true plant, exact state
 
     def params_for(self, robot_name: str) -> dict[str, Any]:
         """``params`` updated with the overrides for ``robot_name`` (its bundled name or URDF
@@ -286,6 +388,7 @@ class RunSpec:
             "v0": None if self.v0 is None else list(self.v0),
             "q0_offset": self.q0_offset if isinstance(self.q0_offset, float) else list(self.q0_offset),
             "robot": None if self.robot is None else self.robot.name,
+            "ideal": self.ideal or None,
         }
 
 
@@ -306,6 +409,7 @@ class Config:
     trajectory: TrajectorySpec = TrajectorySpec()
     disturbance: DisturbanceSpec = DisturbanceSpec()
     plant: PlantSpec = PlantSpec()
+    sensor: SensorSpec = SensorSpec()
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
     source: str | None = None
@@ -331,6 +435,7 @@ class Config:
             "trajectory": self.trajectory.to_dict(),
             "disturbance": self.disturbance.to_dict(),
             "plant": self.plant.to_dict(),
+            "sensor": None if self.sensor == SensorSpec() else self.sensor.to_dict(),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
             "runs": [r.to_dict() for r in self.runs],
@@ -343,7 +448,7 @@ def _keys(cls) -> set[str]:
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "plant", "saturation", "effort_limit", "runs",
+    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs",
 }  # fmt: skip
 _ROBOT = _keys(RobotSpec)
 _RUN = _keys(RunSpec)
@@ -476,13 +581,76 @@ def _kind_spec(cls, x, key: str):
     return cls(kind=kind, options=FrozenTable(t))
 
 
+def _nonneg(x, key: str, *, integer: bool = False) -> Any:
+    ok = not isinstance(x, bool) and isinstance(x, int if integer else (int, float)) and math.isfinite(x) and x >= 0
+    if not ok:
+        raise ConfigError(f"{key} must be {'an integer' if integer else 'a number'} ≥ 0, got {x!r}")
+    return int(x) if integer else float(x)
+
+
+def _joint_values(v, key: str) -> JointValues:
+    """A friction value: a number ≥ 0, a list of them, "urdf" or a percentage "p%" (p ≥ 0)."""
+    unit = "[N·m·s/rad]" if key.endswith("viscous") else "[N·m]"
+    if v == "urdf":
+        return "urdf"
+    if isinstance(v, str):
+        try:
+            ok = v.endswith("%") and math.isfinite(float(v[:-1])) and float(v[:-1]) >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"{key} must be a number, a list, \"urdf\" or a percentage like \"2%\", got {v!r}")
+        return v
+    if isinstance(v, list):
+        return tuple(_nonneg(e, f"{key}[{i}]") for i, e in enumerate(v))
+    return _nonneg(v, f"{key} {unit}")
+
+
 def _plant_spec(x) -> PlantSpec:
     p = _table(x, "plant")
     _unknown("[plant]", p, _keys(PlantSpec))
     engine = p.get("engine", PlantSpec().engine)
     if engine not in ENGINES:
         raise ConfigError(f"[plant] engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    return PlantSpec(engine=engine)
+    friction: dict[str, Any] = {k: _joint_values(p[k], f"[plant] {k}") for k in ("viscous", "coulomb") if k in p}
+    robots = _table(p.get("robots", {}), "plant.robots")
+    for name, over in robots.items():
+        over = _table(over, f"plant.robots.{name}")
+        _unknown(f"[plant.robots.{name}]", over, {"viscous", "coulomb"})
+        robots[name] = {k: _joint_values(v, f"[plant.robots.{name}] {k}") for k, v in over.items()}
+    rate = p.get("torque_rate_limit")
+    if rate is not None:
+        rate = _positive(rate, "[plant] torque_rate_limit [N·m/s]")
+    rf = _nonneg(p.get("random_friction", 0.0), "[plant] random_friction")
+    if rf >= 1:
+        raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
+    return PlantSpec(
+        engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
+        torque_rate_limit=rate, delay_samples=_nonneg(p.get("delay_samples", 0), "[plant] delay_samples", integer=True),
+        random_friction=rf, robots=FrozenTable(robots),
+    )
+
+
+def _sensor_spec(x) -> SensorSpec:
+    s = _table(x, "sensor")
+    _unknown("[sensor]", s, {"encoder_counts", "position_noise", "velocity", "seed"})
+    vel, hz = s.get("velocity", "true"), None
+    if isinstance(vel, Mapping):
+        _unknown("[sensor] velocity", vel, {"filter"})
+        if "filter" not in vel:
+            raise ConfigError("[sensor] velocity table needs filter = <cut-off in Hz>")
+        hz = _positive(vel["filter"], "[sensor] velocity filter [Hz]")
+        vel = "filter"
+    elif vel not in ("true", "difference"):
+        raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
+    seed = s.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"[sensor] seed must be an integer, got {seed!r}")
+    return SensorSpec(
+        encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
+        position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
+        velocity=vel, filter_hz=hz, seed=seed,
+    )
 
 
 def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
@@ -522,8 +690,11 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
     else:
         off = float(off)
     run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+    ideal = r.get("ideal", False)
+    if not isinstance(ideal, bool):
+        raise ConfigError(f"{where}: ideal must be true or false, got {ideal!r}")
     return RunSpec(label=label, controller=ctrl, params=FrozenTable(params), q0=q0, v0=v0, q0_offset=off,
-                   robot=run_robot, robot_params=FrozenTable(robot_params))
+                   robot=run_robot, robot_params=FrozenTable(robot_params), ideal=ideal)
 
 
 def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
@@ -594,6 +765,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         trajectory=_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"),
         disturbance=_kind_spec(DisturbanceSpec, data.get("disturbance", {}), "disturbance"),
         plant=_plant_spec(data.get("plant", {})),
+        sensor=_sensor_spec(data.get("sensor", {})),
         saturation=saturation,
         effort_limit=effort_limit,
         source=source,
@@ -623,6 +795,7 @@ def _check_against_robots(cfg: Config) -> None:
         make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
         make_disturbance(cfg.disturbance.to_dict()).evaluate(np.zeros(1), robot.n)
         effort_limit_for(cfg, robot)
+        cfg.plant.friction(robot)  # lengths, percentages of effort limits
         dof[spec] = robot.n
 
     for i, run in enumerate(cfg.runs):

@@ -18,15 +18,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._integrate import Plant
+from ._integrate import PinocchioPlant, Plant
 from ._simulate import simulate
 from .bounds import AssumptionCheck, InertiaBounds, check_assumption, compute_bounds
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .controllers import Controller, ControllerContext, make_controller
 from .disturbances import Disturbance, make_disturbance
-from .errors import ResultError, SimulationError
+from .errors import ConfigError, ResultError, SimulationError
 from .log import SimLog
-from .metrics import compute_metrics
+from .metrics import compute_metrics, performance_metrics
 from .model_pair import ModelPair, make_model_pair
 from .outdir import check_writable, is_empty, locked, write_json
 from .robot import Robot
@@ -70,12 +70,28 @@ class Scenario:
     disturbance: Disturbance
     effort_limit: np.ndarray | None
     plant: Plant | None = None
+    effects: Any = None  # PlantEffects of the Pinocchio true plant (friction, actuator), or None
     trajectory_fit: LimitFit | None = None  # how the trajectory was fitted into the limits, if asked
 
     @property
     def true_plant(self) -> pin.Model | Plant:
-        """What the simulator integrates: ``plant``, or the Pinocchio true model ``pair.true``."""
-        return self.plant if self.plant is not None else self.pair.true
+        """What the simulator integrates: ``plant``, or the Pinocchio true model ``pair.true``
+        (with the scenario's effects, if any)."""
+        if self.plant is not None:
+            return self.plant
+        return self.pair.true if self.effects is None else PinocchioPlant(self.pair.true, self.effects)
+
+    def plant_for(self, run: RunSpec, draw: Any = None) -> pin.Model | Plant:
+        """The true plant of ``run``: :attr:`true_plant`; an ``ideal`` run's without the effects;
+        a random plant's ``draw`` (:class:`~rptc_pin.plant_draw.PlantDraw`) replaces the model
+        and the effects."""
+        if draw is not None:
+            if self.plant is not None:
+                raise ConfigError("sweep --random-plants needs [plant] engine = \"pinocchio\"")
+            return PinocchioPlant(draw.model, draw.effects)
+        if run.ideal:
+            return self.plant if self.plant is not None else self.pair.true
+        return self.true_plant
 
 
 def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
@@ -89,6 +105,9 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     trajectory, fit = _fitted_trajectory(cfg, robot, pair)
     disturbance = make_disturbance(cfg.disturbance.to_dict())
     plant = None
+    effects = _active(cfg.plant.effects(robot))
+    if cfg.plant.engine == "mujoco" and effects is not None:
+        raise ConfigError("[plant] friction, actuator_lag and torque_rate_limit need engine = \"pinocchio\" (for now)")
     if cfg.plant.engine == "mujoco":  # the same true model, integrated by MuJoCo (docs/engines.md)
         from .mujoco_plant import build_mujoco_plant
 
@@ -102,8 +121,14 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
         disturbance=disturbance,
         effort_limit=effort_limit_for(cfg, robot),
         plant=plant,
+        effects=effects,
         trajectory_fit=fit,
     )
+
+
+def _active(effects):
+    """The effects if any is on, else None (the effect-free plant)."""
+    return effects if effects.active else None
 
 
 def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
@@ -115,8 +140,6 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
     if fraction is None:
         return trajectory, None
     if not isinstance(trajectory, Sinusoid):
-        from .errors import ConfigError
-
         raise ConfigError(f"trajectory: effort_fraction applies to kind 'sinusoid' only, not '{trajectory.kind}'")
     return fit_to_limits(
         trajectory, pair.nominal, robot.lower, robot.upper, robot.effort_limit, robot.velocity_limit,
@@ -173,29 +196,40 @@ def run_one(
     q0: np.ndarray | None = None,
     v0: np.ndarray | None = None,
     duration: float | None = None,
+    draw: Any = None,
 ) -> SimLog:
-    """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps)."""
+    """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps;
+    ``draw``: a :class:`~rptc_pin.plant_draw.PlantDraw` replacing the true plant, its effects and
+    the sensor's noise seed)."""
     controller, meta = build_controller(run, sc)
     meta = {"label": label or run.label, **meta}
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
     v0 = v0_ if v0 is None else v0
-    return simulate(
-        sc.true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta=meta,
-        **simulation_settings(cfg, sc, duration),
-    )  # fmt: skip
+    settings = simulation_settings(cfg, sc, duration, run)
+    if draw is not None:  # a random plant of a sweep sample (rptc_pin.plant_draw)
+        settings["sensor_seed"] = draw.noise_seed
+        meta["plant_draw"] = draw.describe()
+    return simulate(sc.plant_for(run, draw), controller, sc.trajectory, q0=q0, v0=v0, meta=meta, **settings)
 
 
-def simulation_settings(cfg: Config, sc: Scenario, duration: float | None = None) -> dict[str, Any]:
+def simulation_settings(
+    cfg: Config, sc: Scenario, duration: float | None = None, run: RunSpec | None = None
+) -> dict[str, Any]:
     """The simulator keywords of a run of ``cfg`` in scenario ``sc`` (for :func:`simulate`, one
     initial state or many): duration [s] (default ``cfg.duration``), dt [s], RK4 substeps, the
-    disturbance and the effort limits."""
+    disturbance, the effort limits, the sensor (and its noise seed) and the computation delay
+    (none for an ``ideal`` run)."""
+    ideal = run is not None and run.ideal
     return {
         "duration": duration or cfg.duration,
         "dt": cfg.dt,
         "substeps": cfg.substeps,
         "disturbance": sc.disturbance,
         "effort_limit": sc.effort_limit,
+        "sensor": None if ideal else cfg.sensor.sensor(),
+        "sensor_seed": cfg.sensor.seed,
+        "delay_samples": 0 if ideal else cfg.plant.delay_samples,
     }
 
 
@@ -262,8 +296,8 @@ def run_batch(
         controllers = [first] + [make_controller(run.controller, ctx, params) for _ in range(B - 1)]
     metas = [{"label": lab, **base} for lab in labels]
     return simulate(
-        sc.true_plant, controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
-        num_threads=num_threads, **simulation_settings(cfg, sc, duration),
+        sc.plant_for(run), controllers, sc.trajectory, q0=Q0, v0=V0, meta=metas,
+        num_threads=num_threads, **simulation_settings(cfg, sc, duration, run),
     )  # fmt: skip
 
 
@@ -340,6 +374,7 @@ def _run_all(cfg: Config, out_dir: Path, *, plots: bool, echo: Callable[[str], N
         log = run_one(cfg, run, sc, label=label)
         log.save(out_dir / f"{label}.npz")
         met = compute_metrics(log, cfg.t_ss)
+        met.update(performance_metrics(log, cfg.t_ss))
         met["effort_limit"] = log.meta.get("effort_limit")
         for attr in (*_REPORTED, "trajectory_fit"):
             if log.meta.get(attr) is not None:

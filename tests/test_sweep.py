@@ -449,7 +449,7 @@ def test_a_dask_sweep_on_the_mujoco_plant_records_its_engine(tmp_path):
                                        dashboard_address=None)  # fmt: skip
     with cluster, distributed.Client(cluster) as client:
         res = sweep(cfg_of("mujoco"), out_dir=tmp_path / "dask", executor=client.get_executor(), **kw)
-    assert res["sweep"]["plant"] == {"engine": "mujoco"} and pin_ref["sweep"]["plant"] == {"engine": "pinocchio"}
+    assert res["sweep"]["plant"]["engine"] == "mujoco" and pin_ref["sweep"]["plant"]["engine"] == "pinocchio"
     assert _per_sample(res) == _per_sample(ref)
     mj = np.array([r["rms_error_ss"] for r in res["samples"]])
     pn = np.array([r["rms_error_ss"] for r in pin_ref["samples"]])

@@ -104,6 +104,7 @@ class SweepTask(NamedTuple):
     v0: tuple[float, ...]  # (n,) [rad/s]
     key: str  # digest of what the scenario depends on: the worker's cache key
     scenario: Scenario | None = None
+    plant_seed: int | None = None  # --random-plants: the sample's plant is draw_plant(…, (plant_seed, index))
 
 
 def _digest(data: Any) -> str:
@@ -113,7 +114,7 @@ def _digest(data: Any) -> str:
 def scenario_key(cfg: Config, spec: RobotSpec) -> str:
     """Digest of what a scenario depends on (a worker's cache key)."""
     d = cfg.to_dict()
-    keys = ("model", "bounds", "trajectory", "disturbance", "saturation")
+    keys = ("model", "bounds", "trajectory", "disturbance", "saturation", "plant")
     return _digest({"robot": spec.to_dict(), **{k: d[k] for k in keys}})
 
 
@@ -127,7 +128,8 @@ def config_digest(cfg: Config) -> str:
 
 
 def fingerprint(
-    cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any, q_box: Any = None
+    cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any, q_box: Any = None,
+    random_plants: bool = False,
 ) -> str:
     """The identity of a sweep's samples: config digest, run, robot and seed (and the boxes the
     initial states are drawn in, which move every q0 and v0). Written into sweep_meta.json and
@@ -136,6 +138,8 @@ def fingerprint(
             "velocity_box": velocity_box}  # fmt: skip
     if q_box is not None:
         data["q_box"] = q_box
+    if random_plants:  # every sample on its own true plant (rptc_pin.plant_draw)
+        data["random_plants"] = True
     return _digest(data)
 
 
@@ -158,15 +162,18 @@ def make_tasks(
     upper: np.ndarray,
     velocity_box: float | Sequence[float],
     scenario: Scenario | None = None,
+    random_plants: bool = False,
 ) -> list[SweepTask]:
     """The tasks of the given sample indices (initial states from :func:`sample_state`), each
-    carrying ``scenario`` when given (``build_scenario(cfg, spec)``, see :class:`SweepTask`)."""
+    carrying ``scenario`` when given (``build_scenario(cfg, spec)``, see :class:`SweepTask`) and,
+    with ``random_plants``, the seed its own true plant is drawn from."""
     key = scenario_key(cfg, spec)
     tasks = []
     for i in indices:
         q0, v0 = sample_state(seed, i, lower, upper, velocity_box)
         tasks.append(
-            SweepTask(cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario)
+            SweepTask(cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario,
+                      seed if random_plants else None)
         )
     return tasks
 

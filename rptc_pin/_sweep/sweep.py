@@ -56,7 +56,7 @@ __all__ = ["sweep"]
 #: sweep.json["sweep"]: the header keys that describe the sweep.
 _DESCRIBE = (
     "config", "source", "config_digest", "fingerprint", "run", "controller", "robot", "seed", "duration",
-    "dt", "t_ss", "plant", "velocity_box", "velocity_box_rule", "q_box", "lower", "upper",
+    "dt", "t_ss", "plant", "velocity_box", "velocity_box_rule", "q_box", "random_plants", "lower", "upper",
 )  # fmt: skip
 
 
@@ -78,8 +78,14 @@ def sweep(
     executor_name: str | None = None,
     echo: Callable[[str], None] | None = None,
     batch: int | None = None,
+    random_plants: bool = False,
 ) -> dict[str, Any]:
     """Run one run of ``cfg`` from ``samples`` random initial states; write and return sweep.json.
+
+    With ``random_plants`` every sample also runs against its own true plant
+    (:func:`rptc_pin.plant_draw.draw_plant` from (seed, index): inertias in the ``[model]``
+    uncertainty box, friction within ``[plant] random_friction``, its own sensor-noise seed),
+    recorded in its record's ``plant_draw``; such samples run one per task.
 
     Args:
         cfg: the validated config.
@@ -130,7 +136,8 @@ def sweep(
         cfg = cfg.with_duration(duration)
     run = pick_run(cfg, run_label)
     spec = pick_robot(cfg, run, robot)
-    header, limits = _plan(cfg, run, spec, seed, velocity_box, q_box, samples, batch)
+    batch = 1 if random_plants else batch  # every sample has its own model: no batch
+    header, limits = _plan(cfg, run, spec, seed, velocity_box, q_box, samples, batch, random_plants)
     out_dir = Path(out_dir)
     with locked(out_dir):
         done = _resume(out_dir, header, limits, samples, echo)
@@ -139,7 +146,8 @@ def sweep(
         pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch)
         timing = {"setup_s": setup_s, "pool_start_s": time.perf_counter() - t_start if pool is not None else None}
         tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=limits[0], upper=limits[1],
-                           velocity_box=header["velocity_box"], scenario=scenario)  # fmt: skip
+                           velocity_box=header["velocity_box"], scenario=scenario,
+                           random_plants=random_plants)  # fmt: skip
         parts = chunks(tasks, size)
         ex = executor if executor is not None else pool
         t0 = time.perf_counter()
@@ -224,7 +232,7 @@ def _check_counts(*, samples, seed, workers, batch) -> None:
 
 
 def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q_box, samples: int,
-          batch: int | None):  # fmt: skip
+          batch: int | None, random_plants: bool = False):  # fmt: skip
     """The sweep's header (what its samples depend on, with their fingerprint) and the joint
     limits the initial states are drawn in, after checking that one chunk fits in memory."""
     rob = load_robot_spec(spec)
@@ -250,7 +258,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "config": cfg.name,
         "source": cfg.source,
         "config_digest": config_digest(cfg),
-        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb),
+        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb, random_plants),
         "run": run.label,
         "controller": run.controller,
         "robot": spec.name,
@@ -262,6 +270,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "velocity_box": vb,
         "velocity_box_rule": rule,
         "q_box": qb,
+        "random_plants": True if random_plants else None,
         "lower": lower.tolist(),
         "upper": upper.tolist(),
     }

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, RunSpec
-from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, first_time_below
+from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, first_time_below, performance_metrics
 from .plan import SweepTask
 
 if TYPE_CHECKING:
@@ -87,10 +87,19 @@ def run_sample(task: SweepTask, fingerprint: str | None = None) -> dict[str, Any
     from ..runner import run_one
 
     cfg, sc, run = _task_run(task)
+    draw = None
+    if task.plant_seed is not None:  # its own true plant, friction and noise seed
+        from ..plant_draw import draw_plant
+
+        draw = draw_plant(sc.robot, cfg.model, cfg.plant, (task.plant_seed, task.index))
     log = run_one(
-        cfg, run, sc, label=_label(run, task), q0=np.array(task.q0), v0=np.array(task.v0), duration=cfg.duration
+        cfg, run, sc, label=_label(run, task), q0=np.array(task.q0), v0=np.array(task.v0), duration=cfg.duration,
+        draw=draw,
     )
-    return _record(task, sc, log, fingerprint)
+    rec = _record(task, sc, log, fingerprint)
+    if draw is not None:
+        rec["plant_draw"] = draw.describe()
+    return rec
 
 
 def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> list[dict[str, Any]]:
@@ -102,8 +111,8 @@ def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> lis
     the batch's wall time divided by its size).
     """
     tasks = list(tasks)
-    if len(tasks) == 1:
-        return [run_sample(tasks[0], fingerprint)]
+    if len(tasks) == 1 or tasks[0].plant_seed is not None:  # one true plant per sample: run alone
+        return [run_sample(t, fingerprint) for t in tasks]
     from ..runner import run_batch
 
     cfg, sc, run = _task_run(tasks[0])  # one run of one sweep: the same for every task
@@ -145,6 +154,8 @@ def _record(task: SweepTask, sc: Scenario, log, fingerprint: str | None) -> dict
         "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
     }
     rec.update({k: met[k] for k in _METRICS})
+    perf = performance_metrics(log, cfg.t_ss)
+    rec.update({k: perf[k] for k in ("iae", "energy", "torque_tv_rate_ss", "hf_power_share_ss")})
     chi = log.extras.get("chi")
     if chi is not None and len(chi):
         chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint

@@ -1,0 +1,431 @@
+"""What acts between the held command and the rigid-body dynamics: joint friction and the actuator.
+
+:class:`PlantEffects` is an option of :class:`~rptc_pin._integrate.PinocchioPlant` (the plant
+seam): the controller never sees it. Another engine maps the same description onto its own
+mechanisms (MuJoCo: ``frictionloss``, ``damping``, actuator ``dyntype = "filter"``).
+
+**Joint friction, a Karnopp-type stick–slip model** (Karnopp 1985, "Computer simulation of
+stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding form of Leine et al.
+1998), joint i with Coulomb level F_c,i [N·m] and viscous coefficient b_i [N·m·s/rad]:
+
+* a *sliding* joint gets τ_f,i = −F_c,i·s_i − b_i·q̇_i, where s_i is its direction of motion,
+  held fixed over one RK4 step (so the stage function is smooth and RK4 keeps its order); the
+  viscous part is evaluated at every RK4 stage;
+* at the start of every RK4 step, a joint with F_c,i > 0 and |q̇_i| < :data:`STICK_VELOCITY`
+  is a *stuck candidate*: its velocity is set to 0 and the constrained dynamics with q̈_S = 0
+  are solved for the holding torques, τ_S = −((M⁻¹)_SS)⁻¹ q̈⁰_S (q̈⁰: the ABA acceleration with
+  zero friction on S, M⁻¹ of the true plant at q). While some |τ_i| > F_c,i, the joint with the
+  largest ratio |τ_i|/F_c,i is released (it slides with τ_f,i = F_c,i·sign(τ_i), s_i = −sign(τ_i))
+  and the rest is solved again. The holding torques are held over the step and the stuck joints'
+  q, q̇ are projected back to (q_i at the step's start, 0) at its end;
+* a sliding joint whose velocity changes sign against s_i within a step is stopped at zero
+  velocity at the step's end (it is then a stuck candidate for the next step).
+
+Why this model: it holds a joint at rest exactly while the needed torque is inside the friction
+band (a regularised tanh model creeps under any constant load) and it needs one
+``computeMinverse`` of the true plant per RK4 step only while some joint is at rest, nothing
+while all joints slide. Its errors (``docs/robustness.md``): the sign-change stop lands at the
+step's end, not at the exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
+the holding torque is frozen at the step's start (the free joints see an O(h) error of the
+constraint force over one step while others stick).
+
+**Actuator**: the applied torque a follows the held command c (after saturation) with the
+first-order lag T_a and the rate limit R, ȧ = clip((c − a)/T_a, −R, R), solved exactly within a
+sample (a ramp at rate R while |c − a| > R·T_a, then the exponential). T_a = 0 and R = ∞ give
+a = c. The actuator starts at rest on the first command (a(0) = c_0: the loop was running before
+t = 0), so that an effect-free and an effect-on run start alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+from ._integrate import _hold1
+from ._jit import entry_point
+
+__all__ = ["STICK_VELOCITY", "PlantEffects"]
+
+#: |q̇_i| [rad/s] below which a joint with Coulomb friction is a stuck candidate.
+STICK_VELOCITY = 1e-6
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True, eq=False)
+class PlantEffects:
+    """Friction and actuator of the true plant (all off by default).
+
+    Attributes:
+        viscous: (n,) b_i ≥ 0 [N·m·s/rad], or None for none.
+        coulomb: (n,) F_c,i ≥ 0 [N·m], or None for none.
+        actuator_lag: T_a ≥ 0 [s], first-order lag of the applied torque (0: none).
+        torque_rate_limit: R > 0 [N·m/s] on the applied torque (inf: none).
+    """
+
+    viscous: np.ndarray | None = None
+    coulomb: np.ndarray | None = None
+    actuator_lag: float = 0.0
+    torque_rate_limit: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ("viscous", "coulomb"):
+            x = getattr(self, name)
+            if x is not None:
+                x = np.array(x, dtype=np.float64)
+                if x.ndim != 1 or not np.all(np.isfinite(x)) or np.any(x < 0):
+                    raise ValueError(f"{name} must be an (n,) array of finite values ≥ 0, got {x!r}")
+                x.setflags(write=False)
+                object.__setattr__(self, name, x)
+        if not (math.isfinite(self.actuator_lag) and self.actuator_lag >= 0):
+            raise ValueError(f"actuator_lag must be ≥ 0 s, got {self.actuator_lag}")
+        if not self.torque_rate_limit > 0:
+            raise ValueError(f"torque_rate_limit must be > 0 N·m/s, got {self.torque_rate_limit}")
+
+    @property
+    def friction(self) -> bool:
+        """Whether any joint has friction."""
+        return any(x is not None and bool(np.any(x > 0)) for x in (self.viscous, self.coulomb))
+
+    @property
+    def actuator(self) -> bool:
+        """Whether the actuator has a lag or a rate limit."""
+        return self.actuator_lag > 0 or math.isfinite(self.torque_rate_limit)
+
+    @property
+    def active(self) -> bool:
+        """Whether any effect is on (an inactive set leaves the plant as it is, to the bit)."""
+        return self.friction or self.actuator
+
+    def vectors(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(b, F_c), each (n,) [N·m·s/rad], [N·m] (zeros where not given)."""
+        out = []
+        for x in (self.viscous, self.coulomb):
+            x = np.zeros(n) if x is None else np.asarray(x, dtype=np.float64)
+            if x.shape != (n,):
+                raise ValueError(f"friction needs {n} values per joint, got {x.shape}")
+            out.append(np.ascontiguousarray(x))
+        return out[0], out[1]
+
+    def make_run(self, base_cls, model, *args):
+        """The :class:`~rptc_pin._integrate.PlantRun` of ``model`` with these effects: ``base_cls``
+        (the effect-free RK4 run) extended, ``args`` its constructor's (what
+        :meth:`~rptc_pin._integrate.PinocchioPlant.start` calls)."""
+        return make_effects_run(base_cls, model, self, *args)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-friendly record (the log's ``meta["plant"]["effects"]``)."""
+        return {
+            "viscous": None if self.viscous is None else self.viscous.tolist(),
+            "coulomb": None if self.coulomb is None else self.coulomb.tolist(),
+            "actuator_lag": self.actuator_lag,
+            "torque_rate_limit": None if math.isinf(self.torque_rate_limit) else self.torque_rate_limit,
+            "stick_velocity": STICK_VELOCITY,
+        }
+
+
+def make_effects_run(base_cls, model, effects: PlantEffects, *args):
+    """A :class:`~rptc_pin._integrate.PlantRun` of ``model`` with ``effects`` (``base_cls`` is
+    the effect-free RK4 run it extends, whose hold, buffers and compaction it keeps; ``args`` are
+    its constructor's)."""
+
+    class _EffectsRun(base_cls):
+        def __init__(self) -> None:
+            super().__init__(model, *args)
+            _setup(self, effects)
+
+        def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+            return _stepper(self, m, command)
+
+    return _EffectsRun()
+
+
+# rows of an effects run's per-state array W (B, _TAU + 2·substeps + 1, 3n), besides the RK4
+# stages 0 … 3: the friction torque of the current RK4 step (Coulomb or holding) [N·m], the stuck
+# flags, the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m] (first n columns), then
+# from _TAU on the applied (+ external) torque at each stage time of the sample [N·m]. One array,
+# so that every compiled call between two ABA calls takes few arguments (each costs ≈ 0.1 µs).
+_FR, _SG, _TS, _VISC, _FC, _TAU = 4, 5, 6, 7, 8, 9
+
+
+def _setup(run, effects: PlantEffects) -> None:
+    """The effects' buffers on top of the RK4 run's (its stage array is widened to W)."""
+    from .log import batch_buffer
+
+    B, n, model = run.B, run.n, run.model
+    stride = 2 * run.substeps
+    visc, fc = effects.vectors(n)  # (n,) [N·m·s/rad], [N·m]
+    run.has_coulomb = bool(np.any(fc > 0))
+    W = np.zeros((B, _TAU + stride + 1, 3 * n))
+    W[:, :4] = run.WB
+    W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
+    run.WB = W
+    run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
+    # actuator parameters: T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
+    run.P = np.concatenate([[effects.actuator_lag, effects.torque_rate_limit], np.arange(stride + 1) * (0.5 * run.h)])
+    run.ACT = np.zeros((B, n))  # actuator output per LOG row at the sample start [N·m]
+    T = run.X.shape[1]
+    run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
+    run.minv_data = model.createData()
+    run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
+    run.Dz = run.D if run.has_d else np.zeros((0, n))
+    run.fx = (
+        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, run.applied, run.ACT, run.P, W,
+                    run.Dz, run.extras["tau_applied"]),
+        entry_point(_fric_begin, 0, W, 1.0, 0),
+        entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
+        entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
+        entry_point(_final_fric, W, run.A1, 1.0, run.X, run.rows, 0, 1.0, run.extras["tau_friction"], 0),
+    )
+
+
+def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
+    """``advance(k)`` of an effects run (see the module docstring), for the m running rows: the
+    zero-order hold of ``command`` (check, clip, log), the actuator, then RK4 with friction."""
+    n, h, W, Ua = run.n, run.h, run.WB, run.applied
+    half_h, sixth_h = 0.5 * h, h / 6.0
+    hold_actuate, begin, stage, stick, final = run.fx
+    X, UU, lim, rows, limit, ACT, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.ACT, run.P, run.Dz
+    eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
+    app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
+    model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
+    if run.B == 1:
+        aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.A1
+        qv = [(W[0, j, :n], W[0, j, n : 2 * n]) for j in range(4)]
+        ts = W[0, _TS, :n]
+    else:
+        A = run.A[:m]
+        aba, p1, p2, out = pin.abaInParallel, run.threads, run.pool, A.T
+        qv = [(W[:m, j, :n].T, W[:m, j, n : 2 * n].T) for j in range(4)]
+        ts = W[:m, _TS, :n].T
+    (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
+    Q0, one = W[:, 0, :n], run.B == 1
+    # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and whether it logs
+    plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
+
+    def advance(k: int) -> int:
+        bad = hold_actuate(k, m, command, lim, UU, rows, Ua, ACT, P, W, Dz, app)
+        for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
+            if begin(m, W, eps, ta):
+                aba(p1, p2, q0, v0, ts, out)
+                if one:
+                    stick(0, minverse(model, mdata, Q0[0]), A, W)
+                else:
+                    for i in range(m):
+                        if W[i, _SG, n]:  # the row's flag: some joint of it is a candidate
+                            stick(i, minverse(model, mdata, Q0[i]), A, W)
+            else:
+                aba(p1, p2, q0, v0, ts, out)
+            stage(W, A, 0, half_h, tb)
+            aba(p1, p2, q1, v1, ts, out)
+            stage(W, A, 1, half_h, tb)
+            aba(p1, p2, q2, v2, ts, out)
+            stage(W, A, 2, h, tc)
+            aba(p1, p2, q3, v3, ts, out)
+            bad += final(W, A, sixth_h, X, rows, k + 1, limit, frl, k if first else -1)
+        return bad
+
+    return advance
+
+
+# --- compiled pieces (numba, no fast-math) ------------------------------------------------------
+
+
+@njit(cache=True)
+def _actuator_at(a0, c, s, lag, rate) -> float:
+    """The applied torque s [s] into a sample from a0 under the held command c: the exact
+    solution of ȧ = clip((c − a)/T_a, −R, R) (T_a = lag, R = rate; T_a = 0: a pure ramp)."""
+    e0 = c - a0
+    if lag <= 0.0:
+        if rate == math.inf:
+            return c
+        step = rate * s
+        return a0 + min(max(e0, -step), step)
+    if rate == math.inf:
+        return c + (a0 - c) * math.exp(-s / lag)
+    band = rate * lag  # |c − a| above which the rate limit binds [N·m]
+    ae = abs(e0)
+    sg = 1.0 if e0 > 0 else -1.0
+    if ae > band:
+        s1 = (ae - band) / rate  # end of the ramp [s]
+        if s <= s1:
+            return a0 + sg * rate * s
+        return c - sg * band * math.exp(-(s - s1) / lag)
+    return c + (a0 - c) * math.exp(-s / lag)
+
+
+@njit(cache=True)
+def _hold_actuate(k, m, U, lim, UU, rows, Ua, ACT, P, W, D, app) -> int:
+    """The zero-order hold of the m commands U (``_integrate._hold1``: check, clip, log into
+    UU[rows[b], k], held torque Ua[b]), then the actuator: the applied torque (+ the external
+    torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j], the actuator
+    state of log row rows[b] moved to the sample's end, its value at t_k logged in
+    app[rows[b], k]. At k = 0 the actuator starts on the held command. Returns how many
+    commands are not finite."""
+    n = U.shape[1]
+    lag, rate = P[0], P[1]
+    J = P.shape[0] - 2
+    dt = P[P.shape[0] - 1]
+    has_d = D.shape[0] > 0
+    i0 = (J - 1) * k  # the first stage-time row of sample k in D
+    bad = 0
+    for b in range(m):
+        r = rows[b]
+        bad += _hold1(k, 1, U[b], lim, UU[r], 0, Ua[b])
+        for i in range(n):
+            c = Ua[b, i]
+            if k == 0:
+                ACT[r, i] = c
+            a0 = ACT[r, i]
+            app[r, k, i] = a0
+            for j in range(J):
+                x = _actuator_at(a0, c, P[2 + j], lag, rate)
+                if has_d:
+                    x += D[i0 + j, i]
+                W[b, _TAU + j, i] = x
+            ACT[r, i] = _actuator_at(a0, c, dt, lag, rate)
+    return bad
+
+
+@njit(cache=True)
+def _fric_begin(m, W, eps, jt) -> int:
+    """Start of an RK4 step: joints with F_c > 0 and |q̇| < eps become stuck candidates (q̇ := 0,
+    stuck, friction 0 for now); sliding joints get −F_c·sign(q̇). The stage-0 torque
+    W[b, jt] + friction − b ⊙ q̇ into the stage-torque row; W[b, _SG, n] = 1 when row b has a
+    candidate. Returns how many rows have one."""
+    n = W.shape[2] // 3
+    rows_c = 0
+    for b in range(m):
+        Wb = W[b]
+        any_c = False
+        for i in range(n):
+            v = Wb[0, n + i]
+            fc = Wb[_FC, i]
+            if abs(v) < eps and fc > 0.0:
+                Wb[0, n + i] = 0.0
+                Wb[_SG, i] = 1.0
+                Wb[_FR, i] = 0.0
+                any_c = True
+            else:
+                Wb[_SG, i] = 0.0
+                Wb[_FR, i] = -fc if v > 0 else (fc if v < 0 else 0.0)
+            Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * Wb[0, n + i]
+        Wb[_SG, n] = 1.0 if any_c else 0.0  # the row's flag (a spare column of the row)
+        if any_c:
+            rows_c += 1
+    return rows_c
+
+
+@njit(cache=True)
+def _stage_next(W, A, j, c, jt) -> None:
+    """``_integrate._stage`` (store q̈_j = A[b], build stage j+1), then the joint torque of stage
+    j+1 into the stage-torque row: W[b, jt] + friction − b ⊙ q̇_{j+1}."""
+    n = A.shape[1]
+    for b in range(A.shape[0]):
+        Wb, a = W[b], A[b]
+        for i in range(n):
+            Wb[j, 2 * n + i] = a[i]
+            Wb[j + 1, i] = Wb[0, i] + c * Wb[j, n + i]
+            vn = Wb[0, n + i] + c * a[i]
+            Wb[j + 1, n + i] = vn
+            Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * vn
+
+
+@njit(cache=True)
+def _stick(b, Minv, A, W) -> None:
+    """Resolve the stuck candidates (SG[b] = 1) of row b: holding torques within the friction
+    band, releasing the worst joint until they are (see the module docstring). A[b] is the
+    stage-0 acceleration computed with FR[b] = 0 on the candidates; it becomes the constrained
+    one (exactly 0 on the stuck joints). Minv: M⁻¹ of the true plant (its upper triangle is read)."""
+    n = A.shape[1]
+    a = A[b]
+    FR, SG, fc = W[b, _FR], W[b, _SG], W[b, _FC]
+    idx = np.empty(n, dtype=np.int64)
+    L = np.empty((n, n))
+    y = np.empty(n)
+    for _ in range(n + 1):
+        ns = 0
+        for i in range(n):
+            if SG[i] != 0.0:
+                idx[ns] = i
+                ns += 1
+        if ns == 0:
+            return
+        # Cholesky of (M⁻¹)_SS, then solve (M⁻¹)_SS τ = −a_S
+        for r in range(ns):
+            for c in range(r + 1):
+                i, j = idx[r], idx[c]
+                x = Minv[min(i, j), max(i, j)]
+                for p in range(c):
+                    x -= L[r, p] * L[c, p]
+                if r == c:
+                    L[r, r] = math.sqrt(x)
+                else:
+                    L[r, c] = x / L[c, c]
+        for r in range(ns):
+            x = -a[idx[r]]
+            for p in range(r):
+                x -= L[r, p] * y[p]
+            y[r] = x / L[r, r]
+        for r in range(ns - 1, -1, -1):
+            x = y[r]
+            for p in range(r + 1, ns):
+                x -= L[p, r] * y[p]
+            y[r] = x / L[r, r]
+        worst, wr = -1, 1.0
+        for r in range(ns):
+            ratio = abs(y[r]) / fc[idx[r]]
+            if ratio > wr:
+                worst, wr = r, ratio
+        if worst < 0:  # every holding torque inside its band: hold
+            for r in range(ns):
+                i = idx[r]
+                FR[i] = y[r]
+                for p in range(n):
+                    a[p] += Minv[min(p, i), max(p, i)] * y[r]
+            for r in range(ns):
+                a[idx[r]] = 0.0
+            return
+        i = idx[worst]  # release: it slides against its holding torque's direction of motion
+        f = fc[i] if y[worst] > 0 else -fc[i]
+        SG[i] = 0.0
+        FR[i] = f
+        for p in range(n):
+            a[p] += Minv[min(p, i), max(p, i)] * f
+
+
+@njit(cache=True)
+def _final_fric(WB, A, sixth_h, X, rows, k, limit, frl, klog) -> int:
+    """The last RK4 stage (as ``_integrate._final``) with the friction events: stuck joints are
+    put back to (q at the step's start, 0), a sliding joint whose velocity turned against its
+    direction of motion (−sign of its friction) stops at 0. With klog ≥ 0 the friction torque at
+    the step's start (friction − b ⊙ q̇) goes into frl[rows[b], klog]. Returns how many rows are
+    beyond ``limit`` or NaN."""
+    n = A.shape[1]
+    beyond = 0
+    for b in range(A.shape[0]):
+        W, a, x_log = WB[b], A[b], X[rows[b], k]
+        FR, SG = W[_FR], W[_SG]
+        out = False
+        for i in range(n):
+            qi, vi = W[0, i], W[0, n + i]
+            if klog >= 0:
+                frl[rows[b], klog, i] = FR[i] - W[_VISC, i] * vi
+            if SG[i] != 0.0:
+                qn, vn = qi, 0.0
+            else:
+                qn = qi + sixth_h * (vi + 2.0 * (W[1, n + i] + W[2, n + i]) + W[3, n + i])
+                vn = vi + sixth_h * (W[0, 2 * n + i] + 2.0 * (W[1, 2 * n + i] + W[2, 2 * n + i]) + a[i])
+                if vn * FR[i] > 0.0:  # moved against its sliding direction s = −sign(FR)
+                    vn = 0.0
+            W[0, i], W[0, n + i] = qn, vn
+            x_log[i], x_log[n + i] = qn, vn
+            if not (abs(qn) <= limit and abs(vn) <= limit):  # catches NaN too
+                out = True
+        if out:
+            beyond += 1
+    return beyond
