@@ -81,7 +81,7 @@ def test_sweep_json_has_the_documented_keys_and_consistent_fractions(serial):
     assert _per_sample(on_disk) == _per_sample(result)
     for key in (
         "samples", "fraction_settled_by_Tc", "fraction_settled", "settling_time_stats",
-        "correlation", "worst_cases", "traj_steps_per_s", "diverged", "verdict", "Tc", "sweep",
+        "correlation", "worst_cases", "traj_steps_per_s", "diverged", "failed", "verdict", "Tc", "sweep",
         "timing",
     ):  # fmt: skip
         assert key in result, key

@@ -5,6 +5,11 @@ The predefined-time claim of RPTC (eq. (23) drives V = Σ|χ_i| + ½|e|² to zer
 threshold, whether every sample settled by Tc and whether the settling time depends on the
 initial error (Spearman rank correlation). A sample that diverged or never settled counts as
 *not* settled by Tc.
+
+``diverged`` counts the samples whose simulation stopped; ``failed`` counts those and, beside
+them, the ``lost`` ones (:func:`rptc_pin.metrics.run_verdict`: the simulation went on, but the
+arm left its joint range or never came back to the trajectory), so a sweep that only lost its
+samples is never read as a success.
 """
 
 from __future__ import annotations
