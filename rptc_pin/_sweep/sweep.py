@@ -323,8 +323,9 @@ def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: s
                 store.append_record(fh, rec)
                 new.append(rec)
                 bar.update(1)
-                if rec["diverged"]:
-                    bar.set_postfix_str(f"{sum(r['diverged'] for r in new)} diverged")
+                if _failed(rec):
+                    div = sum(r["diverged"] for r in new)
+                    bar.set_postfix_str(f"{div} diverged, {sum(map(_failed, new)) - div} lost")
 
             try:
                 execute(parts, ex, window, on_done, fingerprint=fp, cancel=pool is None)
@@ -354,6 +355,12 @@ def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: s
             else:  # Ctrl-C or an error: what completed is on disk; the running chunks are lost
                 stop_pool(pool)
     return new
+
+
+def _failed(rec: dict[str, Any]) -> bool:
+    """Diverged or lost (:func:`rptc_pin.metrics.run_verdict`'s ``failed``)."""
+    verdict = rec.get("verdict")
+    return bool(rec["diverged"] or (isinstance(verdict, dict) and verdict.get("failed")))
 
 
 def _show_progress(progress: bool) -> bool:
