@@ -182,6 +182,12 @@ def _status(rec: dict[str, Any]) -> str | None:
     return verdict.get("status") if isinstance(verdict, dict) else None
 
 
+#: "Depends on the initial state" needs both: a Spearman p-value below DEPENDENCE_P and |ρ| ≥
+#: DEPENDENCE_RHO (a weak but significant trend over many samples is not called a dependence).
+DEPENDENCE_P = 0.01
+DEPENDENCE_RHO = 0.3
+
+
 def _failed_summary(recs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The samples whose run failed (:func:`rptc_pin.metrics.run_verdict`): diverged, or lost (the
     simulation went on but the arm left its joint range or never came back to the trajectory).
@@ -222,7 +228,7 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
         corr = s["correlation"][k]["initial_error_norm"]
         rho, p = corr["spearman_rho"], corr["spearman_p"]
         below = tc is not None and frac == 1.0
-        dependent = rho is not None and p is not None and p < 0.01 and abs(rho) >= 0.3
+        dependent = rho is not None and p is not None and p < DEPENDENCE_P and abs(rho) >= DEPENDENCE_RHO
         if tc is None:
             bound = "no Tc for this controller"
         elif below:
@@ -242,7 +248,8 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
             + (
                 "depends on the initial state"
                 if dependent
-                else "no significant dependence on the initial state"
+                else "no significant dependence on the initial state "
+                f"(rule: p < {DEPENDENCE_P:g} and |ρ| ≥ {DEPENDENCE_RHO:g})"
             )
         )
         cs = s["chi_settling_time_stats"][k]
