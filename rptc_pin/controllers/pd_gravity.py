@@ -2,7 +2,9 @@
 
 With e = q − q_d, ė = q̇ − q̇_d (the paper's eq. (5)) and the nominal gravity ĝ::
 
-    u = −Kp e − Kd ė + ĝ(q)
+    u = −Kp e − Kd ė + ĝ(q) + τ̂_f(q̇)
+
+where τ̂_f is the law's own friction estimate, zero unless ``friction_estimate`` is given.
 
 For a constant q_d and an exact ĝ this is globally asymptotically stable for any Kp, Kd > 0;
 with a wrong ĝ it leaves a steady-state error of about Kp⁻¹ (g − ĝ), and while q_d moves it
@@ -19,10 +21,13 @@ postures where two joint axes align, a diagonal M̂_ii breaks on the shoulder.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from ._friction import friction_estimate
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
 
 __all__ = ["PDGravity", "PDGravityParams"]
@@ -37,6 +42,9 @@ class PDGravityParams(Params):
         kd: damping Kd, > 0, scalar or per joint [N·m·s/rad].
         per_inertia: kp, kd are per unit inertia [1/s², 1/s], scaled by 1/max_q (M̂⁻¹)_ii.
         samples, seed: postures sampled for max_q (M̂⁻¹)_ii (with ``per_inertia``).
+        friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
+            (:mod:`rptc_pin.controllers._friction`); its τ_f = b̂q̇ + F̂_c tanh(q̇/v_b) is added to u.
+            None: no compensation.
     """
 
     kp: float | list[float] | tuple[float, ...] = 200.0
@@ -44,6 +52,7 @@ class PDGravityParams(Params):
     per_inertia: bool = False
     samples: int = 200
     seed: int = 0
+    friction_estimate: Mapping[str, Any] | None = None
 
     def validate(self, n: int) -> None:
         """``kp`` and ``kd`` must be > 0 (scalar or n values)."""
@@ -59,6 +68,7 @@ class PDGravityParams(Params):
         )
         require(isinstance(self.seed, int) and not isinstance(self.seed, bool),
                 f"pd_gravity: seed must be an integer, got {self.seed!r}")
+        friction_estimate(self.friction_estimate, n, "pd_gravity")
 
 
 class PDGravity(Controller):
@@ -81,11 +91,13 @@ class PDGravity(Controller):
         if params.per_inertia:
             m = _effective_inertia(self.model, params.samples, params.seed)  # (n,) [kg·m²]
             self.kp, self.kd = self.kp * m, self.kd * m
+        self.friction = friction_estimate(params.friction_estimate, self.n, "pd_gravity")  # None: none
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
-        """u = −Kp e − Kd ė + ĝ(q), (n,) [N·m]."""
+        """u = −Kp e − Kd ė + ĝ(q) (+ τ̂_f(q̇) with a friction estimate), (n,) [N·m]."""
         g = pin.computeGeneralizedGravity(self.model, self.data, q)  # (n,) [N·m]
-        return g - self.kp * (q - ref.q) - self.kd * (v - ref.v)
+        u = g - self.kp * (q - ref.q) - self.kd * (v - ref.v)
+        return u if self.friction is None else u + self.friction.torque(v)
 
 
 def _effective_inertia(model: pin.Model, samples: int, seed: int) -> np.ndarray:

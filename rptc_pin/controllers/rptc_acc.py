@@ -3,7 +3,7 @@ mapped to torque through the nominal inverse dynamics. Derivation: ``docs/any-ar
 
 With e = q − q_d, ė = q̇ − q̇_d (5), the nominal model (M_nom, Ĉ, ĝ) and M̂ = c·M_nom::
 
-    u    = M̂(q) ν + Ĉ(q,q̇)q̇ + ĝ(q)                       (one inverse-dynamics call)
+    u    = M̂(q) ν + Ĉ(q,q̇)q̇ + ĝ(q) + τ̂_f(q̇)              (τ̂_f: the law's own friction estimate, 0 by default)
     χ    = ė + λ Sig^α(e)                                  (21), λ per joint
     ν    = ν_a − w φ(χ)                                    (22) with M0 → I, η → −q̈_d
     ν_a  = q̈_d − λα diag(|e_i|^(α−1)) ė − ½M̂⁻¹(dM̂/dt)χ − φ(χ)(ėᵀe + exp(S^(r−1))/((r−1)Tc))   (23)
@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -43,6 +45,7 @@ from numba import njit
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
+from ._friction import friction_estimate
 from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sign, sliding_variable, smooth_sign
 from .base import (
     CompiledLaw,
@@ -100,6 +103,9 @@ class RPTCAccParams(Params):
             simulator's), the feedback part M̂ν is scaled down, one factor for every joint, so
             that u = n̂ + s·M̂ν stays inside them and keeps its direction; ``"clip"``: u as the
             law gives it (the actuator clips each joint on its own).
+        friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
+            (:mod:`rptc_pin.controllers._friction`); its τ̂_f = b̂q̇ + F̂_c tanh(q̇/v_b) joins the
+            nominal terms n̂ = Ĉq̇ + ĝ + τ̂_f (kept whole by ``saturation = "scale"``). None: none.
     """
 
     lam: float | tuple[float, ...] | list[float] = 50.0
@@ -121,6 +127,7 @@ class RPTCAccParams(Params):
     seed: int = 0
     surface_speed: str | float | tuple[float, ...] | list[float] | None = None
     saturation: str = "scale"
+    friction_estimate: Mapping[str, Any] | None = None
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc_acc: lam")
@@ -178,6 +185,7 @@ class RPTCAccParams(Params):
             isinstance(self.seed, int) and not isinstance(self.seed, bool),
             f"rptc_acc: seed must be an integer, got {self.seed!r}",
         )
+        friction_estimate(self.friction_estimate, n, "rptc_acc")
 
 
 class RPTCAcc(Controller):
@@ -246,6 +254,10 @@ class RPTCAcc(Controller):
         self._P = _pack(self)  # scalar parameters and λ of the compiled law
         self._M = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
         self._last: dict[str, np.ndarray] = {}
+        self.friction = friction_estimate(p.friction_estimate, n, "rptc_acc")  # None: none
+        if self.friction is not None:  # the estimate rides on ĝ into the kernel: one law, one kernel
+            self._g_f = np.empty(n)  # ĝ(q) + τ̂_f(q̇) [N·m]
+            self._dynamics = self._dynamics_with_friction
 
     def _overflow(self, expo: float) -> DivergenceError:
         """The error of eq. (23) for the exponent S^(r−1) the kernel stopped at."""
@@ -264,6 +276,13 @@ class RPTCAcc(Controller):
             pin.computeCoriolisMatrix(model, data, q, v),
             pin.computeGeneralizedGravity(model, data, q),
         )
+
+    def _dynamics_with_friction(self, q: np.ndarray, v: np.ndarray):
+        """:meth:`_dynamics` with ĝ(q) + τ̂_f(q̇) in place of ĝ(q): the kernel's n̂ = Ĉq̇ + ĝ then
+        includes the friction estimate, and nothing of the kernel changes."""
+        M, C, g = RPTCAcc._dynamics(self, q, v)
+        np.add(g, self.friction.torque(v), out=self._g_f)
+        return M, C, self._g_f
 
     @property
     def predefined_time(self) -> float:
