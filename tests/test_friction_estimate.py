@@ -22,6 +22,7 @@ LAWS = {
     "pd_gravity": {"kp": 200.0, "kd": 20.0},
     "ctc": {"kp": 100.0, "kd": 20.0, "ki": 5.0},
     "rptc_acc": {"lam": 50.0, "uncertainty": 0.2, "samples": 200},
+    "pttc": {"Tc": 1.0, "uncertainty": 0.2, "samples": 200},
 }
 
 

@@ -40,12 +40,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
+from ._friction import friction_estimate
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
 from .base import is_number as _num
 
@@ -113,6 +115,9 @@ class PTTCParams(Params):
             (:func:`rptc_pin.mismatch.cached_mismatch_bounds`).
         d_bar: disturbance bound |d_i| ≤ d̄_i [N·m] used by the automatic ā0, ≥ 0.
         samples, seed: posture samples and seed of the automatic estimates.
+        friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
+            (:mod:`rptc_pin.controllers._friction`); its τ̂_f = b̂q̇ + F̂_c tanh(q̇/v_b) is added to
+            the torque of (P1). None: none. :func:`torque_bound` does not count it.
     """
 
     Tc: float = 1.0
@@ -129,6 +134,7 @@ class PTTCParams(Params):
     d_bar: float | tuple[float, ...] | list[float] = 0.0
     samples: int = 1000
     seed: int = 0
+    friction_estimate: Mapping[str, Any] | None = None
 
     def validate(self, n: int) -> None:
         """The conditions of the derivation: Tc > 0, 0 < margin < Tc, λ, β, η > 0, σ < 1, …"""
@@ -155,6 +161,7 @@ class PTTCParams(Params):
             x = getattr(self, key)
             ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
             require(ok, f"pttc: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
+        friction_estimate(self.friction_estimate, n, "pttc")
 
     @property
     def t_s(self) -> float:
@@ -206,6 +213,7 @@ class PTTC(Controller):
         self.beta = float(p.bandwidth)  # [1/s]
         self.eta = float(p.eta)  # [rad/s²]
         self._last: dict[str, np.ndarray] = {}
+        self.friction = friction_estimate(p.friction_estimate, n, "pttc")  # None: none
         self.reset()
 
     @property
@@ -254,7 +262,8 @@ class PTTC(Controller):
             "e_star": e_star,
             "w": np.array([w]),
         }
-        return pin.rnea(self._model, self._data, q, v, self.inertia_scale * nu)  # (P1) [N·m]
+        u = pin.rnea(self._model, self._data, q, v, self.inertia_scale * nu)  # (P1) [N·m]
+        return u if self.friction is None else u + self.friction.torque(v)  # + τ̂_f, the law's own estimate
 
     def internals(self) -> dict[str, np.ndarray]:
         """s of (P3), (n,); e* of (P2), (n,); w of (P5), (1,)."""
