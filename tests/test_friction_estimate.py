@@ -150,3 +150,16 @@ def test_bad_estimates_are_one_line_errors(paper_robot, law, estimate, needle):
         make_controller(law, ctx, {**LAWS[law], "friction_estimate": estimate})
     msg = str(info.value)
     assert "\n" not in msg and needle in msg and msg.startswith(f"{law}: "), msg
+
+
+def test_a_config_with_a_bad_per_robot_estimate_fails_at_load():
+    """A run's ``robot_params`` estimate is validated when the config loads, with the run's label."""
+    from rptc_pin.config import config_from_dict
+
+    run = {"label": "pd-fric", "controller": "pd_gravity", "params": {"kp": 100.0},
+           "robot_params": {"paper_2dof": {"friction_estimate": {"coulomb": [1.0, 1.0, 1.0]}}}}
+    data = {"robot": "paper_2dof", "trajectory": {"kind": "paper_exp"}, "runs": [run]}
+    with pytest.raises(ConfigError) as info:
+        config_from_dict(data)
+    msg = str(info.value)
+    assert "\n" not in msg and "pd-fric" in msg and "friction_estimate.coulomb" in msg, msg
