@@ -18,8 +18,12 @@ model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has th
 6. each body's mass, centre of mass and full rotational inertia (diagonalised into MuJoCo's
    principal moments and frame), the joint armature and gravity are then OVERWRITTEN from the
    Pinocchio true model: whatever perturbation the model pair applied, MuJoCo integrates it;
-7. joint limits, joint damping, dry friction, springs, contacts and every constraint are off:
-   the MuJoCo plant is frictionless and unconstrained, as the Pinocchio plant is.
+7. joint limits, springs, contacts and equality constraints are off; joint friction is MuJoCo's
+   own, from the plant effects (:func:`apply_effects`): viscous b → ``dof_damping`` (the same
+   −b·q̇, explicit within MuJoCo's RK4), Coulomb F_c → ``dof_frictionloss`` (a soft constraint of
+   MuJoCo's solver, not the Karnopp stick–slip of :mod:`rptc_pin.plant_effects`: it creeps under
+   a load inside the band, ``docs/engines.md``). Without Coulomb friction the constraint solver is
+   off. Actuator lag and rate limit are not MuJoCo's: refused with a one-line error.
 
 The plant is stepped with MuJoCo's own RK4 (``mj_step`` with ``integrator = RK4``) at
 ``dt / substeps``, the torque held over each RK4 step (zero-order hold). It is a
@@ -32,6 +36,7 @@ same velocity increment while M(q) barely changes within the step (``docs/engine
 
 from __future__ import annotations
 
+import copy
 import math
 import xml.etree.ElementTree as ET
 from typing import Any
@@ -44,7 +49,7 @@ from .disturbances import Disturbance, NoDisturbance
 from .errors import EngineError
 from .robot import Robot
 
-__all__ = ["MujocoPlant", "MujocoRun", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
+__all__ = ["MujocoPlant", "MujocoRun", "apply_effects", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
 
 #: Largest world-frame difference [m, rad] of joint anchors and axes between the two engines'
 #: kinematic trees accepted when the plant is built (both read the same URDF in double precision).
@@ -144,6 +149,7 @@ class MujocoPlant(Plant):
         self.joint_names = joint_names
         self.urdf_inertia_rel_diff = urdf_inertia_rel_diff
         self._index = np.asarray(index, dtype=np.intp)
+        self.effects = None  # the PlantEffects mapped onto the model (apply_effects), or None
         self._attach(mujoco)
 
     def _attach(self, mujoco: Any) -> None:
@@ -172,6 +178,7 @@ class MujocoPlant(Plant):
             "joint_names": self.joint_names,
             "index": self._index,
             "urdf_inertia_rel_diff": self.urdf_inertia_rel_diff,
+            "effects": self.effects,
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -179,7 +186,15 @@ class MujocoPlant(Plant):
         self.joint_names = state["joint_names"]
         self.urdf_inertia_rel_diff = state["urdf_inertia_rel_diff"]
         self._index = state["index"]
+        self.effects = state.get("effects")
         self._attach(import_mujoco())
+
+    def with_effects(self, effects: Any) -> MujocoPlant:
+        """A new plant on a copy of this model with the joint friction of ``effects``
+        (:func:`apply_effects`; this plant is not changed)."""
+        other = MujocoPlant(self._mj, copy.copy(self.model), self.joint_names, self._index, self.urdf_inertia_rel_diff)
+        apply_effects(other, effects)
+        return other
 
     @property
     def n(self) -> int:
@@ -234,7 +249,11 @@ class MujocoPlant(Plant):
 
     def describe(self) -> dict[str, Any]:
         """What a log's meta records about the plant."""
-        return {"engine": "mujoco", "integrator": "rk4", "mujoco": str(self._mj.__version__)}
+        out: dict[str, Any] = {"engine": "mujoco", "integrator": "rk4", "mujoco": str(self._mj.__version__)}
+        if self.effects is not None:
+            out["effects"] = {**self.effects.describe(), "coulomb_model": "mujoco frictionloss"}
+            out["effects"].pop("stick_velocity")
+        return out
 
     def start(
         self, q0: np.ndarray, v0: np.ndarray, *, dt: float, substeps: int, steps: int, disturbance: Disturbance,
@@ -340,16 +359,46 @@ def _spatial(mass: float, com: np.ndarray, rot: np.ndarray, moments: np.ndarray)
     return pin.Inertia(float(mass), np.array(com, dtype=float), rot @ np.diag(moments) @ rot.T).matrix()
 
 
-def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
+def apply_effects(plant: MujocoPlant, effects: Any) -> None:
+    """Map the joint friction of ``effects`` (:class:`~rptc_pin.plant_effects.PlantEffects`, or
+    None) onto MuJoCo's own: b → ``dof_damping`` [N·m·s/rad], F_c → ``dof_frictionloss`` [N·m]
+    (with the constraint solver on for it, limits, contacts and equalities still off).
+
+    Raises:
+        EngineError: an actuator lag or torque rate limit (not MuJoCo's; one line).
+    """
+    mj, model = plant._mj, plant.model
+    if effects is not None and effects.actuator:
+        raise EngineError(
+            "[plant] actuator_lag and torque_rate_limit need engine = \"pinocchio\" "
+            "(MuJoCo has no joint-torque actuator dynamics to map them onto)"
+        )
+    b, fc = (np.zeros(plant.n), np.zeros(plant.n)) if effects is None else effects.vectors(plant.n)
+    model.dof_damping[:] = 0.0
+    model.dof_frictionloss[:] = 0.0
+    model.dof_damping[plant._index] = b
+    model.dof_frictionloss[plant._index] = fc
+    off = mj.mjtDisableBit
+    flags = int(off.mjDSBL_CONTACT) | int(off.mjDSBL_CONSTRAINT) | int(off.mjDSBL_EQUALITY) | int(off.mjDSBL_LIMIT)
+    model.opt.disableflags &= ~flags
+    if np.any(fc > 0):  # frictionloss is a constraint: the solver runs, for it alone
+        model.opt.disableflags |= int(off.mjDSBL_CONTACT) | int(off.mjDSBL_EQUALITY) | int(off.mjDSBL_LIMIT)
+    else:
+        model.opt.disableflags |= int(off.mjDSBL_CONTACT) | int(off.mjDSBL_CONSTRAINT)
+    plant.effects = effects if effects is not None and effects.friction else None
+
+
+def build_mujoco_plant(robot: Robot, true_model: pin.Model, effects: Any = None) -> MujocoPlant:
     """The MuJoCo plant of ``robot`` with the masses, inertias, armature and gravity of ``true_model``.
 
     Args:
         robot: the loaded robot (its URDF text and locked joints).
         true_model: the Pinocchio true plant built from ``robot.model`` (e.g. ``ModelPair.true``).
+        effects: the joint friction of the true plant (:func:`apply_effects`), or None.
 
     Raises:
         EngineError: MuJoCo is not installed, cannot compile the URDF (its message, on one line),
-            or builds a kinematic tree that differs from Pinocchio's.
+            builds a kinematic tree that differs from Pinocchio's, or ``effects`` has an actuator.
     """
     mj = import_mujoco()
     label = f"robot '{robot.name}'"
@@ -415,17 +464,15 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model) -> MujocoPlant:
         model.body_iquat[b] = quat
         model.body_inertia[b] = moments
     model.dof_armature[index] = true_model.armature
-    model.dof_damping[:] = 0.0
-    model.dof_frictionloss[:] = 0.0
     model.jnt_stiffness[:] = 0.0
     model.jnt_limited[:] = 0
     model.opt.gravity[:] = true_model.gravity.linear
     model.opt.integrator = int(mj.mjtIntegrator.mjINT_RK4)
     off = mj.mjtDisableBit
-    model.opt.disableflags |= int(off.mjDSBL_CONTACT) | int(off.mjDSBL_CONSTRAINT)
     if hasattr(off, "mjDSBL_AUTORESET"):  # a bad state is reported by step(), never silently reset
         model.opt.disableflags |= int(off.mjDSBL_AUTORESET)
     plant = MujocoPlant(mj, model, names, index, urdf_diff)
+    apply_effects(plant, effects)  # friction as given (none: frictionless, the solver off)
     mj.mj_setConst(model, plant.data)
     _check_kinematics(label, plant, true_model, robot)
     return plant
@@ -444,7 +491,8 @@ def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: R
         mj.mj_kinematics(m, d)
         for i, name in enumerate(plant.joint_names):
             j = plant._index[i]  # one DOF per joint: MuJoCo's joint id is its qpos address
-            J = pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD)[:, model.joints[i + 1].idx_v]
+            J = np.reshape(pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD), (6, -1))  # (6,) if nv = 1
+            J = J[:, model.joints[i + 1].idx_v]
             slide = np.linalg.norm(J[3:]) < 0.5
             axis = J[:3] if slide else J[3:]  # prismatic: linear part; revolute: angular part
             anchor = data.oMi[i + 1].translation  # a slide's MuJoCo anchor is where it sits at 0

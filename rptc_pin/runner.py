@@ -90,7 +90,9 @@ class Scenario:
                 raise ConfigError("sweep --random-plants needs [plant] engine = \"pinocchio\"")
             return PinocchioPlant(draw.model, draw.effects)
         if run.ideal:
-            return self.plant if self.plant is not None else self.pair.true
+            if self.plant is not None:
+                return self.plant if self.plant.effects is None else self.plant.with_effects(None)
+            return self.pair.true
         return self.true_plant
 
 
@@ -106,12 +108,10 @@ def build_scenario(cfg: Config, spec: RobotSpec) -> Scenario:
     disturbance = make_disturbance(cfg.disturbance.to_dict())
     plant = None
     effects = _active(cfg.plant.effects(robot))
-    if cfg.plant.engine == "mujoco" and effects is not None:
-        raise ConfigError("[plant] friction, actuator_lag and torque_rate_limit need engine = \"pinocchio\" (for now)")
-    if cfg.plant.engine == "mujoco":  # the same true model, integrated by MuJoCo (docs/engines.md)
+    if cfg.plant.engine == "mujoco":  # the same true model and friction, integrated by MuJoCo (docs/engines.md)
         from .mujoco_plant import build_mujoco_plant
 
-        plant = build_mujoco_plant(robot, pair.true)
+        plant = build_mujoco_plant(robot, pair.true, effects)
     return Scenario(
         robot=robot,
         pair=pair,
