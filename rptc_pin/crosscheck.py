@@ -15,6 +15,11 @@ says nothing about the models. So each run is also repeated on the Pinocchio pla
 q0 + :data:`PROBE` and the separation of those two Pinocchio runs is reported as the run's
 ``sensitivity``. The closed-loop tolerance is judged only on runs whose sensitivity is within it;
 the others are reported as sensitive, not as failures.
+
+The plant effects of ``[plant]`` act on both engines: viscous friction is the same −b·q̇ on both
+(judged as without friction); Coulomb friction is Karnopp stick–slip on Pinocchio and MuJoCo's
+soft-constraint ``frictionloss`` (:mod:`rptc_pin.mujoco_plant`), two different models, so such a
+run's difference is reported (``models`` = :data:`MODELS_DIFFER`) and not judged.
 """
 
 from __future__ import annotations
@@ -29,10 +34,13 @@ from .config import Config
 from .errors import ConfigError
 from .log import SimLog
 
-__all__ = ["PROBE", "Tolerances", "crosscheck", "format_table"]
+__all__ = ["MODELS_DIFFER", "PROBE", "Tolerances", "crosscheck", "format_table"]
 
 #: Offset added to every joint of q0 [rad] for the sensitivity run.
 PROBE = 1e-12
+
+#: A run's ``models`` when Coulomb friction is on: the engines integrate different friction models.
+MODELS_DIFFER = "differ: Karnopp vs MuJoCo frictionloss"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -97,7 +105,7 @@ def crosscheck(
             if spec not in scenarios:
                 echo(f"[{spec.name}] model pair, bounds, MuJoCo plant, model check at {states} states …")
                 sc = build_scenario(cfg, spec)
-                plant = build_mujoco_plant(sc.robot, sc.pair.true)
+                plant = build_mujoco_plant(sc.robot, sc.pair.true)  # frictionless: the model check
                 robots.append(_model_check(sc, plant, states))
                 scenarios[spec] = (sc, plant)
             sc, plant = scenarios[spec]
@@ -141,24 +149,31 @@ def _model_check(sc, plant, states: int) -> dict[str, Any]:
 
 def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances) -> dict[str, Any]:
     """(b) for one run: on Pinocchio, on Pinocchio from q0 + PROBE (the sensitivity), on MuJoCo."""
+    from ._integrate import PinocchioPlant
     from ._simulate import simulate
     from .runner import build_controller, initial_state, simulation_settings
+
+    effects = None if run.ideal else sc.effects  # the same friction on both engines
+    pin_plant = sc.pair.true if effects is None else PinocchioPlant(sc.pair.true, effects)
+    mj_plant = plant if effects is None else plant.with_effects(effects)
+    coulomb = effects is not None and effects.coulomb is not None and bool(np.any(effects.coulomb > 0))
 
     def on(true_plant, q0):  # the run's own controller, state and settings; whatever [plant] engine says
         controller, meta = build_controller(run, sc)
         return simulate(true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta},
-                        **simulation_settings(cfg, sc))  # fmt: skip
+                        **simulation_settings(cfg, sc, run=run))  # fmt: skip
 
     q0, v0 = initial_state(run, sc)
-    log_pin, log_probe, log_mj = on(sc.pair.true, q0), on(sc.pair.true, q0 + PROBE), on(plant, q0)
+    log_pin, log_probe, log_mj = on(pin_plant, q0), on(pin_plant, q0 + PROBE), on(mj_plant, q0)
     dq, dv = _separation(log_pin, log_mj)
     sens, _ = _separation(log_pin, log_probe)
-    judged = sens <= tol.q_abs and log_pin.diverged == log_probe.diverged
+    judged = sens <= tol.q_abs and log_pin.diverged == log_probe.diverged and not coulomb
     same_end = log_pin.diverged == log_mj.diverged
     return {
         "label": label,
         "robot": sc.robot.name,
         "controller": run.controller,
+        "models": MODELS_DIFFER if coulomb else "same",
         "max_abs_q_diff": dq,
         "max_abs_v_diff": dv,
         "sensitivity": sens,
@@ -193,7 +208,9 @@ def format_table(result: dict[str, Any]) -> str:
     )
     lines += ["", hdr, "-" * len(hdr)]
     for r in result["runs"]:
-        if not r["judged"]:
+        if r.get("models", "same") != "same":
+            verdict = f"models {r['models']} (not judged)"
+        elif not r["judged"]:
             verdict = "sensitive (not judged)"
         elif r["ok"]:
             verdict = "ok"

@@ -49,7 +49,15 @@ from .disturbances import Disturbance, NoDisturbance
 from .errors import EngineError
 from .robot import Robot
 
-__all__ = ["MujocoPlant", "MujocoRun", "apply_effects", "build_mujoco_plant", "import_mujoco", "model_differences", "simpson_hold"]
+__all__ = [
+    "MujocoPlant",
+    "MujocoRun",
+    "apply_effects",
+    "build_mujoco_plant",
+    "import_mujoco",
+    "model_differences",
+    "simpson_hold",
+]
 
 #: Largest world-frame difference [m, rad] of joint anchors and axes between the two engines'
 #: kinematic trees accepted when the plant is built (both read the same URDF in double precision).
@@ -491,8 +499,8 @@ def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: R
         mj.mj_kinematics(m, d)
         for i, name in enumerate(plant.joint_names):
             j = plant._index[i]  # one DOF per joint: MuJoCo's joint id is its qpos address
-            J = np.reshape(pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD), (6, -1))  # (6,) if nv = 1
-            J = J[:, model.joints[i + 1].idx_v]
+            J = pin.getJointJacobian(model, data, i + 1, pin.ReferenceFrame.WORLD)
+            J = np.reshape(J, (6, -1))[:, model.joints[i + 1].idx_v]  # a (6,) array when nv = 1
             slide = np.linalg.norm(J[3:]) < 0.5
             axis = J[:3] if slide else J[3:]  # prismatic: linear part; revolute: angular part
             anchor = data.oMi[i + 1].translation  # a slide's MuJoCo anchor is where it sits at 0
