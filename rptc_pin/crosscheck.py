@@ -82,8 +82,9 @@ def crosscheck(
 
     Returns:
         A JSON-friendly dict: ``mass_matrix_rel_diff``, ``bias_rel_diff`` (largest over the
-        robots), ``robots`` (per robot), ``runs`` (per run: ``label``, ``max_abs_q_diff``,
-        ``max_abs_v_diff``, ``sensitivity``, costs per step), ``ok``.
+        robots), ``robots`` (per robot), ``runs`` (per run: ``label``, ``models`` (``"same"`` or
+        :data:`MODELS_DIFFER`), ``max_abs_q_diff``, ``max_abs_v_diff``, ``sensitivity``, costs
+        per step), ``ok``.
 
     Raises:
         ConfigError: ``states`` < 1 or a tolerance that is not finite and > 0.

@@ -2,7 +2,7 @@
 
 :class:`PlantEffects` is an option of :class:`~rptc_pin._integrate.PinocchioPlant` (the plant
 seam): the controller never sees it. Another engine maps the same description onto its own
-mechanisms (MuJoCo: ``frictionloss``, ``damping``, actuator ``dyntype = "filter"``).
+mechanisms (MuJoCo: ``damping`` and ``frictionloss``, :func:`rptc_pin.mujoco_plant.apply_effects`).
 
 **Joint friction, a Karnopp-type stick–slip model** (Karnopp 1985, "Computer simulation of
 stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding form of Leine et al.
