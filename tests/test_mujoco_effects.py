@@ -7,6 +7,7 @@ ODE, the Pinocchio plant with the same viscous friction, and Newton's law of a s
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pinocchio as pin
@@ -128,6 +129,9 @@ def test_friction_with_engine_mujoco_builds_and_actuator_effects_are_one_line():
     np.testing.assert_array_equal(sc.plant.model.dof_damping[i], [2.0, 2.0])
     np.testing.assert_array_equal(sc.plant.model.dof_frictionloss[i], [3.0, 4.0])
     assert sc.plant.describe()["effects"]["coulomb"] == [3.0, 4.0]
+    again = pickle.loads(pickle.dumps(sc.plant))  # process pools and Dask: the friction travels
+    np.testing.assert_array_equal(again.model.dof_frictionloss[i], [3.0, 4.0])
+    assert again.model.opt.disableflags == sc.plant.model.opt.disableflags
     ideal = sc.plant_for(dataclasses.replace(cfg.runs[0], ideal=True))  # an ideal run: no friction
     assert not ideal.model.dof_damping.any() and not ideal.model.dof_frictionloss.any()
     for key, value in (("actuator_lag", 0.01), ("torque_rate_limit", 100.0)):
