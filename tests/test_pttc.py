@@ -202,3 +202,33 @@ def test_sweep_q_box_draws_initial_errors_around_the_reference(tmp_path):
     np.testing.assert_allclose(res["sweep"]["upper"], np.minimum(q_d0 + 2.5, math.pi), atol=1e-12)  # clipped
     with pytest.raises(ResultError, match="q_box"):
         sweep(cfg, out_dir=tmp_path / "s", q_box=1.0, **kw)
+
+
+@pytest.mark.slow
+def test_paper_arm_realistic_plant_settles_by_tc_to_two_encoder_counts():
+    """Under the realistic profile of configs/robustness.toml (friction, actuator lag, 1-sample
+    delay, 2^16-count encoder, filtered-difference velocity), five seeded initial states of the
+    box (two at its corners) stay within 2 encoder counts (2·2π/2^16 = 1.9e-4 rad) from Tc on:
+    the floor the note derives for this arm (docs/predefined-time.md, "Under the realistic plant")."""
+    from rptc_pin.config import load_config
+    from rptc_pin.runner import build_scenario, run_one
+
+    cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof_realistic.toml")
+    sc = build_scenario(cfg, cfg.robots[0])
+    run = cfg.runs[0]
+    assert run.controller == "pttc" and run.params["Tc"] == 1.0
+    step = 2 * math.pi / 65536  # [rad] the encoder's resolution
+    q_d0 = np.array([0.2, 2.0])  # eq. (52) at t = 0
+    lo, hi = np.array([-2.8, -1.0]), np.full(2, math.pi)  # the sweep's joint box (sweep.json "lower"/"upper")
+    rng = np.random.default_rng(7)
+    q0s = [np.clip(q_d0 + 3.0 * rng.uniform(-1, 1, 2), lo, hi) for _ in range(3)]
+    q0s += [np.clip(q_d0 + 3.0, lo, hi), np.clip(q_d0 - 3.0, lo, hi)]  # the box's corners
+    for q0 in q0s:
+        v0 = rng.uniform(-0.1, 0.1, 2)  # [rad/s]
+        log = run_one(cfg, run, sc, label="pttc", q0=q0, v0=v0, duration=2.0)
+        assert not log.diverged
+        q_meas = np.asarray(log.extras["q_meas"])  # what the law read: on the encoder's grid
+        np.testing.assert_allclose(q_meas / step, np.round(q_meas / step), atol=1e-6)
+        after = log.t >= 1.0 - 1e-9
+        assert np.abs(log.e[after]).max() < 2 * step, q0
+        assert np.abs(log.e[log.t <= 0.5]).max() > 0.1  # a real transient, not a start at rest
