@@ -1,8 +1,8 @@
 """The error after Tc of every sample of a sweep (docs/predefined-time.md §7): reruns each
 record's (q0, v0) of DIR/sweep_samples.jsonl with the config's first run (the sweep's own run,
 bit for bit) and prints max over Tc <= t <= T of max_i |e_i| as median / p95 / p99.5 / max, the
-joint that sets it and when; writes DIR/post_tc.json. Not for --random-plants sweeps (the
-sample's own plant is not redrawn here).
+joint that sets it and when; writes DIR/post_tc.json. A --random-plants record's plant is
+redrawn from its recorded seed, as the sweep's worker does.
 
     python docs/img/predefined_time_post_tc.py configs/predefined_time_ur5_realistic.toml results/pt_ur5_tc1.0_realistic
 """
@@ -14,19 +14,21 @@ from pathlib import Path
 import numpy as np
 
 from rptc_pin.config import load_config
+from rptc_pin.plant_draw import draw_plant
 from rptc_pin.runner import build_scenario, run_one
 
 config, out = sys.argv[1], Path(sys.argv[2])
 records = [json.loads(line) for line in (out / "sweep_samples.jsonl").read_text().splitlines()]
-if any("plant_draw" in r for r in records):
-    sys.exit(f"{out}: a --random-plants sweep, whose plants this script does not redraw")
 cfg = load_config(config).with_duration(2.0)  # the sweep's --duration 2
 sc = build_scenario(cfg, cfg.robots[0])
 run = cfg.runs[0]
 tc = float(run.params["Tc"])  # [s]
 post, t_peak = [], []
 for r in records:
-    log = run_one(cfg, run, sc, label=run.label, q0=np.array(r["q0"]), v0=np.array(r["v0"]), duration=cfg.duration)
+    draw = None if "plant_draw" not in r else draw_plant(sc.robot, cfg.model, cfg.plant, tuple(r["plant_draw"]["seed"]))
+    log = run_one(
+        cfg, run, sc, label=run.label, q0=np.array(r["q0"]), v0=np.array(r["v0"]), duration=cfg.duration, draw=draw,
+    )
     k = int(np.searchsorted(log.t, tc - 1e-9))
     err = np.abs(log.e[k:])  # (T - k, n) [rad]
     post.append(err.max(axis=0).tolist())  # (n,) [rad]
