@@ -81,7 +81,7 @@ def test_sweep_json_has_the_documented_keys_and_consistent_fractions(serial):
     assert _per_sample(on_disk) == _per_sample(result)
     for key in (
         "samples", "fraction_settled_by_Tc", "fraction_settled", "settling_time_stats",
-        "correlation", "worst_cases", "traj_steps_per_s", "diverged", "verdict", "Tc", "sweep",
+        "correlation", "worst_cases", "traj_steps_per_s", "diverged", "failed", "verdict", "Tc", "sweep",
         "timing",
     ):  # fmt: skip
         assert key in result, key
@@ -382,3 +382,76 @@ def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
     assert got.bounds.gamma1 == sc.bounds.gamma1 and got.bounds.gamma2 == sc.bounds.gamma2
     strip = lambda recs: [{k: v for k, v in r.items() if k not in _TIMING} for r in recs]  # noqa: E731
     assert strip(run_chunk(shipped)) == strip(run_chunk(built_here))
+
+
+def test_default_velocity_box_is_half_the_velocity_limit_capped_at_one():
+    from rptc_pin._sweep.plan import default_velocity_box
+
+    assert default_velocity_box([0.63, 2.0, np.inf, 1.5]) == [0.315, 1.0, 1.0, 0.75]
+    assert default_velocity_box([np.inf, 3.0]) == 1.0  # one number when every joint gets the same
+    from rptc_pin._sweep.summary import vbox_text
+
+    assert vbox_text([np.pi / 10, 1.0]) == "|v0_i| ≤ [0.314, 1] rad/s"
+
+
+def test_lost_samples_count_as_failed_beside_the_diverged(serial):
+    """A run that left its joint range is not 'diverged' (the simulation went on), but it failed:
+    sweep.json counts it under ``failed`` and the printed verdict names it."""
+    from rptc_pin._sweep.summary import verdict_lines
+
+    recs = [dict(r) for r in serial[1]["samples"]]
+    assert not any(r["diverged"] for r in recs)
+    recs[2] = {**recs[2], "verdict": {**recs[2]["verdict"], "status": "lost", "failed": True}}
+    s = summarize(recs, tc=serial[1]["Tc"])
+    assert s["diverged"]["count"] == 0
+    assert s["failed"] == {"count": 1, "fraction": 1 / N, "indices": [2], "diverged": 0, "lost": 1,
+                           "lost_indices": [2]}  # fmt: skip
+    lines = verdict_lines({**serial[1], **s})
+    assert any(line.startswith("lost: 1 sample(s) [2]") and "failed (diverged or lost): 1/6" in line for line in lines)
+
+
+def test_run_all_sweeps_every_run_into_its_own_folder(tmp_path, capsys):
+    cfg = load_config(CONFIG)
+    argv = ["sweep", str(CONFIG), "--samples", "2", "--duration", "0.05", "--workers", "1", "--run", "all",
+            "--out", str(tmp_path / "all"), "--no-plots"]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    for run in cfg.runs:
+        res = json.loads((tmp_path / "all" / run.label / "sweep.json").read_text())
+        assert res["sweep"]["run"] == run.label and res["n_samples"] == 2
+        meta = json.loads((tmp_path / "all" / run.label / "sweep_meta.json").read_text())
+        assert meta["velocity_box_rule"].startswith("min(1, 0.5·v_max)")
+        assert f"/{run.label} on " in printed
+
+
+def test_a_dask_sweep_on_the_mujoco_plant_records_its_engine(tmp_path):
+    """``[plant] engine = "mujoco"`` through a Dask worker process: the records equal a serial
+    sweep's, sweep.json and the printed verdict name the engine, and the samples agree with the
+    Pinocchio plant's within the engines' rounding (docs/engines.md)."""
+    pytest.importorskip("mujoco")
+    import distributed
+
+    from rptc_pin._sweep.summary import verdict_lines
+    from rptc_pin.config import config_from_dict
+
+    def cfg_of(engine):
+        data = {
+            "name": "mj", "robots": ["paper_2dof"], "duration": 0.3, "t_ss": 0.1, "trajectory": {"kind": "sinusoid"},
+            "plant": {"engine": engine}, "bounds": {"samples": 200},
+            "runs": [{"label": "ctc", "controller": "ctc", "params": {"kp": 100.0, "kd": 20.0}}],
+        }  # fmt: skip
+        return config_from_dict(data, name="mj")
+
+    kw = dict(samples=3, seed=1, progress=False, plots=False)
+    ref = sweep(cfg_of("mujoco"), out_dir=tmp_path / "serial", workers=1, **kw)
+    pin_ref = sweep(cfg_of("pinocchio"), out_dir=tmp_path / "pin", workers=1, **kw)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)  # fmt: skip
+    with cluster, distributed.Client(cluster) as client:
+        res = sweep(cfg_of("mujoco"), out_dir=tmp_path / "dask", executor=client.get_executor(), **kw)
+    assert res["sweep"]["plant"]["engine"] == "mujoco" and pin_ref["sweep"]["plant"]["engine"] == "pinocchio"
+    assert _per_sample(res) == _per_sample(ref)
+    mj = np.array([r["rms_error_ss"] for r in res["samples"]])
+    pn = np.array([r["rms_error_ss"] for r in pin_ref["samples"]])
+    np.testing.assert_allclose(mj, pn, rtol=1e-8, atol=1e-12)
+    assert "plant mujoco" in verdict_lines(res)[0]

@@ -5,6 +5,11 @@ The predefined-time claim of RPTC (eq. (23) drives V = Σ|χ_i| + ½|e|² to zer
 threshold, whether every sample settled by Tc and whether the settling time depends on the
 initial error (Spearman rank correlation). A sample that diverged or never settled counts as
 *not* settled by Tc.
+
+``diverged`` counts the samples whose simulation stopped; ``failed`` counts those and, beside
+them, the ``lost`` ones (:func:`rptc_pin.metrics.run_verdict`: the simulation went on, but the
+arm left its joint range or never came back to the trajectory), so a sweep that only lost its
+samples is never read as a success.
 """
 
 from __future__ import annotations
@@ -165,10 +170,40 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
         if div
         else None,
     }
+    out["failed"] = _failed_summary(recs)
     out["initial_error_norm_range"] = [float(e_norm.min()), float(e_norm.max())] if n else None
     out["worst_cases"] = [_worst_entry(r) for r in sorted(recs, key=_worst_key)[:N_WORST]]
     out["verdict"] = _verdict(out)
     return out
+
+
+def _status(rec: dict[str, Any]) -> str | None:
+    verdict = rec.get("verdict")
+    return verdict.get("status") if isinstance(verdict, dict) else None
+
+
+#: "Depends on the initial state" needs both: a Spearman p-value below DEPENDENCE_P and |ρ| ≥
+#: DEPENDENCE_RHO (a weak but significant trend over many samples is not called a dependence).
+DEPENDENCE_P = 0.01
+DEPENDENCE_RHO = 0.3
+
+
+def _failed_summary(recs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The samples whose run failed (:func:`rptc_pin.metrics.run_verdict`): diverged, or lost (the
+    simulation went on but the arm left its joint range or never came back to the trajectory).
+    ``diverged`` alone misses the lost ones; this counts both and says which is which."""
+    div = [r["index"] for r in recs if r["diverged"]]
+    lost = [r["index"] for r in recs if not r["diverged"] and _status(r) == "lost"]
+    n = len(recs)
+    failed = sorted(div + lost)
+    return {
+        "count": len(failed),
+        "fraction": len(failed) / n if n else None,
+        "indices": failed,
+        "diverged": len(div),
+        "lost": len(lost),
+        "lost_indices": lost,
+    }
 
 
 def _fraction_by(tc: float | None, times: Sequence[float | None]) -> float | None:
@@ -193,7 +228,7 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
         corr = s["correlation"][k]["initial_error_norm"]
         rho, p = corr["spearman_rho"], corr["spearman_p"]
         below = tc is not None and frac == 1.0
-        dependent = rho is not None and p is not None and p < 0.01 and abs(rho) >= 0.3
+        dependent = rho is not None and p is not None and p < DEPENDENCE_P and abs(rho) >= DEPENDENCE_RHO
         if tc is None:
             bound = "no Tc for this controller"
         elif below:
@@ -202,7 +237,9 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
             late = st["settled"] - round(frac * n)
             bound = (
                 f"{round(frac * n)}/{n} settled by Tc = {tc:g} s ({late} later, "
-                f"{st['never']} never, of which {s['diverged']['count']} diverged)"
+                f"{st['never']} never, of which {s['diverged']['count']} diverged"
+                + (f", {s['failed']['lost']} lost" if s.get("failed", {}).get("lost") else "")
+                + ")"
             )
         dep = (
             "no rank correlation measurable"
@@ -211,7 +248,8 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
             + (
                 "depends on the initial state"
                 if dependent
-                else "no significant dependence on the initial state"
+                else "no significant dependence on the initial state "
+                f"(rule: p < {DEPENDENCE_P:g} and |ρ| ≥ {DEPENDENCE_RHO:g})"
             )
         )
         cs = s["chi_settling_time_stats"][k]
@@ -240,7 +278,7 @@ def vbox_text(vb) -> str:
     """The velocity box in words (for titles and the verdict)."""
     if isinstance(vb, (int, float)):
         return "v0 = 0" if vb == 0 else f"|v0_i| ≤ {vb:g} rad/s"
-    return f"|v0_i| ≤ {vb} rad/s"
+    return f"|v0_i| ≤ [{', '.join(f'{float(v):.3g}' for v in vb)}] rad/s"
 
 
 def verdict_lines(result: dict[str, Any]) -> list[str]:
@@ -253,6 +291,7 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
         f"{s['config']}/{s['run']} on {s['robot']}: {result['n_samples']} initial states "
         f"(seed {s['seed']}, {vbox_text(s['velocity_box'])}), T = {s['duration']:g} s"
         + (f", Tc = {tc:g} s" if tc is not None else "")
+        + (f", plant {s['plant']['engine']}" if isinstance(s.get("plant"), dict) else "")
     )
     hdr = (
         f"{'':<6}{'threshold':>10}{'by Tc':>8}{'settled':>9}{'min':>8}{'median':>8}{'p95':>8}"
@@ -286,6 +325,13 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
             f"diverged: {d['count']} sample(s) {d['indices'][:10]}"
             f"{' …' if d['count'] > 10 else ''}: "
             + "; ".join(f"{n}× {r}" for r, n in d["reasons"].items())
+        )
+    f = result.get("failed") or {}
+    if f.get("lost"):
+        lines.append(
+            f"lost: {f['lost']} sample(s) {f['lost_indices'][:10]}{' …' if f['lost'] > 10 else ''} "
+            "(the run went on but left the joint range or never came back to the trajectory); "
+            f"failed (diverged or lost): {f['count']}/{n}"
         )
     for k in KEYS:
         lines.append("verdict  " + result["verdict"][k]["summary"])
