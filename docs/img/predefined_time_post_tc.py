@@ -1,10 +1,11 @@
 """The error after Tc of every sample of a sweep (docs/predefined-time.md §7): reruns each
-record's (q0, v0) of DIR/sweep_samples.jsonl with the config's first run (the sweep's own run,
-bit for bit) and prints max over Tc <= t <= T of max_i |e_i| as median / p95 / p99.5 / max, the
-joint that sets it and when; writes DIR/post_tc.json. A --random-plants record's plant is
-redrawn from its recorded seed, as the sweep's worker does.
+record's (q0, v0) of DIR/sweep_samples.jsonl with the config's run LABEL (default the first, as
+the sweep's --run; the sweep's own run, bit for bit) and prints max over Tc <= t <= T of
+max_i |e_i| as median / p95 / p99.5 / max, the joint that sets it and when; writes DIR/post_tc.json.
+A --random-plants record's plant is redrawn from its recorded seed, as the sweep's worker does.
 
     python docs/img/predefined_time_post_tc.py configs/predefined_time_ur5_realistic.toml results/pt_ur5_tc1.0_realistic
+    python docs/img/predefined_time_post_tc.py CONFIG DIR pttc-fric80   # the sweep's --run pttc-fric80
 """
 
 import json
@@ -21,7 +22,10 @@ config, out = sys.argv[1], Path(sys.argv[2])
 records = [json.loads(line) for line in (out / "sweep_samples.jsonl").read_text().splitlines()]
 cfg = load_config(config).with_duration(2.0)  # the sweep's --duration 2
 sc = build_scenario(cfg, cfg.robots[0])
-run = cfg.runs[0]
+labels = [r.label for r in cfg.runs]
+if len(sys.argv) > 3 and sys.argv[3] not in labels:
+    sys.exit(f"error: no run {sys.argv[3]!r} in {config} (runs: {', '.join(labels)})")
+run = cfg.runs[0] if len(sys.argv) <= 3 else cfg.runs[labels.index(sys.argv[3])]
 tc = float(run.params["Tc"])  # [s]
 post, t_peak = [], []
 for r in records:
