@@ -60,6 +60,7 @@ __all__ = [
     "number",
     "parse_params",
     "require",
+    "require_optional",
 ]
 
 
@@ -234,6 +235,13 @@ def number(where: str, key: str, value: object) -> float:
 def is_number(x: object) -> bool:
     """True for a finite int or float that is not a bool."""
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def require_optional(law: str, x: object, rule: Callable[[float], bool], key: str, what: str) -> None:
+    """Unless ``x`` is None (an automatic value): require a finite number obeying ``rule``, else a
+    :class:`ConfigError` ``"<law>: <key> must be <what>, got <x>"``."""
+    if x is not None:
+        require(is_number(x) and rule(x), f"{law}: {key} must be {what}, got {x!r}")
 
 
 def require(cond: bool, message: str) -> None:

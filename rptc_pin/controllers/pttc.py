@@ -48,8 +48,7 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ._friction import friction_estimate
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
-from .base import is_number as _num
+from .base import Controller, ControllerContext, Params, Reference, is_number, joint_vector, require, require_optional
 
 __all__ = [
     "H0_DDOT_MAX",
@@ -91,10 +90,6 @@ def nominal_error(tau: float) -> tuple[float, float, float, float, float, float]
         -36.0 * tau + 96.0 * t2 - 60.0 * t3,
     )
 
-
-def _opt(x, rule, key: str, what: str) -> None:
-    if x is not None:
-        require(_num(x) and rule(x), f"pttc: {key} must be {what}, got {x!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -138,23 +133,23 @@ class PTTCParams(Params):
 
     def validate(self, n: int) -> None:
         """The conditions of the derivation: Tc > 0, 0 < margin < Tc, λ, β, η > 0, σ < 1, …"""
-        require(_num(self.Tc) and self.Tc > 0, f"pttc: Tc must be > 0, got {self.Tc!r}")
-        _opt(self.margin, lambda x: 0 < x < self.Tc, "margin", f"in (0, Tc = {self.Tc:g})")
+        require(is_number(self.Tc) and self.Tc > 0, f"pttc: Tc must be > 0, got {self.Tc!r}")
+        require_optional("pttc", self.margin, lambda x: 0 < x < self.Tc, "margin", f"in (0, Tc = {self.Tc:g})")
         joint_vector(self.lam, n, "pttc: lam")
         require(
-            _num(self.bandwidth) and self.bandwidth > 0,
+            is_number(self.bandwidth) and self.bandwidth > 0,
             f"pttc: bandwidth must be > 0, got {self.bandwidth!r}",
         )
-        require(_num(self.eta) and self.eta > 0, f"pttc: eta must be > 0, got {self.eta!r}")
+        require(is_number(self.eta) and self.eta > 0, f"pttc: eta must be > 0, got {self.eta!r}")
         require(
-            _num(self.uncertainty) and 0 <= self.uncertainty < 1,
+            is_number(self.uncertainty) and 0 <= self.uncertainty < 1,
             f"pttc: uncertainty must be in [0, 1), got {self.uncertainty!r}",
         )
-        _opt(self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
-        _opt(self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
-        _opt(self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
-        _opt(self.a0, lambda x: x >= 0, "a0", "≥ 0")
-        _opt(self.a1, lambda x: x >= 0, "a1", "≥ 0")
+        require_optional("pttc", self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
+        require_optional("pttc", self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
+        require_optional("pttc", self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
+        require_optional("pttc", self.a0, lambda x: x >= 0, "a0", "≥ 0")
+        require_optional("pttc", self.a1, lambda x: x >= 0, "a1", "≥ 0")
         d = joint_vector(self.d_bar, n, "pttc: d_bar", positive=False)
         require(bool(np.all(d >= 0)), f"pttc: d_bar must be ≥ 0, got {self.d_bar!r}")
         for key in ("samples", "seed"):

@@ -59,14 +59,11 @@ from .base import (
     is_number,
     joint_vector,
     require,
+    require_optional,
 )
 
 __all__ = ["RPTCAcc", "RPTCAccParams"]
 
-
-def _opt(x, rule, key: str, what: str) -> None:
-    if x is not None:
-        require(is_number(x) and rule(x), f"rptc_acc: {key} must be {what}, got {x!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -165,11 +162,11 @@ class RPTCAccParams(Params):
             is_number(self.uncertainty) and 0 <= self.uncertainty < 1,
             f"rptc_acc: uncertainty must be in [0, 1), got {self.uncertainty}",
         )
-        _opt(self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
-        _opt(self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
-        _opt(self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
-        _opt(self.a0, lambda x: x >= 0, "a0", "≥ 0")
-        _opt(self.a1, lambda x: x >= 0, "a1", "≥ 0")
+        require_optional("rptc_acc", self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
+        require_optional("rptc_acc", self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
+        require_optional("rptc_acc", self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
+        require_optional("rptc_acc", self.a0, lambda x: x >= 0, "a0", "≥ 0")
+        require_optional("rptc_acc", self.a1, lambda x: x >= 0, "a1", "≥ 0")
         joint_vector(self.d_bar, n, "rptc_acc: d_bar", positive=False)
         require(
             all(x >= 0 for x in np.atleast_1d(np.asarray(self.d_bar, dtype=float))),
