@@ -24,7 +24,9 @@ stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding for
 Why this model: it holds a joint at rest exactly while the needed torque is inside the friction
 band (a regularised tanh model creeps under any constant load) and it needs one
 ``computeMinverse`` of the true plant per RK4 step only while some joint is at rest, nothing
-while all joints slide. Its errors (``docs/robustness.md``): the sign-change stop lands at the
+while all joints slide (for one state, ``computeMinverse(model, data)`` on the data of the
+stage-0 ABA just run at the same q: it reuses that pass's articulated inertias, the same M⁻¹
+to the bit as ``computeMinverse(model, data, q)``, checked by ``tests/test_effects.py``). Its errors (``docs/robustness.md``): the sign-change stop lands at the
 step's end, not at the exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
 the holding torque is frozen at the step's start (the free joints see an O(h) error of the
 constraint force over one step while others stick).
@@ -212,8 +214,8 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
-                if one:
-                    stick(0, minverse(model, mdata, Q0[0]), A, W)
+                if one:  # M⁻¹ from the ABA just run at the same q (its data): the same bits, a third of the cost
+                    stick(0, minverse(model, p2), A, W)
                 else:
                     for i in range(m):
                         if W[i, _SG, n]:  # the row's flag: some joint of it is a candidate

@@ -228,3 +228,22 @@ def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controlle
             np.testing.assert_allclose(getattr(batch[b], name), getattr(one, name), rtol=0, atol=1e-10)
         for name in ("q_meas", "v_meas", "tau_friction", "tau_applied"):
             np.testing.assert_allclose(batch[b].extras[name], one.extras[name], rtol=0, atol=1e-10, equal_nan=True)
+
+
+@pytest.mark.parametrize("name", ["paper_2dof", "panda"])
+def test_minverse_after_aba_is_the_minverse_of_its_configuration(name):
+    """The single-run stick phase takes M⁻¹ from the stage-0 ABA's data (no second pass): it must
+    be ``computeMinverse(model, data, q)`` to the bit, and leave that ABA's q̈ alone."""
+    import pinocchio as pin
+
+    model = load_robot(name).model
+    ref, data = model.createData(), model.createData()
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q = rng.uniform(-3.0, 3.0, model.nq)
+        pin.aba(model, data, q, rng.standard_normal(model.nv), 10.0 * rng.standard_normal(model.nv),
+                pin.Convention.WORLD)
+        ddq = data.ddq.copy()
+        fast, full = pin.computeMinverse(model, data), pin.computeMinverse(model, ref, q)
+        np.testing.assert_array_equal(np.triu(fast), np.triu(full))
+        np.testing.assert_array_equal(data.ddq, ddq)
