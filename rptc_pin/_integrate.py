@@ -393,24 +393,33 @@ def integrate(
     steps = T - 1
     B = rows.shape[0]
     res = LoopResult(B)
-    U, step, failure = law.torque, law.step, law.failure
+    U, law_step, failure = law.torque, law.step, law.failure
     law_torque = U
-    if measure is not None:
-        law_step = step
-
-        def step(k: int, m: int) -> int:
-            measure(k, m)
-            return law_step(k, m)
-
+    step = law_step
     if delay is not None:  # a ring of the law's last d + 1 torques per log row
         d, L = delay
         ring = np.zeros((B, int(d) + 1, U.shape[1]))
         U = np.zeros_like(law_torque)  # the delayed commands the plant holds
         shift = entry_point(_delay, 0, 0, law_torque, rows, ring, U, L)
-        delayed_step = step
+    # one closure per combination (a Python call costs about as much as a small kernel)
+    if measure is not None and delay is not None:
 
         def step(k: int, m: int) -> int:
-            failed = delayed_step(k, m)
+            measure(k, m)
+            failed = law_step(k, m)
+            shift(k, m, law_torque, rows, ring, U, L)
+            return failed
+
+    elif measure is not None:
+
+        def step(k: int, m: int) -> int:
+            measure(k, m)
+            return law_step(k, m)
+
+    elif delay is not None:
+
+        def step(k: int, m: int) -> int:
+            failed = law_step(k, m)
             shift(k, m, law_torque, rows, ring, U, L)
             return failed
 

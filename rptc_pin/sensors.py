@@ -93,14 +93,18 @@ class Sensor:
             seeds: B noise seeds, one per log row.
 
         Returns:
-            (Qm, Vm, measure, extras): Qm, Vm (B, n) views the law reads, laid out as the
-            plant's views (rows of one (B, 2, n) array); extras ``q_meas``, ``v_meas`` (B, T, n).
+            (Qm, Vm, measure, extras): Qm, Vm (B, n) views the law reads (rows of one
+            array, as the plant's views are); extras ``q_meas``, ``v_meas`` (B, T, n).
         """
         B, n = q.shape
         if len(seeds) != B:
             raise ValueError(f"{len(seeds)} sensor seeds for {B} states")
-        buf = np.zeros((B, 2, n))
-        Qm, Vm = buf[:, 0], buf[:, 1]
+        # one array of the kernel's own numbers, so that it takes few arguments (each costs ≈ 0.15 µs):
+        # S[b, 0:2] the measured [q_m, v̂] of running row b (the views the law reads); S[r, 2:4]
+        # the last measured position [rad] and estimate [rad/s] of log row r (S[·, 4] unused); the
+        # extra block S[B, :, 0] the parameters [σ, Δ, velocity mode, α, dt] (its first column: n ≥ 1)
+        S = np.zeros((B + 1, 5, n))
+        Qm, Vm = S[:B, 0], S[:B, 1]
         delta = 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0  # [rad]
         sigma = float(self.position_noise)
         if sigma > 0:
@@ -111,27 +115,28 @@ class Sensor:
             N = batch_buffer(1, 1, n)
         mode = VELOCITY_MODES.index(self.velocity)
         alpha = 1.0 - math.exp(-2.0 * math.pi * self.filter_hz * dt) if mode == 2 else 1.0
-        P = np.array([sigma, delta, float(mode), alpha, dt])  # one array: few kernel arguments
-        state = np.zeros((B, 2, n))  # per log row: last measured position [rad], last estimate [rad/s]
+        S[B, :, 0] = [sigma, delta, float(mode), alpha, dt]
         L = batch_buffer(B, T, 2 * n)  # logged [q_m | v̂] per run and sample
         logs = {"q_meas": L[..., :n], "v_meas": L[..., n:]}
-        kernel = entry_point(_measure, 0, 0, q, v, buf, rows, N, P, state, L)
+        kernel = entry_point(_measure, 0, 0, q, v, S, rows, N, L)
 
         def measure(k: int, m: int) -> None:
-            kernel(k, m, q, v, buf, rows, N, P, state, L)
+            kernel(k, m, q, v, S, rows, N, L)
 
         return Qm, Vm, measure, logs
 
 
 @njit(cache=True)
-def _measure(k, m, q, v, buf, rows, N, P, state, L) -> None:
-    """The measurements of sample k for the m running rows into buf[b] = [q_m | v̂] and
-    L[rows[b], k] (see the module docstring); P = [σ, Δ, velocity mode, α, dt]."""
+def _measure(k, m, q, v, S, rows, N, L) -> None:
+    """The measurements of sample k for the m running rows into S[b, 0:2] = [q_m, v̂] and
+    L[rows[b], k] (see the module docstring), the sensor state of log row r in S[r, 2:4]; the
+    parameters S[B, :, 0] = [σ, Δ, velocity mode, α, dt] (B = S.shape[0] − 1)."""
     n = q.shape[1]
+    P = S[S.shape[0] - 1, :, 0]
     sigma, delta, mode, alpha, dt = P[0], P[1], int(P[2]), P[3], P[4]
     for b in range(m):
         r = rows[b]
-        prev, vf, log = state[r, 0], state[r, 1], L[r, k]
+        prev, vf, log = S[r, 2], S[r, 3], L[r, k]
         for i in range(n):
             x = q[b, i]
             if sigma > 0.0:
@@ -146,7 +151,7 @@ def _measure(k, m, q, v, buf, rows, N, P, state, L) -> None:
                     w = vf[i] + alpha * (w - vf[i])
             prev[i] = x
             vf[i] = w
-            buf[b, 0, i] = x
-            buf[b, 1, i] = w
+            S[b, 0, i] = x
+            S[b, 1, i] = w
             log[i] = x
             log[n + i] = w
