@@ -26,8 +26,9 @@ band (a regularised tanh model creeps under any constant load) and it needs one
 ``computeMinverse`` of the true plant per RK4 step only while some joint is at rest, nothing
 while all joints slide (for one state, ``computeMinverse(model, data)`` on the data of the
 stage-0 ABA just run at the same q: it reuses that pass's articulated inertias, the same M⁻¹
-to the bit as ``computeMinverse(model, data, q)``, checked by ``tests/test_effects.py``). Its errors (``docs/robustness.md``): the sign-change stop lands at the
-step's end, not at the exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
+to the bit as ``computeMinverse(model, data, q)``, checked by ``tests/test_effects.py``).
+Its errors (``docs/robustness.md``): the sign-change stop lands at the step's end, not at the
+exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
 the holding torque is frozen at the step's start (the free joints see an O(h) error of the
 constraint force over one step while others stick).
 
@@ -148,10 +149,12 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
 
 # rows of an effects run's per-state array W (B, _TAU + 2·substeps + 1, 3n), besides the RK4
 # stages 0 … 3: the friction torque of the current RK4 step (Coulomb or holding) [N·m], the stuck
-# flags, the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m] (first n columns), then
-# from _TAU on the applied (+ external) torque at each stage time of the sample [N·m]. One array,
-# so that every compiled call between two ABA calls takes few arguments (each costs ≈ 0.1 µs).
-_FR, _SG, _TS, _VISC, _FC, _TAU = 4, 5, 6, 7, 8, 9
+# flags, the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m], the held (clipped)
+# command of the sample [N·m], the actuator's output at the sample start [N·m] (first n columns;
+# rows of running states, moved with them when the run compacts), then from _TAU on the applied
+# (+ external) torque at each stage time of the sample [N·m]. One array, so that every compiled
+# call between two ABA calls takes few arguments (each costs ≈ 0.1 µs).
+_FR, _SG, _TS, _VISC, _FC, _UA, _ACT, _TAU = 4, 5, 6, 7, 8, 9, 10, 11
 
 
 def _setup(run, effects: PlantEffects) -> None:
@@ -169,15 +172,14 @@ def _setup(run, effects: PlantEffects) -> None:
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
     # actuator parameters: T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
     run.P = np.concatenate([[effects.actuator_lag, effects.torque_rate_limit], np.arange(stride + 1) * (0.5 * run.h)])
-    run.ACT = np.zeros((B, n))  # actuator output per LOG row at the sample start [N·m]
     T = run.X.shape[1]
     run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
     run.minv_data = model.createData()
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.fx = (
-        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, run.applied, run.ACT, run.P, W,
-                    run.Dz, run.extras["tau_applied"]),
+        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, run.P, W, run.Dz,
+                    run.extras["tau_applied"]),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
@@ -188,10 +190,10 @@ def _setup(run, effects: PlantEffects) -> None:
 def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     """``advance(k)`` of an effects run (see the module docstring), for the m running rows: the
     zero-order hold of ``command`` (check, clip, log), the actuator, then RK4 with friction."""
-    n, h, W, Ua = run.n, run.h, run.WB, run.applied
+    n, h, W = run.n, run.h, run.WB
     half_h, sixth_h = 0.5 * h, h / 6.0
     hold_actuate, begin, stage, stick, final = run.fx
-    X, UU, lim, rows, limit, ACT, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.ACT, run.P, run.Dz
+    X, UU, lim, rows, limit, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.P, run.Dz
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
@@ -210,7 +212,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
     def advance(k: int) -> int:
-        bad = hold_actuate(k, m, command, lim, UU, rows, Ua, ACT, P, W, Dz, app)
+        bad = hold_actuate(k, m, command, lim, UU, rows, P, W, Dz, app)
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
@@ -261,11 +263,11 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
 
 
 @njit(cache=True)
-def _hold_actuate(k, m, U, lim, UU, rows, Ua, ACT, P, W, D, app) -> int:
+def _hold_actuate(k, m, U, lim, UU, rows, P, W, D, app) -> int:
     """The zero-order hold of the m commands U (``_integrate._hold1``: check, clip, log into
-    UU[rows[b], k], held torque Ua[b]), then the actuator: the applied torque (+ the external
+    UU[rows[b], k], held torque W[b, _UA]), then the actuator: the applied torque (+ the external
     torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j], the actuator
-    state of log row rows[b] moved to the sample's end, its value at t_k logged in
+    state W[b, _ACT] moved to the sample's end, its value at t_k logged in
     app[rows[b], k]. At k = 0 the actuator starts on the held command. Returns how many
     commands are not finite."""
     n = U.shape[1]
@@ -277,19 +279,20 @@ def _hold_actuate(k, m, U, lim, UU, rows, Ua, ACT, P, W, D, app) -> int:
     bad = 0
     for b in range(m):
         r = rows[b]
-        bad += _hold1(k, 1, U[b], lim, UU[r], 0, Ua[b])
+        Wb = W[b]
+        bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
         for i in range(n):
-            c = Ua[b, i]
+            c = Wb[_UA, i]
             if k == 0:
-                ACT[r, i] = c
-            a0 = ACT[r, i]
+                Wb[_ACT, i] = c
+            a0 = Wb[_ACT, i]
             app[r, k, i] = a0
             for j in range(J):
                 x = _actuator_at(a0, c, P[2 + j], lag, rate)
                 if has_d:
                     x += D[i0 + j, i]
-                W[b, _TAU + j, i] = x
-            ACT[r, i] = _actuator_at(a0, c, dt, lag, rate)
+                Wb[_TAU + j, i] = x
+            Wb[_ACT, i] = _actuator_at(a0, c, dt, lag, rate)
     return bad
 
 
