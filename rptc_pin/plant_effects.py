@@ -165,21 +165,22 @@ def _setup(run, effects: PlantEffects) -> None:
     stride = 2 * run.substeps
     visc, fc = effects.vectors(n)  # (n,) [N·m·s/rad], [N·m]
     run.has_coulomb = bool(np.any(fc > 0))
-    W = np.zeros((B, _TAU + stride + 1, 3 * n))
+    # the B states' rows, then one block whose first column holds the actuator parameters P (fewer
+    # kernel arguments): T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
+    WP = np.zeros((B + 1, _TAU + stride + 1, 3 * n))
+    WP[B, : stride + 3, 0] = [effects.actuator_lag, effects.torque_rate_limit, *(np.arange(stride + 1) * (0.5 * run.h))]
+    W = WP[:B]
     W[:, :4] = run.WB
     W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
-    run.WB = W
+    run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
-    # actuator parameters: T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
-    run.P = np.concatenate([[effects.actuator_lag, effects.torque_rate_limit], np.arange(stride + 1) * (0.5 * run.h)])
     T = run.X.shape[1]
     run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
     run.minv_data = model.createData()
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.fx = (
-        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, run.P, W, run.Dz,
-                    run.extras["tau_applied"]),
+        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, WP, run.Dz, run.extras["tau_applied"]),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
@@ -193,7 +194,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     n, h, W = run.n, run.h, run.WB
     half_h, sixth_h = 0.5 * h, h / 6.0
     hold_actuate, begin, stage, stick, final = run.fx
-    X, UU, lim, rows, limit, P, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.P, run.Dz
+    X, UU, lim, rows, limit, WP, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.WP, run.Dz
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
@@ -212,7 +213,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
 
     def advance(k: int) -> int:
-        bad = hold_actuate(k, m, command, lim, UU, rows, P, W, Dz, app)
+        bad = hold_actuate(k, m, command, lim, UU, rows, WP, Dz, app)
         for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
             if begin(m, W, eps, ta):
                 aba(p1, p2, q0, v0, ts, out)
@@ -263,17 +264,19 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
 
 
 @njit(cache=True)
-def _hold_actuate(k, m, U, lim, UU, rows, P, W, D, app) -> int:
+def _hold_actuate(k, m, U, lim, UU, rows, W, D, app) -> int:
     """The zero-order hold of the m commands U (``_integrate._hold1``: check, clip, log into
     UU[rows[b], k], held torque W[b, _UA]), then the actuator: the applied torque (+ the external
-    torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j], the actuator
+    torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j] (P: the first column
+    of W's last block, see _setup), the actuator
     state W[b, _ACT] moved to the sample's end, its value at t_k logged in
     app[rows[b], k]. At k = 0 the actuator starts on the held command. Returns how many
     commands are not finite."""
     n = U.shape[1]
+    P = W[W.shape[0] - 1, :, 0]
     lag, rate = P[0], P[1]
-    J = P.shape[0] - 2
-    dt = P[P.shape[0] - 1]
+    J = W.shape[1] - _TAU  # stage times per sample: 2·substeps + 1
+    dt = P[J + 1]
     has_d = D.shape[0] > 0
     i0 = (J - 1) * k  # the first stage-time row of sample k in D
     bad = 0

@@ -107,30 +107,29 @@ class Sensor:
         Qm, Vm = S[:B, 0], S[:B, 1]
         delta = 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0  # [rad]
         sigma = float(self.position_noise)
+        # per run and sample: the logged [q_m | v̂], then (with noise) its standard normals ν
+        L = batch_buffer(B, T, 3 * n if sigma > 0 else 2 * n)
         if sigma > 0:
-            N = batch_buffer(B, T, n)
-            for b, s in enumerate(seeds):
-                N[b] = np.random.default_rng(int(s)).standard_normal((T, n))
-        else:
-            N = batch_buffer(1, 1, n)
+            for b, seed in enumerate(seeds):
+                L[b, :, 2 * n :] = np.random.default_rng(int(seed)).standard_normal((T, n))
         mode = VELOCITY_MODES.index(self.velocity)
         alpha = 1.0 - math.exp(-2.0 * math.pi * self.filter_hz * dt) if mode == 2 else 1.0
         S[B, :, 0] = [sigma, delta, float(mode), alpha, dt]
-        L = batch_buffer(B, T, 2 * n)  # logged [q_m | v̂] per run and sample
-        logs = {"q_meas": L[..., :n], "v_meas": L[..., n:]}
-        kernel = entry_point(_measure, 0, 0, q, v, S, rows, N, L)
+        logs = {"q_meas": L[..., :n], "v_meas": L[..., n : 2 * n]}
+        kernel = entry_point(_measure, 0, 0, q, v, S, rows, L)
 
         def measure(k: int, m: int) -> None:
-            kernel(k, m, q, v, S, rows, N, L)
+            kernel(k, m, q, v, S, rows, L)
 
         return Qm, Vm, measure, logs
 
 
 @njit(cache=True)
-def _measure(k, m, q, v, S, rows, N, L) -> None:
+def _measure(k, m, q, v, S, rows, L) -> None:
     """The measurements of sample k for the m running rows into S[b, 0:2] = [q_m, v̂] and
-    L[rows[b], k] (see the module docstring), the sensor state of log row r in S[r, 2:4]; the
-    parameters S[B, :, 0] = [σ, Δ, velocity mode, α, dt] (B = S.shape[0] − 1)."""
+    L[rows[b], k, :2n] (see the module docstring; the noise ν_k in L[rows[b], k, 2n:]), the
+    sensor state of log row r in S[r, 2:4]; the parameters S[B, :, 0] = [σ, Δ, velocity mode,
+    α, dt] (B = S.shape[0] − 1)."""
     n = q.shape[1]
     P = S[S.shape[0] - 1, :, 0]
     sigma, delta, mode, alpha, dt = P[0], P[1], int(P[2]), P[3], P[4]
@@ -140,7 +139,7 @@ def _measure(k, m, q, v, S, rows, N, L) -> None:
         for i in range(n):
             x = q[b, i]
             if sigma > 0.0:
-                x += sigma * N[r, k, i]
+                x += sigma * log[2 * n + i]
             if delta > 0.0:
                 x = delta * np.rint(x / delta)
             if mode == 0 or k == 0:
