@@ -396,18 +396,18 @@ def integrate(
     U, law_step, failure = law.torque, law.step, law.failure
     law_torque = U
     step = law_step
-    if delay is not None:  # a ring of the law's last d + 1 torques per log row
+    if delay is not None:  # R[0] the delayed commands the plant holds, R[1:] a ring of the law's last d + 1 torques
         d, L = delay
-        ring = np.zeros((B, int(d) + 1, U.shape[1]))
-        U = np.zeros_like(law_torque)  # the delayed commands the plant holds
-        shift = entry_point(_delay, 0, 0, law_torque, rows, ring, U, L)
+        R = np.zeros((int(d) + 2, B, U.shape[1]))
+        U = R[0]  # (B, n), C-contiguous as the plant's kernels expect of a command
+        shift = entry_point(_delay, 0, 0, law_torque, rows, R, L)
     # one closure per combination (a Python call costs about as much as a small kernel)
     if measure is not None and delay is not None:
 
         def step(k: int, m: int) -> int:
             measure(k, m)
             failed = law_step(k, m)
-            shift(k, m, law_torque, rows, ring, U, L)
+            shift(k, m, law_torque, rows, R, L)
             return failed
 
     elif measure is not None:
@@ -420,7 +420,7 @@ def integrate(
 
         def step(k: int, m: int) -> int:
             failed = law_step(k, m)
-            shift(k, m, law_torque, rows, ring, U, L)
+            shift(k, m, law_torque, rows, R, L)
             return failed
 
     m = B
@@ -567,14 +567,14 @@ hold = _hold
 
 
 @njit(cache=True)
-def _delay(k, m, U, rows, ring, out, L) -> None:
-    """The delay line of d = ring.shape[1] − 1 samples for the m running rows: the law's torque
-    U[b] of sample k is logged in L[rows[b], k] and pushed into the ring of log row rows[b]
-    (filled with it at k = 0); out[b] = its torque of sample k − d, or U[b] itself when that is
-    not finite (the run then stops at k)."""
+def _delay(k, m, U, rows, R, L) -> None:
+    """The delay line of d = R.shape[0] − 2 samples for the m running rows: the law's torque
+    U[b] of sample k is logged in L[rows[b], k] and pushed into the ring R[1:, rows[b]] of its
+    log row (filled with it at k = 0); R[0, b] = its torque of sample k − d, or U[b] itself when
+    that is not finite (the run then stops at k)."""
     n = U.shape[1]
-    slots = ring.shape[1]
-    w, old = k % slots, (k + 1) % slots  # the slots of samples k and k − d
+    slots = R.shape[0] - 1
+    w, old = 1 + k % slots, 1 + (k + 1) % slots  # the R rows of samples k and k − d
     for b in range(m):
         r = rows[b]
         finite = True
@@ -584,11 +584,11 @@ def _delay(k, m, U, rows, ring, out, L) -> None:
             if not math.isfinite(x):
                 finite = False
             if k == 0:
-                for j in range(slots):
-                    ring[r, j, i] = x
-            ring[r, w, i] = x
+                for j in range(1, slots + 1):
+                    R[j, r, i] = x
+            R[w, r, i] = x
         for i in range(n):
-            out[b, i] = ring[r, old, i] if finite else U[b, i]
+            R[0, b, i] = R[old, r, i] if finite else U[b, i]
 
 
 @njit(cache=True)
