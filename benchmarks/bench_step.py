@@ -295,7 +295,7 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
             with tempfile.TemporaryDirectory() as tmp:
                 res = sweep(
                     cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep",
-                    run_label="rptc", plots=False, progress=False, echo=lambda _s: None,
+                    run_label="rptc_paper", plots=False, progress=False, echo=lambda _s: None,
                 )  # fmt: skip
             rows.append(res["timing"])
             # the ceiling right after: the same Pinocchio calls, batched, on every core, alone
