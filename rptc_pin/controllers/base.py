@@ -59,6 +59,7 @@ __all__ = [
     "is_number",
     "number",
     "parse_params",
+    "check_mismatch_params",
     "require",
     "require_optional",
 ]
@@ -242,6 +243,29 @@ def require_optional(law: str, x: object, rule: Callable[[float], bool], key: st
     :class:`ConfigError` ``"<law>: <key> must be <what>, got <x>"``."""
     if x is not None:
         require(is_number(x) and rule(x), f"{law}: {key} must be {what}, got {x!r}")
+
+
+def check_mismatch_params(law: str, p: Params, n: int) -> None:
+    """The checks of the mismatch-bound parameters that the acceleration-level laws share
+    (``uncertainty``, ``sigma``, ``inertia_scale``, ``inertia_ref``, ``a0``, ``a1``, ``d_bar``,
+    ``samples``, ``seed``; :func:`rptc_pin.mismatch.mismatch_bounds` computes those left None).
+
+    Raises:
+        ConfigError: ``"<law>: <key> must be …, got …"``.
+    """
+    u = p.uncertainty  # type: ignore[attr-defined]
+    require(is_number(u) and 0 <= u < 1, f"{law}: uncertainty must be in [0, 1), got {u!r}")
+    require_optional(law, p.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")  # type: ignore[attr-defined]
+    for key in ("inertia_scale", "inertia_ref"):
+        require_optional(law, getattr(p, key), lambda x: x > 0, key, "> 0")
+    for key in ("a0", "a1"):
+        require_optional(law, getattr(p, key), lambda x: x >= 0, key, "≥ 0")
+    d = joint_vector(p.d_bar, n, f"{law}: d_bar", positive=False)  # type: ignore[attr-defined]
+    require(bool(np.all(d >= 0)), f"{law}: d_bar must be ≥ 0, got {p.d_bar!r}")  # type: ignore[attr-defined]
+    for key in ("samples", "seed"):
+        x = getattr(p, key)
+        ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
+        require(ok, f"{law}: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
 
 
 def require(cond: bool, message: str) -> None:

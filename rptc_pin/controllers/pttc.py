@@ -48,7 +48,17 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ._friction import friction_estimate
-from .base import Controller, ControllerContext, Params, Reference, is_number, joint_vector, require, require_optional
+from .base import (
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    check_mismatch_params,
+    is_number,
+    joint_vector,
+    require,
+    require_optional,
+)
 
 __all__ = [
     "H0_DDOT_MAX",
@@ -141,21 +151,7 @@ class PTTCParams(Params):
             f"pttc: bandwidth must be > 0, got {self.bandwidth!r}",
         )
         require(is_number(self.eta) and self.eta > 0, f"pttc: eta must be > 0, got {self.eta!r}")
-        require(
-            is_number(self.uncertainty) and 0 <= self.uncertainty < 1,
-            f"pttc: uncertainty must be in [0, 1), got {self.uncertainty!r}",
-        )
-        require_optional("pttc", self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
-        require_optional("pttc", self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
-        require_optional("pttc", self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
-        require_optional("pttc", self.a0, lambda x: x >= 0, "a0", "≥ 0")
-        require_optional("pttc", self.a1, lambda x: x >= 0, "a1", "≥ 0")
-        d = joint_vector(self.d_bar, n, "pttc: d_bar", positive=False)
-        require(bool(np.all(d >= 0)), f"pttc: d_bar must be ≥ 0, got {self.d_bar!r}")
-        for key in ("samples", "seed"):
-            x = getattr(self, key)
-            ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
-            require(ok, f"pttc: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
+        check_mismatch_params("pttc", self, n)
         friction_estimate(self.friction_estimate, n, "pttc")
 
     @property

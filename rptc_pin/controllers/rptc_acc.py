@@ -55,11 +55,11 @@ from .base import (
     Reference,
     SampledReference,
     StateViews,
+    check_mismatch_params,
     check_state_buffers,
     is_number,
     joint_vector,
     require,
-    require_optional,
 )
 
 __all__ = ["RPTCAcc", "RPTCAccParams"]
@@ -158,30 +158,7 @@ class RPTCAccParams(Params):
             self.sign in ("smooth", "hard"),
             f"rptc_acc: sign must be 'smooth' or 'hard', got {self.sign!r}",
         )
-        require(
-            is_number(self.uncertainty) and 0 <= self.uncertainty < 1,
-            f"rptc_acc: uncertainty must be in [0, 1), got {self.uncertainty}",
-        )
-        require_optional("rptc_acc", self.sigma, lambda x: 0 <= x < 1, "sigma", "in [0, 1)")
-        require_optional("rptc_acc", self.inertia_scale, lambda x: x > 0, "inertia_scale", "> 0")
-        require_optional("rptc_acc", self.inertia_ref, lambda x: x > 0, "inertia_ref", "> 0")
-        require_optional("rptc_acc", self.a0, lambda x: x >= 0, "a0", "≥ 0")
-        require_optional("rptc_acc", self.a1, lambda x: x >= 0, "a1", "≥ 0")
-        joint_vector(self.d_bar, n, "rptc_acc: d_bar", positive=False)
-        require(
-            all(x >= 0 for x in np.atleast_1d(np.asarray(self.d_bar, dtype=float))),
-            f"rptc_acc: d_bar must be ≥ 0, got {self.d_bar!r}",
-        )
-        require(
-            isinstance(self.samples, int)
-            and not isinstance(self.samples, bool)
-            and self.samples >= 1,
-            f"rptc_acc: samples must be an integer ≥ 1, got {self.samples!r}",
-        )
-        require(
-            isinstance(self.seed, int) and not isinstance(self.seed, bool),
-            f"rptc_acc: seed must be an integer, got {self.seed!r}",
-        )
+        check_mismatch_params("rptc_acc", self, n)
         friction_estimate(self.friction_estimate, n, "rptc_acc")
 
 
