@@ -57,7 +57,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from ._jit import entry_point
+from ._jit import BufferTable, entry_point, f64_view, table_int
 from .controllers.base import CompiledLaw
 from .disturbances import Disturbance, NoDisturbance
 from .log import batch_buffer
@@ -261,54 +261,58 @@ class _RK4Run(PlantRun):
         else:
             self.threads = max(int(num_threads), 1)
             self.pool = pin.ModelPool(model, self.threads)
-        self._bound: tuple = (None, None, None)  # (m, command, what _bind gave) of the last stepper
         load_kernels()
+        # the hold of the last sample (also of subclasses with their own stepper)
+        if B == 1:
+            self._hold_last = entry_point(_hold1, 0, 0, self.applied[0], lim, UU[0], 0, self.applied[0])
+        else:
+            self._hold_last = entry_point(_hold, 0, 0, self.applied, lim, UU, rows, self.applied)
+
+    def _row_table(self, command: np.ndarray) -> BufferTable:
+        """One state's buffers and numbers for the row kernels (slots ``_W`` … ``_NLIM``)."""
+        n, T = self.n, self.X.shape[1]
+        S = np.array([0.5 * self.h, self.h, self.h / 6.0, self.limit])  # h/2, h, h/6 [s], state limit
+        buffers = [None] * _S + [S]
+        buffers[_W], buffers[_A], buffers[_U] = self.WB[0], self.data.ddq, command[0]  # ddq: what aba writes
+        buffers[_UU], buffers[_X], buffers[_LIM] = self.UU[0], self.X[0], np.ascontiguousarray(self.lim)
+        buffers[_UA], buffers[_D], buffers[_TAU] = self.applied[0], self.D, self.TAU[0]
+        return BufferTable(buffers, (n, T, self.D.shape[0], self.TAU.shape[1], self.lim.shape[0]), owner=self.data)
 
     def _bind(self, m: int, command: np.ndarray) -> tuple:
-        """What one sample's call sequence passes, for the m running rows: for one state the
-        row kernels on (n,), (4, 3n) and (T, ·) views and pinocchio.aba; for B states the
+        """What one sample's call sequence passes for B > 1 states, for the m running rows: the
         batched kernels on (m, ·) views and pinocchio.abaInParallel on their (n, m) transposes.
         Entry points compiled for exactly these types (every slice [:m] keeps them)."""
         n, WB, TAU, Ua, X, UU = self.n, self.WB, self.TAU, self.applied, self.X, self.UU
-        if self.B == 1:
-            W, A, U, X1, UU1, r = WB[0], self.data.ddq, command[0], X[0], UU[0], 0
-            kernels = (_first1 if self.plain else _first_held1, _stage1, _final1, _hold1, _add_disturbance1)
-            aba = (pin.aba, self.model, self.data, pin.Convention.WORLD)  # q̈ into data.ddq
-            qv = [(WB[0, j, :n], WB[0, j, n : 2 * n]) for j in range(4)]
-            u = U if self.plain else Ua[0]
-            stage_tau = [TAU[0, i] for i in range(TAU.shape[1])]
-            ua, tau = Ua[0], TAU[0]
-        else:
-            W, A, U, X1, UU1, r = WB, self.A[:m], command, X, UU, self.rows
-            kernels = (_first if self.plain else _first_held, _stage, _final, _hold, _add_disturbance)
-            aba = (pin.abaInParallel, self.threads, self.pool, A.T)  # q̈ into A
-            qv = [(WB[:m, j, :n].T, WB[:m, j, n : 2 * n].T) for j in range(4)]
-            u = U[:m].T if self.plain else Ua[:m].T
-            stage_tau = [TAU[:m, i].T for i in range(TAU.shape[1])]
-            ua, tau = Ua, TAU
-        first, stage, final, hold_k, add_d = kernels
+        W, A, U, r = WB, self.A[:m], command, self.rows
+        aba = (pin.abaInParallel, self.threads, self.pool, A.T)  # q̈ into A
+        qv = [(WB[:m, j, :n].T, WB[:m, j, n : 2 * n].T) for j in range(4)]
+        u = U[:m].T if self.plain else Ua[:m].T
+        stage_tau = [TAU[:m, i].T for i in range(TAU.shape[1])]
         entries = (
-            entry_point(first, W, A, 0.5, U, UU1, r, 0),
-            entry_point(stage, W, A, 0, 0.5),
-            entry_point(final, W, A, 1.0, X1, r, 0, 1.0),
-            entry_point(hold_k, 0, 0, U, self.lim, UU1, r, ua),
-            entry_point(add_d, 0, ua, self.D, 0, tau),
+            entry_point(_first if self.plain else _first_held, W, A, 0.5, U, UU, r, 0),
+            entry_point(_stage, W, A, 0, 0.5),
+            entry_point(_final, W, A, 1.0, X, r, 0, 1.0),
+            entry_point(_hold, 0, 0, U, self.lim, UU, r, Ua),
+            entry_point(_add_disturbance, 0, Ua, self.D, 0, TAU),
         )
-        return W, A, U, X1, UU1, r, ua, tau, aba, qv, u, stage_tau, entries
+        return W, A, U, X, UU, r, Ua, TAU, aba, qv, u, stage_tau, entries
+
+    def _stage_torques(self, u: np.ndarray, stage_tau: list) -> tuple:
+        """Per RK4 step of a sample, the torque views ABA reads at t, t + h/2, t + h."""
+        if self.has_d:
+            return tuple(tuple(stage_tau[2 * j + i] for i in range(3)) for j in range(self.substeps))
+        return ((u, u, u),) * self.substeps
 
     def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+        if self.B == 1:
+            return self._row_stepper(command)
         h, lim, D, stride, limit = self.h, self.lim, self.D, 2 * self.substeps, self.limit
         half_h, sixth_h = 0.5 * h, h / 6.0
         held, has_d = not self.plain, self.has_d
-        self._bound = (m, command, self._bind(m, command))
-        W, A, U, X, UU, rows, ua, tau, (aba, p1, p2, out), qv, u, stage_tau, kernels = self._bound[2]
+        W, A, U, X, UU, rows, ua, tau, (aba, p1, p2, out), qv, u, stage_tau, kernels = self._bind(m, command)
         first, stage, final, hold_k, add_d = kernels
         (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-        if has_d:  # the torques at the stage times t, t + h/2, t + h of each RK4 step
-            taus = tuple(tuple(stage_tau[2 * j + i] for i in range(3)) for j in range(self.substeps))
-        else:
-            taus = ((u, u, u),) * self.substeps
-
+        taus = self._stage_torques(u, stage_tau)
         (ta0, tb0, tc0) = taus[0]
 
         def rk4(k: int, ta=ta0, tb=tb0, tc=tc0, hold_now=held) -> int:
@@ -328,26 +332,76 @@ class _RK4Run(PlantRun):
             aba(p1, p2, q3, v3, tc, out)
             return bad + final(W, A, sixth_h, X, rows, k + 1, limit)
 
-        if self.substeps == 1:
-            return rk4  # one RK4 step per sample: the step is the sample
+        return rk4 if self.substeps == 1 else _substepper(rk4, taus, held)
 
-        def advance(k: int) -> int:
-            bad = 0
-            for j, (ta, tb, tc) in enumerate(taus):  # the sample's RK4 steps, the hold before the first
-                bad += rk4(k, ta, tb, tc, held and j == 0)
-            return bad
+    def _row_stepper(self, command: np.ndarray) -> Callable[[int], int]:
+        """``advance(k)`` of one state: pinocchio.aba on (n,) views (q̈ read from the data's own
+        ``ddq``), the row kernels taking their buffers from one :class:`BufferTable` (one integer
+        argument instead of two to four arrays each)."""
+        n, WB, TAU = self.n, self.WB, self.TAU
+        table = self._row_table(command)
+        tab = table.address
+        aba, model, data, world = pin.aba, self.model, self.data, pin.Convention.WORLD
+        first = entry_point(_first_row if self.plain else _first_held_row, 0, tab)
+        stage, final = entry_point(_stage_row, tab, 0), entry_point(_final_row, 0, tab)
+        hold_k = entry_point(_hold_row, 0, tab)
+        (q0, v0), (q1, v1), (q2, v2), (q3, v3) = [(WB[0, j, :n], WB[0, j, n : 2 * n]) for j in range(4)]
+        u = command[0] if self.plain else self.applied[0]
+        taus = self._stage_torques(u, [TAU[0, i] for i in range(TAU.shape[1])])
+        held = not self.plain
 
-        return advance
+        if not held and self.substeps == 1:  # the common case, nothing but the calls
+
+            def advance(k: int) -> int:
+                aba(model, data, q0, v0, u, world)
+                bad = first(k, tab)  # stage 0, the hold's check and log
+                aba(model, data, q1, v1, u, world)
+                stage(tab, 1)
+                aba(model, data, q2, v2, u, world)
+                stage(tab, 2)
+                aba(model, data, q3, v3, u, world)
+                return bad + final(k + 1, tab)
+
+            advance.table = table  # the buffers live as long as the stepper
+            return advance
+
+        (ta0, tb0, tc0) = taus[0]
+
+        def rk4(k: int, ta=ta0, tb=tb0, tc=tc0, hold_now=held) -> int:
+            """As the batched ``rk4`` of :meth:`stepper`, for one state."""
+            bad = hold_k(k, tab) if hold_now else 0  # check, clip, log the command; with d(t), the stage torques
+            aba(model, data, q0, v0, ta, world)
+            bad += first(k, tab)
+            aba(model, data, q1, v1, tb, world)
+            stage(tab, 1)
+            aba(model, data, q2, v2, tb, world)
+            stage(tab, 2)
+            aba(model, data, q3, v3, tc, world)
+            return bad + final(k + 1, tab)
+
+        rk4.table = table
+        return rk4 if self.substeps == 1 else _substepper(rk4, taus, held)
 
     def hold(self, k: int, m: int, command: np.ndarray) -> int:
-        bm, bc, bound = self._bound  # what the last stepper bound, if it fits
-        if not (bm == m and bc is command):
-            bound = self._bind(m, command)
-        _, _, U, _, UU, rows, ua, _, _, _, _, _, kernels = bound
-        return kernels[3](k, m, U, self.lim, UU, rows, ua)
+        if self.B == 1:
+            return self._hold_last(k, 1, command[0], self.lim, self.UU[0], 0, self.applied[0])
+        return self._hold_last(k, m, command, self.lim, self.UU, self.rows, self.applied)
 
     def compact(self, keep: np.ndarray) -> None:
         self.WB[: len(keep)] = self.WB[keep]
+
+
+def _substepper(rk4: Callable[..., int], taus: tuple, held: bool) -> Callable[[int], int]:
+    """``advance(k)`` of a sample of several RK4 steps ``rk4(k, ta, tb, tc, hold_now)``, the
+    hold before the first."""
+
+    def advance(k: int) -> int:
+        bad = 0
+        for j, (ta, tb, tc) in enumerate(taus):  # the sample's RK4 steps, the hold before the first
+            bad += rk4(k, ta, tb, tc, held and j == 0)
+        return bad
+
+    return advance
 
 
 # --- the loop ----------------------------------------------------------------------------------
@@ -521,6 +575,9 @@ def load_kernels() -> None:
         entry_point(_final1, WB[0], A[0], 1.0, X[0], 0, 0, 1.0)
         entry_point(_add_disturbance, 0, A, D, 0, TAU)
         entry_point(_add_disturbance1, 0, A[0], D, 0, TAU[0])
+    for row_kernel in (_first_row, _first_held_row, _final_row, _hold_row):
+        entry_point(row_kernel, 0, 0)
+    entry_point(_stage_row, 0, 0)
     _loaded = True
 
 
@@ -696,3 +753,64 @@ def _final(WB, A, sixth_h, X, rows, k, limit) -> int:
     for b in range(A.shape[0]):
         beyond += _final1(WB[b], A[b], sixth_h, X[rows[b]], 0, k, limit)
     return beyond
+
+
+# One state's row kernels with their buffers in a BufferTable (the single run's call sequence):
+# the slots of _RK4Run._row_table, then its integers.
+_W, _A, _U, _UU, _X, _LIM, _UA, _D, _TAU, _S = range(10)  # (4, 3n), (n,) q̈, (n,) command, logs, …, scalars
+_N, _T, _ND, _J, _NLIM = range(10, 15)  # n, T, rows of D, stage times per sample, len(lim)
+
+
+@njit(cache=True, inline="always")
+def _row_views(tab):
+    """The stage rows W (4, 3n), q̈ a (n,), the command u (n,), the logs UU (T, 3n) and X (T, 2n)
+    and the scalars S = [h/2, h, h/6, state limit] of the table ``tab``."""
+    n, T = table_int(tab, _N), table_int(tab, _T)
+    W = f64_view(tab, _W, (4, 3 * n))
+    a = f64_view(tab, _A, n)
+    u = f64_view(tab, _U, n)
+    UU = f64_view(tab, _UU, (T, 3 * n))
+    X = f64_view(tab, _X, (T, 2 * n))
+    S = f64_view(tab, _S, 4)
+    return W, a, u, UU, X, S
+
+
+@njit(cache=True)
+def _first_row(k, tab) -> int:
+    """:func:`_first1` of the table's state (c = h/2)."""
+    W, a, u, UU, X, S = _row_views(tab)
+    return _first1(W, a, S[0], u, UU, 0, k)
+
+
+@njit(cache=True)
+def _first_held_row(k, tab) -> int:
+    """:func:`_first_held1` of the table's state (c = h/2)."""
+    W, a, u, UU, X, S = _row_views(tab)
+    return _first_held1(W, a, S[0], u, UU, 0, k)
+
+
+@njit(cache=True)
+def _stage_row(tab, j) -> None:
+    """:func:`_stage1` of the table's state, stage j = 1 (c = h/2) or 2 (c = h)."""
+    W, a, u, UU, X, S = _row_views(tab)
+    _stage1(W, a, j, S[j - 1])
+
+
+@njit(cache=True)
+def _final_row(k, tab) -> int:
+    """:func:`_final1` of the table's state into X[k] (h/6 and the limit from S)."""
+    W, a, u, UU, X, S = _row_views(tab)
+    return _final1(W, a, S[2], X, 0, k, S[3])
+
+
+@njit(cache=True)
+def _hold_row(k, tab) -> int:
+    """:func:`_hold1` of the table's command at sample k, then, with d(t), the stage torques of
+    the sample (:func:`_add_disturbance1`)."""
+    W, a, u, UU, X, S = _row_views(tab)
+    n, nd, J = table_int(tab, _N), table_int(tab, _ND), table_int(tab, _J)
+    ua = f64_view(tab, _UA, n)
+    bad = _hold1(k, 1, u, f64_view(tab, _LIM, table_int(tab, _NLIM)), UU, 0, ua)
+    if nd > 0:
+        _add_disturbance1(1, ua, f64_view(tab, _D, (nd, n)), (J - 1) * k, f64_view(tab, _TAU, (J, n)))
+    return bad

@@ -1,10 +1,26 @@
-"""Calling compiled (numba) kernels from a hot loop without the dispatcher's per-call cost."""
+"""Calling compiled (numba) kernels from a hot loop without the dispatcher's per-call cost.
+
+Two tools, both for kernels called once or a few times per sample:
+
+* :func:`entry_point`: the compiled function of a kernel for fixed argument types, called
+  without the dispatcher's type resolution;
+* :class:`BufferTable`: the buffers a kernel works on, passed as ONE integer (the address of a
+  table of their addresses) instead of one array argument each. Unboxing an array argument costs
+  about as much as a small kernel's work (≈ 40 ns each, on top of ≈ 80 ns per call); a kernel
+  of a single run then takes its buffers from the table (:func:`f64_view`, :func:`i64_view`).
+
+Both skip every check numba would make: the caller guarantees the types by construction.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["entry_point"]
+import numpy as np
+from numba import carray, njit, types
+from numba.extending import intrinsic
+
+__all__ = ["BufferTable", "entry_point", "f64_view", "i64_view", "table_int"]
 
 
 def entry_point(kernel: Any, *args: Any) -> Any:
@@ -25,3 +41,76 @@ def entry_point(kernel: Any, *args: Any) -> Any:
         *args: example arguments, of exactly the types the loop will pass.
     """
     return kernel.compile(tuple(kernel.typeof_pyval(a) for a in args))
+
+
+class BufferTable:
+    """The addresses of a fixed set of buffers, and of a few integers, in one int64 array whose
+    own address (:attr:`address`) a kernel takes as its only buffer argument.
+
+    Slot i holds the address of ``buffers[i]`` (a C-contiguous, aligned float64 or int64 array,
+    checked here), then come the integers ``ints`` (e.g. n, T). A kernel reads slot i back as an
+    array with :func:`f64_view` / :func:`i64_view` (of the shape it knows) and the integers with
+    :func:`table_int`.
+
+    The table keeps references to its buffers, so they live as long as it does; whoever calls
+    the kernel keeps the table. A buffer must not be reallocated while the table is in use (numpy
+    arrays never are; a Pinocchio ``Data``'s vectors keep their memory for the data's life, and the
+    table then holds the data too: pass it as ``owner``).
+
+    Raises:
+        ValueError: a buffer is not a C-contiguous, aligned float64 or int64 array.
+    """
+
+    def __init__(self, buffers: list[np.ndarray], ints: tuple[int, ...] = (), owner: Any = None) -> None:
+        for i, x in enumerate(buffers):
+            if not (
+                isinstance(x, np.ndarray)
+                and x.dtype in (np.float64, np.int64)
+                and x.flags.c_contiguous
+                and x.flags.aligned
+            ):
+                raise ValueError(f"buffer table: slot {i} must be a C-contiguous, aligned float64 or int64 array")
+        self.buffers, self.owner = list(buffers), owner
+        self.table = np.array([x.ctypes.data for x in buffers] + [int(i) for i in ints], dtype=np.int64)
+        self.address = int(self.table.ctypes.data)
+
+
+@intrinsic
+def _f64_pointer(typingctx, address):
+    """The integer ``address`` as a float64 pointer (no check: see :class:`BufferTable`)."""
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+    return sig, codegen
+
+
+@intrinsic
+def _i64_pointer(typingctx, address):
+    """The integer ``address`` as an int64 pointer (no check: see :class:`BufferTable`)."""
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def table_int(table, i):
+    """Slot i of the :class:`BufferTable` at address ``table``, as an integer."""
+    return carray(_i64_pointer(table), (i + 1,))[i]
+
+
+@njit(cache=True, inline="always")
+def f64_view(table, i, shape):
+    """The float64 buffer of slot i of the :class:`BufferTable` at address ``table``, as a
+    C-ordered array of ``shape`` (an int or a tuple; the caller knows it)."""
+    return carray(_f64_pointer(table_int(table, i)), shape)
+
+
+@njit(cache=True, inline="always")
+def i64_view(table, i, shape):
+    """The int64 buffer of slot i of the :class:`BufferTable` at address ``table``."""
+    return carray(_i64_pointer(table_int(table, i)), shape)
