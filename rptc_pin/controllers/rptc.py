@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
 from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sliding_variable, smooth_sign
@@ -185,19 +185,19 @@ class RPTC(Controller):
             return None if status[i] == _OK else overflow(float(status[i]))
 
         if B == 1:
-            q, v, u, L0 = Q[0], V[0], U[0], L[0]
+            q, v = Q[0], V[0]
             check_state_buffers("rptc", n, q, v)
             model, data, zero, rnea = self._model, self._data, self._zero, pin.rnea
-            # compiled (first run ever) or loaded now, not inside the timed loop; the types are
-            # those of the bound buffers and of the fresh float64 (n,) vector rnea returns
-            kernel = entry_point(_step, 0, q, v, zero, R, P, u, L0)
+            # the kernel's buffers as one integer (BufferTable); C0 q̇ + g0 read where rnea writes
+            # it, the nominal data's own tau. Compiled (first run ever) or loaded now, not inside
+            # the timed loop.
+            table = BufferTable([q, v, data.tau, R, P, U[0], L[0], status], (n, R.shape[0]), owner=data)
+            tab = table.address
+            kernel = entry_point(_step_row, 0, tab)
 
-            def step(k: int, m: int) -> int:
-                st = kernel(k, q, v, rnea(model, data, q, v, zero), R, P, u, L0)
-                if st != _OK:
-                    status[0] = st
-                    return 1
-                return 0
+            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                rnea(model, data, q, v, zero)
+                return kernel(k, tab)
 
         else:
             NLE, Z = np.empty((B, n)), np.zeros((B, n))  # C0 q̇ + g0 [N·m]; q̈ = 0
@@ -301,10 +301,19 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
 
 
 @njit(cache=True)
-def _step(k, q, v, nle, R, P, u, L) -> float:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); [χ | w] into L[k]."""
-    n = q.shape[0]
-    return _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
+def _step_row(k, tab) -> int:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), [χ | w] into L[k],
+    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, nle, R, P, u, L, status | n, T]:
+    0, or 1 with the exponent of (23) in status[0]."""
+    n, T = table_int(tab, 8), table_int(tab, 9)
+    R, L = f64_view(tab, 3, (T, 3 * n)), f64_view(tab, 6, (T, n + 1))
+    P = f64_view(tab, 4, _LAM + n)
+    q, v, nle, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, n), f64_view(tab, 5, n)
+    st = _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
+    if st != _OK:
+        f64_view(tab, 7, 1)[0] = st
+        return 1
+    return 0
 
 
 def load_batch_kernel():
