@@ -31,14 +31,15 @@ def _pool_context():
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def start_pool(processes: int, controller: str) -> tuple[cf.ProcessPoolExecutor, list[cf.Future]]:
+def start_pool(processes: int, controller: str, heap_bytes: int = 0) -> tuple[cf.ProcessPoolExecutor, list[cf.Future]]:
     """Start a pool of ``processes`` workers; returns it and one future per worker that
-    completes once that worker has started (its kernels loaded: see ``init_pool_worker``)."""
+    completes once that worker has started (its kernels loaded, ``heap_bytes`` of memory for
+    its chunks faulted in: see ``init_pool_worker``)."""
     pool = cf.ProcessPoolExecutor(
         max_workers=processes,
         mp_context=_pool_context(),
         initializer=init_pool_worker,
-        initargs=(controller, os.getpid()),
+        initargs=(controller, os.getpid(), int(heap_bytes)),
     )
     return pool, [pool.submit(worker_ready) for _ in range(processes)]
 

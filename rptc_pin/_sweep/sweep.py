@@ -143,7 +143,8 @@ def sweep(
         done = _resume(out_dir, header, limits, samples, echo)
         todo = [i for i in range(samples) if i not in done]
         t_start = time.perf_counter()
-        pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch)
+        pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch,
+                                                      n=len(limits[0]))  # fmt: skip
         timing = {"setup_s": setup_s, "pool_start_s": time.perf_counter() - t_start if pool is not None else None}
         tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=limits[0], upper=limits[1],
                            velocity_box=header["velocity_box"], scenario=scenario,
@@ -277,10 +278,16 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
     return header, (lower, upper)
 
 
-def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch):
+#: Most memory a pool worker faults in at start-up for its chunks' log buffers [bytes].
+_MAX_HEAP_WARMUP = 1 << 30
+
+
+def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch, *, n: int):
     """Start the default process pool (unless an executor is given or one process does), then
     build the scenario here while the workers start. Returns (pool or None, its processes, chunk
-    size, setup_s, scenario or None)."""
+    size, setup_s, scenario or None). ``n``: the robot's DOF (the size of a chunk's log buffers,
+    [q | q̇], [u_cmd | u | clipped] and about n + 1 columns of the law's internals, which each
+    worker faults in while it starts)."""
     pool = None
     ready: list[cf.Future] = []
     nproc = 1
@@ -289,7 +296,8 @@ def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch
     size = chunk_size(batch, controller, len(todo), nproc)
     nproc = min(nproc, -(-len(todo) // size)) if todo else 1
     if nproc > 1:  # started now: the workers import and load their kernels while the scenario is built
-        pool, ready = start_pool(nproc, controller)
+        heap = 8 * size * (round(cfg.duration / cfg.dt) + 1) * (6 * n + 1)
+        pool, ready = start_pool(nproc, controller, min(heap, _MAX_HEAP_WARMUP))
     try:
         from ..runner import build_scenario
 

@@ -8,6 +8,7 @@ samples equal their single runs to the last bit. The process-pool start-up
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -19,7 +20,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, RunSpec
-from ..metrics import SETTLING_THRESHOLDS, by_joint, compute_metrics, first_time_below, performance_metrics
+from ..log import SimLog
+from ..metrics import (
+    SETTLING_THRESHOLDS,
+    by_joint,
+    chattering,
+    compute_metrics,
+    control_energy,
+    error_integrals,
+    first_time_below,
+)
 from .plan import SweepTask
 
 if TYPE_CHECKING:
@@ -126,7 +136,19 @@ def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> lis
         duration=cfg.duration,
         num_threads=1,
     )
-    return [_record(t, sc, log, fingerprint) for t, log in zip(tasks, logs, strict=True)]
+    return [_record(t, sc, _run_major(log), fingerprint) for t, log in zip(tasks, logs, strict=True)]
+
+
+def _run_major(log: SimLog) -> SimLog:
+    """A batch's log with C-ordered copies of the arrays :func:`_record` reads (q, q̇, u, the
+    saturation flags, the internals): a batch's log arrays are views of its time-major buffers,
+    whose rows of one run lie a whole batch row apart, and the metrics read each of them several
+    times (one C-ordered copy each is cheaper than reading them scattered again and again)."""
+    own = np.ascontiguousarray
+    return dataclasses.replace(
+        log, q=own(log.q), v=own(log.v), u=own(log.u), saturated=own(log.saturated),
+        extras={k: own(x) for k, x in log.extras.items()},
+    )  # fmt: skip
 
 
 def _label(run: RunSpec, task: SweepTask) -> str:
@@ -154,8 +176,10 @@ def _record(task: SweepTask, sc: Scenario, log, fingerprint: str | None) -> dict
         "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
     }
     rec.update({k: met[k] for k in _METRICS})
-    perf = performance_metrics(log, cfg.t_ss)
-    rec.update({k: perf[k] for k in ("iae", "energy", "torque_tv_rate_ss", "hf_power_share_ss")})
+    # the four of metrics.performance_metrics a record keeps, computed alone (the same functions)
+    chat = chattering(log, cfg.t_ss)
+    rec["iae"], rec["energy"] = error_integrals(log)["iae"], control_energy(log)
+    rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = chat["torque_tv_rate"], chat["hf_power_share"]
     chi = log.extras.get("chi")
     if chi is not None and len(chi):
         chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint
@@ -216,7 +240,30 @@ def _alive(pid: int) -> bool:
         return True
 
 
-def init_pool_worker(controller: str, sweep_pid: int) -> None:
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # <malloc.h>
+
+
+def _keep_heap(nbytes: int) -> None:
+    """Make this process keep the memory its chunks allocate, and fault ``nbytes`` of it in now.
+
+    A chunk's log buffers are tens of MB; by default glibc maps each one afresh and unmaps it
+    when freed, so every chunk pays the page faults again (≈ 0.1 s for 64 Panda runs of 2 s on
+    the first chunk, with transparent huge pages; ≈ 10 ms later). Raised thresholds (glibc
+    ``mallopt``; a no-op elsewhere) keep them in the heap, and the first chunk finds them
+    there, faulted in while the sweep's parent builds the scenario."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        libc.mallopt(_M_MMAP_THRESHOLD, 1 << 30)
+        libc.mallopt(_M_TRIM_THRESHOLD, (1 << 31) - 1)
+    except (OSError, AttributeError):
+        return
+    if nbytes > 0:
+        np.ones(nbytes // 8)  # allocated, touched, freed: kept in the heap
+
+
+def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0) -> None:
     """Start-up of a process of the default pool.
 
     * It cannot outlive the sweep: the kernel kills it when its parent (the forkserver) dies,
@@ -225,8 +272,9 @@ def init_pool_worker(controller: str, sweep_pid: int) -> None:
       process group, and the sweep answers them by stopping the pool (SIGKILL) after saving
       what completed.
     * It imports the simulator and loads the compiled kernels its chunks will call (numba's
-      cache), which the first chunk would otherwise load inside the measured run. The pool is
-      started before the parent builds the scenario, so this overlaps that build.
+      cache), which the first chunk would otherwise load inside the measured run, and keeps
+      ``heap_bytes`` of memory faulted in for its chunks' buffers (:func:`_keep_heap`). The pool
+      is started before the parent builds the scenario, so this overlaps that build.
     """
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
@@ -243,6 +291,7 @@ def init_pool_worker(controller: str, sweep_pid: int) -> None:
             from ..controllers.rptc import load_batch_kernel
 
             load_batch_kernel()
+        _keep_heap(heap_bytes)
     except Exception:  # noqa: BLE001 - only a warm-up: a real fault fails the first chunk, with its message
         # (raising here would break the pool and print the initializer's traceback instead)
         pass
