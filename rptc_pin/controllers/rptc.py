@@ -138,9 +138,9 @@ class RPTC(Controller):
         q = np.ascontiguousarray(q, dtype=np.float64)
         v = np.ascontiguousarray(v, dtype=np.float64)
         ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
-        u, L = np.empty(self.n), np.empty(self.n + 1)
+        u, L, sg = np.empty(self.n), np.empty(self.n + 1), np.empty(self.n)
         nle = pin.rnea(self._model, self._data, q, v, self._zero)  # C0(q,q̇)q̇ + g0(q), (n,) [N·m]
-        status = _law(q, v, nle, ref_q, ref_v, ref_a, self._P, u, L)
+        status = _law(q, v, nle, ref_q, ref_v, ref_a, self._P, u, L, sg)
         if status != _OK:
             raise self._overflow(status)
         self._last = {"chi": L[: self.n], "w": L[self.n :]}
@@ -191,7 +191,8 @@ class RPTC(Controller):
             # the kernel's buffers as one integer (BufferTable); C0 q̇ + g0 read where rnea writes
             # it, the nominal data's own tau. Compiled (first run ever) or loaded now, not inside
             # the timed loop.
-            table = BufferTable([q, v, data.tau, R, P, U[0], L[0], status], (n, R.shape[0]), owner=data)
+            buffers = [q, v, data.tau, R, P, U[0], L[0], status, np.empty(n)]  # np.empty: _law's scratch
+            table = BufferTable(buffers, (n, R.shape[0]), owner=data)
             tab = table.address
             kernel = entry_point(_step_row, 0, tab)
 
@@ -251,9 +252,9 @@ def _pack(c: RPTC) -> np.ndarray:
 
 
 @njit(cache=True)
-def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
+def _law(q, v, nle, qd, vd, ad, P, u, L, sg) -> float:
     """RPTC at one sample: writes u (n,) [N·m] and L = [χ | w] (n + 1,); returns _OK or the
-    exponent of (23).
+    exponent of (23). ``sg`` (n,) is scratch (Sgn(χ), used twice).
 
     ``nle`` is C0(q,q̇)q̇ + g0(q) of the nominal model; (qd, vd, ad) the reference. When the
     exponent of (23) is beyond EXP_LIMIT (or NaN), or the reaching torque beyond REACH_LIMIT, the
@@ -286,7 +287,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
     dd = 0.0  # ‖u_r0 − η‖²
     for i in range(n):
         eta = -nle[i] - M0 * ad[i]  # (20) [N·m]
-        sgn = smooth_sign(L[i], hk, hard)  # (3) or (33)
+        sgn = sg[i] = smooth_sign(L[i], hk, hard)  # (3) or (33)
         ur0 = -M0 * (u[i] + sgn * (ede + reach))  # (23)
         d = ur0 - eta
         dd += d * d
@@ -295,7 +296,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
     wk = (P[_A0] + P[_A1] * vv + sigma * math.sqrt(dd)) / (1.0 - sigma)  # (25)
     g = P[_UR1_GAIN] * wk
     for i in range(n):
-        u[i] = u[i] - g * smooth_sign(L[i], hk, hard)  # u_r1 = −(γ1+γ2)/2·M0 Sgn(χ) w, (24)
+        u[i] = u[i] - g * sg[i]  # u_r1 = −(γ1+γ2)/2·M0 Sgn(χ) w, (24)
     L[n] = wk
     return _OK
 
@@ -303,13 +304,13 @@ def _law(q, v, nle, qd, vd, ad, P, u, L) -> float:
 @njit(cache=True)
 def _step_row(k, tab) -> int:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), [χ | w] into L[k],
-    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, nle, R, P, u, L, status | n, T]:
-    0, or 1 with the exponent of (23) in status[0]."""
-    n, T = table_int(tab, 8), table_int(tab, 9)
+    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, nle, R, P, u, L, status,
+    scratch | n, T]: 0, or 1 with the exponent of (23) in status[0]."""
+    n, T = table_int(tab, 9), table_int(tab, 10)
     R, L = f64_view(tab, 3, (T, 3 * n)), f64_view(tab, 6, (T, n + 1))
     P = f64_view(tab, 4, _LAM + n)
     q, v, nle, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, n), f64_view(tab, 5, n)
-    st = _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k])
+    st = _law(q, v, nle, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], f64_view(tab, 8, n))
     if st != _OK:
         f64_view(tab, 7, 1)[0] = st
         return 1
@@ -335,9 +336,10 @@ def _step_batch(k, Q, V, NLE, R, P, U, rows, L, status) -> int:
     failed."""
     n = Q.shape[1]
     qd, vd, ad = R[k, :n], R[k, n : 2 * n], R[k, 2 * n :]
+    sg = np.empty(n)  # scratch of _law
     failed = 0
     for b in range(Q.shape[0]):
-        status[b] = _law(Q[b], V[b], NLE[b], qd, vd, ad, P, U[b], L[rows[b], k])
+        status[b] = _law(Q[b], V[b], NLE[b], qd, vd, ad, P, U[b], L[rows[b], k], sg)
         if status[b] != _OK:
             failed += 1
     return failed
