@@ -7,10 +7,11 @@ Per robot (paper_2dof, ur5, panda): µs per control step of the real simulator
 ``sim_wall_s / steps``), the *floor* measured right before and after it in the same process, and
 their ratio (median over repetitions). The floor is what no Python simulator can beat: one
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
-RK4 step), called back to back on preallocated arrays. Then the batched throughput
-(``rptc_pin.runner.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
-the throughput of a real Panda sweep (``rptc_pin.sweep``, its own ``traj_steps_per_s``),
-the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
+RK4 step, in the WORLD convention the simulator uses), called back to back on preallocated
+arrays. Then the batched throughput (``rptc_pin.runner.run_batch``: trajectory-steps per
+second, against the one-core floor 1/floor), the throughput of a real Panda sweep
+(``rptc_pin.sweep``, its own ``traj_steps_per_s``), the scaling with the DOF and with the batch
+size B, and the bounds sampling of 10⁵ Panda postures.
 
 The machine may be shared: each number is a median over repetitions, the floor is re-measured
 around every run, and the load average is printed with the results.
@@ -123,21 +124,23 @@ def scenario(name: str, duration: float):
 
 
 def floor_us(sc, calls: int = 2000) -> float:
-    """µs of one nonLinearEffects (nominal) + four aba (true plant), default conventions."""
+    """µs of one nonLinearEffects (nominal) + four aba (true plant), ABA in the WORLD convention:
+    the one the simulator runs (for single runs and batches alike) and the only one
+    ``abaInParallel`` (the ceiling's) runs; it is a few % cheaper than the default LOCAL one."""
     m, mn = sc.pair.true, sc.pair.nominal
     d, dn = m.createData(), mn.createData()
     rng = np.random.default_rng(0)
     q = rng.uniform(sc.robot.lower, sc.robot.upper)
     q = np.where(np.isfinite(q), q, 0.0)
     v, tau = rng.uniform(-1, 1, m.nv), rng.uniform(-1, 1, m.nv)
-    aba, nle = pin.aba, pin.nonLinearEffects
+    aba, nle, world = pin.aba, pin.nonLinearEffects, pin.Convention.WORLD
     t0 = time.perf_counter()
     for _ in range(calls):
         nle(mn, dn, q, v)
-        aba(m, d, q, v, tau)
-        aba(m, d, q, v, tau)
-        aba(m, d, q, v, tau)
-        aba(m, d, q, v, tau)
+        aba(m, d, q, v, tau, world)
+        aba(m, d, q, v, tau, world)
+        aba(m, d, q, v, tau, world)
+        aba(m, d, q, v, tau, world)
     return (time.perf_counter() - t0) / calls * 1e6
 
 
