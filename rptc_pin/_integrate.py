@@ -32,11 +32,15 @@ IEEE arithmetic in the written order) through their compiled entry points
 (:func:`rptc_pin._jit.entry_point`), with as few array arguments as possible (unboxing each
 costs about as much as a small kernel's work); without saturation and disturbance the hold's
 check and log ride on the first RK4 stage's kernel. The RK4 stage states of all B states live
-in one (B, 4, 3n) array whose rows Pinocchio reads as views. One RK4 call sequence serves every B:
-for one state, ``pinocchio.aba`` on (n,) views, its q̈ read from the plant data's own ``ddq``
-buffer; for B states, ``pinocchio.abaInParallel`` on (n, m) column-major views. ABA runs in the
-WORLD convention in both, the one ``abaInParallel`` runs, so that a state gives the same bits
-alone and in a batch.
+in one (B, 4, 3n) array whose rows Pinocchio reads as views. The same RK4 call sequence, in two
+forms: for one state, ``pinocchio.aba`` on (n,) views, its q̈ read from the plant data's own
+``ddq`` buffer, and row kernels that take all their buffers as ONE integer (a
+:class:`~rptc_pin._jit.BufferTable`: the run's rows of WB and of the logs, ``ddq``, the command,
+…), since a single run pays the unboxing of every array argument at every sample; for B states,
+``pinocchio.abaInParallel`` on (n, m) column-major views and batched kernels on the arrays
+themselves (unboxed once per batch step). Both forms run the same row arithmetic (the batched
+kernels call the row kernels' bodies per row), and ABA in the WORLD convention, the one
+``abaInParallel`` runs, so that a state gives the same bits alone and in a batch.
 
 The module is longer than ≈ 600 lines on purpose: the loop and the plant seam it drives are one
 concept (only the simulator touches the plant), and the RK4 plant's call sequence is tuned
@@ -581,11 +585,10 @@ def load_kernels() -> None:
     _loaded = True
 
 
-# Each kernel has a row form (one state: what a single run calls, with the arguments of the old
-# single-run kernels, so no more to unbox) and a batched form that calls the row form for each
-# of the m running rows (the same arithmetic); both forms take the same arguments in the same
-# places, so that the plant's call sequence is written once. ``r`` of a row form is the log row
-# (0: its logs are passed as the run's own (T, ·) rows).
+# Each kernel has a row form (one state's arithmetic on its (n,), (4, 3n) and (T, ·) rows) and a
+# batched form that calls the row form for each of the m running rows; a single run calls the
+# row forms through the table kernels at the end of the module (_first_row, …). ``r`` of a row
+# form is the log row (0: its logs are passed as the run's own (T, ·) rows).
 
 
 @njit(cache=True)
