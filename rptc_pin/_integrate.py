@@ -502,24 +502,22 @@ def integrate(
         b = rows[i]
         res.t_fail[b], res.reason[b], res.last[b] = float(t[k]), reason, k - 1
 
+    def law_failed(k: int, m: int) -> int:
+        """Stop the running rows whose law could not be evaluated at sample k (they end before
+        it); the new m."""
+        dead = [i for i in range(m) if failure(i) is not None]
+        for i in dead:
+            fail(i, k, str(failure(i)))
+        return stop(dead, m)
+
     t0 = time.perf_counter()
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # plain Python laws
-        for k in range(T):
-            if step(k, m):  # some laws could not be evaluated: those runs end before sample k
-                dead = [i for i in range(m) if failure(i) is not None]
-                for i in dead:
-                    fail(i, k, str(failure(i)))
-                m = stop(dead, m)
+        for k in range(steps):  # samples 0 … steps − 1: law, then the plant to t_k+1
+            if step(k, m):
+                m = law_failed(k, m)
                 if m == 0:
                     break
                 advance = run.stepper(m, U)
-            if k == steps:  # the last sample: its command is held and logged, nothing integrated
-                if run.hold(k, m, U):
-                    for i in range(m):
-                        if not np.all(np.isfinite(U[i])):
-                            fail(i, k, _torque_failure(float(t[k])))
-                res.last[[rows[i] for i in range(m) if res.t_fail[rows[i]] is None]] = k
-                break
             if advance(k):  # a command not finite (ends before k) or a state beyond the limit (at k + 1)
                 dead = []
                 for i in range(m):
@@ -536,6 +534,18 @@ def integrate(
                 if m == 0:
                     break
                 advance = run.stepper(m, U)
+        else:  # the last sample: its command is held and logged, nothing integrated
+            k = steps
+            if step(k, m):
+                m = law_failed(k, m)
+                if m > 0:
+                    run.stepper(m, U)  # the plant re-binds to the rows left, as after any failure
+            if m > 0:
+                if run.hold(k, m, U):
+                    for i in range(m):
+                        if not np.all(np.isfinite(U[i])):
+                            fail(i, k, _torque_failure(float(t[k])))
+                res.last[[rows[i] for i in range(m) if res.t_fail[rows[i]] is None]] = k
     res.wall = time.perf_counter() - t0
     return res
 
