@@ -16,6 +16,11 @@ m_i = 1 / max_q (M̂⁻¹(q))_ii: Kp_i = kp·m_i, Kd_i = kd·m_i. One (kp [1/s²
 suits every joint of an arm whose inertias span decades: a 1 ms sampled velocity loop needs
 about Kd_i·dt·(M⁻¹)_ii < 2, which a shared Kd in N·m·s/rad breaks on light wrists and, near
 postures where two joint axes align, a diagonal M̂_ii breaks on the shoulder.
+
+The law's arithmetic is one compiled kernel (:func:`_law`) that :meth:`PDGravity.compute_torque`
+and the simulator's fast path (:meth:`PDGravity.compiled_law`) both call, after ĝ(q):
+``computeGeneralizedGravity`` for one state, ``rnea(q, 0, 0)`` of all states at once
+(``rneaInParallel``) for a batch.
 """
 
 from __future__ import annotations
@@ -26,9 +31,23 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
+from .._jit import entry_point
 from ._friction import friction_estimate
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from ._kernels import friction_compensation
+from .base import (
+    CompiledLaw,
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    SampledReference,
+    StateViews,
+    check_state_buffers,
+    joint_vector,
+    require,
+)
 
 __all__ = ["PDGravity", "PDGravityParams"]
 
@@ -92,12 +111,110 @@ class PDGravity(Controller):
             m = _effective_inertia(self.model, params.samples, params.seed)  # (n,) [kg·m²]
             self.kp, self.kd = self.kp * m, self.kd * m
         self.friction = friction_estimate(params.friction_estimate, self.n, "pd_gravity")  # None: none
+        self._P = _pack(self.kp, self.kd, self.friction)  # the kernel's parameters
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """u = −Kp e − Kd ė + ĝ(q) (+ τ̂_f(q̇) with a friction estimate), (n,) [N·m]."""
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v = (np.ascontiguousarray(x, dtype=np.float64) for x in ref[:2])
+        u = np.empty(self.n)
         g = pin.computeGeneralizedGravity(self.model, self.data, q)  # (n,) [N·m]
-        u = g - self.kp * (q - ref.q) - self.kd * (v - ref.v)
-        return u if self.friction is None else u + self.friction.torque(v)
+        _law(q, v, g, ref_q, ref_v, self._P, u)
+        return u
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`)."""
+        return cls.compute_torque is PDGravity.compute_torque
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers (the
+        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the same kernel as
+        :meth:`compute_torque`. One state: ``computeGeneralizedGravity`` and the kernel per
+        sample; B states: ĝ of all of them as one ``rneaInParallel(q, 0, 0)``, then the kernel
+        row by row (ĝ may differ from the single run's in the last bits).
+
+        Returns None for a subclass that overrides :meth:`compute_torque`.
+
+        Raises:
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
+        """
+        if type(self).compute_torque is not PDGravity.compute_torque:
+            return None
+        n = self.n
+        Q, V = state.q, state.v
+        B = Q.shape[0]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v]), dtype=np.float64)  # (T, 2n)
+        U = np.empty((B, n))  # [N·m]
+        P = self._P
+        if B == 1:
+            q, v, u = Q[0], V[0], U[0]
+            check_state_buffers("pd_gravity", n, q, v)
+            model, data, grav = self.model, self.data, pin.computeGeneralizedGravity
+            kernel = entry_point(_step, 0, q, v, grav(model, data, q), R, P, u)
+
+            def step(k: int, m: int) -> int:
+                kernel(k, q, v, grav(model, data, q), R, P, u)
+                return 0
+
+        else:
+            G, Z = np.empty((B, n)), np.zeros((B, n))  # ĝ [N·m]; q̇ = q̈ = 0
+            threads = max(int(state.num_threads), 1)
+            pool = pin.ModelPool(self.model, threads)
+            rnea_par = pin.rneaInParallel
+            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
+            kernel = entry_point(_step_batch, 0, strided, strided, G, R, P, U)
+
+            def step(k: int, m: int) -> int:
+                q = Q[:m]
+                rnea_par(threads, pool, q.T, Z[:m].T, Z[:m].T, G[:m].T)  # g(q) = rnea(q, 0, 0)
+                kernel(k, q, V[:m], G, R, P, U)
+                return 0
+
+        return CompiledLaw(step=step, torque=U, failure=lambda i: None)
+
+
+# --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
+
+_FRICTION = 0  # P[0]: 1.0 with a friction estimate; then Kp, Kd, b̂, F̂_c, v_b per joint (n each)
+
+
+def _pack(kp: np.ndarray, kd: np.ndarray, friction) -> np.ndarray:
+    n = kp.shape[0]
+    f = (np.zeros(n), np.zeros(n), np.ones(n)) if friction is None else (
+        friction.viscous, friction.coulomb, friction.velocity_band
+    )
+    return np.concatenate([[0.0 if friction is None else 1.0], kp, kd, *f]).astype(np.float64)
+
+
+@njit(cache=True)
+def _law(q, v, g, qd, vd, P, u) -> None:
+    """u = ĝ − Kp e − Kd ė (+ b̂q̇ + F̂_c tanh(q̇/v_b)), (n,) [N·m], from g = ĝ(q) (n,)."""
+    n = q.shape[0]
+    fr = P[_FRICTION] != 0.0
+    for i in range(n):
+        x = g[i] - P[1 + i] * (q[i] - qd[i]) - P[1 + n + i] * (v[i] - vd[i])
+        if fr:
+            x = x + friction_compensation(v[i], P[1 + 2 * n + i], P[1 + 3 * n + i], P[1 + 4 * n + i])
+        u[i] = x
+
+
+@njit(cache=True)
+def _step(k, q, v, g, R, P, u) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n)."""
+    n = q.shape[0]
+    _law(q, v, g, R[k, :n], R[k, n:], P, u)
+
+
+@njit(cache=True)
+def _step_batch(k, Q, V, G, R, P, U) -> None:
+    """_law at sample k for every row b of (Q, V), (m, n), ĝ in G[b], torque into U[b]."""
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        _law(Q[b], V[b], G[b], R[k, :n], R[k, n:], P, U[b])
 
 
 def _effective_inertia(model: pin.Model, samples: int, seed: int) -> np.ndarray:
