@@ -29,6 +29,12 @@ vector, as printed.
 Expanding (54) with (56), u = M0 a + C0 q̇ + g0 with
 a = q̈_d − M2 S − (ζ + M1) b(S) − Γ2⁻¹ (1 + Γ1 |e|^(Γ1−1)) Sig^(2−Γ2)(ė), which is one RNEA
 call; M0 itself (CRBA) is only needed for ζ. With Γ1 > 1 and 1 < Γ2 < 2 every exponent is > 0.
+
+The arithmetic between the CRBA and the RNEA (S, λmin(M0) by
+:func:`~rptc_pin.controllers._kernels.min_eigenvalue`, ζ, a) is one compiled kernel
+(:func:`_law`) that :meth:`FTSMC.compute_torque` and the simulator's fast path
+(:meth:`FTSMC.compiled_law`) both call. Pinocchio has no batched CRBA: a batch calls it per
+state, then one ``rneaInParallel`` for all.
 """
 
 from __future__ import annotations
@@ -38,8 +44,23 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .._jit import entry_point
+from ..log import batch_buffer
+from ._kernels import min_eigenvalue, power, sign
+from .base import (
+    CompiledLaw,
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    SampledReference,
+    StateViews,
+    check_state_buffers,
+    joint_vector,
+    require,
+)
 from .base import number as _number
 
 __all__ = ["FTSMC", "FTSMCParams"]
@@ -101,30 +122,79 @@ class FTSMC(Controller):
         self._g1m1 = self.Gamma1 - 1.0  # Γ1 − 1 > 0
         self._2mg2 = 2.0 - self.Gamma2  # 2 − Γ2 > 0
         self._inv_g2 = 1.0 / self.Gamma2  # Γ2⁻¹
+        p = params
+        self._P = np.concatenate(
+            [[p.M1, p.M2, p.c0, p.c1, p.c2], self.Gamma1, self.Gamma2, self._g1m1, self._2mg2, self._inv_g2]
+        ).astype(np.float64)  # the kernel's parameters
+        self._W = np.empty((self.n, self.n + 2))  # scratch of min_eigenvalue
         self._S = np.zeros(self.n)
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """Torque u_ft of (54), (n,) [N·m]."""
-        p = self.params
-        e = q - ref.q  # (n,) [rad], eq. (5)
-        de = v - ref.v  # (n,) [rad/s]
-        ae, ade = np.abs(e), np.abs(de)
-        sign_de = np.sign(de)
-        # (53): S = e + Sig^Γ1(e) + Sig^Γ2(ė), (n,)
-        S = e + ae**self.Gamma1 * np.sign(e) + ade**self.Gamma2 * sign_de
-        nS = math.sqrt(float(S @ S))
-        # (55): ‖M0⁻¹‖₂ = 1/λmin(M0) for the symmetric positive-definite M0 (CRBA, upper part)
-        M0 = pin.crba(self.model, self.data, q)  # (n, n) [kg·m²]
-        lam_min = np.linalg.eigvalsh(M0, UPLO="U")[0]
-        zeta = (p.c0 + p.c1 * math.sqrt(float(q @ q)) + p.c2 * float(v @ v)) / lam_min
-        # (54) + (56) as a commanded acceleration, (n,) [rad/s²]
-        a = ref.a - p.M2 * S
-        if nS > 0.0:
-            a -= ((zeta + p.M1) / nS) * S  # (ζ + M1) b(S), (57)
-        a -= self._inv_g2 * (1.0 + self.Gamma1 * ae**self._g1m1) * (ade**self._2mg2 * sign_de)
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
+        a, S = np.empty(self.n), np.empty(self.n)
+        M0 = pin.crba(self.model, self.data, q)  # (n, n) [kg·m²], upper triangle
+        _law(q, v, M0, ref_q, ref_v, ref_a, self._P, a, S, self._W)
         self._S = S
-        # u = M0 a + C0 q̇ + g0, (n,) [N·m]
-        return pin.rnea(self.model, self.data, q, v, a)
+        return pin.rnea(self.model, self.data, q, v, a)  # u = M0 a + C0 q̇ + g0, (n,) [N·m]
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`)."""
+        return cls.compute_torque is FTSMC.compute_torque
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers (the
+        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the kernel of
+        :meth:`compute_torque`: one state, ``crba``, the kernel, ``rnea``; B states, ``crba``
+        and the kernel per state, then one ``rneaInParallel`` into the torque buffer. S is
+        logged per run.
+
+        Returns None for a subclass that overrides :meth:`compute_torque`.
+
+        Raises:
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
+        """
+        if type(self).compute_torque is not FTSMC.compute_torque:
+            return None
+        n = self.n
+        Q, V, rows = state.q, state.v, state.rows
+        B = Q.shape[0]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(B, R.shape[0], n)  # logged S per run and sample, (B, T, n)
+        U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], commanded q̈ [rad/s²]
+        P, W, model, data, crba = self._P, self._W, self.model, self.data, pin.crba
+        if B == 1:
+            q, v, u, a, L0 = Q[0], V[0], U[0], A[0], L[0]
+            check_state_buffers("ftsmc", n, q, v)
+            rnea = pin.rnea
+            law = entry_point(_law_at, 0, q, v, crba(model, data, q), R, P, a, L0, W)
+            copy = entry_point(_copy, rnea(model, data, q, v, a), u)
+
+            def step(k: int, m: int) -> int:
+                law(k, q, v, crba(model, data, q), R, P, a, L0, W)
+                copy(rnea(model, data, q, v, a), u)
+                return 0
+
+        else:
+            threads = max(int(state.num_threads), 1)
+            pool = pin.ModelPool(model, threads)
+            rnea_par = pin.rneaInParallel
+            qs = [Q[b] for b in range(B)]  # running row b's state, views that stay valid
+            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
+            law = entry_point(_law_row, 0, 0, strided, strided, crba(model, data, qs[0]), R, P, A, rows, L, W)
+
+            def step(k: int, m: int) -> int:
+                for b in range(m):
+                    law(k, b, Q, V, crba(model, data, qs[b]), R, P, A, rows, L, W)
+                rnea_par(threads, pool, Q[:m].T, V[:m].T, A[:m].T, U[:m].T)  # M0 a + C0 q̇ + g0
+                return 0
+
+        return CompiledLaw(step=step, torque=U, failure=lambda i: None, internals={"S": L})
 
     def internals(self) -> dict[str, np.ndarray]:
         """The sliding variable S of (53) at the last call, (n,)."""
@@ -133,3 +203,59 @@ class FTSMC(Controller):
     def reset(self) -> None:
         """Forget the last S."""
         self._S = np.zeros(self.n)
+
+
+# --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
+
+# layout of P: M1, M2, c0, c1, c2, then per joint Γ1, Γ2, Γ1 − 1, 2 − Γ2, Γ2⁻¹ (n each)
+_M1, _M2, _C0, _C1, _C2, _JOINT = range(6)
+
+
+@njit(cache=True)
+def _law(q, v, M0, qd, vd, ad, P, a, S, W) -> None:
+    """The commanded q̈ a of (54) + (56), (n,) [rad/s²], from M0 = CRBA(q) (upper triangle used);
+    S of (53) into S. W: (n, n + 2) scratch."""
+    n = q.shape[0]
+    g1, g2, g1m1, tmg2, ig2 = _JOINT, _JOINT + n, _JOINT + 2 * n, _JOINT + 3 * n, _JOINT + 4 * n
+    ss, qq, vv = 0.0, 0.0, 0.0
+    for i in range(n):
+        e = q[i] - qd[i]  # [rad], eq. (5)
+        de = v[i] - vd[i]  # [rad/s]
+        s = e + power(abs(e), P[g1 + i]) * sign(e) + power(abs(de), P[g2 + i]) * sign(de)  # (53)
+        S[i] = s
+        ss += s * s
+        qq += q[i] * q[i]
+        vv += v[i] * v[i]
+    nS = math.sqrt(ss)
+    lam_min = min_eigenvalue(M0, W)  # ‖M0⁻¹‖₂ = 1/λmin(M0)
+    zeta = (P[_C0] + P[_C1] * math.sqrt(qq) + P[_C2] * vv) / lam_min  # (55)
+    b = (zeta + P[_M1]) / nS if nS > 0.0 else 0.0  # (ζ + M1)/‖S‖ of (ζ + M1) b(S), (57)
+    for i in range(n):
+        e = q[i] - qd[i]
+        de = v[i] - vd[i]
+        x = ad[i] - P[_M2] * S[i]
+        if nS > 0.0:
+            x = x - b * S[i]
+        corr = P[ig2 + i] * (1.0 + P[g1 + i] * power(abs(e), P[g1m1 + i]))
+        a[i] = x - corr * (power(abs(de), P[tmg2 + i]) * sign(de))
+
+
+@njit(cache=True)
+def _law_at(k, q, v, M0, R, P, a, L, W) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); S into L[k]."""
+    n = q.shape[0]
+    _law(q, v, M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, a, L[k], W)
+
+
+@njit(cache=True)
+def _law_row(k, b, Q, V, M0, R, P, A, rows, L, W) -> None:
+    """_law at sample k for running row b of (Q, V) (m, n), into A[b]; S into L[rows[b], k]."""
+    n = Q.shape[1]
+    _law(Q[b], V[b], M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, A[b], L[rows[b], k], W)
+
+
+@njit(cache=True)
+def _copy(x, y) -> None:
+    """y = x, (n,)."""
+    for i in range(x.shape[0]):
+        y[i] = x[i]

@@ -17,7 +17,15 @@ Pinocchio computes. Both branches of (47) and (48) meet continuously at ‖S‖ 
 is only evaluated for ‖S‖ ≥ δ > 0.
 
 Ŷ_r is computed in two Pinocchio passes: ``rnea(q, 0, q̈_m) = M̂ q̈_m + ĝ`` and
-``computeCoriolisMatrix(q, q̇) @ q̇_m``.
+``computeCoriolisMatrix(q, q̇) @ q̇_m``. A batch of B states takes the batched twins instead
+(``rneaInParallel``): Ĉ(q, x)y is symmetric bilinear in (x, y) (Christoffel symbols, which
+Pinocchio's Ĉ follows), so Ĉ(q, q̇)q̇_m = ¼ (n₀(q, q̇ + q̇_m) − n₀(q, q̇ − q̇_m)) with
+n₀(q, x) = rnea(q, x, 0) of the model without gravity, = Ĉ(q, x)x; batched and single runs then
+agree to rounding (about 1e-14 relative in Ĉq̇_m), not to the bit.
+
+The arithmetic is compiled (numba): :func:`_reference` gives q̈_m (and q̇ ± q̇_m) before the
+Pinocchio passes, :func:`_law` the rest; :meth:`PRSC.compute_torque` and the simulator's fast
+path (:meth:`PRSC.compiled_law`) call the same two kernels.
 """
 
 from __future__ import annotations
@@ -27,8 +35,22 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
-from .base import Controller, ControllerContext, Params, Reference, joint_vector, require
+from .._jit import entry_point
+from ..log import batch_buffer
+from .base import (
+    CompiledLaw,
+    Controller,
+    ControllerContext,
+    Params,
+    Reference,
+    SampledReference,
+    StateViews,
+    check_state_buffers,
+    joint_vector,
+    require,
+)
 from .base import number as _number
 
 __all__ = ["PRSC", "PRSCParams"]
@@ -89,6 +111,7 @@ class PRSC(Controller):
         self._k_in += p.k / p.delta
         self._zero = np.zeros(self.n)
         self._zero.setflags(write=False)
+        self._P = np.concatenate([[self._c, self._c_lo, self._c_hi, p.eta, p.k, p.delta, self._k_in], self.alpha])
         self._S = np.zeros(self.n)
 
     @property
@@ -100,23 +123,85 @@ class PRSC(Controller):
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """Torque u_r of (46), (n,) [N·m]."""
-        p = self.params
-        e = q - ref.q  # (n,) [rad], eq. (5)
-        de = v - ref.v  # (n,) [rad/s]
-        qd_m = ref.v - self.alpha * e  # (45), (n,) [rad/s]
-        qdd_m = ref.a - self.alpha * de  # (n,) [rad/s²]
-        S = v - qd_m  # (44), (n,) [rad/s]
-        # (49): Ŷ = M̂ q̈_m + ĝ (RNEA at zero velocity) + Ĉ(q, q̇) q̇_m, (n,) [N·m]
-        Y = pin.rnea(self.model, self.data, q, self._zero, qdd_m)
-        Y += pin.computeCoriolisMatrix(self.model, self.data, q, v) @ qd_m
-        nS = math.sqrt(float(S @ S))
-        if nS >= p.delta:
-            # (50) + (48), outer branches: u_r0 − k S/‖S‖
-            gain = self._c * (self._c_lo * nS ** (-p.eta) + self._c_hi * nS**p.eta) + p.k / nS
-        else:
-            gain = self._k_in  # (47) + (48), inner branches
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
+        n = self.n
+        W, u, S = np.empty((3, n)), np.empty(n), np.empty(n)
+        _reference(q, v, ref_q, ref_v, ref_a, self._P, W)  # [q̈_m | q̇ + q̇_m | q̇ − q̇_m]
+        Y = pin.rnea(self.model, self.data, q, self._zero, W[0])  # M̂ q̈_m + ĝ, (49)
+        C = pin.computeCoriolisMatrix(self.model, self.data, q, v)  # Ĉ(q, q̇), (n, n)
+        _law(q, v, Y, C, ref_q, ref_v, self._P, u, S)
         self._S = S
-        return Y - gain * S
+        return u
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`)."""
+        return cls.compute_torque is PRSC.compute_torque
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers (the
+        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the kernels of
+        :meth:`compute_torque`. One state: its two Pinocchio passes (the same bits as
+        :meth:`compute_torque`); B states: three ``rneaInParallel`` (module docstring), S logged
+        per run.
+
+        Returns None for a subclass that overrides :meth:`compute_torque`.
+
+        Raises:
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
+        """
+        if type(self).compute_torque is not PRSC.compute_torque:
+            return None
+        n = self.n
+        Q, V, rows = state.q, state.v, state.rows
+        B = Q.shape[0]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(B, R.shape[0], n)  # logged S per run and sample, (B, T, n)
+        U = np.empty((B, n))  # [N·m]
+        P = self._P
+        model, data = self.model, self.data
+        if B == 1:
+            q, v, u, L0 = Q[0], V[0], U[0], L[0]
+            check_state_buffers("prsc", n, q, v)
+            W = np.empty((3, n))
+            qdd_m, zero = W[0], self._zero
+            rnea, coriolis = pin.rnea, pin.computeCoriolisMatrix
+            pre = entry_point(_reference_at, 0, q, v, R, P, W)
+            Y0, C = rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v)  # their types
+            law = entry_point(_law_at, 0, q, v, Y0, C, R, P, u, L0)
+
+            def step(k: int, m: int) -> int:
+                pre(k, q, v, R, P, W)
+                law(k, q, v, rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v), R, P, u, L0)
+                return 0
+
+        else:
+            threads = max(int(state.num_threads), 1)
+            free = pin.Model(model)
+            free.gravity = pin.Motion.Zero()  # n₀(q, x) = Ĉ(q, x)x
+            pool, pool0 = pin.ModelPool(model, threads), pin.ModelPool(free, threads)
+            W = np.empty((3, B, n))  # [q̈_m | q̇ + q̇_m | q̇ − q̇_m] per running row
+            N = np.empty((3, B, n))  # [M̂ q̈_m + ĝ | n₀(q̇ + q̇_m) | n₀(q̇ − q̇_m)]
+            Z = np.zeros((B, n))
+            rnea_par = pin.rneaInParallel
+            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
+            pre = entry_point(_reference_batch, 0, strided, strided, R, P, W)
+            law = entry_point(_law_batch, 0, strided, strided, N, R, P, U, rows, L)
+
+            def step(k: int, m: int) -> int:
+                q, v, z = Q[:m], V[:m], Z[:m].T
+                pre(k, q, v, R, P, W)
+                rnea_par(threads, pool, q.T, z, W[0, :m].T, N[0, :m].T)
+                rnea_par(threads, pool0, q.T, W[1, :m].T, z, N[1, :m].T)
+                rnea_par(threads, pool0, q.T, W[2, :m].T, z, N[2, :m].T)
+                law(k, q, v, N, R, P, U, rows, L)
+                return 0
+
+        return CompiledLaw(step=step, torque=U, failure=lambda i: None, internals={"S": L})
 
     def internals(self) -> dict[str, np.ndarray]:
         """The sliding variable S of (44) at the last call, (n,) [rad/s]."""
@@ -125,3 +210,83 @@ class PRSC(Controller):
     def reset(self) -> None:
         """Forget the last S."""
         self._S = np.zeros(self.n)
+
+
+# --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
+
+_C, _C_LO, _C_HI, _ETA, _K, _DELTA, _K_IN, _ALPHA = range(8)  # layout of P (α per joint last)
+
+
+@njit(cache=True)
+def _reference(q, v, qd, vd, ad, P, W) -> None:
+    """W[0] = q̈_m = q̈_d − α ė, W[1] = q̇ + q̇_m, W[2] = q̇ − q̇_m (q̇_m = q̇_d − α e), (45)."""
+    for i in range(q.shape[0]):
+        al = P[_ALPHA + i]
+        qd_m = vd[i] - al * (q[i] - qd[i])  # [rad/s]
+        W[0, i] = ad[i] - al * (v[i] - vd[i])  # [rad/s²]
+        W[1, i] = v[i] + qd_m
+        W[2, i] = v[i] - qd_m
+
+
+@njit(cache=True)
+def _finish(q, v, Y, qd, vd, P, u, S) -> None:
+    """u_r = Ŷ − gain·S of (46)–(48) from Ŷ (n,) [N·m]; S of (44) into S."""
+    n = q.shape[0]
+    ss = 0.0
+    for i in range(n):
+        s = v[i] - (vd[i] - P[_ALPHA + i] * (q[i] - qd[i]))  # (44) [rad/s]
+        S[i] = s
+        ss += s * s
+    nS = math.sqrt(ss)
+    eta = P[_ETA]
+    if nS >= P[_DELTA]:  # (50) + (48), outer branches: u_r0 − k S/‖S‖
+        gain = P[_C] * (P[_C_LO] * nS ** (-eta) + P[_C_HI] * nS**eta) + P[_K] / nS
+    else:
+        gain = P[_K_IN]  # (47) + (48), inner branches
+    for i in range(n):
+        u[i] = Y[i] - gain * S[i]
+
+
+@njit(cache=True)
+def _law(q, v, Y0, C, qd, vd, P, u, S) -> None:
+    """u_r of (46) from Y0 = M̂ q̈_m + ĝ (n,) and Ĉ(q, q̇) (n, n): Ŷ = Y0 + Ĉ q̇_m (49) into u
+    first, then :func:`_finish`."""
+    n = q.shape[0]
+    for i in range(n):
+        x = 0.0
+        for j in range(n):
+            x += C[i, j] * (vd[j] - P[_ALPHA + j] * (q[j] - qd[j]))
+        u[i] = Y0[i] + x
+    _finish(q, v, u, qd, vd, P, u, S)
+
+
+@njit(cache=True)
+def _reference_at(k, q, v, R, P, W) -> None:
+    n = q.shape[0]
+    _reference(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, W)
+
+
+@njit(cache=True)
+def _law_at(k, q, v, Y0, C, R, P, u, L) -> None:
+    n = q.shape[0]
+    _law(q, v, Y0, C, R[k, :n], R[k, n : 2 * n], P, u, L[k])
+
+
+@njit(cache=True)
+def _reference_batch(k, Q, V, R, P, W) -> None:
+    """_reference at sample k for every row b of (Q, V), into W[:, b] ((3, B, n))."""
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        _reference(Q[b], V[b], R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, W[:, b])
+
+
+@njit(cache=True)
+def _law_batch(k, Q, V, N, R, P, U, rows, L) -> None:
+    """u_r for every row b from N[:, b] = [M̂ q̈_m + ĝ | n₀(q̇ + q̇_m) | n₀(q̇ − q̇_m)]: Ŷ =
+    N[0] + ¼(N[1] − N[2]) into U[b], then :func:`_finish`; S into L[rows[b], k]."""
+    n = Q.shape[1]
+    for b in range(Q.shape[0]):
+        u = U[b]
+        for i in range(n):
+            u[i] = N[0, b, i] + 0.25 * (N[1, b, i] - N[2, b, i])
+        _finish(Q[b], V[b], u, R[k, :n], R[k, n : 2 * n], P, u, L[rows[b], k])

@@ -34,6 +34,13 @@ poles −λ, −λ, −β and ε stays small instead of zero (P9).
 
 The torque the arm must supply grows with |e0|/t_s² (:func:`torque_bound`); the largest
 initial-error box the effort limits allow at a given Tc is :func:`feasible_box`.
+
+The law's arithmetic is compiled (numba; :func:`_law` between the CRBA and the RNEA of (P1),
+:func:`_finish` adding τ̂_f after it), called by :meth:`PTTC.compute_torque` and by the
+simulator's fast path (:meth:`PTTC.compiled_law`). A batch needs no per-state CRBA: M only
+enters the W-norms, and M x = rnea(q, 0, x) of the model without gravity, so ‖ν_a‖_W and ‖s‖_W
+of all states come from one ``rneaInParallel`` (2B columns), the torque from a second
+(batched and single runs then agree to rounding, not to the bit).
 """
 
 from __future__ import annotations
@@ -45,15 +52,23 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
+from .._jit import entry_point
 from ..errors import ConfigError
+from ..log import batch_buffer
 from ._friction import friction_estimate
+from ._kernels import friction_compensation
 from .base import (
+    CompiledLaw,
     Controller,
     ControllerContext,
     Params,
     Reference,
+    SampledReference,
+    StateViews,
     check_mismatch_params,
+    check_state_buffers,
     is_number,
     joint_vector,
     require,
@@ -87,6 +102,12 @@ H1_MAX = 16.0 / 81.0
 def nominal_error(tau: float) -> tuple[float, float, float, float, float, float]:
     """The time-base generator of (P2): (h0, h0', h0'', h1, h1', h1'') at τ, derivatives in τ;
     all zero for τ ≥ 1."""
+    return _nominal_error(float(tau))
+
+
+@njit(cache=True)
+def _nominal_error(tau: float) -> tuple[float, float, float, float, float, float]:
+    """:func:`nominal_error`, compiled (the law's kernel calls it)."""
     if tau >= 1.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     t2 = tau * tau
@@ -99,7 +120,6 @@ def nominal_error(tau: float) -> tuple[float, float, float, float, float, float]
         1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t2 * t2,
         -36.0 * tau + 96.0 * t2 - 60.0 * t3,
     )
-
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -205,6 +225,7 @@ class PTTC(Controller):
         self.eta = float(p.eta)  # [rad/s²]
         self._last: dict[str, np.ndarray] = {}
         self.friction = friction_estimate(p.friction_estimate, n, "pttc")  # None: none
+        self._P = self._pack()
         self.reset()
 
     @property
@@ -215,50 +236,249 @@ class PTTC(Controller):
 
     def reset(self) -> None:
         """Forget the latched initial error and the integral: the next call is a new t0."""
-        self._t0: float | None = None
-        self._e0 = np.zeros(self.n)  # (n,) [rad]
-        self._ed0 = np.zeros(self.n)  # (n,) [rad/s]
-        self._I = np.zeros(self.n)  # (n,) ∫ε [rad·s]
-        self._eps_prev = np.zeros(self.n)  # (n,) [rad]
-        self._t_prev = 0.0  # [s]
+        self._X = _fresh_state(1, self.n)[0]  # [t0 | t_prev | e0 | ė0 | ∫ε | ε_prev], t0 NaN: none yet
+
+    def _pack(self) -> np.ndarray:
+        """The kernels' parameters (layout _TS … _JOINT)."""
+        n, fr = self.n, self.friction
+        f = (np.zeros(n), np.zeros(n), np.ones(n)) if fr is None else (fr.viscous, fr.coulomb, fr.velocity_band)
+        scalars = [
+            self.t_s, self.t_s**2, self.sigma, self.a0, self.a1, self.eta, self.beta,
+            self.inertia_scale, self.inertia_scale / self.inertia_ref, 0.0 if fr is None else 1.0,
+        ]  # fmt: skip
+        return np.concatenate([scalars, self.k1, self.k0, *f]).astype(np.float64)
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
         """u of (P1)–(P6), (n,) [N·m]."""
-        e = q - ref.q  # (n,) [rad], (5)
-        ed = v - ref.v  # (n,) [rad/s]
-        if self._t0 is None:  # the first sample: latch e0, ė0 (P2)
-            self._t0, self._t_prev = float(t), float(t)
-            self._e0[:], self._ed0[:] = e, ed
-        ts = self.t_s
-        h0, h0d, h0dd, h1, h1d, h1dd = nominal_error((float(t) - self._t0) / ts)
-        e_star = h0 * self._e0 + (ts * h1) * self._ed0  # (n,) [rad], (P2)
-        ed_star = (h0d / ts) * self._e0 + h1d * self._ed0  # (n,) [rad/s]
-        edd_star = (h0dd / ts**2) * self._e0 + (h1dd / ts) * self._ed0  # (n,) [rad/s²]
-        eps = e - e_star  # (n,) [rad]
-        epsd = ed - ed_star  # (n,) [rad/s]
-        self._I += (float(t) - self._t_prev) * self._eps_prev  # rectangle rule: ∫ε up to t
-        self._eps_prev, self._t_prev = eps, float(t)
-        s = epsd + self.k1 * eps + self.k0 * self._I  # (n,) [rad/s], (P3)
-        nu_a = ref.a + edd_star - self.k1 * epsd - self.k0 * eps  # (n,) [rad/s²], (P4)
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
+        n = self.n
+        a, u, L, Wk = np.empty(n), np.empty(n), np.empty(2 * n + 1), np.empty((2, n))
         M = pin.crba(self._model, self._data, q)  # upper triangle of M_nom
-        M = np.triu(M) + np.triu(M, 1).T  # (n, n) [kg·m²]
-        w_scale = self.inertia_scale / self.inertia_ref  # W = c·M_nom/m_ref
-        norm_a = math.sqrt(max(w_scale * float(nu_a @ M @ nu_a), 0.0))  # ‖ν_a‖_W [rad/s²]
-        norm_s = math.sqrt(max(w_scale * float(s @ M @ s), 0.0))  # ‖s‖_W [rad/s]
-        w = (self.a0 + self.a1 * float(v @ v) + self.sigma * norm_a) / (1.0 - self.sigma) + self.eta  # (P5)
-        f = self.beta if norm_s * self.beta <= w else w / norm_s  # w·sat(s) = f·s, (P6) [1/s]
-        nu = nu_a - f * s  # (n,) [rad/s²]
-        self._last = {
-            "s": s,
-            "e_star": e_star,
-            "w": np.array([w]),
-        }
-        u = pin.rnea(self._model, self._data, q, v, self.inertia_scale * nu)  # (P1) [N·m]
-        return u if self.friction is None else u + self.friction.torque(v)  # + τ̂_f, the law's own estimate
+        _law(float(t), q, v, M, ref_q, ref_v, ref_a, self._P, self._X, a, L, Wk)  # a = c·ν
+        self._last = {"s": L[:n], "e_star": L[n : 2 * n], "w": L[2 * n :]}
+        _finish(v, pin.rnea(self._model, self._data, q, v, a), self._P, u)  # (P1) + τ̂_f [N·m]
+        return u
+
+    @classmethod
+    def has_batched_law(cls) -> bool:
+        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
+        :meth:`compute_torque`)."""
+        return cls.compute_torque is PTTC.compute_torque
+
+    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
+        """The law bound to a sampled reference and to the simulator's state buffers (the
+        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`). One state: ``crba``,
+        the kernel of :meth:`compute_torque`, ``rnea`` (the same bits); B states: two
+        ``rneaInParallel`` (module docstring). The latched e0, ė0 and ∫ε are kept per run.
+
+        Returns None for a subclass that overrides :meth:`compute_torque`.
+
+        Raises:
+            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
+                C-contiguous float64 array.
+        """
+        if type(self).compute_torque is not PTTC.compute_torque:
+            return None
+        n = self.n
+        Q, V, rows = state.q, state.v, state.rows
+        B = Q.shape[0]
+        t = np.ascontiguousarray(reference.t, dtype=np.float64)  # (T,) [s]
+        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        L = batch_buffer(B, R.shape[0], 2 * n + 1)  # logged [s | e* | w] per run and sample
+        U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], c·ν [rad/s²]
+        X = _fresh_state(B, n)  # per log row
+        P, model, data = self._P, self._model, self._data
+        if B == 1:
+            q, v, u, a, x, L0 = Q[0], V[0], U[0], A[0], X[0], L[0]
+            check_state_buffers("pttc", n, q, v)
+            Wk = np.empty((2, n))
+            crba, rnea = pin.crba, pin.rnea
+            law = entry_point(_law_at, 0, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+            finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+
+            def step(k: int, m: int) -> int:
+                law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+                finish(v, rnea(model, data, q, v, a), P, u)
+                return 0
+
+        else:
+            threads = max(int(state.num_threads), 1)
+            free = pin.Model(model)
+            free.gravity = pin.Motion.Zero()  # rnea(q, 0, x) = M x
+            pool, pool0 = pin.ModelPool(model, threads), pin.ModelPool(free, threads)
+            Q2, X2, MX = np.empty((2 * B, n)), np.empty((2 * B, n)), np.empty((2 * B, n))  # [q | q], [ν_a | s], M·
+            Z = np.zeros((2 * B, n))
+            rnea_par = pin.rneaInParallel
+            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
+            pre = entry_point(_error_batch, 0, t, strided, strided, R, P, X, rows, Q2, X2, L)
+            post = entry_point(_robust_batch, 0, 0, strided, X2, MX, P, A, rows, L)
+            finish = entry_point(_finish_batch, strided, U, P)
+            friction = self.friction is not None
+
+            def step(k: int, m: int) -> int:
+                q, v = Q[:m], V[:m]
+                pre(k, t, q, v, R, P, X, rows, Q2, X2, L)  # ε, s, ν_a; Q2 = [q | q], X2 = [ν_a | s]
+                rnea_par(threads, pool0, Q2[: 2 * m].T, Z[: 2 * m].T, X2[: 2 * m].T, MX[: 2 * m].T)
+                post(k, m, v, X2, MX, P, A, rows, L)  # w, sat(s), c·ν
+                rnea_par(threads, pool, q.T, v.T, A[:m].T, U[:m].T)  # (P1)
+                if friction:
+                    finish(v, U, P)
+                return 0
+
+        internals = {"s": L[..., :n], "e_star": L[..., n : 2 * n], "w": L[..., 2 * n :]}
+        return CompiledLaw(step=step, torque=U, failure=lambda i: None, internals=internals)
 
     def internals(self) -> dict[str, np.ndarray]:
         """s of (P3), (n,); e* of (P2), (n,); w of (P5), (1,)."""
         return self._last
+
+
+# --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
+
+# P: t_s, t_s², σ, ā0, ā1, η, β, c, c/m_ref, friction flag; then per joint k1 = 2λ, k0 = λ², b̂, F̂_c, v_b
+_TS, _TS2, _SIGMA, _A0, _A1, _ETA, _BETA, _C, _WS, _FRICTION, _JOINT = range(11)
+# X per run: t0 (NaN before the first sample), t_prev, then e0, ė0, ∫ε, ε_prev (n each)
+_T0, _TPREV, _XJ = 0, 1, 2
+
+
+def _fresh_state(B: int, n: int) -> np.ndarray:
+    X = np.zeros((B, _XJ + 4 * n))
+    X[:, _T0] = np.nan
+    return X
+
+
+@njit(cache=True)
+def _error(t, q, v, qd, vd, ad, P, X, s, nu_a, e_star) -> None:
+    """(P2)–(P4) at time t [s]: latches e0, ė0 at the first sample, advances ∫ε (rectangle
+    rule) in X; s (P3) [rad/s], ν_a (P4) [rad/s²] and e* (P2) [rad] into their (n,) rows."""
+    n = q.shape[0]
+    e0, ed0, ie, eps_prev = _XJ, _XJ + n, _XJ + 2 * n, _XJ + 3 * n
+    if X[_T0] != X[_T0]:  # the first sample: latch e0, ė0 (P2)
+        X[_T0], X[_TPREV] = t, t
+        for i in range(n):
+            X[e0 + i], X[ed0 + i] = q[i] - qd[i], v[i] - vd[i]
+    ts = P[_TS]
+    h0, h0d, h0dd, h1, h1d, h1dd = _nominal_error((t - X[_T0]) / ts)
+    c_ed, c_edd0, c_edd1 = h0d / ts, h0dd / P[_TS2], h1dd / ts  # of ė* and ë*
+    dt = t - X[_TPREV]
+    X[_TPREV] = t
+    k1, k0 = _JOINT, _JOINT + n
+    for i in range(n):
+        e = q[i] - qd[i]  # [rad], (5)
+        ed = v[i] - vd[i]  # [rad/s]
+        es = h0 * X[e0 + i] + (ts * h1) * X[ed0 + i]  # e*, (P2)
+        eds = c_ed * X[e0 + i] + h1d * X[ed0 + i]  # ė*
+        edds = c_edd0 * X[e0 + i] + c_edd1 * X[ed0 + i]  # ë*
+        eps = e - es
+        epsd = ed - eds
+        X[ie + i] = X[ie + i] + dt * X[eps_prev + i]  # ∫ε up to t
+        X[eps_prev + i] = eps
+        s[i] = epsd + P[k1 + i] * eps + P[k0 + i] * X[ie + i]  # (P3)
+        nu_a[i] = ad[i] + edds - P[k1 + i] * epsd - P[k0 + i] * eps  # (P4)
+        e_star[i] = es
+
+
+@njit(cache=True)
+def _robust(v, s, nu_a, qa, qs, P, a, w_out) -> None:
+    """(P5), (P6) from the quadratic forms qa = ν_aᵀ M ν_a, qs = sᵀ M s of M_nom: a = c·ν
+    (n,) [rad/s²] (what the RNEA of (P1) takes) and w into w_out[0]."""
+    n = v.shape[0]
+    ws = P[_WS]
+    norm_a = math.sqrt(max(ws * qa, 0.0))  # ‖ν_a‖_W [rad/s²]
+    norm_s = math.sqrt(max(ws * qs, 0.0))  # ‖s‖_W [rad/s]
+    vv = 0.0
+    for i in range(n):
+        vv += v[i] * v[i]
+    sigma = P[_SIGMA]
+    w = (P[_A0] + P[_A1] * vv + sigma * norm_a) / (1.0 - sigma) + P[_ETA]  # (P5)
+    beta = P[_BETA]
+    f = beta if norm_s * beta <= w else w / norm_s  # w·sat(s) = f·s, (P6) [1/s]
+    c = P[_C]
+    for i in range(n):
+        a[i] = c * (nu_a[i] - f * s[i])
+    w_out[0] = w
+
+
+@njit(cache=True)
+def _quadratic(x, M, Wk) -> float:
+    """(xᵀM)x for the symmetric M whose upper triangle is M; Wk (n,) scratch."""
+    n = x.shape[0]
+    for j in range(n):
+        y = 0.0
+        for i in range(n):
+            y += x[i] * (M[i, j] if i <= j else M[j, i])
+        Wk[j] = y
+    out = 0.0
+    for j in range(n):
+        out += Wk[j] * x[j]
+    return out
+
+
+@njit(cache=True)
+def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
+    """c·ν of (P1)–(P6) into a (n,) from M = CRBA(q) (upper triangle); L = [s | e* | w]
+    (2n + 1,); Wk (2, n) scratch (ν_a, then one row for the quadratic forms)."""
+    n = q.shape[0]
+    s, e_star, nu_a = L[:n], L[n : 2 * n], Wk[0]
+    _error(t, q, v, qd, vd, ad, P, X, s, nu_a, e_star)
+    qa = _quadratic(nu_a, M, Wk[1])
+    qs = _quadratic(s, M, Wk[1])
+    _robust(v, s, nu_a, qa, qs, P, a, L[2 * n :])
+
+
+@njit(cache=True)
+def _law_at(k, t, q, v, M, R, P, X, a, L, Wk) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); logs into L[k]."""
+    n = q.shape[0]
+    _law(t[k], q, v, M, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, X, a, L[k], Wk)
+
+
+@njit(cache=True)
+def _error_batch(k, t, Q, V, R, P, X, rows, Q2, X2, L) -> None:
+    """_error at sample k for every running row b (state X[rows[b]]): s, e* into
+    L[rows[b], k]; Q2[b] = Q2[m + b] = q, X2[b] = ν_a, X2[m + b] = s (for M· of both)."""
+    m, n = Q.shape[0], Q.shape[1]
+    for b in range(m):
+        Lb = L[rows[b], k]
+        _error(t[k], Q[b], V[b], R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, X[rows[b]], Lb[:n], X2[b], Lb[n : 2 * n])
+        for i in range(n):
+            Q2[b, i] = Q2[m + b, i] = Q[b, i]
+            X2[m + b, i] = Lb[i]
+
+
+@njit(cache=True)
+def _robust_batch(k, m, V, X2, MX, P, A, rows, L) -> None:
+    """_robust for every running row b from MX[b] = M ν_a, MX[m + b] = M s: c·ν into A[b],
+    w into L[rows[b], k]."""
+    n = V.shape[1]
+    for b in range(m):
+        qa, qs = 0.0, 0.0
+        for i in range(n):
+            qa += X2[b, i] * MX[b, i]
+            qs += X2[m + b, i] * MX[m + b, i]
+        _robust(V[b], X2[m + b], X2[b], qa, qs, P, A[b], L[rows[b], k, 2 * n :])
+
+
+@njit(cache=True)
+def _finish(v, tau, P, u) -> None:
+    """u = τ (+ b̂q̇ + F̂_c tanh(q̇/v_b) with a friction estimate), (n,) [N·m]."""
+    n = v.shape[0]
+    fr = P[_FRICTION] != 0.0
+    j = _JOINT + 2 * n
+    for i in range(n):
+        x = tau[i]
+        if fr:
+            x = x + friction_compensation(v[i], P[j + i], P[j + n + i], P[j + 2 * n + i])
+        u[i] = x
+
+
+@njit(cache=True)
+def _finish_batch(V, U, P) -> None:
+    """_finish in place for every row b of V (m, n): U[b] += τ̂_f."""
+    for b in range(V.shape[0]):
+        _finish(V[b], U[b], P, U[b])
 
 
 # --- the torque the law asks for ----------------------------------------------------------
