@@ -17,11 +17,11 @@ Pinocchio computes. Both branches of (47) and (48) meet continuously at ‖S‖ 
 is only evaluated for ‖S‖ ≥ δ > 0.
 
 Ŷ_r is computed in two Pinocchio passes: ``rnea(q, 0, q̈_m) = M̂ q̈_m + ĝ`` and
-``computeCoriolisMatrix(q, q̇) @ q̇_m``. A batch of B states takes the batched twins instead
-(``rneaInParallel``): Ĉ(q, x)y is symmetric bilinear in (x, y) (Christoffel symbols, which
-Pinocchio's Ĉ follows), so Ĉ(q, q̇)q̇_m = ¼ (n₀(q, q̇ + q̇_m) − n₀(q, q̇ − q̇_m)) with
-n₀(q, x) = rnea(q, x, 0) of the model without gravity, = Ĉ(q, x)x; batched and single runs then
-agree to rounding (about 1e-14 relative in Ĉq̇_m), not to the bit.
+``computeCoriolisMatrix(q, q̇) @ q̇_m``. A batch of B states takes the first of all states at
+once (``rneaInParallel``) and the Coriolis matrix state by state (it has no batched twin; the
+polarisation Ĉ(q, q̇)q̇_m = ¼(n₀(q, q̇ + q̇_m) − n₀(q, q̇ − q̇_m)) with two batched RNEAs of a
+gravity-free model would do, but its rounding, ≈ 1e-14 relative, grows past 1e-10 within
+0.1 s in PRSC's stiff saturated loop on UR5, so batched runs would no longer be single runs).
 
 The arithmetic is compiled (numba): :func:`_reference` gives q̈_m (and q̇ ± q̇_m) before the
 Pinocchio passes, :func:`_law` the rest; :meth:`PRSC.compute_torque` and the simulator's fast
@@ -127,9 +127,9 @@ class PRSC(Controller):
         v = np.ascontiguousarray(v, dtype=np.float64)
         ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
         n = self.n
-        W, u, S = np.empty((3, n)), np.empty(n), np.empty(n)
-        _reference(q, v, ref_q, ref_v, ref_a, self._P, W)  # [q̈_m | q̇ + q̇_m | q̇ − q̇_m]
-        Y = pin.rnea(self.model, self.data, q, self._zero, W[0])  # M̂ q̈_m + ĝ, (49)
+        qdd_m, u, S = np.empty(n), np.empty(n), np.empty(n)
+        _reference(q, v, ref_q, ref_v, ref_a, self._P, qdd_m)  # (45)
+        Y = pin.rnea(self.model, self.data, q, self._zero, qdd_m)  # M̂ q̈_m + ĝ, (49)
         C = pin.computeCoriolisMatrix(self.model, self.data, q, v)  # Ĉ(q, q̇), (n, n)
         _law(q, v, Y, C, ref_q, ref_v, self._P, u, S)
         self._S = S
@@ -144,9 +144,9 @@ class PRSC(Controller):
     def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
         """The law bound to a sampled reference and to the simulator's state buffers (the
         protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the kernels of
-        :meth:`compute_torque`. One state: its two Pinocchio passes (the same bits as
-        :meth:`compute_torque`); B states: three ``rneaInParallel`` (module docstring), S logged
-        per run.
+        :meth:`compute_torque` (the same bits). One state: its two Pinocchio passes; B
+        states: M̂ q̈_m + ĝ of all as one ``rneaInParallel``, Ĉ per state (module docstring).
+        S is logged per run.
 
         Returns None for a subclass that overrides :meth:`compute_torque`.
 
@@ -164,41 +164,37 @@ class PRSC(Controller):
         U = np.empty((B, n))  # [N·m]
         P = self._P
         model, data = self.model, self.data
+        rnea, coriolis = pin.rnea, pin.computeCoriolisMatrix
         if B == 1:
             q, v, u, L0 = Q[0], V[0], U[0], L[0]
             check_state_buffers("prsc", n, q, v)
-            W = np.empty((3, n))
-            qdd_m, zero = W[0], self._zero
-            rnea, coriolis = pin.rnea, pin.computeCoriolisMatrix
-            pre = entry_point(_reference_at, 0, q, v, R, P, W)
+            qdd_m, zero = np.empty(n), self._zero
+            pre = entry_point(_reference_at, 0, q, v, R, P, qdd_m)
             Y0, C = rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v)  # their types
             law = entry_point(_law_at, 0, q, v, Y0, C, R, P, u, L0)
 
             def step(k: int, m: int) -> int:
-                pre(k, q, v, R, P, W)
+                pre(k, q, v, R, P, qdd_m)
                 law(k, q, v, rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v), R, P, u, L0)
                 return 0
 
         else:
             threads = max(int(state.num_threads), 1)
-            free = pin.Model(model)
-            free.gravity = pin.Motion.Zero()  # n₀(q, x) = Ĉ(q, x)x
-            pool, pool0 = pin.ModelPool(model, threads), pin.ModelPool(free, threads)
-            W = np.empty((3, B, n))  # [q̈_m | q̇ + q̇_m | q̇ − q̇_m] per running row
-            N = np.empty((3, B, n))  # [M̂ q̈_m + ĝ | n₀(q̇ + q̇_m) | n₀(q̇ − q̇_m)]
-            Z = np.zeros((B, n))
+            pool = pin.ModelPool(model, threads)
+            A, Y0, Z = np.empty((B, n)), np.empty((B, n)), np.zeros((B, n))  # q̈_m; M̂ q̈_m + ĝ; 0
             rnea_par = pin.rneaInParallel
+            qs, vs = [Q[b] for b in range(B)], [V[b] for b in range(B)]  # running row b, views that stay valid
             strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
-            pre = entry_point(_reference_batch, 0, strided, strided, R, P, W)
-            law = entry_point(_law_batch, 0, strided, strided, N, R, P, U, rows, L)
+            pre = entry_point(_reference_batch, 0, strided, strided, R, P, A)
+            C = coriolis(model, data, qs[0], vs[0])  # its type
+            law = entry_point(_law_row, 0, 0, strided, strided, Y0, C, R, P, U, rows, L)
 
             def step(k: int, m: int) -> int:
-                q, v, z = Q[:m], V[:m], Z[:m].T
-                pre(k, q, v, R, P, W)
-                rnea_par(threads, pool, q.T, z, W[0, :m].T, N[0, :m].T)
-                rnea_par(threads, pool0, q.T, W[1, :m].T, z, N[1, :m].T)
-                rnea_par(threads, pool0, q.T, W[2, :m].T, z, N[2, :m].T)
-                law(k, q, v, N, R, P, U, rows, L)
+                q = Q[:m]
+                pre(k, q, V[:m], R, P, A)
+                rnea_par(threads, pool, q.T, Z[:m].T, A[:m].T, Y0[:m].T)
+                for b in range(m):
+                    law(k, b, Q, V, Y0, coriolis(model, data, qs[b], vs[b]), R, P, U, rows, L)
                 return 0
 
         return CompiledLaw(step=step, torque=U, failure=lambda i: None, internals={"S": L})
@@ -218,14 +214,10 @@ _C, _C_LO, _C_HI, _ETA, _K, _DELTA, _K_IN, _ALPHA = range(8)  # layout of P (α 
 
 
 @njit(cache=True)
-def _reference(q, v, qd, vd, ad, P, W) -> None:
-    """W[0] = q̈_m = q̈_d − α ė, W[1] = q̇ + q̇_m, W[2] = q̇ − q̇_m (q̇_m = q̇_d − α e), (45)."""
+def _reference(q, v, qd, vd, ad, P, qdd_m) -> None:
+    """q̈_m = q̈_d − α ė of (45) into qdd_m (n,) [rad/s²]."""
     for i in range(q.shape[0]):
-        al = P[_ALPHA + i]
-        qd_m = vd[i] - al * (q[i] - qd[i])  # [rad/s]
-        W[0, i] = ad[i] - al * (v[i] - vd[i])  # [rad/s²]
-        W[1, i] = v[i] + qd_m
-        W[2, i] = v[i] - qd_m
+        qdd_m[i] = ad[i] - P[_ALPHA + i] * (v[i] - vd[i])
 
 
 @njit(cache=True)
@@ -261,32 +253,30 @@ def _law(q, v, Y0, C, qd, vd, P, u, S) -> None:
 
 
 @njit(cache=True)
-def _reference_at(k, q, v, R, P, W) -> None:
+def _reference_at(k, q, v, R, P, qdd_m) -> None:
+    """_reference at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n)."""
     n = q.shape[0]
-    _reference(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, W)
+    _reference(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, qdd_m)
 
 
 @njit(cache=True)
 def _law_at(k, q, v, Y0, C, R, P, u, L) -> None:
+    """_law at sample k; S into L[k]."""
     n = q.shape[0]
     _law(q, v, Y0, C, R[k, :n], R[k, n : 2 * n], P, u, L[k])
 
 
 @njit(cache=True)
-def _reference_batch(k, Q, V, R, P, W) -> None:
-    """_reference at sample k for every row b of (Q, V), into W[:, b] ((3, B, n))."""
+def _reference_batch(k, Q, V, R, P, A) -> None:
+    """_reference at sample k for every row b of (Q, V), (m, n), into A[b]."""
     n = Q.shape[1]
     for b in range(Q.shape[0]):
-        _reference(Q[b], V[b], R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, W[:, b])
+        _reference(Q[b], V[b], R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, A[b])
 
 
 @njit(cache=True)
-def _law_batch(k, Q, V, N, R, P, U, rows, L) -> None:
-    """u_r for every row b from N[:, b] = [M̂ q̈_m + ĝ | n₀(q̇ + q̇_m) | n₀(q̇ − q̇_m)]: Ŷ =
-    N[0] + ¼(N[1] − N[2]) into U[b], then :func:`_finish`; S into L[rows[b], k]."""
+def _law_row(k, b, Q, V, Y0, C, R, P, U, rows, L) -> None:
+    """_law at sample k for running row b from Y0[b] = M̂ q̈_m + ĝ and its Ĉ: torque into U[b],
+    S into L[rows[b], k]."""
     n = Q.shape[1]
-    for b in range(Q.shape[0]):
-        u = U[b]
-        for i in range(n):
-            u[i] = N[0, b, i] + 0.25 * (N[1, b, i] - N[2, b, i])
-        _finish(Q[b], V[b], u, R[k, :n], R[k, n : 2 * n], P, u, L[rows[b], k])
+    _law(Q[b], V[b], Y0[b], C, R[k, :n], R[k, n : 2 * n], P, U[b], L[rows[b], k])
