@@ -236,6 +236,6 @@ def test_min_eigenvalue_is_numpys(n):
         lam = 10.0 ** rng.uniform(-4, 1, n) if trial % 2 else rng.uniform(0.1, 3.0, n)
         A = (Qm * lam) @ Qm.T  # symmetric positive definite, condition up to 1e5
         upper = np.triu(A) + np.tril(rng.normal(size=(n, n)), -1)  # the lower triangle is not read
-        got = min_eigenvalue(upper, np.empty((n, n + 2)))
+        got = min_eigenvalue(upper, np.empty((n + 2, n)))
         assert abs(got - np.linalg.eigvalsh(A)[0]) <= 1e-14 * np.abs(lam).max()
-    assert min_eigenvalue(np.diag([3.0, 1.0, 2.0]), np.empty((3, 5))) == 1.0
+    assert min_eigenvalue(np.diag([3.0, 1.0, 2.0]), np.empty((5, 3))) == 1.0

@@ -80,35 +80,37 @@ def friction_compensation(v: float, viscous: float, coulomb: float, band: float)
 @njit(cache=True)
 def min_eigenvalue(A, W) -> float:
     """The smallest eigenvalue of the symmetric matrix whose UPPER triangle is A (n, n); W is
-    (n, n + 2) scratch. Householder tridiagonalisation, then implicit QL with Wilkinson shifts
-    (Numerical Recipes' tred2/tqli, eigenvalues only); A is not modified. Accurate to a few
-    ulps of ‖A‖, as LAPACK's eigvalsh; NaN if the iteration does not converge."""
+    (n + 2, n) scratch, A is not modified.
+
+    Householder tridiagonalisation T (Numerical Recipes' tred2, without its scaling against
+    overflow: for entries far inside 1e±150, such as mass matrices), then the smallest root of
+    det(T − xI) by Laguerre's method on the Sturm recurrence from Gershgorin's lower bound,
+    which converges to that root from the left, monotonically and cubically (real roots only).
+    Accurate to a few ulps of ‖A‖, as LAPACK's eigvalsh (the tests compare them).
+    """
     n = A.shape[0]
-    a = W[:, :n]
-    d = W[:, n]
-    e = W[:, n + 1]
+    a = W[:n]
+    d = W[n]
+    e = W[n + 1]
     for i in range(n):
-        for j in range(n):
-            a[i, j] = A[i, j] if i <= j else A[j, i]
+        for j in range(i, n):
+            a[i, j] = a[j, i] = A[i, j]
     # tred2 (eigenvalues only): reduce a to tridiagonal form, diagonal d, off-diagonal e
     for i in range(n - 1, 0, -1):
         m = i - 1
         h = 0.0
         if m > 0:
-            scale = 0.0
             for k in range(m + 1):
-                scale += abs(a[i, k])
-            if scale == 0.0:
-                e[i] = a[i, m]
+                h += a[i, k] * a[i, k]
+            f = a[i, m]
+            if h == 0.0:
+                e[i] = f
             else:
-                for k in range(m + 1):
-                    a[i, k] /= scale
-                    h += a[i, k] * a[i, k]
-                f = a[i, m]
                 g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
-                e[i] = scale * g
+                e[i] = g
                 h -= f * g
                 a[i, m] = f - g
+                inv_h = 1.0 / h
                 f = 0.0
                 for j in range(m + 1):
                     g = 0.0
@@ -116,9 +118,9 @@ def min_eigenvalue(A, W) -> float:
                         g += a[j, k] * a[i, k]
                     for k in range(j + 1, m + 1):
                         g += a[k, j] * a[i, k]
-                    e[j] = g / h
+                    e[j] = g * inv_h
                     f += e[j] * a[i, j]
-                hh = f / (h + h)
+                hh = f * (0.5 * inv_h)
                 for j in range(m + 1):
                     f = a[i, j]
                     g = e[j] - hh * f
@@ -127,64 +129,43 @@ def min_eigenvalue(A, W) -> float:
                         a[j, k] -= f * e[k] + g * a[i, k]
         else:
             e[i] = a[i, m]
-        d[i] = h
     for i in range(n):
         d[i] = a[i, i]
-    # tqli: implicit QL on (d, e)
-    for i in range(1, n):
-        e[i - 1] = e[i]
-    if n > 0:
-        e[n - 1] = 0.0
-    for l_ in range(n):
-        it = 0
-        while True:
-            m = l_
-            while m < n - 1:
-                dd = abs(d[m]) + abs(d[m + 1])
-                if abs(e[m]) <= 2.220446049250313e-16 * dd:
-                    break
-                m += 1
-            if m == l_:
-                break
-            it += 1
-            if it > 60:
-                return math.nan
-            g = (d[l_ + 1] - d[l_]) / (2.0 * e[l_])
-            r = math.hypot(g, 1.0)
-            g = d[m] - d[l_] + e[l_] / (g + (r if g >= 0.0 else -r))
-            s = 1.0
-            c = 1.0
-            p = 0.0
-            i = m - 1
-            early = False
-            while i >= l_:
-                f = s * e[i]
-                b = c * e[i]
-                r = math.hypot(f, g)
-                e[i + 1] = r
-                if r == 0.0:
-                    d[i + 1] -= p
-                    e[m] = 0.0
-                    early = True
-                    break
-                s = f / r
-                c = g / r
-                g = d[i + 1] - p
-                r = (d[i] - g) * s + 2.0 * c * b
-                p = s * r
-                d[i + 1] = g + p
-                g = c * r - b
-                i -= 1
-            if early:
-                continue
-            d[l_] -= p
-            e[l_] = g
-            e[m] = 0.0
-    lo = math.inf
+    # the smallest root of p(x) = det(T − xI) by Laguerre's method from Gershgorin's lower
+    # bound: for a polynomial with real roots it rises monotonically (cubically) to that root
+    x = math.inf
     for i in range(n):
-        if d[i] < lo:
-            lo = d[i]
-    return lo
+        r = abs(e[i]) if i > 0 else 0.0
+        if i < n - 1:
+            r += abs(e[i + 1])
+        x = min(x, d[i] - r)
+    for _ in range(100):
+        p0, p1 = 1.0, d[0] - x  # p_{k−1}, p_k of the Sturm recurrence, and their derivatives in x
+        dp0, dp1 = 0.0, -1.0
+        ddp0, ddp1 = 0.0, 0.0
+        for k in range(1, n):
+            ee, dk = e[k] * e[k], d[k] - x
+            p0, p1 = p1, dk * p1 - ee * p0
+            dp0, dp1 = dp1, dk * dp1 - p0 - ee * dp0
+            ddp0, ddp1 = ddp1, dk * ddp1 - 2.0 * dp0 - ee * ddp0
+            if abs(p1) > 1e150:  # keep the recurrence finite (G, H below are ratios)
+                p0, p1, dp0, dp1, ddp0, ddp1 = (1e-150 * p0, 1e-150 * p1, 1e-150 * dp0, 1e-150 * dp1,
+                                                1e-150 * ddp0, 1e-150 * ddp1)  # fmt: skip
+        if p1 == 0.0:
+            return x
+        G = dp1 / p1  # Σ 1/(x − λ_i) < 0 left of every root
+        H = G * G - ddp1 / p1  # Σ 1/(x − λ_i)²
+        root = math.sqrt(max((n - 1) * (n * H - G * G), 0.0))
+        den = G - root if G < 0.0 else G + root
+        if den == 0.0:
+            return x
+        x_new = x - n / den
+        if not x_new > x:  # no more progress: converged to rounding
+            return x
+        if x_new - x <= 2.220446049250313e-16 * abs(x_new):
+            return x_new
+        x = x_new
+    return x
 
 
 @njit(cache=True)

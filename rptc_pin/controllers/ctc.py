@@ -118,7 +118,8 @@ class ComputedTorque(Controller):
     def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
         """The law bound to a sampled reference and to the simulator's state buffers (the
         protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the kernels of
-        :meth:`compute_torque` (the same bits). One state: a_cmd, one ``rnea``, τ̂_f; B states:
+        :meth:`compute_torque` (the same bits). One state: a_cmd, one ``rnea`` (on a Data of its
+        own, whose ``tau`` buffer is the law's torque when there is no τ̂_f to add), τ̂_f; B states:
         a_cmd of all, one ``rneaInParallel`` into the torque buffer, τ̂_f if there is one. ∫e
         is kept per run (log row).
 
@@ -139,16 +140,26 @@ class ComputedTorque(Controller):
         X = _fresh_state(B, n)  # per log row: [∫e | e_last | t_last]
         P = self._P
         if B == 1:
-            q, v, u, a, x = Q[0], V[0], U[0], A[0], X[0]
+            q, v, a, x = Q[0], V[0], A[0], X[0]
             check_state_buffers("ctc", n, q, v)
-            model, data, rnea = self.model, self.data, pin.rnea
+            model, data, rnea = self.model, self.model.createData(), pin.rnea
             command = entry_point(_command_at, 0, t, q, v, R, P, x, a)
-            finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+            if self.friction is None:  # the torque is rnea's own output buffer, data.tau
+                U = data.tau[np.newaxis, :]
 
-            def step(k: int, m: int) -> int:
-                command(k, t, q, v, R, P, x, a)
-                finish(v, rnea(model, data, q, v, a), P, u)
-                return 0
+                def step(k: int, m: int) -> int:
+                    command(k, t, q, v, R, P, x, a)
+                    rnea(model, data, q, v, a)
+                    return 0
+
+            else:
+                u = U[0]
+                finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+
+                def step(k: int, m: int) -> int:
+                    command(k, t, q, v, R, P, x, a)
+                    finish(v, rnea(model, data, q, v, a), P, u)
+                    return 0
 
         else:
             threads = max(int(state.num_threads), 1)

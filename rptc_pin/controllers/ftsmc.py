@@ -126,7 +126,7 @@ class FTSMC(Controller):
         self._P = np.concatenate(
             [[p.M1, p.M2, p.c0, p.c1, p.c2], self.Gamma1, self.Gamma2, self._g1m1, self._2mg2, self._inv_g2]
         ).astype(np.float64)  # the kernel's parameters
-        self._W = np.empty((self.n, self.n + 2))  # scratch of min_eigenvalue
+        self._W = np.empty((self.n + 2, self.n))  # scratch of min_eigenvalue
         self._S = np.zeros(self.n)
 
     def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
@@ -149,7 +149,8 @@ class FTSMC(Controller):
     def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
         """The law bound to a sampled reference and to the simulator's state buffers (the
         protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`), the kernel of
-        :meth:`compute_torque`: one state, ``crba``, the kernel, ``rnea``; B states, ``crba``
+        :meth:`compute_torque`: one state, ``crba``, the kernel, ``rnea`` (on a Data of its own,
+        whose ``tau`` buffer is the law's torque); B states, ``crba``
         and the kernel per state, then one ``rneaInParallel`` into the torque buffer. S is
         logged per run.
 
@@ -169,15 +170,15 @@ class FTSMC(Controller):
         U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], commanded q̈ [rad/s²]
         P, W, model, data, crba = self._P, self._W, self.model, self.data, pin.crba
         if B == 1:
-            q, v, u, a, L0 = Q[0], V[0], U[0], A[0], L[0]
+            q, v, a, L0 = Q[0], V[0], A[0], L[0]
             check_state_buffers("ftsmc", n, q, v)
-            rnea = pin.rnea
+            rnea, data = pin.rnea, model.createData()
+            U = data.tau[np.newaxis, :]  # the torque is rnea's own output buffer
             law = entry_point(_law_at, 0, q, v, crba(model, data, q), R, P, a, L0, W)
-            copy = entry_point(_copy, rnea(model, data, q, v, a), u)
 
             def step(k: int, m: int) -> int:
                 law(k, q, v, crba(model, data, q), R, P, a, L0, W)
-                copy(rnea(model, data, q, v, a), u)
+                rnea(model, data, q, v, a)
                 return 0
 
         else:
@@ -214,7 +215,7 @@ _M1, _M2, _C0, _C1, _C2, _JOINT = range(6)
 @njit(cache=True)
 def _law(q, v, M0, qd, vd, ad, P, a, S, W) -> None:
     """The commanded q̈ a of (54) + (56), (n,) [rad/s²], from M0 = CRBA(q) (upper triangle used);
-    S of (53) into S. W: (n, n + 2) scratch."""
+    S of (53) into S. W: (n + 2, n) scratch."""
     n = q.shape[0]
     g1, g2, g1m1, tmg2, ig2 = _JOINT, _JOINT + n, _JOINT + 2 * n, _JOINT + 3 * n, _JOINT + 4 * n
     ss, qq, vv = 0.0, 0.0, 0.0
@@ -252,10 +253,3 @@ def _law_row(k, b, Q, V, M0, R, P, A, rows, L, W) -> None:
     """_law at sample k for running row b of (Q, V) (m, n), into A[b]; S into L[rows[b], k]."""
     n = Q.shape[1]
     _law(Q[b], V[b], M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, A[b], L[rows[b], k], W)
-
-
-@njit(cache=True)
-def _copy(x, y) -> None:
-    """y = x, (n,)."""
-    for i in range(x.shape[0]):
-        y[i] = x[i]

@@ -270,7 +270,8 @@ class PTTC(Controller):
     def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
         """The law bound to a sampled reference and to the simulator's state buffers (the
         protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`). One state: ``crba``,
-        the kernel of :meth:`compute_torque`, ``rnea`` (the same bits); B states: two
+        the kernel of :meth:`compute_torque`, ``rnea`` (the same bits; on a Data of its own,
+        whose ``tau`` buffer is the law's torque when there is no τ̂_f to add); B states: two
         ``rneaInParallel`` (module docstring). The latched e0, ė0 and ∫ε are kept per run.
 
         Returns None for a subclass that overrides :meth:`compute_torque`.
@@ -291,17 +292,27 @@ class PTTC(Controller):
         X = _fresh_state(B, n)  # per log row
         P, model, data = self._P, self._model, self._data
         if B == 1:
-            q, v, u, a, x, L0 = Q[0], V[0], U[0], A[0], X[0], L[0]
+            q, v, a, x, L0 = Q[0], V[0], A[0], X[0], L[0]
             check_state_buffers("pttc", n, q, v)
             Wk = np.empty((2, n))
-            crba, rnea = pin.crba, pin.rnea
+            crba, rnea, data = pin.crba, pin.rnea, model.createData()
             law = entry_point(_law_at, 0, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
-            finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+            if self.friction is None:  # the torque is rnea's own output buffer, data.tau
+                U = data.tau[np.newaxis, :]
 
-            def step(k: int, m: int) -> int:
-                law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
-                finish(v, rnea(model, data, q, v, a), P, u)
-                return 0
+                def step(k: int, m: int) -> int:
+                    law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+                    rnea(model, data, q, v, a)
+                    return 0
+
+            else:
+                u = U[0]
+                finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+
+                def step(k: int, m: int) -> int:
+                    law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+                    finish(v, rnea(model, data, q, v, a), P, u)
+                    return 0
 
         else:
             threads = max(int(state.num_threads), 1)
