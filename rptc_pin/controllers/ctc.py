@@ -140,15 +140,19 @@ class ComputedTorque(Controller):
         X = _fresh_state(B, n)  # per log row: [∫e | e_last | t_last]
         P = self._P
         if B == 1:
-            q, v, a, x = Q[0], V[0], A[0], X[0]
+            q, v = Q[0], V[0]
             check_state_buffers("ctc", n, q, v)
+            # as few kernel arguments as possible: t as the last column of R, a_cmd after X
+            Rt = np.ascontiguousarray(np.hstack([R, t[:, None]]))  # (T, 3n + 1)
+            xa = np.concatenate([X[0], np.zeros(n)])  # [∫e | e_last | t_last | a_cmd]
+            a = xa[2 * n + 1 :]
             model, data, rnea = self.model, self.model.createData(), pin.rnea
-            command = entry_point(_command_at, 0, t, q, v, R, P, x, a)
+            command = entry_point(_command_at, 0, q, v, Rt, P, xa)
             if self.friction is None:  # the torque is rnea's own output buffer, data.tau
                 U = data.tau[np.newaxis, :]
 
                 def step(k: int, m: int) -> int:
-                    command(k, t, q, v, R, P, x, a)
+                    command(k, q, v, Rt, P, xa)
                     rnea(model, data, q, v, a)
                     return 0
 
@@ -157,7 +161,7 @@ class ComputedTorque(Controller):
                 finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
 
                 def step(k: int, m: int) -> int:
-                    command(k, t, q, v, R, P, x, a)
+                    command(k, q, v, Rt, P, xa)
                     finish(v, rnea(model, data, q, v, a), P, u)
                     return 0
 
@@ -219,10 +223,12 @@ def _command(t, q, v, qd, vd, ad, P, X, a) -> None:
 
 
 @njit(cache=True)
-def _command_at(k, t, q, v, R, P, X, a) -> None:
-    """_command at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n)."""
+def _command_at(k, q, v, R, P, Xa) -> None:
+    """_command at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1);
+    Xa = [X | a_cmd]."""
     n = q.shape[0]
-    _command(t[k], q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, X, a)
+    x = 2 * n + 1
+    _command(R[k, 3 * n], q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n : 3 * n], P, Xa[:x], Xa[x:])
 
 
 @njit(cache=True)

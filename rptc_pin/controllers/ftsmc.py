@@ -170,14 +170,16 @@ class FTSMC(Controller):
         U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], commanded q̈ [rad/s²]
         P, W, model, data, crba = self._P, self._W, self.model, self.data, pin.crba
         if B == 1:
-            q, v, a, L0 = Q[0], V[0], A[0], L[0]
+            q, v, L0 = Q[0], V[0], L[0]
             check_state_buffers("ftsmc", n, q, v)
+            Wa = np.empty((n + 3, n))  # [a | scratch of min_eigenvalue]: one kernel argument
+            a = Wa[0]
             rnea, data = pin.rnea, model.createData()
             U = data.tau[np.newaxis, :]  # the torque is rnea's own output buffer
-            law = entry_point(_law_at, 0, q, v, crba(model, data, q), R, P, a, L0, W)
+            law = entry_point(_law_at, 0, q, v, crba(model, data, q), R, P, Wa, L0)
 
             def step(k: int, m: int) -> int:
-                law(k, q, v, crba(model, data, q), R, P, a, L0, W)
+                law(k, q, v, crba(model, data, q), R, P, Wa, L0)
                 rnea(model, data, q, v, a)
                 return 0
 
@@ -242,10 +244,11 @@ def _law(q, v, M0, qd, vd, ad, P, a, S, W) -> None:
 
 
 @njit(cache=True)
-def _law_at(k, q, v, M0, R, P, a, L, W) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); S into L[k]."""
+def _law_at(k, q, v, M0, R, P, Wa, L) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), a into Wa[0]
+    (the rest of Wa, (n + 3, n), is scratch); S into L[k]."""
     n = q.shape[0]
-    _law(q, v, M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, a, L[k], W)
+    _law(q, v, M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, Wa[0], L[k], Wa[1:])
 
 
 @njit(cache=True)

@@ -292,16 +292,20 @@ class PTTC(Controller):
         X = _fresh_state(B, n)  # per log row
         P, model, data = self._P, self._model, self._data
         if B == 1:
-            q, v, a, x, L0 = Q[0], V[0], A[0], X[0], L[0]
+            q, v, L0 = Q[0], V[0], L[0]
             check_state_buffers("pttc", n, q, v)
-            Wk = np.empty((2, n))
+            # as few kernel arguments as possible: t as the last column of R, and one work vector
+            # [the run's state X | c·ν (n) | scratch (2n)]
+            Rt = np.ascontiguousarray(np.hstack([R, t[:, None]]))  # (T, 3n + 1)
+            work = np.concatenate([X[0], np.zeros(3 * n)])
+            a = work[X.shape[1] : X.shape[1] + n]  # c·ν, what rnea reads
             crba, rnea, data = pin.crba, pin.rnea, model.createData()
-            law = entry_point(_law_at, 0, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+            law = entry_point(_law_at, 0, q, v, crba(model, data, q), Rt, P, work, L0)
             if self.friction is None:  # the torque is rnea's own output buffer, data.tau
                 U = data.tau[np.newaxis, :]
 
                 def step(k: int, m: int) -> int:
-                    law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+                    law(k, q, v, crba(model, data, q), Rt, P, work, L0)
                     rnea(model, data, q, v, a)
                     return 0
 
@@ -310,7 +314,7 @@ class PTTC(Controller):
                 finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
 
                 def step(k: int, m: int) -> int:
-                    law(k, t, q, v, crba(model, data, q), R, P, x, a, L0, Wk)
+                    law(k, q, v, crba(model, data, q), Rt, P, work, L0)
                     finish(v, rnea(model, data, q, v, a), P, u)
                     return 0
 
@@ -440,10 +444,13 @@ def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
 
 
 @njit(cache=True)
-def _law_at(k, t, q, v, M, R, P, X, a, L, Wk) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); logs into L[k]."""
+def _law_at(k, q, v, M, R, P, work, L) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), with
+    work = [X | c·ν (n) | scratch (2n)]; logs into L[k]."""
     n = q.shape[0]
-    _law(t[k], q, v, M, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, X, a, L[k], Wk)
+    x = _XJ + 4 * n  # the length of X
+    Wk = work[x + n :].reshape((2, n))
+    _law(R[k, 3 * n], q, v, M, R[k, :n], R[k, n : 2 * n], R[k, 2 * n : 3 * n], P, work[:x], work[x : x + n], L[k], Wk)
 
 
 @njit(cache=True)
