@@ -41,6 +41,10 @@ simulator's fast path (:meth:`PTTC.compiled_law`). A batch needs no per-state CR
 enters the W-norms, and M x = rnea(q, 0, x) of the model without gravity, so ‖ν_a‖_W and ‖s‖_W
 of all states come from one ``rneaInParallel`` (2B columns), the torque from a second
 (batched and single runs then agree to rounding, not to the bit).
+
+The module is longer than ≈ 600 lines because it holds the law, its compiled kernels and the
+torque bound (:func:`torque_bound`) that sizes the law's feasible initial errors: one concept,
+read together.
 """
 
 from __future__ import annotations
