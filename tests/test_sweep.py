@@ -299,8 +299,10 @@ def test_default_batch_follows_the_batched_law():
     from rptc_pin._sweep.plan import DEFAULT_BATCH, has_batch_law
 
     assert DEFAULT_BATCH == 64
-    assert has_batch_law("rptc")
-    assert not has_batch_law("ctc") and not has_batch_law("pd_gravity")
+    from rptc_pin.controllers import CONTROLLERS
+
+    assert all(has_batch_law(name) for name in CONTROLLERS)  # every built-in law is compiled, B ≥ 1
+    assert not has_batch_law(str(ROOT / "examples" / "my_controller.py") + ":BoundaryLayerSMC")  # plain Python
 
 
 def test_resume_after_a_crash_with_chunks(cfg, serial7, tmp_path):
