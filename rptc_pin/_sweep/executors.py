@@ -1,8 +1,8 @@
 """Where a sweep's chunks run: serially here, in a local process pool, or on a Dask cluster.
 
 :func:`execute` takes any :class:`concurrent.futures.Executor` (``None``: serially in this
-process) and hands each record to a callback as its chunk completes. The default process pool
-(:func:`start_pool`) uses the forkserver start method (no fork of a parent with threads, e.g.
+process) and hands the records of each chunk to a callback as the chunk completes. The default
+process pool (:func:`start_pool`) uses the forkserver start method (no fork of a parent with threads, e.g.
 Dask's or tqdm's) and workers that cannot outlive the sweep
 (:func:`~rptc_pin._sweep.worker.init_pool_worker`); :func:`stop_pool` stops it at once.
 :func:`dask_executor` connects to a Dask scheduler; every failure to reach it, or its loss
@@ -67,19 +67,19 @@ def execute(
     chunks: list[list[SweepTask]],
     executor: cf.Executor | None,
     window: int,
-    on_done: Callable[[dict[str, Any]], None],
+    on_done: Callable[[list[dict[str, Any]]], None],
     *,
     fingerprint: str | None = None,
     cancel: bool = True,
 ) -> None:
-    """Run chunks of tasks (serially when executor is None), calling on_done for each record of
-    a chunk as the chunk completes; keeps at most ``window`` chunks in flight. Every record that
-    completed is passed to on_done before a failure is re-raised; the chunks still in flight
-    are then cancelled, unless ``cancel`` is False (the caller stops the executor itself)."""
+    """Run chunks of tasks (serially when executor is None), calling on_done with the records of
+    each chunk, in order, as the chunk completes; keeps at most ``window`` chunks in flight.
+    Every chunk that completed is passed to on_done before a failure is re-raised; the chunks
+    still in flight are then cancelled, unless ``cancel`` is False (the caller stops the executor
+    itself)."""
     if executor is None:
         for c in chunks:
-            for rec in run_chunk(c, fingerprint):
-                on_done(rec)
+            on_done(run_chunk(c, fingerprint))
         return
     it = iter(chunks)
     pending: set[cf.Future] = set()
@@ -103,8 +103,7 @@ def execute(
                 except BaseException as exc:  # noqa: BLE001 - re-raised below, after the others are saved
                     error = error or exc
                     continue
-                for rec in recs:
-                    on_done(rec)
+                on_done(recs)
             if error is not None:
                 raise error
             fill()

@@ -26,6 +26,7 @@ __all__ = [
     "SAMPLES_FILE",
     "SCATTER_FILE",
     "append_record",
+    "append_records",
     "check_header",
     "count_records",
     "load_records",
@@ -139,7 +140,13 @@ def load_records(path: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
 
 def append_record(fh: IO[str], rec: dict[str, Any]) -> None:
     """Append one record as one line and make it durable before returning."""
-    fh.write(json.dumps(rec, default=json_default, allow_nan=True) + "\n")
+    append_records(fh, [rec])
+
+
+def append_records(fh: IO[str], recs: list[dict[str, Any]]) -> None:
+    """Append records, one line each, and make them durable before returning (one ``fsync`` for
+    all: a sweep writes a chunk's records together, and an fsync costs ≈ 0.3 ms here)."""
+    fh.write("".join(json.dumps(rec, default=json_default, allow_nan=True) + "\n" for rec in recs))
     fh.flush()
     os.fsync(fh.fileno())
 

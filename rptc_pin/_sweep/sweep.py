@@ -327,11 +327,11 @@ def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: s
     try:
         with open(samples_path, "a", encoding="utf-8") as fh:
 
-            def on_done(rec: dict[str, Any]) -> None:
-                store.append_record(fh, rec)
-                new.append(rec)
-                bar.update(1)
-                if _failed(rec):
+            def on_done(recs: list[dict[str, Any]]) -> None:  # the records of one chunk
+                store.append_records(fh, recs)
+                new.extend(recs)
+                bar.update(len(recs))
+                if any(map(_failed, recs)):
                     div = sum(r["diverged"] for r in new)
                     bar.set_postfix_str(f"{div} diverged, {sum(map(_failed, new)) - div} lost")
 
