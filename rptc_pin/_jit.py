@@ -10,6 +10,10 @@ Two tools, both for kernels called once or a few times per sample:
   of a single run then takes its buffers from the table (:func:`f64_view`, :func:`i64_view`).
 
 Both skip every check numba would make: the caller guarantees the types by construction.
+
+numba's on-disk cache keys a kernel on its own source file only: a kernel that inlines
+:func:`f64_view` (or any helper of another module) is not recompiled when that helper changes;
+delete the ``*.nbi``/``*.nbc`` files of ``rptc_pin/__pycache__`` after changing one.
 """
 
 from __future__ import annotations
