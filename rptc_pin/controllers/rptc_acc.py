@@ -45,6 +45,7 @@ from numba import njit
 from .._jit import entry_point
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
+from ..rbd import compile_model, mdot_chi, terms, unsupported_reason
 from ._friction import friction_estimate
 from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sign, sliding_variable, smooth_sign
 from .base import (
@@ -62,7 +63,7 @@ from .base import (
     require,
 )
 
-__all__ = ["RPTCAcc", "RPTCAccParams"]
+__all__ = ["RPTCAcc", "RPTCAccParams", "load_batch_kernel"]
 
 
 
@@ -225,13 +226,19 @@ class RPTCAcc(Controller):
         self.surface_speed = _surface_speed(p.surface_speed, context.velocity_limit, n)  # (n,) [rad/s]
         # λ e_max^α = surface_speed: beyond e_max the surface asks for that approach speed, no more
         self.e_max = (self.surface_speed / self.lam) ** (1.0 / self.alpha)  # (n,) [rad], inf: no cap
-        self._P = _pack(self)  # scalar parameters and λ of the compiled law
-        self._M = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
-        self._last: dict[str, np.ndarray] = {}
         self.friction = friction_estimate(p.friction_estimate, n, "rptc_acc")  # None: none
-        if self.friction is not None:  # the estimate rides on ĝ into the kernel: one law, one kernel
-            self._g_f = np.empty(n)  # ĝ(q) + τ̂_f(q̇) [N·m]
-            self._dynamics = self._dynamics_with_friction
+        self._P = _pack(self)  # scalar parameters, λ, limits and friction estimate of the compiled law
+        self._S = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
+        self._D = np.empty((n + 2, n))  # the nominal terms of one state: M, n̂, Ṁχ
+        self._last: dict[str, np.ndarray] = {}
+        # the nominal dynamics: compiled (rptc_pin.rbd) when the model is a tree of 1-DOF joints,
+        # else Pinocchio's crba / computeCoriolisMatrix / computeGeneralizedGravity per state
+        self._rb = compile_model(context.nominal)
+        if self._rb is not None:
+            self.nominal_dynamics = "compiled"
+            self._W = self._rb.workspace()
+        else:
+            self.nominal_dynamics = f"pinocchio ({unsupported_reason(context.nominal)})"
 
     def _overflow(self, expo: float) -> DivergenceError:
         """The error of eq. (23) for the exponent S^(r−1) the kernel stopped at."""
@@ -242,21 +249,14 @@ class RPTCAcc(Controller):
         reach = math.exp(expo) / ((self.r - 1.0) * self.Tc)  # [rad/s²]
         return DivergenceError(f"reaching term exp({expo:.4g})/((r−1)Tc) = {reach:.3g} overflows")
 
-    def _dynamics(self, q: np.ndarray, v: np.ndarray):
-        """The nominal model's terms the law needs: CRBA M (upper triangle), Ĉ(q, q̇), ĝ(q)."""
+    def _pinocchio_terms(self, q: np.ndarray, v: np.ndarray):
+        """The fallback's nominal terms: CRBA M (upper triangle), Ĉ(q, q̇), ĝ(q)."""
         model, data = self._model, self._data
         return (
             pin.crba(model, data, q),
             pin.computeCoriolisMatrix(model, data, q, v),
             pin.computeGeneralizedGravity(model, data, q),
         )
-
-    def _dynamics_with_friction(self, q: np.ndarray, v: np.ndarray):
-        """:meth:`_dynamics` with ĝ(q) + τ̂_f(q̇) in place of ĝ(q): the kernel's n̂ = Ĉq̇ + ĝ then
-        includes the friction estimate, and nothing of the kernel changes."""
-        M, C, g = RPTCAcc._dynamics(self, q, v)
-        np.add(g, self.friction.torque(v), out=self._g_f)
-        return M, C, self._g_f
 
     @property
     def predefined_time(self) -> float:
@@ -268,7 +268,14 @@ class RPTCAcc(Controller):
         v = np.ascontiguousarray(v, dtype=np.float64)
         ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
         u, L = np.empty(self.n), np.empty(self.n + 2)
-        status = _law(q, v, *self._dynamics(q, v), ref_q, ref_v, ref_a, self._P, u, L, self._M)
+        if self._rb is not None:
+            rb = self._rb
+            status = _row_compiled(
+                q, v, ref_q, ref_v, ref_a, self._P, u, L, self._S, self._D, rb.ints, rb.reals, rb.gravity, self._W
+            )
+        else:
+            Mu, C, g = self._pinocchio_terms(q, v)
+            status = _row_pinocchio(q, v, Mu, C, g, ref_q, ref_v, ref_a, self._P, u, L, self._S, self._D)
         if status != _OK:
             raise self._overflow(status)
         n = self.n
@@ -286,9 +293,12 @@ class RPTCAcc(Controller):
         protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`); the same
         floating-point results as :meth:`compute_torque`.
 
-        Pinocchio has no batched CRBA or Coriolis matrix, so the nominal terms are computed state
-        by state (three calls per state and sample); a batch still saves the plant's ABA calls
-        (``abaInParallel``). Returns None for a subclass that overrides :meth:`compute_torque`.
+        With the compiled nominal dynamics (``nominal_dynamics == "compiled"``) one compiled call
+        per sample steps every running state, dynamics and law together, and a single run calls
+        the same row kernel. Otherwise Pinocchio has no batched CRBA or Coriolis matrix, so the
+        nominal terms are computed state by state from Python (three calls per state and sample);
+        a batch still saves the plant's ABA calls (``abaInParallel``). Returns None for a
+        subclass that overrides :meth:`compute_torque`.
 
         Raises:
             ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
@@ -303,7 +313,7 @@ class RPTCAcc(Controller):
         L = batch_buffer(B, R.shape[0], n + 2)  # logged [χ | w | κ_w] per run and sample
         U = np.empty((B, n))  # [N·m]
         status = np.full(B, _OK)  # per running row: _OK or the exponent S^(r−1) it stopped at
-        P, S, dynamics, overflow = self._P, self._M, self._dynamics, self._overflow
+        P, S, D, overflow = self._P, self._S, self._D, self._overflow
 
         def failure(i: int) -> DivergenceError | None:
             return None if status[i] == _OK else overflow(float(status[i]))
@@ -311,29 +321,50 @@ class RPTCAcc(Controller):
         if B == 1:
             q, v, u, L0 = Q[0], V[0], U[0], L[0]
             check_state_buffers("rptc_acc", n, q, v)
+        if self._rb is not None:
+            rb, W = self._rb, self._W
+            ints, reals, grav = rb.ints, rb.reals, rb.gravity
+            if B == 1:
+                # compiled or loaded now, for the types of the bound buffers
+                kernel = entry_point(_step_compiled, 0, q, v, R, P, u, L0, S, D, ints, reals, grav, W)
+
+                def step(k: int, m: int) -> int:
+                    st = kernel(k, q, v, R, P, u, L0, S, D, ints, reals, grav, W)
+                    if st != _OK:
+                        status[0] = st
+                        return 1
+                    return 0
+
+            else:
+                kernel = load_batch_kernel()
+
+                def step(k: int, m: int) -> int:
+                    return kernel(k, Q[:m], V[:m], R, P, U, rows, L, status, S, D, ints, reals, grav, W)
+
+        elif B == 1:
+            pin_terms = self._pinocchio_terms
             # compiled or loaded now, for the types of the bound buffers and of what Pinocchio returns
-            kernel = entry_point(_step, 0, q, v, *dynamics(q, v), R, P, u, L0, S)
+            kernel = entry_point(_step_pinocchio, 0, q, v, *pin_terms(q, v), R, P, u, L0, S, D)
 
             def step(k: int, m: int) -> int:
-                M, C, g = dynamics(q, v)
-                st = kernel(k, q, v, M, C, g, R, P, u, L0, S)
+                st = kernel(k, q, v, *pin_terms(q, v), R, P, u, L0, S, D)
                 if st != _OK:
                     status[0] = st
                     return 1
                 return 0
 
         else:
+            pin_terms = self._pinocchio_terms
             # the entry point for rows of any strides (q, v, and a run's (T, n + 2) rows of the
             # time-major log), and for the types of what Pinocchio returns
             strided = np.zeros(2 * n)[::2]
-            kernel = entry_point(_step, 0, strided, strided, *dynamics(Q[0], V[0]), R, P, U[0], L[0], S)
+            kernel = entry_point(_step_pinocchio, 0, strided, strided, *pin_terms(Q[0], V[0]), R, P, U[0], L[0], S, D)
 
             def step(k: int, m: int) -> int:
                 failed = 0
                 for b in range(m):
                     q, v = Q[b], V[b]
-                    M, C, g = dynamics(q, v)
-                    status[b] = st = kernel(k, q, v, M, C, g, R, P, U[b], L[rows[b]], S)
+                    status[b] = st = kernel(k, q, v, *pin_terms(q, v), R, P, U[b], L[rows[b]], S, D)
                     if st != _OK:
                         failed += 1
                 return failed
@@ -363,13 +394,14 @@ def _surface_speed(spec, velocity_limit, n: int) -> np.ndarray:
 # compute_torque and the compiled law alike, so the two agree to the last bit.
 
 _OK = -1.0  # status of a successful call; any other value is the offending exponent S^(r−1)
-# layout of the parameter vector P: 13 scalars, then per joint λ, the effort limit [N·m] and the
-# surface's error cap e_max [rad]
-_C, _ALPHA, _R, _TC, _HALF_KAPPA, _BANDWIDTH, _SIGMA, _A0, _A1, _MREF, _UNIT, _HARD, _SCALE, _LAM = range(14)
+# layout of the parameter vector P: 14 scalars, then per joint λ, the effort limit [N·m], the
+# surface's error cap e_max [rad] and the friction estimate b̂ [N·m·s/rad], F̂_c [N·m], v_b [rad/s]
+_C, _ALPHA, _R, _TC, _HALF_KAPPA, _BANDWIDTH, _SIGMA, _A0, _A1, _MREF, _UNIT, _HARD, _SCALE, _FRIC, _LAM = range(15)
 
 
 def _pack(c: RPTCAcc) -> np.ndarray:
-    P = np.empty(_LAM + 3 * c.n)
+    n = c.n
+    P = np.zeros(_LAM + 6 * n)
     P[_C], P[_ALPHA], P[_R], P[_TC] = c.inertia_scale, c.alpha, c.r, c.Tc
     P[_HALF_KAPPA], P[_BANDWIDTH], P[_SIGMA] = c.half_kappa, c.bandwidth, c.sigma
     P[_A0], P[_A1], P[_MREF] = c.a0, c.a1, c.inertia_ref
@@ -377,7 +409,12 @@ def _pack(c: RPTCAcc) -> np.ndarray:
     P[_SCALE] = float(c.scale_to_limits)
     P[_LAM : _LAM + c.n] = c.lam
     P[_LAM + c.n : _LAM + 2 * c.n] = c.effort_limit
-    P[_LAM + 2 * c.n :] = c.e_max
+    P[_LAM + 2 * c.n : _LAM + 3 * n] = c.e_max
+    P[_FRIC] = float(c.friction is not None)
+    if c.friction is not None:
+        P[_LAM + 3 * n : _LAM + 4 * n] = c.friction.viscous
+        P[_LAM + 4 * n : _LAM + 5 * n] = c.friction.coulomb
+        P[_LAM + 5 * n :] = c.friction.velocity_band
     return P
 
 
@@ -393,22 +430,10 @@ def _unit_factor(norm: float, half_k: float, hard: bool) -> float:
 
 
 @njit(cache=True)
-def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
-    """The acceleration-level RPTC at one sample: writes u (n,) [N·m] and L = [χ | w | κ_w]
-    (n + 2,); returns _OK or the exponent S^(r−1) of (23) when exp(·) would overflow.
-
-    Mu: the nominal CRBA matrix (its upper triangle is used); C: the nominal Coriolis matrix Ĉ;
-    g: ĝ(q); S: (n + 4, n) scratch: rows 0 … n−1 M̂, then its Cholesky factor; the last four
-    rows the vectors of the law (no allocation per call).
-    """
+def _surface(q, v, qd, vd, ad, P, chi, nu) -> tuple[float, float, float]:
+    """The first part of the law: χ (21) into chi (n,), q̈_d − λα diag(|e_i|^(α−1)) ė into nu
+    (n,), the surface capped beyond e_max; returns (eᵀe, ėᵀe, q̇ᵀq̇) (ẽ in place of e where capped)."""
     n = q.shape[0]
-    c, alpha, r, hk0 = P[_C], P[_ALPHA], P[_R], P[_HALF_KAPPA]
-    unit, hard = P[_UNIT] != 0.0, P[_HARD] != 0.0
-    chi = L[:n]
-    nu = S[n]  # q̈_d − λα diag(|e_i|^(α−1)) ė, then ν_a, then ν ("sgn")
-    y = S[n + 1]  # M̂ν_a ("unit")
-    mchi = S[n + 2]  # M̂χ ("unit")
-    z = S[n + 3]  # G⁻¹y ("unit")
     ee = 0.0  # eᵀe
     ede = 0.0  # ėᵀe
     vv = 0.0  # q̇ᵀq̇
@@ -418,18 +443,49 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
         lam = P[_LAM + i]
         e_max = P[_LAM + 2 * n + i]  # the surface's cap (inf: none)
         if abs(e) > e_max:  # capped: e → ẽ = e_max sgn(e), constant, in χ (21) and in S (23)
-            chi[i] = ed + lam * (e_max**alpha * sign(e))  # its derivative is ë
+            chi[i] = ed + lam * (e_max ** P[_ALPHA] * sign(e))  # its derivative is ë
             nu[i] = ad[i]
             ee += e_max * e_max  # ½‖ẽ‖² of S, whose derivative has no term of this joint
         else:
-            chi[i], pow_e = sliding_variable(e, ed, lam, alpha)  # (21)
-            nu[i] = ad[i] - lam * alpha * pow_e * ed
+            chi[i], pow_e = sliding_variable(e, ed, lam, P[_ALPHA])  # (21)
+            nu[i] = ad[i] - lam * P[_ALPHA] * pow_e * ed
             ee += e * e
             ede += ed * e
         vv += v[i] * v[i]
-    for i in range(n):  # M̂ = c·M, symmetric from CRBA's upper triangle
+    return ee, ede, vv
+
+
+@njit(cache=True)
+def _add_friction(v, P, nle) -> None:
+    """nle += τ̂_f(q̇) = b̂q̇ + F̂_c tanh(q̇/v_b) when the law has a friction estimate."""
+    if P[_FRIC] != 0.0:
+        n = v.shape[0]
+        o = _LAM + 3 * n
+        for i in range(n):
+            nle[i] += P[o + i] * v[i] + P[o + n + i] * math.tanh(v[i] / P[o + 2 * n + i])
+
+
+@njit(cache=True)
+def _finish(v, M, md, nle, P, u, L, S, ee, ede, vv) -> float:
+    """The rest of the law at one sample, after :func:`_surface`: writes u (n,) [N·m] and
+    L[n:] = [w | κ_w]; returns _OK or the exponent S^(r−1) of (23) when exp(·) would overflow.
+
+    M: the nominal M(q) (n, n), symmetric; md: Ṁ(q, q̇)χ (n,) ("unit" only, = (Ĉ + Ĉᵀ)χ);
+    nle: n̂ = Ĉq̇ + ĝ + τ̂_f (n,) [N·m]; S: (n + 4, n) scratch, rows 0 … n−1 M̂, then its Cholesky
+    factor; row n holds ν's first part (from :func:`_surface`), the last three rows the vectors
+    of the law (no allocation per call).
+    """
+    n = v.shape[0]
+    c, r, hk0 = P[_C], P[_R], P[_HALF_KAPPA]
+    unit, hard = P[_UNIT] != 0.0, P[_HARD] != 0.0
+    chi = L[:n]
+    nu = S[n]  # q̈_d − λα diag(|e_i|^(α−1)) ė, then ν_a, then ν ("sgn")
+    y = S[n + 1]  # M̂ν_a ("unit")
+    mchi = S[n + 2]  # M̂χ ("unit")
+    z = S[n + 3]  # G⁻¹y ("unit")
+    for i in range(n):  # M̂ = c·M
         for j in range(n):
-            S[i, j] = c * (Mu[i, j] if i <= j else Mu[j, i])
+            S[i, j] = c * M[i, j]
     m_ref = P[_MREF]
     norm = 0.0  # ‖χ‖_W, W = M̂/m_ref ("unit")
     if unit:
@@ -453,12 +509,12 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
         f0 = _unit_factor(norm, hk0, hard)  # φ(χ) = f0·χ
         for i in range(n):
             nu[i] -= (ede + reach) * f0 * chi[i]
-        # y = M̂ν_a = M̂(a_b − (ėᵀe + reach)φ) − ½c(Ĉ + Ĉᵀ)χ
+        # y = M̂ν_a = M̂(a_b − (ėᵀe + reach)φ) − ½c·Ṁχ   (dM̂/dt = c(Ĉ + Ĉᵀ) = c·Ṁ)
         for i in range(n):
             acc = 0.0
             for j in range(n):
-                acc += S[i, j] * nu[j] - 0.5 * c * (C[i, j] + C[j, i]) * chi[j]
-            y[i] = acc
+                acc += S[i, j] * nu[j]
+            y[i] = acc - 0.5 * c * md[i]
         # ‖ν_a‖_W = √(yᵀM̂⁻¹y / m_ref) = ‖G⁻¹y‖/√m_ref with M̂ = GGᵀ (Cholesky, G in S)
         for j in range(n):
             d = S[j, j]
@@ -489,41 +545,110 @@ def _law(q, v, Mu, C, g, qd, vd, ad, P, u, L, S) -> float:
     w = (P[_A0] + P[_A1] * vv + sigma * na) / (1.0 - sigma)  # (25)
     bw = P[_BANDWIDTH]
     hk = bw / w if bw > 0.0 and w > 0.0 else hk0  # κ_w/2, so that (κ_w/2)·w = bandwidth
-    for i in range(n):  # n̂ = Ĉq̇ + ĝ into z (no longer needed)
-        acc = g[i]
-        for j in range(n):
-            acc += C[i, j] * v[j]
-        z[i] = acc
     if unit:
         f = w * _unit_factor(norm, hk, hard)  # w·φ(χ) = f·χ
         for i in range(n):
-            u[i] = y[i] - f * mchi[i] + z[i]  # M̂ν + Ĉq̇ + ĝ, ν = ν_a − wφ(χ)
+            u[i] = y[i] - f * mchi[i] + nle[i]  # M̂ν + n̂, ν = ν_a − wφ(χ)
     else:
         for i in range(n):
             nu[i] -= w * smooth_sign(chi[i], hk, hard)  # ν
         for i in range(n):
-            acc = z[i]
+            acc = nle[i]
             for j in range(n):
-                acc += c * (Mu[i, j] if i <= j else Mu[j, i]) * nu[j]
-            u[i] = acc  # M̂ν + Ĉq̇ + ĝ
+                acc += c * M[i, j] * nu[j]
+            u[i] = acc  # M̂ν + n̂
     if P[_SCALE] != 0.0:  # keep u inside the effort limits by scaling M̂ν, not clipping it
         s = 1.0
         for i in range(n):
             lim = P[_LAM + n + i]
-            a = u[i] - z[i]  # (M̂ν)_i
+            a = u[i] - nle[i]  # (M̂ν)_i
             if abs(u[i]) > lim:
-                s_i = (lim - (z[i] if a > 0.0 else -z[i])) / abs(a)  # |n̂_i + s·a_i| = lim
+                s_i = (lim - (nle[i] if a > 0.0 else -nle[i])) / abs(a)  # |n̂_i + s·a_i| = lim
                 s = min(s, max(s_i, 0.0))
         if s < 1.0:
             for i in range(n):
-                u[i] = z[i] + s * (u[i] - z[i])
+                u[i] = nle[i] + s * (u[i] - nle[i])
     L[n] = w
     L[n + 1] = 2.0 * hk
     return _OK
 
 
 @njit(cache=True)
-def _step(k, q, v, M, C, g, R, P, u, L, S) -> float:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n); logs into L[k]."""
+def _row_compiled(q, v, qd, vd, ad, P, u, L, S, D, ints, reals, grav, W) -> float:
+    """The law at one state with the compiled nominal dynamics (:mod:`rptc_pin.rbd`): M, n̂ and
+    Ṁχ into D ((n + 2, n): M, n̂, Ṁχ), W the rigid-body workspace; see :func:`_finish`."""
     n = q.shape[0]
-    return _law(q, v, M, C, g, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S)
+    M, nle, md = D[:n], D[n], D[n + 1]
+    terms(q, v, ints, reals, grav, W, M, nle)
+    _add_friction(v, P, nle)
+    chi, nu = L[:n], S[n]
+    ee, ede, vv = _surface(q, v, qd, vd, ad, P, chi, nu)
+    if P[_UNIT] != 0.0:
+        mdot_chi(chi, ints, W, md)
+    return _finish(v, M, md, nle, P, u, L, S, ee, ede, vv)
+
+
+@njit(cache=True)
+def _row_pinocchio(q, v, Mu, C, g, qd, vd, ad, P, u, L, S, D) -> float:
+    """The law at one state from Pinocchio's terms (CRBA's upper triangle Mu, Ĉ, ĝ): the same
+    formulas as :func:`_row_compiled`, with n̂ = Ĉq̇ + ĝ and Ṁχ = (Ĉ + Ĉᵀ)χ."""
+    n = q.shape[0]
+    M, nle, md = D[:n], D[n], D[n + 1]
+    for i in range(n):
+        acc = g[i]
+        for j in range(n):
+            M[i, j] = Mu[i, j] if i <= j else Mu[j, i]
+            acc += C[i, j] * v[j]
+        nle[i] = acc
+    _add_friction(v, P, nle)
+    chi, nu = L[:n], S[n]
+    ee, ede, vv = _surface(q, v, qd, vd, ad, P, chi, nu)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += (C[i, j] + C[j, i]) * chi[j]
+        md[i] = acc
+    return _finish(v, M, md, nle, P, u, L, S, ee, ede, vv)
+
+
+@njit(cache=True)
+def _step_compiled(k, q, v, R, P, u, L, S, D, ints, reals, grav, W) -> float:
+    """:func:`_row_compiled` at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n);
+    logs into L[k]."""
+    n = q.shape[0]
+    return _row_compiled(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S, D, ints, reals, grav, W)
+
+
+@njit(cache=True)
+def _step_batch_compiled(k, Q, V, R, P, U, rows, L, status, S, D, ints, reals, grav, W) -> int:
+    """:func:`_row_compiled` at sample k for every row b of (Q, V), (m, n): torque into U[b], logs
+    [χ | w | κ_w] into L[rows[b], k] ((B, T, n + 2)), status into status[b]; returns how many
+    failed."""
+    n = Q.shape[1]
+    qd, vd, ad = R[k, :n], R[k, n : 2 * n], R[k, 2 * n :]
+    failed = 0
+    for b in range(Q.shape[0]):
+        status[b] = _row_compiled(Q[b], V[b], qd, vd, ad, P, U[b], L[rows[b], k], S, D, ints, reals, grav, W)
+        if status[b] != _OK:
+            failed += 1
+    return failed
+
+
+def load_batch_kernel():
+    """The compiled entry point of the batched kernel (:func:`_step_batch_compiled`), compiled or
+    loaded from numba's cache now, for the arguments :meth:`RPTCAcc.compiled_law` passes: states
+    as strided (m, n) views (any strides, which C-ordered arrays also satisfy), logs as
+    ``batch_buffer`` lays them out, the rigid-body arrays of :mod:`rptc_pin.rbd`. A sweep worker
+    may call it when it starts, so that its first chunk does not pay it."""
+    L = batch_buffer(2, 2, 2)  # a strided (B, T, m) buffer (T = 1 or B = 1 would be C-ordered)
+    Q = np.zeros((2, 2, 1))[:, 0]  # a strided (m, n) view
+    M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
+    ints = np.zeros((1, 2), dtype=np.int64)
+    return entry_point(_step_batch_compiled, 0, Q, Q, M, status, M, rows, L, status, M, M, ints, M, status, M)
+
+
+@njit(cache=True)
+def _step_pinocchio(k, q, v, Mu, C, g, R, P, u, L, S, D) -> float:
+    """:func:`_row_pinocchio` at sample k of the bound reference R; logs into L[k]."""
+    n = q.shape[0]
+    return _row_pinocchio(q, v, Mu, C, g, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S, D)
