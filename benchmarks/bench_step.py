@@ -1,6 +1,6 @@
 """What one control step costs, against what Pinocchio alone costs, in the same process.
 
-    python benchmarks/bench_step.py [--json] [--quick] [--plots DIR] [--skip-scaling]
+    python benchmarks/bench_step.py [--json] [--quick] [--plots DIR] [--skip-scaling] [--sweep-only]
 
 Per robot (paper_2dof, ur5, panda): µs per control step of the real simulator
 (``rptc_pin.runner.run_one``, RPTC, RK4 plant at 1 ms, 10 s; the number is the run's own
@@ -9,7 +9,8 @@ their ratio (median over repetitions). The floor is what no Python simulator can
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step), called back to back on preallocated arrays. Then the batched throughput
 (``rptc_pin.runner.run_batch``: trajectory-steps per second, against the one-core floor 1/floor),
-the throughput of a real Panda sweep (``rptc_pin.sweep``, its own ``traj_steps_per_s``),
+the throughput of real Panda sweeps (``rptc_pin.sweep``, its own ``traj_steps_per_s``) of the
+faithful and the practical RPTC, each against the ceiling measured after it,
 the scaling with the DOF and with the batch size B, and the bounds sampling of 10⁵ Panda postures.
 
 The machine may be shared: each number is a median over repetitions, the floor is re-measured
@@ -273,13 +274,18 @@ def _bare_batched(args) -> tuple[int, float]:
     return B * steps, time.perf_counter() - t0
 
 
-def bench_sweep(samples: int, duration: float, reps: int) -> dict:
-    """``sweep.json``'s ``traj_steps_per_s`` of the real sweep: ``rptc-pin sweep panda --run rptc
-    --samples N --duration T`` (default process pool, default chunks), median of ``reps`` sweeps
-    into fresh directories. The rate is the sweep's own: wall time from the first chunk submitted
-    to the last record written. The one-off start (the parent's scenario build, ``setup_s``,
-    overlapped by the pool's start-up, ``pool_start_s``) is not in it; ``total_s`` is the whole
-    sweep, start to end."""
+#: The runs of Panda's default config whose sweeps are measured: the faithful RPTC and the
+#: practical one (rptc_pin.runner.DEFAULT_RUNS labels).
+SWEEP_RUNS = ("rptc_paper", "rptc_acc")
+
+
+def bench_sweep(samples: int, duration: float, reps: int, run_label: str = "rptc_paper") -> dict:
+    """``sweep.json``'s ``traj_steps_per_s`` of the real sweep: ``rptc-pin sweep panda --run
+    RUN_LABEL --samples N --duration T`` (default process pool, default chunks), median of
+    ``reps`` sweeps into fresh directories, the ceiling measured right after each. The rate is
+    the sweep's own: wall time from the first chunk submitted to the last record written. The
+    one-off start (the parent's scenario build, ``setup_s``, overlapped by the pool's start-up,
+    ``pool_start_s``) is not in it; ``total_s`` is the whole sweep, start to end."""
     import tempfile
 
     from rptc_pin import sweep
@@ -295,7 +301,7 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
             with tempfile.TemporaryDirectory() as tmp:
                 res = sweep(
                     cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep",
-                    run_label="rptc_paper", plots=False, progress=False, echo=lambda _s: None,
+                    run_label=run_label, plots=False, progress=False, echo=lambda _s: None,
                 )  # fmt: skip
             rows.append(res["timing"])
             # the ceiling right after: the same Pinocchio calls, batched, on every core, alone
@@ -306,6 +312,7 @@ def bench_sweep(samples: int, duration: float, reps: int) -> dict:
     rates = [r["traj_steps_per_s"] for r in rows]
     return {
         "robot": "panda",
+        "run": run_label,
         "samples": samples,
         "duration": duration,
         "executor": rows[0]["executor"],
@@ -423,6 +430,33 @@ def plots(result: dict, out: Path) -> list[str]:
     return written
 
 
+def log_sweep(log, sw: dict) -> None:
+    """Print one sweep measurement of :func:`bench_sweep` (its x_ceiling line last)."""
+    sw["x_one_core_floor"] = sw["traj_steps_per_s"] * sw["floor_us"] * 1e-6
+    log(
+        f"\nsweep (rptc-pin sweep panda --run {sw['run']} --samples {sw['samples']} --duration "
+        f"{sw['duration']:g}; {sw['executor']}, chunks of {sw['batch']}): sweep.json "
+        f"traj_steps_per_s {sw['traj_steps_per_s'] / 1e3:.1f} k (median of "
+        f"{len(sw['traj_steps_per_s_all'])}: "
+        + ", ".join(f"{x / 1e3:.1f}" for x in sw["traj_steps_per_s_all"])
+        + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor measured around the sweeps "
+        f"({sw['floor_us']:.1f} µs; per sweep "
+        + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"])
+        + "x); "
+        f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
+        f"(whole sweep {sw['total_s']:.1f} s: setup {sw['setup_s']:.2f} s while the pool starts "
+        f"in {sw['pool_start_s']:.2f} s; {sw['traj_steps_per_s_total'] / 1e3:.1f} k over it)\n"
+        "ceiling (the same Pinocchio calls batched, alone, on every core, after each sweep): "
+        + ", ".join(f"{x / 1e3:.1f}" for x in sw["ceiling_traj_steps_per_s"])
+        + " k = "
+        + ", ".join(f"{x:.2f}" for x in sw["ceiling_x_own_floor"])
+        + "x the floor\n"
+        f"x_ceiling {sw['run']}: "
+        + ", ".join(f"{x:.2f}" for x in sw["x_ceiling"])
+        + f" (median {float(np.median(sw['x_ceiling'])):.2f}; load average {os.getloadavg()[0]:.2f})"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -435,6 +469,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--plots", type=Path, default=None, help="write perf_dof.png and perf_batch.png here"
     )
+    ap.add_argument("--sweep-only", action="store_true", help="only the Panda sweeps and their ceilings")
     args = ap.parse_args(argv)
     quick = args.quick
     reps = 3 if quick else 5
@@ -456,6 +491,16 @@ def main(argv: list[str] | None = None) -> int:
         f"load average {os.getloadavg()[0]:.2f} on {default_threads()} core(s); "
         f"medians of {reps} repetitions"
     )
+    if args.sweep_only:
+        result["sweep"] = {}
+        for label in SWEEP_RUNS:
+            sw = bench_sweep(128 if quick else 512, 2.0 if quick else 5.0, 1 if quick else 3, label)
+            result["sweep"][label] = sw
+            log_sweep(log, sw)
+        result["machine"]["load_avg_end"] = os.getloadavg()
+        if args.json:
+            print(json.dumps(result, indent=2))
+        return 0
     log(
         f"{'robot':18s} {'DOF':>3s} {'µs/step':>8s} {'floor µs':>8s} {'ratio':>6s} "
         f"{'x real time':>11s}"
@@ -490,30 +535,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['traj_steps_per_s'] / 1e3:14.1f} {r['x_one_core_floor']:16.2f}"
         )
 
-    sw = bench_sweep(128 if quick else 512, 2.0 if quick else 5.0, 1 if quick else 3)
-    result["sweep"] = sw
-    sw["x_one_core_floor"] = sw["traj_steps_per_s"] * sw["floor_us"] * 1e-6
-    log(
-        f"\nsweep (rptc-pin sweep panda --run rptc --samples {sw['samples']} --duration "
-        f"{sw['duration']:g}; {sw['executor']}, chunks of {sw['batch']}): sweep.json "
-        f"traj_steps_per_s {sw['traj_steps_per_s'] / 1e3:.1f} k (median of "
-        f"{len(sw['traj_steps_per_s_all'])}: "
-        + ", ".join(f"{x / 1e3:.1f}" for x in sw["traj_steps_per_s_all"])
-        + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor measured around the sweeps "
-        f"({sw['floor_us']:.1f} µs; per sweep "
-        + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"])
-        + "x); "
-        f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
-        f"(whole sweep {sw['total_s']:.1f} s: setup {sw['setup_s']:.2f} s while the pool starts "
-        f"in {sw['pool_start_s']:.2f} s; {sw['traj_steps_per_s_total'] / 1e3:.1f} k over it)\n"
-        "ceiling (the same Pinocchio calls batched, alone, on every core, after each sweep): "
-        + ", ".join(f"{x / 1e3:.1f}" for x in sw["ceiling_traj_steps_per_s"])
-        + " k = "
-        + ", ".join(f"{x:.2f}" for x in sw["ceiling_x_own_floor"])
-        + "x the floor; the sweep reaches "
-        + ", ".join(f"{x:.0%}" for x in sw["x_ceiling"])
-        + " of it"
-    )
+    result["sweep"] = {}
+    for label in SWEEP_RUNS:
+        sw = bench_sweep(128 if quick else 512, 2.0 if quick else 5.0, 1 if quick else 3, label)
+        result["sweep"][label] = sw
+        log_sweep(log, sw)
 
     result["scaling_dof"] = []
     if not args.skip_scaling:

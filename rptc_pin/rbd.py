@@ -90,10 +90,6 @@ class RigidBodyModel:
 
 def unsupported_reason(model: pin.Model) -> str | None:
     """None when :func:`compile_model` handles ``model``, else one line saying why not."""
-    if model.nq != model.nv:
-        return f"nq = {model.nq} ≠ nv = {model.nv}"
-    if model.njoints - 1 != model.nv:
-        return f"{model.njoints - 1} joints for nv = {model.nv} (not all 1-DOF)"
     for i in range(1, model.njoints):
         joint = model.joints[i]
         kind = joint.shortname()
@@ -103,6 +99,8 @@ def unsupported_reason(model: pin.Model) -> str | None:
             return f"joint {model.names[i]!r} is not a 1-DOF joint at index {i - 1}"
         if not model.parents[i] < i:
             return f"joint {model.names[i]!r} comes before its parent"
+    if model.nq != model.nv or model.njoints - 1 != model.nv:
+        return f"nq = {model.nq}, nv = {model.nv} for {model.njoints - 1} joints"
     return None
 
 
@@ -141,7 +139,7 @@ def _evaluate(rb: RigidBodyModel, q, v) -> tuple[np.ndarray, np.ndarray, np.ndar
     v = np.ascontiguousarray(v, dtype=np.float64)
     if q.shape != (n,) or v.shape != (n,):
         raise ValueError(f"q and v must be ({n},) arrays, got {q.shape} and {v.shape}")
-    W, M, nle = rb.workspace(), np.empty((n, n)), np.empty(n)
+    W, M, nle = rb.workspace(), np.full((n, n), np.nan), np.empty(n)
     terms(q, v, rb.ints, rb.reals, rb.gravity, W, M, nle)
     return W, M, nle
 
@@ -336,7 +334,11 @@ def terms(q, v, ints, reals, grav, W, M, nle) -> None:
         _inertia_apply(w, _BI, w, _A, w, _F, False)
         _inertia_apply(w, _BI, w, _V, w, _AL, False)
         _force_cross_add(w, _V, _AL, w, _F)
-    # backward: n_i = S·f_i, f_p += f_i; composite inertias and CRBA
+    # backward: n_i = S·f_i, f_p += f_i; composite inertias and CRBA (M_ij = 0 unless one of
+    # i, j is an ancestor of the other: a branching tree)
+    for i in range(N):
+        for j in range(N):
+            M[i, j] = 0.0
     for i in range(N - 1, -1, -1):
         p, w = ints[i, 0], W[i]
         nle[i] = _dot6(w, _S, w, _F)
