@@ -184,6 +184,8 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
     for attr in _REPORTED:
         if hasattr(controller, attr):
             meta[attr] = float(getattr(controller, attr))
+    if isinstance(getattr(controller, "nominal_dynamics", None), str):  # rptc_acc: compiled, or the fallback
+        meta["nominal_dynamics"] = controller.nominal_dynamics
     return controller, meta
 
 
@@ -376,7 +378,7 @@ def _run_all(cfg: Config, out_dir: Path, *, plots: bool, echo: Callable[[str], N
         met = compute_metrics(log, cfg.t_ss)
         met.update(performance_metrics(log, cfg.t_ss))
         met["effort_limit"] = log.meta.get("effort_limit")
-        for attr in (*_REPORTED, "trajectory_fit"):
+        for attr in (*_REPORTED, "trajectory_fit", "nominal_dynamics"):
             if log.meta.get(attr) is not None:
                 met[attr] = log.meta[attr]
         result["runs"].append(met)

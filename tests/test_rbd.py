@@ -21,17 +21,23 @@ TREE_URDF = """<?xml version="1.0"?>
   <link name="base"/>
   {links}
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.2" rpy="0.1 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+    <origin xyz="0 0 0.2" rpy="0.1 0 0.3"/><axis xyz="0 0 1"/>
+      <limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
   <joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0.1 0 0.3" rpy="0 0.2 0"/><axis xyz="0.6 0 0.8"/><limit lower="-0.5" upper="0.5" effort="50" velocity="1"/></joint>
+    <origin xyz="0.1 0 0.3" rpy="0 0.2 0"/><axis xyz="0.6 0 0.8"/>
+      <limit lower="-0.5" upper="0.5" effort="50" velocity="1"/></joint>
   <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
-    <origin xyz="0 0.2 0.1" rpy="0.3 -0.2 0.1"/><axis xyz="0.48 0.6 0.64"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+    <origin xyz="0 0.2 0.1" rpy="0.3 -0.2 0.1"/><axis xyz="0.48 0.6 0.64"/>
+      <limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
   <joint name="j4" type="revolute"><parent link="l1"/><child link="l4"/>
-    <origin xyz="-0.1 0.05 0.25" rpy="0 0 1.0"/><axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+    <origin xyz="-0.1 0.05 0.25" rpy="0 0 1.0"/><axis xyz="1 0 0"/>
+      <limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
   <joint name="j5" type="prismatic"><parent link="l4"/><child link="l5"/>
-    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.5" upper="0.5" effort="50" velocity="1"/></joint>
+    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 1 0"/>
+      <limit lower="-0.5" upper="0.5" effort="50" velocity="1"/></joint>
   <joint name="j6" type="revolute"><parent link="l4"/><child link="l6"/>
-    <origin xyz="0.2 0 0" rpy="0.5 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+    <origin xyz="0.2 0 0" rpy="0.5 0 0"/><axis xyz="0 1 0"/>
+      <limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
 </robot>
 """
 LINK = """<link name="{name}"><inertial><origin xyz="{com}" rpy="{rpy}"/><mass value="{mass}"/>
@@ -176,7 +182,8 @@ def test_compiled_dynamics_give_the_pinocchio_law_to_rounding(model, robust):
     for q, v, w in _states(model, 4):
         qd, vd, ad = q - 0.05 * w, v + 0.1 * w, w
         u = ctrl.compute_torque(0.0, q, v, Reference(qd, vd, ad))
-        Mu, C, g = pin.crba(model, d, q), pin.computeCoriolisMatrix(model, d, q, v), pin.computeGeneralizedGravity(model, d, q)
+        Mu, C = pin.crba(model, d, q), pin.computeCoriolisMatrix(model, d, q, v)
+        g = pin.computeGeneralizedGravity(model, d, q)
         u_pin, L = np.empty(n), np.empty(n + 2)
         assert mod._row_pinocchio(q, v, Mu, C, g.copy(), qd, vd, ad, ctrl._P, u_pin, L, S, D) == mod._OK
         np.testing.assert_allclose(u, u_pin, rtol=0, atol=1e-9 * (1 + np.abs(u_pin).max()))

@@ -169,6 +169,9 @@ class RPTCAcc(Controller):
     Attributes (after construction):
         sigma, inertia_scale, inertia_ref, a0, a1: the values in use (given or automatic).
         mismatch: the :class:`~rptc_pin.mismatch.MismatchBounds` when anything was automatic.
+        nominal_dynamics: ``"compiled"`` (the nominal terms from :mod:`rptc_pin.rbd`) or
+            ``"pinocchio (<why>)"``, the fallback to Pinocchio's calls for a model the compiled
+            module does not handle; the runner records it in the log meta and metrics.
     """
 
     name = "rptc_acc"
