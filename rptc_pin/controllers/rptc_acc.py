@@ -29,6 +29,11 @@ loop (ZOH, 1 ms) does not chatter: bandwidth·dt ≲ 1. ``bandwidth = 0`` keeps 
 σ, c, ā0, ā1 left ``None`` are computed once, at construction, from the nominal model, its
 joint limits and the uncertainty p the design covers (:func:`rptc_pin.mismatch.mismatch_bounds`);
 a runner that knows better (limits, disturbance bound) passes them explicitly.
+
+The nominal terms M̂, n̂ and (dM̂/dt)χ come from the compiled rigid-body module
+(:mod:`rptc_pin.rbd`) when it handles the model, else from Pinocchio's calls per state
+(``nominal_dynamics`` says which). The module is longer than most (≈ 650 lines): the law's
+compiled kernels stay next to the law and its parameters, whose layout they share.
 """
 
 from __future__ import annotations
@@ -344,22 +349,11 @@ class RPTCAcc(Controller):
                 def step(k: int, m: int) -> int:
                     return kernel(k, Q[:m], V[:m], R, P, U, rows, L, status, S, D, ints, reals, grav, W)
 
-        elif B == 1:
-            pin_terms = self._pinocchio_terms
-            # compiled or loaded now, for the types of the bound buffers and of what Pinocchio returns
-            kernel = entry_point(_step_pinocchio, 0, q, v, *pin_terms(q, v), R, P, u, L0, S, D)
-
-            def step(k: int, m: int) -> int:
-                st = kernel(k, q, v, *pin_terms(q, v), R, P, u, L0, S, D)
-                if st != _OK:
-                    status[0] = st
-                    return 1
-                return 0
-
         else:
             pin_terms = self._pinocchio_terms
             # the entry point for rows of any strides (q, v, and a run's (T, n + 2) rows of the
-            # time-major log), and for the types of what Pinocchio returns
+            # time-major log; one state's C-contiguous rows too), and for the types of what
+            # Pinocchio returns
             strided = np.zeros(2 * n)[::2]
             kernel = entry_point(_step_pinocchio, 0, strided, strided, *pin_terms(Q[0], V[0]), R, P, U[0], L[0], S, D)
 
@@ -393,8 +387,10 @@ def _surface_speed(spec, velocity_limit, n: int) -> np.ndarray:
 
 
 # --- the law, compiled ----------------------------------------------------------------------
-# One sample of the module docstring's law as scalar loops (numba, no fast-math), called by
-# compute_torque and the compiled law alike, so the two agree to the last bit.
+# One sample of the module docstring's law as scalar loops (numba, no fast-math): _surface and
+# _finish, with the nominal terms in between from the compiled rigid-body module (_row_compiled)
+# or from Pinocchio's calls (_row_pinocchio). compute_torque and the compiled law (one state or
+# many) call the same row kernel, so they agree to the last bit.
 
 _OK = -1.0  # status of a successful call; any other value is the offending exponent S^(r−1)
 # layout of the parameter vector P: 14 scalars, then per joint λ, the effort limit [N·m], the
@@ -646,8 +642,10 @@ def load_batch_kernel():
     L = batch_buffer(2, 2, 2)  # a strided (B, T, m) buffer (T = 1 or B = 1 would be C-ordered)
     Q = np.zeros((2, 2, 1))[:, 0]  # a strided (m, n) view
     M, rows, status = np.zeros((1, 1)), np.zeros(1, dtype=np.int64), np.zeros(1)
-    ints = np.zeros((1, 2), dtype=np.int64)
-    return entry_point(_step_batch_compiled, 0, Q, Q, M, status, M, rows, L, status, M, M, ints, M, status, M)
+    ints, reals, grav = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 1)), np.zeros(3)
+    for a in (ints, reals, grav):  # read-only, as RigidBodyModel holds them (another numba type)
+        a.setflags(write=False)
+    return entry_point(_step_batch_compiled, 0, Q, Q, M, status, M, rows, L, status, M, M, ints, reals, grav, M)
 
 
 @njit(cache=True)
