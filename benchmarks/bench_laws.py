@@ -16,7 +16,10 @@ the WORLD convention (the convention the simulator uses), called back to back on
 arrays (:data:`FLOORS`):
 
 * rptc:       rnea(q, q̇, 0)                                  (C0 q̇ + g0 of eq. (20))
-* rptc_acc:   crba + computeCoriolisMatrix + computeGeneralizedGravity
+* rptc_acc:   crba + computeCoriolisMatrix + computeGeneralizedGravity (what its nominal terms
+              M̂, Ĉ, ĝ cost from Pinocchio; on a model :mod:`rptc_pin.rbd` supports the law
+              computes them in its own compiled kernel and calls none of the three, so the
+              table also gives every law's ratio to the plant alone, the ``x plant`` column)
 * psmc:       nothing (the law is model-free)
 * prsc:       rnea(q, 0, q̈_m) + computeCoriolisMatrix        (Ŷ of eq. (49))
 * ftsmc:      crba (ζ of eq. (55)) + rnea(q, q̇, a)           (u of eq. (54))
@@ -166,15 +169,16 @@ def bench_pair(cfg, sc, run, reps: int) -> dict:
     """Median µs/step of run_one for one law, its floor around each run, the median ratio."""
     law = run.controller
     run_one(cfg, run, sc, duration=0.01)  # compile or load the kernels outside the measurement
-    sims, floors, ratios = [], [], []
+    sims, floors, ratios, plant = [], [], [], []
     for _ in range(reps):
-        f1 = floor_us(sc, law)
+        f1, p1 = floor_us(sc, law), floor_us(sc, "psmc")
         log = run_one(cfg, run, sc)
-        f2 = floor_us(sc, law)
+        f2, p2 = floor_us(sc, law), floor_us(sc, "psmc")
         us = log.meta["sim_wall_s"] / max(log.meta["steps"], 1) * 1e6
         sims.append(us)
         floors.append(0.5 * (f1 + f2))
         ratios.append(us / floors[-1])
+        plant.append(us / (0.5 * (p1 + p2)))  # against the four aba of the plant alone
     return {
         "robot": sc.robot.name,
         "law": law,
@@ -182,6 +186,8 @@ def bench_pair(cfg, sc, run, reps: int) -> dict:
         "floor_us": float(np.median(floors)),
         "ratio": float(np.median(ratios)),
         "ratio_min": float(np.min(ratios)),
+        "ratio_plant": float(np.median(plant)),
+        "nominal_dynamics": log.meta.get("nominal_dynamics", ""),
         "steps": int(log.meta["steps"]),
         "diverged": bool(log.diverged),
         "reps": reps,
@@ -199,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     laws = tuple(x for x in args.laws.split(",") if x)
     out = sys.stderr if args.json else sys.stdout
     print(f"load average before: {os.getloadavg()}", file=out)
-    print(f"{'robot':<11} {'law':<11} {'µs/step':>8} {'floor µs':>9} {'ratio':>6} {'min':>6}  note", file=out)
+    head = f"{'robot':<11} {'law':<11} {'µs/step':>8} {'floor µs':>9} {'ratio':>6} {'min':>6} {'x plant':>7}  note"
+    print(head, file=out)
     rows = []
     for robot in (x for x in args.robots.split(",") if x):
         cfg, sc = scenario(robot, duration, laws)
@@ -207,9 +214,11 @@ def main(argv: list[str] | None = None) -> int:
             r = bench_pair(cfg, sc, run, reps)
             rows.append(r)
             note = f"diverged after {r['steps']} steps" if r["diverged"] else ""
+            if r["nominal_dynamics"]:
+                note = f"nominal terms: {r['nominal_dynamics']} {note}".strip()
             print(
                 f"{robot:<11} {r['law']:<11} {r['us_per_step']:8.2f} {r['floor_us']:9.2f} "
-                f"{r['ratio']:6.3f} {r['ratio_min']:6.3f}  {note}",
+                f"{r['ratio']:6.3f} {r['ratio_min']:6.3f} {r['ratio_plant']:7.3f}  {note}",
                 file=out,
                 flush=True,
             )
