@@ -124,6 +124,19 @@ class PlantRun(ABC):
     def compact(self, keep: np.ndarray) -> None:
         """Keep the running rows ``keep`` (ascending indices), moved up to rows 0 … len(keep)−1."""
 
+    def take_io(self, sensor: Any, delay_samples: int) -> tuple[Callable[[int, int], Any] | None, int]:
+        """Optional: do the loop's sensor measurement and delay line (:func:`integrate`'s
+        ``measure`` and ``delay``) in this run's own kernels, fewer calls per sample; called once,
+        before the loop. ``sensor``: the bound sensor (:class:`~rptc_pin.sensors.BoundSensor`) or
+        None; ``delay_samples``: d ≥ 0. A run that takes the sensor measures sample 0 now and
+        sample k + 1 at the end of ``advance(k)``, with the sensor's own row kernel
+        (:func:`~rptc_pin.sensors.measure_row`: the same numbers), and moves its rows in
+        :meth:`compact`; one that takes the delay holds at sample k the command given at sample
+        k − d (as :func:`integrate` does) and logs every given one as its extra ``u_law``.
+        Returns what the loop still does: ``measure`` (or None) and d (or 0). By default the
+        run takes neither."""
+        return (None if sensor is None else sensor.measure), delay_samples
+
 
 class HeldTorqueRun(PlantRun):
     """A :class:`PlantRun` for a plant that only needs the held, clipped torque: this base does
@@ -377,7 +390,8 @@ def integrate(
     """Step ``law`` and the plant ``run`` together over the samples ``t`` (see the module docstring).
 
     The loop side between plant and law, chosen once per run (the effect-free loop is the same
-    code with neither): ``measure(k, m)`` fills the buffers the law reads (the sensors,
+    code with neither; a plant may take both into its own kernels, :meth:`PlantRun.take_io`):
+    ``measure(k, m)`` fills the buffers the law reads (the sensors,
     :mod:`rptc_pin.sensors`) from the plant's true state before the law's step; ``delay`` =
     (d, L): d samples between the measurement a torque is computed from and the sample it is
     commanded at. The plant is then given, at sample k, the law's torque of sample k − d (of

@@ -123,13 +123,14 @@ def simulate(
         Q0, V0, dt=dt, substeps=substeps, steps=steps, disturbance=disturbance, effort_limit=lim,
         X=X, UU=UU, rows=rows, state_limit=STATE_LIMIT, num_threads=threads,
     )  # fmt: skip
-    measure, io_extras = None, dict(run.extras)
-    if sensor is None or sensor.ideal:  # the law reads the plant's own state buffers
+    bound = None if sensor is None or sensor.ideal else sensor.bind(run.q, run.v, rows, dt=dt, T=T, seeds=seeds)
+    measure, loop_delay = run.take_io(bound, int(delay_samples))  # what the plant leaves to the loop
+    io_extras = dict(run.extras)
+    if bound is None:  # the law reads the plant's own state buffers
         state = StateViews(run.q, run.v, rows, threads)
     else:
-        Qm, Vm, measure, sensor_logs = sensor.bind(run.q, run.v, rows, dt=dt, T=T, seeds=seeds)
-        state = StateViews(Qm, Vm, rows, threads)
-        io_extras.update(sensor_logs)
+        state = StateViews(bound.q, bound.v, rows, threads)
+        io_extras.update(bound.extras)
 
     for c in ctrls:
         c.reset()
@@ -139,9 +140,9 @@ def simulate(
             ctrls = ctrls + [_copy(ctrls[0]) for _ in range(B - 1)]
         law = _python_law(ctrls, ref, state, log_internals)
     delay = None
-    if delay_samples:  # the law's own torques, the commands delayed
+    if loop_delay:  # the law's own torques, the commands delayed
         io_extras["u_law"] = batch_buffer(B, T, n)
-        delay = (int(delay_samples), io_extras["u_law"])
+        delay = (loop_delay, io_extras["u_law"])
     res = integrate(law, run, t=t, X=X, rows=rows, state_limit=STATE_LIMIT, measure=measure, delay=delay)
 
     common = {
@@ -155,7 +156,7 @@ def simulate(
         "disturbance": disturbance.describe(),
         "plant": plant.describe(),
     }
-    if measure is not None:
+    if bound is not None:
         common["sensor"] = sensor.describe()
     if delay_samples:
         common["delay_samples"] = int(delay_samples)
@@ -179,7 +180,7 @@ def simulate(
                 "v0": V0[b].tolist(),
             }
         )
-        if measure is not None:
+        if bound is not None:
             info["sensor_seed"] = seeds[b]
         if not single:
             info["batch"] = {"size": B, "wall_s": res.wall, "num_threads": threads}

@@ -52,6 +52,7 @@ from numba import njit
 
 from ._integrate import _hold1
 from ._jit import entry_point
+from .sensors import measure_row
 
 __all__ = ["STICK_VELOCITY", "PlantEffects"]
 
@@ -133,16 +134,28 @@ class PlantEffects:
 
 def make_effects_run(base_cls, model, effects: PlantEffects, *args):
     """A :class:`~rptc_pin._integrate.PlantRun` of ``model`` with ``effects`` (``base_cls`` is
-    the effect-free RK4 run it extends, whose hold, buffers and compaction it keeps; ``args`` are
-    its constructor's)."""
+    the effect-free RK4 run it extends, whose buffers and compaction it keeps; ``args`` are
+    its constructor's). It takes the loop's sensor and delay line into its own kernels
+    (:meth:`~rptc_pin._integrate.PlantRun.take_io`)."""
 
     class _EffectsRun(base_cls):
         def __init__(self) -> None:
             super().__init__(model, *args)
             _setup(self, effects)
 
+        def take_io(self, sensor, delay_samples: int):
+            return _take_io(self, sensor, int(delay_samples))
+
         def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
             return _stepper(self, m, command)
+
+        def hold(self, k: int, m: int, command: np.ndarray) -> int:
+            return self.fx[0](k, m, command, self.lim, self.UU, self.rows, self.WP, self.Dz, self.E, -1.0, True)
+
+        def compact(self, keep: np.ndarray) -> None:
+            super().compact(keep)
+            if self.sensor is not None:
+                self.sensor.compact(keep)
 
     return _EffectsRun()
 
@@ -153,50 +166,80 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
 # command of the sample [N·m], the actuator's output at the sample start [N·m] (first n columns;
 # rows of running states, moved with them when the run compacts), then from _TAU on the applied
 # (+ external) torque at each stage time of the sample [N·m]. One array, so that every compiled
-# call between two ABA calls takes few arguments (each costs ≈ 0.1 µs).
+# call between two ABA calls takes few arguments (each costs ≈ 0.04 µs, a call ≈ 0.08 µs).
 _FR, _SG, _TS, _VISC, _FC, _UA, _ACT, _TAU = 4, 5, 6, 7, 8, 9, 10, 11
+# W's last block P = W[B]: column 0 the actuator parameters T_a [s], R [N·m/s], then the stage
+# time offsets within a sample [s]; column 1 the sample's count of non-finite commands (the hold
+# counts, the sample's first final kernel returns it) and the delay d [samples] (when taken)
+_BAD, _DELAY = 0, 1
 
 
 def _setup(run, effects: PlantEffects) -> None:
     """The effects' buffers on top of the RK4 run's (its stage array is widened to W)."""
-    from .log import batch_buffer
-
     B, n, model = run.B, run.n, run.model
     stride = 2 * run.substeps
     visc, fc = effects.vectors(n)  # (n,) [N·m·s/rad], [N·m]
     run.has_coulomb = bool(np.any(fc > 0))
-    # the B states' rows, then one block whose first column holds the actuator parameters P (fewer
-    # kernel arguments): T_a [s], R [N·m/s], then the stage time offsets within a sample [s]
-    WP = np.zeros((B + 1, _TAU + stride + 1, 3 * n))
+    WP = np.zeros((B + 1, _TAU + stride + 1, 3 * n))  # the B states' rows, then the block P
     WP[B, : stride + 3, 0] = [effects.actuator_lag, effects.torque_rate_limit, *(np.arange(stride + 1) * (0.5 * run.h))]
     W = WP[:B]
     W[:, :4] = run.WB
     W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
     run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
-    T = run.X.shape[1]
-    run.extras = {"tau_applied": batch_buffer(B, T, n), "tau_friction": batch_buffer(B, T, n)}
     run.minv_data = model.createData()
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
+    run.sensor = None
+    _logs(run, 2)
+
+
+def _logs(run, blocks: int) -> None:
+    """The run's log E (B, T, blocks·n) [tau_applied | tau_friction | u_law], its extras and
+    the kernels' entry points for the arrays they are given."""
+    from .log import batch_buffer
+
+    B, n = run.B, run.n
+    run.E = E = batch_buffer(B, run.X.shape[1], blocks * n)
+    names = ("tau_applied", "tau_friction", "u_law")[:blocks]
+    run.extras = {name: E[..., j * n : (j + 1) * n] for j, name in enumerate(names)}
+    sensor, W = run.sensor, run.WB
+    S, L = (np.zeros((1, 5, n)), E) if sensor is None else (sensor.S, sensor.L)
     run.fx = (
-        entry_point(_hold_actuate, 0, 0, run.applied, run.lim, run.UU, run.rows, WP, run.Dz, run.extras["tau_applied"]),
+        entry_point(_hold_begin, 0, 0, run.applied, run.lim, run.UU, run.rows, run.WP, run.Dz, E, 1.0, False),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
-        entry_point(_final_fric, W, run.A1, 1.0, run.X, run.rows, 0, 1.0, run.extras["tau_friction"], 0),
+        entry_point(_stick_stage, np.zeros((n, n)), run.A1, W, 0.5, 0),
+        entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, run.rows, 0, 1.0, E, 0, S, L, 0),
     )
+    run.SL = S, L
+
+
+def _take_io(run, sensor, d: int):
+    """:meth:`~rptc_pin._integrate.PlantRun.take_io` of an effects run: it takes both. The
+    measurement of sample k + 1 rides on the final kernel of sample k (the state it writes is
+    the one measured), sample 0 is measured now; the delay reads the law's torque of sample
+    k − d back from its own log ``u_law`` in the hold kernel (no ring: the log is one)."""
+    run.sensor = sensor
+    run.WP[run.B, _DELAY, 1] = d
+    _logs(run, 3 if d else 2)
+    if sensor is not None:
+        sensor.measure(0, run.B)
+    return None, 0
 
 
 def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     """``advance(k)`` of an effects run (see the module docstring), for the m running rows: the
-    zero-order hold of ``command`` (check, clip, log), the actuator, then RK4 with friction."""
-    n, h, W = run.n, run.h, run.WB
+    zero-order hold of ``command`` (delay, check, clip, log), the actuator, then RK4 with
+    friction; the measurement of the new state."""
+    n, h, W, WP = run.n, run.h, run.WB, run.WP
     half_h, sixth_h = 0.5 * h, h / 6.0
-    hold_actuate, begin, stage, stick, final = run.fx
-    X, UU, lim, rows, limit, WP, Dz = run.X, run.UU, run.lim, run.rows, run.limit, run.WP, run.Dz
+    hold_begin, begin, stage, stick, stick_stage, final = run.fx
+    X, UU, lim, rows, limit, Dz, E = run.X, run.UU, run.lim, run.rows, run.limit, run.Dz, run.E
+    S, L = run.SL
+    measured = run.sensor is not None
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
-    app, frl = run.extras["tau_applied"], run.extras["tau_friction"]
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
     if run.B == 1:
         aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.A1
@@ -208,30 +251,57 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         qv = [(W[:m, j, :n].T, W[:m, j, n : 2 * n].T) for j in range(4)]
         ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-    Q0, one = W[:, 0, :n], run.B == 1
-    # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and whether it logs
-    plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s == 0) for s in range(run.substeps)]
+    Q0, one, flag = W[:, 0, :n], run.B == 1, W[:, _SG, n]
+    last = run.substeps - 1
+    # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
+    plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s) for s in range(run.substeps)]
 
-    def advance(k: int) -> int:
-        bad = hold_actuate(k, m, command, lim, UU, rows, WP, Dz, app)
-        for ta, tb, tc, first in plan:  # the sample's RK4 steps with friction (module docstring)
-            if begin(m, W, eps, ta):
-                aba(p1, p2, q0, v0, ts, out)
-                if one:  # M⁻¹ from the ABA just run at the same q (its data): the same bits, a third of the cost
-                    stick(0, minverse(model, p2), A, W)
-                else:
-                    for i in range(m):
-                        if W[i, _SG, n]:  # the row's flag: some joint of it is a candidate
-                            stick(i, minverse(model, mdata, Q0[i]), A, W)
+    def stuck(c: int, tb: int) -> None:
+        """Stage 0 with stuck candidates in c rows: ABA done, the holding torques, then stage 1's state."""
+        if one:  # M⁻¹ from the ABA just run at the same q (its data): the same bits, a third of the cost
+            stick_stage(minverse(model, p2), A, W, half_h, tb)
+            return
+        for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():  # the rows with a candidate
+            stick(i, minverse(model, mdata, Q0[i]), A, W)
+        stage(W, A, 0, half_h, tb)
+
+    if run.substeps == 1:  # one RK4 step per sample (the usual case): the step is the sample
+        tb, tc = _TAU + 1, _TAU + 2
+        km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
+
+        def advance1(k: int) -> int:
+            c = hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False)
+            aba(p1, p2, q0, v0, ts, out)
+            if c:
+                stuck(c, tb)
             else:
-                aba(p1, p2, q0, v0, ts, out)
-            stage(W, A, 0, half_h, tb)
+                stage(W, A, 0, half_h, tb)
             aba(p1, p2, q1, v1, ts, out)
             stage(W, A, 1, half_h, tb)
             aba(p1, p2, q2, v2, ts, out)
             stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            bad += final(W, A, sixth_h, X, rows, k + 1, limit, frl, k if first else -1)
+            return final(WP, A, sixth_h, X, rows, k + 1, limit, E, k, S, L, k + km)
+
+        return advance1
+
+    def advance(k: int) -> int:
+        bad = 0
+        for ta, tb, tc, s in plan:  # the sample's RK4 steps with friction (module docstring)
+            # the first step's friction start rides on the hold (and the actuator), later ones on their own
+            c = hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False) if s == 0 else begin(m, W, eps, ta)
+            aba(p1, p2, q0, v0, ts, out)
+            if c:
+                stuck(c, tb)
+            else:
+                stage(W, A, 0, half_h, tb)
+            aba(p1, p2, q1, v1, ts, out)
+            stage(W, A, 1, half_h, tb)
+            aba(p1, p2, q2, v2, ts, out)
+            stage(W, A, 2, h, tc)
+            aba(p1, p2, q3, v3, ts, out)
+            bad += final(WP, A, sixth_h, X, rows, k + 1, limit, E, k if s == 0 else -1, S, L,
+                         k + 1 if measured and s == last else -1)
         return bad
 
     return advance
@@ -264,39 +334,65 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
 
 
 @njit(cache=True)
-def _hold_actuate(k, m, U, lim, UU, rows, W, D, app) -> int:
-    """The zero-order hold of the m commands U (``_integrate._hold1``: check, clip, log into
-    UU[rows[b], k], held torque W[b, _UA]), then the actuator: the applied torque (+ the external
-    torque D, if any) at the stage times P[2:] of sample k into W[b, _TAU + j] (P: the first column
-    of W's last block, see _setup), the actuator
-    state W[b, _ACT] moved to the sample's end, its value at t_k logged in
-    app[rows[b], k]. At k = 0 the actuator starts on the held command. Returns how many
-    commands are not finite."""
+def _hold_begin(k, m, U, lim, UU, rows, W, D, E, eps, last) -> int:
+    """The zero-order hold of sample k for the m running rows, then the actuator and the
+    friction start of the sample's first RK4 step (``last``: the hold alone, nothing integrated).
+
+    Delay (d = P[_DELAY, 1] > 0, taken from the loop): the law's torque U[b] is logged in
+    E[rows[b], k, 2n:] (``u_law``) and the command held is the one logged at k − d (at 0 before
+    that), or U[b] itself when that is not finite (the run then stops at k). Hold
+    (``_integrate._hold1``): check, clip, log into UU[rows[b], k], held torque W[b, _UA]; the
+    count of non-finite commands goes to P[_BAD, 1] (returned by the sample's final kernel).
+    Actuator: the applied torque (+ the external torque D, if any) at the stage times P[2:, 0]
+    into W[b, _TAU + j], its state W[b, _ACT] moved to the sample's end, its value at t_k logged
+    in E[rows[b], k, :n] (``tau_applied``); at k = 0 it starts on the held command. Then
+    :func:`_fric_begin` with the stage-0 torque W[b, _TAU]. P: W's last block (see _setup).
+    Returns how many rows have a stuck candidate (with ``last``: how many commands are not
+    finite)."""
     n = U.shape[1]
-    P = W[W.shape[0] - 1, :, 0]
-    lag, rate = P[0], P[1]
+    P = W[W.shape[0] - 1]
+    lag, rate = P[0, 0], P[1, 0]
+    d = int(P[_DELAY, 1])
     J = W.shape[1] - _TAU  # stage times per sample: 2·substeps + 1
-    dt = P[J + 1]
+    dt = P[J + 1, 0]
     has_d = D.shape[0] > 0
     i0 = (J - 1) * k  # the first stage-time row of sample k in D
+    kd = max(k - d, 0)
     bad = 0
     for b in range(m):
         r = rows[b]
         Wb = W[b]
-        bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
+        if d > 0:
+            u, ul = U[b], E[r, k]
+            finite = True
+            for i in range(n):
+                ul[2 * n + i] = u[i]
+                if not math.isfinite(u[i]):
+                    finite = False
+            if finite:
+                bad += _hold1(k, 1, E[r, kd, 2 * n :], lim, UU[r], 0, Wb[_UA])
+            else:
+                bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
+        else:
+            bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
+        if last:
+            continue
         for i in range(n):
             c = Wb[_UA, i]
             if k == 0:
                 Wb[_ACT, i] = c
             a0 = Wb[_ACT, i]
-            app[r, k, i] = a0
+            E[r, k, i] = a0
             for j in range(J):
-                x = _actuator_at(a0, c, P[2 + j], lag, rate)
+                x = _actuator_at(a0, c, P[2 + j, 0], lag, rate)
                 if has_d:
                     x += D[i0 + j, i]
                 Wb[_TAU + j, i] = x
             Wb[_ACT, i] = _actuator_at(a0, c, dt, lag, rate)
-    return bad
+    if last:
+        return bad
+    P[_BAD, 1] = bad
+    return _fric_begin(m, W, eps, _TAU)
 
 
 @njit(cache=True)
@@ -407,22 +503,34 @@ def _stick(b, Minv, A, W) -> None:
 
 
 @njit(cache=True)
-def _final_fric(WB, A, sixth_h, X, rows, k, limit, frl, klog) -> int:
+def _stick_stage(Minv, A, W, c, jt) -> None:
+    """:func:`_stick` of row 0 then :func:`_stage_next` of stage 0 (one state: one call)."""
+    _stick(0, Minv, A, W)
+    _stage_next(W, A, 0, c, jt)
+
+
+@njit(cache=True)
+def _final_fric(WB, A, sixth_h, X, rows, k, limit, E, klog, S, L, kmeas) -> int:
     """The last RK4 stage (as ``_integrate._final``) with the friction events: stuck joints are
     put back to (q at the step's start, 0), a sliding joint whose velocity turned against its
     direction of motion (−sign of its friction) stops at 0. With klog ≥ 0 the friction torque at
-    the step's start (friction − b ⊙ q̇) goes into frl[rows[b], klog]. Returns how many rows are
-    beyond ``limit`` or NaN."""
+    the step's start (friction − b ⊙ q̇) goes into E[rows[b], klog, n:2n] (``tau_friction``);
+    with kmeas ≥ 0 the new state is measured as sample kmeas (``sensors.measure_row`` into the
+    bound sensor's S, L). Returns how many rows are beyond ``limit`` or NaN, plus the sample's
+    count of non-finite commands (P[_BAD, 1] of WB's last block, reset)."""
     n = A.shape[1]
-    beyond = 0
+    P = WB[WB.shape[0] - 1]
+    beyond = int(P[_BAD, 1])
+    P[_BAD, 1] = 0.0
     for b in range(A.shape[0]):
-        W, a, x_log = WB[b], A[b], X[rows[b], k]
+        W, a, r = WB[b], A[b], rows[b]
+        x_log = X[r, k]
         FR, SG = W[_FR], W[_SG]
         out = False
         for i in range(n):
             qi, vi = W[0, i], W[0, n + i]
             if klog >= 0:
-                frl[rows[b], klog, i] = FR[i] - W[_VISC, i] * vi
+                E[r, klog, n + i] = FR[i] - W[_VISC, i] * vi
             if SG[i] != 0.0:
                 qn, vn = qi, 0.0
             else:
@@ -436,4 +544,6 @@ def _final_fric(WB, A, sixth_h, X, rows, k, limit, frl, klog) -> int:
                 out = True
         if out:
             beyond += 1
+        if kmeas >= 0:
+            measure_row(kmeas, b, r, W[0, :n], W[0, n : 2 * n], S, L)
     return beyond

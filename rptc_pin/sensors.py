@@ -28,7 +28,7 @@ from numba import njit
 from ._jit import entry_point
 from .log import batch_buffer
 
-__all__ = ["VELOCITY_MODES", "Sensor"]
+__all__ = ["VELOCITY_MODES", "BoundSensor", "Sensor", "measure_row"]
 
 VELOCITY_MODES = ("true", "difference", "filter")
 
@@ -83,7 +83,7 @@ class Sensor:
         dt: float,
         T: int,
         seeds: Sequence[int],
-    ) -> tuple[np.ndarray, np.ndarray, Callable[[int, int], Any], dict[str, np.ndarray]]:
+    ) -> BoundSensor:
         """The measured buffers of B states and the ``measure(k, m)`` that fills them.
 
         Args:
@@ -91,20 +91,15 @@ class Sensor:
             rows: (B,) the log rows of the running rows (compacted by the loop).
             dt: sampling period [s]; T: samples per run.
             seeds: B noise seeds, one per log row.
-
-        Returns:
-            (Qm, Vm, measure, extras): Qm, Vm (B, n) views the law reads (rows of one
-            array, as the plant's views are); extras ``q_meas``, ``v_meas`` (B, T, n).
         """
         B, n = q.shape
         if len(seeds) != B:
             raise ValueError(f"{len(seeds)} sensor seeds for {B} states")
-        # one array of the kernel's own numbers, so that it takes few arguments (each costs ≈ 0.15 µs):
+        # one array of the kernel's own numbers, so that it takes few arguments (each costs ≈ 0.04 µs):
         # S[b, 0:2] the measured [q_m, v̂] of running row b (the views the law reads); S[r, 2:4]
         # the last measured position [rad] and estimate [rad/s] of log row r (S[·, 4] unused); the
         # extra block S[B, :, 0] the parameters [σ, Δ, velocity mode, α, dt] (its first column: n ≥ 1)
         S = np.zeros((B + 1, 5, n))
-        Qm, Vm = S[:B, 0], S[:B, 1]
         delta = 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0  # [rad]
         sigma = float(self.position_noise)
         # per run and sample: the logged [q_m | v̂], then (with noise) its standard normals ν
@@ -115,13 +110,66 @@ class Sensor:
         mode = VELOCITY_MODES.index(self.velocity)
         alpha = 1.0 - math.exp(-2.0 * math.pi * self.filter_hz * dt) if mode == 2 else 1.0
         S[B, :, 0] = [sigma, delta, float(mode), alpha, dt]
-        logs = {"q_meas": L[..., :n], "v_meas": L[..., n : 2 * n]}
         kernel = entry_point(_measure, 0, 0, q, v, S, rows, L)
 
         def measure(k: int, m: int) -> None:
             kernel(k, m, q, v, S, rows, L)
 
-        return Qm, Vm, measure, logs
+        return BoundSensor(S, L, measure)
+
+
+class BoundSensor:
+    """A :class:`Sensor` bound to B states (:meth:`Sensor.bind`).
+
+    Attributes:
+        q, v: (B, n) the measured position [rad] and velocity estimate [rad/s] of running row
+            i in row i: the views the law reads.
+        measure: ``measure(k, m)``, the measurements of sample k of the m running rows from the
+            plant's true state (what the loop calls before the law's step).
+        S, L: the kernel's arrays (see :func:`_measure`), for a plant that measures in its own
+            kernels (:func:`measure_row`; :meth:`~rptc_pin._integrate.PlantRun.take_io`).
+        extras: the logs ``q_meas``, ``v_meas``, (B, T, n) views of L.
+    """
+
+    def __init__(self, S: np.ndarray, L: np.ndarray, measure: Callable[[int, int], None]) -> None:
+        B, n = S.shape[0] - 1, S.shape[2]
+        self.S, self.L, self.measure = S, L, measure
+        self.q, self.v = S[:B, 0], S[:B, 1]
+        self.extras = {"q_meas": L[..., :n], "v_meas": L[..., n : 2 * n]}
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Move the measured rows ``keep`` up (a plant that measured the next sample before the
+        loop removed some running rows)."""
+        self.S[: len(keep), :2] = self.S[keep, :2]
+
+
+@njit(cache=True)
+def measure_row(k, b, r, q, v, S, L) -> None:
+    """The measurement of sample k of running row b (log row r) from its true state q, v (n,)
+    into S[b, 0:2] and L[r, k] (see :func:`_measure`): one row, for the loop's kernel and for a
+    plant's own."""
+    n = q.shape[0]
+    P = S[S.shape[0] - 1, :, 0]
+    sigma, delta, mode, alpha, dt = P[0], P[1], int(P[2]), P[3], P[4]
+    prev, vf, log = S[r, 2], S[r, 3], L[r, k]
+    for i in range(n):
+        x = q[i]
+        if sigma > 0.0:
+            x += sigma * log[2 * n + i]
+        if delta > 0.0:
+            x = delta * np.rint(x / delta)
+        if mode == 0 or k == 0:
+            w = v[i]
+        else:
+            w = (x - prev[i]) / dt
+            if mode == 2:
+                w = vf[i] + alpha * (w - vf[i])
+        prev[i] = x
+        vf[i] = w
+        S[b, 0, i] = x
+        S[b, 1, i] = w
+        log[i] = x
+        log[n + i] = w
 
 
 @njit(cache=True)
@@ -130,27 +178,5 @@ def _measure(k, m, q, v, S, rows, L) -> None:
     L[rows[b], k, :2n] (see the module docstring; the noise ν_k in L[rows[b], k, 2n:]), the
     sensor state of log row r in S[r, 2:4]; the parameters S[B, :, 0] = [σ, Δ, velocity mode,
     α, dt] (B = S.shape[0] − 1)."""
-    n = q.shape[1]
-    P = S[S.shape[0] - 1, :, 0]
-    sigma, delta, mode, alpha, dt = P[0], P[1], int(P[2]), P[3], P[4]
     for b in range(m):
-        r = rows[b]
-        prev, vf, log = S[r, 2], S[r, 3], L[r, k]
-        for i in range(n):
-            x = q[b, i]
-            if sigma > 0.0:
-                x += sigma * log[2 * n + i]
-            if delta > 0.0:
-                x = delta * np.rint(x / delta)
-            if mode == 0 or k == 0:
-                w = v[b, i]
-            else:
-                w = (x - prev[i]) / dt
-                if mode == 2:
-                    w = vf[i] + alpha * (w - vf[i])
-            prev[i] = x
-            vf[i] = w
-            S[b, 0, i] = x
-            S[b, 1, i] = w
-            log[i] = x
-            log[n + i] = w
+        measure_row(k, b, rows[b], q[b], v[b], S, L)
