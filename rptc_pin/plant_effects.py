@@ -169,8 +169,9 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
 # call between two ABA calls takes few arguments (each costs ≈ 0.04 µs, a call ≈ 0.08 µs).
 _FR, _SG, _TS, _VISC, _FC, _UA, _ACT, _TAU = 4, 5, 6, 7, 8, 9, 10, 11
 # W's last block P = W[B]: column 0 the actuator parameters T_a [s], R [N·m/s], then the stage
-# time offsets within a sample [s]; column 1 the sample's count of non-finite commands (the hold
-# counts, the sample's first final kernel returns it) and the delay d [samples] (when taken)
+# time offsets within a sample [s]; column 2 beside them the lag's decay over each offset;
+# column 1 the sample's count of non-finite commands (the hold counts them, the sample's first
+# final kernel returns it) and the delay d [samples] (when the run took it)
 _BAD, _DELAY = 0, 1
 
 
@@ -182,6 +183,7 @@ def _setup(run, effects: PlantEffects) -> None:
     run.has_coulomb = bool(np.any(fc > 0))
     WP = np.zeros((B + 1, _TAU + stride + 1, 3 * n))  # the B states' rows, then the block P
     WP[B, : stride + 3, 0] = [effects.actuator_lag, effects.torque_rate_limit, *(np.arange(stride + 1) * (0.5 * run.h))]
+    _decays(WP[B, : stride + 3])
     W = WP[:B]
     W[:, :4] = run.WB
     W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
@@ -251,7 +253,8 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         qv = [(W[:m, j, :n].T, W[:m, j, n : 2 * n].T) for j in range(4)]
         ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
-    Q0, one, flag = W[:, 0, :n], run.B == 1, W[:, _SG, n]
+    one, flag = run.B == 1, W[:, _SG, n]
+    q_rows = [W[i, 0, :n] for i in range(m)]  # (n,) views of the running rows' positions
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s) for s in range(run.substeps)]
@@ -262,19 +265,19 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             stick_stage(minverse(model, p2), A, W, half_h, tb)
             return
         for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():  # the rows with a candidate
-            stick(i, minverse(model, mdata, Q0[i]), A, W)
+            stick(i, minverse(model, mdata, q_rows[i]), A, W)
         stage(W, A, 0, half_h, tb)
 
-    if run.substeps == 1:  # one RK4 step per sample (the usual case): the step is the sample
+    if run.substeps == 1 and one:  # a single run, one RK4 step per sample: advance() unrolled, stuck() inlined
         tb, tc = _TAU + 1, _TAU + 2
         km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
 
-        def advance1(k: int) -> int:
-            c = hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False)
-            aba(p1, p2, q0, v0, ts, out)
-            if c:
-                stuck(c, tb)
+        def advance_one(k: int) -> int:
+            if hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False):
+                aba(p1, p2, q0, v0, ts, out)
+                stick_stage(minverse(model, p2), A, W, half_h, tb)
             else:
+                aba(p1, p2, q0, v0, ts, out)
                 stage(W, A, 0, half_h, tb)
             aba(p1, p2, q1, v1, ts, out)
             stage(W, A, 1, half_h, tb)
@@ -283,9 +286,9 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             aba(p1, p2, q3, v3, ts, out)
             return final(WP, A, sixth_h, X, rows, k + 1, limit, E, k, S, L, k + km)
 
-        return advance1
+        return advance_one
 
-    def advance(k: int) -> int:
+    def advance(k: int) -> int:  # (the per-step Python work is shared by the m rows)
         bad = 0
         for ta, tb, tc, s in plan:  # the sample's RK4 steps with friction (module docstring)
             # the first step's friction start rides on the hold (and the actuator), later ones on their own
@@ -311,9 +314,10 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
 
 
 @njit(cache=True)
-def _actuator_at(a0, c, s, lag, rate) -> float:
+def _actuator_at(a0, c, s, lag, rate, decay) -> float:
     """The applied torque s [s] into a sample from a0 under the held command c: the exact
-    solution of ȧ = clip((c − a)/T_a, −R, R) (T_a = lag, R = rate; T_a = 0: a pure ramp)."""
+    solution of ȧ = clip((c − a)/T_a, −R, R) (T_a = lag, R = rate; T_a = 0: a pure ramp);
+    decay = exp(−s/T_a) (:func:`_decays`: the same number, computed once per run)."""
     e0 = c - a0
     if lag <= 0.0:
         if rate == math.inf:
@@ -321,7 +325,7 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
         step = rate * s
         return a0 + min(max(e0, -step), step)
     if rate == math.inf:
-        return c + (a0 - c) * math.exp(-s / lag)
+        return c + (a0 - c) * decay
     band = rate * lag  # |c − a| above which the rate limit binds [N·m]
     ae = abs(e0)
     sg = 1.0 if e0 > 0 else -1.0
@@ -330,7 +334,17 @@ def _actuator_at(a0, c, s, lag, rate) -> float:
         if s <= s1:
             return a0 + sg * rate * s
         return c - sg * band * math.exp(-(s - s1) / lag)
-    return c + (a0 - c) * math.exp(-s / lag)
+    return c + (a0 - c) * decay
+
+
+@njit(cache=True)
+def _decays(P) -> None:
+    """P[2 + j, 2] = exp(−s_j/T_a) of the stage time offsets s_j = P[2 + j, 0] (T_a = P[0, 0] > 0;
+    rows 2 … 2·substeps + 2), the lag's decay over each, for :func:`_actuator_at`."""
+    lag = P[0, 0]
+    if lag > 0.0:
+        for j in range(2, P.shape[0]):
+            P[j, 2] = math.exp(-P[j, 0] / lag)
 
 
 @njit(cache=True)
@@ -384,11 +398,11 @@ def _hold_begin(k, m, U, lim, UU, rows, W, D, E, eps, last) -> int:
             a0 = Wb[_ACT, i]
             E[r, k, i] = a0
             for j in range(J):
-                x = _actuator_at(a0, c, P[2 + j, 0], lag, rate)
+                x = _actuator_at(a0, c, P[2 + j, 0], lag, rate, P[2 + j, 2])
                 if has_d:
                     x += D[i0 + j, i]
                 Wb[_TAU + j, i] = x
-            Wb[_ACT, i] = _actuator_at(a0, c, dt, lag, rate)
+            Wb[_ACT, i] = _actuator_at(a0, c, dt, lag, rate, P[J + 1, 2])
     if last:
         return bad
     P[_BAD, 1] = bad
