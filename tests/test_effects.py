@@ -135,24 +135,36 @@ def test_actuator_lag_and_rate_limit_against_the_closed_form(free_joint):
         np.testing.assert_allclose(log.v[:, 0], v_ref(s), rtol=1e-6, atol=1e-12)  # rate limit: a kink inside a sample
 
 
+FRICTION = dict(viscous=[0.3, 0.2], coulomb=[2.0, 1.0])
+
+
+def _plant(model, effects):
+    """The true plant without effects (the loop delays and measures) or with friction (its run
+    does both in its own kernels, ``PlantRun.take_io``)."""
+    return model if effects is None else PinocchioPlant(model, PlantEffects(**effects))
+
+
+@pytest.mark.parametrize("effects", [None, FRICTION], ids=["loop", "plant-kernels"])
 @pytest.mark.parametrize("d", [1, 3])
-def test_delay_equals_the_torque_sequence_shifted(paper_robot, d):
+def test_delay_equals_the_torque_sequence_shifted(paper_robot, d, effects):
     """A run with delay d equals a delay-free run of a controller replaying the first run's
     commands shifted by d samples (the first command before that)."""
     model = paper_robot.model
+    plant = _plant(model, effects)
     ctx = ControllerContext(nominal=model)
     pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
-    a = simulate(model, pd, PaperExp(), q0=[0.2, -0.1], duration=0.5, delay_samples=d)
+    a = simulate(plant, pd, PaperExp(), q0=[0.2, -0.1], duration=0.5, delay_samples=d)
     law = a.extras["u_law"]  # the law's torque at every sample
     shifted = np.vstack([np.repeat(law[:1], d, axis=0), law[:-d]])
     np.testing.assert_array_equal(a.u_cmd, shifted)
     np.testing.assert_array_equal(a.u, shifted)
-    b = simulate(model, Replay(ctx, shifted), PaperExp(), q0=[0.2, -0.1], duration=0.5)
+    b = simulate(plant, Replay(ctx, shifted), PaperExp(), q0=[0.2, -0.1], duration=0.5)
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.v, b.v)
 
 
-def test_encoder_quantization_and_difference_velocity(paper_robot):
+@pytest.mark.parametrize("effects", [None, FRICTION], ids=["loop", "plant-kernels"])
+def test_encoder_quantization_and_difference_velocity(paper_robot, effects):
     """q_m is a multiple of 2π/counts, the rounding of the true q; the difference velocity is
     (q_m[k] − q_m[k−1]) / dt and the filtered one its first-order recursion; the controller
     sees exactly these."""
@@ -163,7 +175,8 @@ def test_encoder_quantization_and_difference_velocity(paper_robot):
     for velocity in ("difference", "filter"):
         pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
         sensor = Sensor(encoder_counts=counts, velocity=velocity, filter_hz=fc if velocity == "filter" else None)
-        log = simulate(model, pd, PaperExp(), q0=[0.2, -0.1], v0=[0.5, 0.0], duration=0.5, dt=dt, sensor=sensor)
+        log = simulate(_plant(model, effects), pd, PaperExp(), q0=[0.2, -0.1], v0=[0.5, 0.0], duration=0.5, dt=dt,
+                       sensor=sensor)
         qm, vm = log.extras["q_meas"], log.extras["v_meas"]
         steps = qm / delta
         np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-9)
@@ -179,7 +192,7 @@ def test_encoder_quantization_and_difference_velocity(paper_robot):
             np.testing.assert_allclose(vm, np.array(ref), rtol=1e-13, atol=1e-12)
         np.testing.assert_array_equal(vm[0], [0.5, 0.0])
         rec = Replay(ctx, np.zeros((1, 2)))
-        log2 = simulate(model, rec, PaperExp(), q0=[0.2, -0.1], duration=0.05, dt=dt, sensor=sensor)
+        log2 = simulate(_plant(model, effects), rec, PaperExp(), q0=[0.2, -0.1], duration=0.05, dt=dt, sensor=sensor)
         seen_q = np.array([s[0] for s in rec.seen])
         np.testing.assert_array_equal(seen_q, log2.extras["q_meas"])
         assert not np.array_equal(seen_q, log2.q)
@@ -228,6 +241,50 @@ def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controlle
             np.testing.assert_allclose(getattr(batch[b], name), getattr(one, name), rtol=0, atol=1e-10)
         for name in ("q_meas", "v_meas", "tau_friction", "tau_applied"):
             np.testing.assert_allclose(batch[b].extras[name], one.extras[name], rtol=0, atol=1e-10, equal_nan=True)
+
+
+class FailsAt(Controller):
+    """PD + gravity through ``compute_torque`` (so it reads the measured state it is given), and
+    a non-finite torque from its ``k_fail``-th call on."""
+
+    name = "fails_at"
+    Params = Params
+
+    def __init__(self, context, k_fail):
+        super().__init__(context, Params())
+        self.pd = make_controller("pd_gravity", context, {"kp": 80.0, "kd": 12.0})
+        self.k_fail, self.k = k_fail, 0
+
+    def reset(self):
+        self.pd.reset()
+        self.k = 0
+
+    def compute_torque(self, t, q, v, ref):
+        u = self.pd.compute_torque(t, q, v, ref)
+        self.k += 1
+        return np.full_like(u, np.nan) if self.k > self.k_fail else u
+
+
+def test_a_batch_whose_middle_state_fails_keeps_the_others_equal_to_their_single_runs(paper_robot):
+    """Every effect, sensor and delay on, state 1 of 3 returns NaN at sample 40: it stops there,
+    the rows behind it move up (the plant's measured rows with them) and states 0 and 2 stay
+    their single runs to the bit (their laws read the measured state)."""
+    model = paper_robot.model
+    ctx = ControllerContext(nominal=model)
+    plant = PinocchioPlant(model, PlantEffects(**EVERYTHING))
+    sensor = Sensor(encoder_counts=2**12, position_noise=1e-4, velocity="filter", filter_hz=60.0)
+    kw = dict(duration=0.3, sensor=sensor, delay_samples=2)
+    Q0 = np.array([[0.2, -0.1], [-0.5, 0.4], [1.0, 0.0]])
+    seeds = [3, 4, 5]
+    ctrls = [FailsAt(ctx, 10**9), FailsAt(ctx, 40), FailsAt(ctx, 10**9)]
+    batch = simulate(plant, ctrls, PaperExp(), q0=Q0, sensor_seed=seeds, **kw)
+    assert batch[1].diverged and batch[1].q.shape[0] == 40 and not batch[0].diverged and not batch[2].diverged
+    for b in (0, 2):
+        one = simulate(plant, FailsAt(ctx, 10**9), PaperExp(), q0=Q0[b], sensor_seed=seeds[b], **kw)
+        for name in ("q", "v", "u", "u_cmd"):
+            np.testing.assert_array_equal(getattr(batch[b], name), getattr(one, name))
+        for name in ("q_meas", "v_meas", "tau_friction", "tau_applied", "u_law"):
+            np.testing.assert_array_equal(batch[b].extras[name], one.extras[name])
 
 
 @pytest.mark.parametrize("name", ["paper_2dof", "panda"])
