@@ -190,6 +190,7 @@ def _setup(run, effects: PlantEffects) -> None:
     run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
     run.minv_data = model.createData()
+    run.no_minv = np.zeros((n, n))  # the M⁻¹ argument of a row without a stuck candidate (not read)
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.sensor = None
@@ -213,6 +214,7 @@ def _logs(run, blocks: int) -> None:
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
         entry_point(_stick_stage, np.zeros((n, n)), run.A1, W, 0.5, 0),
+        entry_point(_stick_row, 0, run.no_minv, run.minv_data.ddq, run.A1, W),
         entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, run.rows, 0, 1.0, E, 0, S, L, 0),
     )
     run.SL = S, L
@@ -237,7 +239,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     friction; the measurement of the new state."""
     n, h, W, WP = run.n, run.h, run.WB, run.WP
     half_h, sixth_h = 0.5 * h, h / 6.0
-    hold_begin, begin, stage, stick, stick_stage, final = run.fx
+    hold_begin, begin, stage, stick, stick_stage, stick_row, final = run.fx
     X, UU, lim, rows, limit, Dz, E = run.X, run.UU, run.lim, run.rows, run.limit, run.Dz, run.E
     S, L = run.SL
     measured = run.sensor is not None
@@ -254,19 +256,32 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
     one, flag = run.B == 1, W[:, _SG, n]
-    q_rows = [W[i, 0, :n] for i in range(m)]  # (n,) views of the running rows' positions
+    # a batch's stage 0 row by row (stuck()): (n,) views of each running row's state and stage torque
+    q_rows, v_rows, ts_rows = ([W[i, j, c : c + n] for i in range(m)] for j, c in ((0, 0), (0, n), (_TS, 0)))
+    aba1, world, ddq, no_minv = pin.aba, pin.Convention.WORLD, mdata.ddq, run.no_minv
+    # from how many rows with a candidate the row-by-row stage 0 is cheaper: it saves ≈ 0.5 µs per
+    # such row (M⁻¹ from the row's ABA data instead of a pass at q), costs ≈ 0.9 µs per other row
+    # (a single ABA instead of its share of the batched one), measured on Panda
+    row_wise = max(1, (2 * m + 2) // 3)
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s) for s in range(run.substeps)]
 
     def stuck(c: int, tb: int) -> None:
-        """Stage 0 with stuck candidates in c rows: ABA done, the holding torques, then stage 1's state."""
+        """Stage 0 with stuck candidates in c rows: the ABA, the holding torques, then stage 1's state."""
         if one:  # M⁻¹ from the ABA just run at the same q (its data): the same bits, a third of the cost
+            aba(p1, p2, q0, v0, ts, out)
             stick_stage(minverse(model, p2), A, W, half_h, tb)
-            return
-        for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():  # the rows with a candidate
-            stick(i, minverse(model, mdata, q_rows[i]), A, W)
-        stage(W, A, 0, half_h, tb)
+        elif c >= row_wise:  # most rows: each row's ABA alone, its M⁻¹ from that ABA's data (as for one state)
+            for i, f in enumerate(flag[:m].tolist()):
+                aba1(model, mdata, q_rows[i], v_rows[i], ts_rows[i], world)
+                stick_row(i, minverse(model, mdata) if f else no_minv, ddq, A, W)
+            stage(W, A, 0, half_h, tb)
+        else:  # a few rows: the batch's ABA, then M⁻¹ at q of each row with a candidate
+            aba(p1, p2, q0, v0, ts, out)
+            for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():
+                stick(i, minverse(model, mdata, q_rows[i]), A, W)
+            stage(W, A, 0, half_h, tb)
 
     if run.substeps == 1 and one:  # a single run, one RK4 step per sample: advance() unrolled, stuck() inlined
         tb, tc = _TAU + 1, _TAU + 2
@@ -293,10 +308,10 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         for ta, tb, tc, s in plan:  # the sample's RK4 steps with friction (module docstring)
             # the first step's friction start rides on the hold (and the actuator), later ones on their own
             c = hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False) if s == 0 else begin(m, W, eps, ta)
-            aba(p1, p2, q0, v0, ts, out)
             if c:
                 stuck(c, tb)
             else:
+                aba(p1, p2, q0, v0, ts, out)
                 stage(W, A, 0, half_h, tb)
             aba(p1, p2, q1, v1, ts, out)
             stage(W, A, 1, half_h, tb)
@@ -514,6 +529,15 @@ def _stick(b, Minv, A, W) -> None:
         FR[i] = f
         for p in range(n):
             a[p] += Minv[min(p, i), max(p, i)] * f
+
+
+@njit(cache=True)
+def _stick_row(b, Minv, ddq, A, W) -> None:
+    """Row b's stage-0 acceleration A[b] = ddq (of its own ABA), then :func:`_stick` of row b
+    (nothing to solve without a candidate: Minv is then not read)."""
+    for i in range(ddq.shape[0]):
+        A[b, i] = ddq[i]
+    _stick(b, Minv, A, W)
 
 
 @njit(cache=True)
