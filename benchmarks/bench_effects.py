@@ -1,7 +1,7 @@
 """What the plant effects and sensors cost: the same law with every effect on against none.
 
     python benchmarks/bench_effects.py [--json] [--duration S] [--reps R] [--batch B ...]
-                                       [--robots …] [--laws …] [--per-effect]
+                                       [--robots …] [--laws …] [--per-effect] [--plant]
 
 Per robot (paper_2dof, Panda) and law (rptc_acc, pd_gravity; ``--laws`` adds e.g. rptc, ctc):
 µs of CPU per control step of ``rptc_pin.runner.run_one`` with no effect, and with every effect
@@ -10,6 +10,10 @@ encoder with position noise and a filtered-difference velocity); then the same p
 trajectory-step for batches of B samples (``run_batch``, one thread: a sweep's worker; the
 default 16, and 64 as a sweep's chunk). ``--per-effect`` adds each effect alone (friction,
 actuator, delay, sensor), so that its own cost (on − off, µs per sample) can be read.
+``--plant`` times the plant side alone (no law, a constant held command; µs per sample and
+state, single and per trajectory-step of each batch size) per effect, with every joint sliding
+and with every joint stuck: the absolute cost of each effect, which the ratios above hide
+behind the law's own cost and the load.
 
 Off and the variants alternate in each repetition; the numbers are medians of CPU time per step
 (this process's CPU seconds, not wall time: robust to other load on a shared machine), set-up
@@ -112,6 +116,91 @@ def measure(robot: str, controller: str, duration: float, reps: int, batches: li
     return out
 
 
+def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
+    """µs of CPU per sample and state of the plant side alone (no law: a constant held command,
+    the sensor and delay where a run with them does them), per case, the cases alternated in each
+    repetition; ``*_min`` the smallest of the repetitions. Two regimes: every joint sliding (the
+    command pushes 5 N·m past gravity) and every joint stuck (the command is gravity at q0)."""
+    import pinocchio as pin
+
+    from rptc_pin._integrate import PinocchioPlant, integrate  # noqa: F401  (the plant seam)
+    from rptc_pin.disturbances import NoDisturbance
+    from rptc_pin.log import batch_buffer
+    from rptc_pin.plant_effects import PlantEffects
+    from rptc_pin.robot import load_robot
+    from rptc_pin.sensors import Sensor
+
+    robot = load_robot(robot_name)
+    model, n = robot.model, robot.n
+    scale = 87.0 if robot_name == "panda" else 100.0
+    q0 = pin.neutral(model) + 0.3
+    g = pin.computeGeneralizedGravity(model, model.createData(), q0)  # (n,) [N·m]
+    fric = {"viscous": np.full(n, PLANT["viscous"] * scale), "coulomb": np.full(n, PLANT["coulomb"] * scale)}
+    act = {"actuator_lag": PLANT["actuator_lag"], "torque_rate_limit": PLANT["torque_rate_limit"]}
+    sensor = Sensor(encoder_counts=SENSOR["encoder_counts"], position_noise=SENSOR["position_noise"],
+                    velocity="filter", filter_hz=SENSOR["velocity"]["filter"])
+    d = PLANT["delay_samples"]
+    # case → (effects, sensor, delay, push [N·m])
+    cases = {
+        "off": (None, None, 0, 5.0),
+        "all, sliding": (PlantEffects(**fric, **act), sensor, d, 5.0),
+        "all, stuck": (PlantEffects(**fric, **act), sensor, d, 0.0),
+        "friction, sliding": (PlantEffects(**fric), None, 0, 5.0),
+        "friction, stuck": (PlantEffects(**fric), None, 0, 0.0),
+        "actuator": (PlantEffects(**act), None, 0, 5.0),
+        "sensor+delay, in the effects run": (PlantEffects(**act), sensor, d, 5.0),
+        "sensor alone (loop)": (None, sensor, 0, 5.0),
+        "delay alone (loop)": (None, None, d, 5.0),
+    }
+
+    def start(effects, sens, delay, push):
+        T = steps + 1
+        X, UU = batch_buffer(B, T, 2 * n), batch_buffer(B, T, 3 * n)
+        rows = np.arange(B, dtype=np.int64)
+        run = PinocchioPlant(model, effects).start(
+            np.tile(q0, (B, 1)), np.zeros((B, n)), dt=1e-3, substeps=1, steps=steps, disturbance=NoDisturbance(),
+            effort_limit=np.full(n, 1e4), X=X, UU=UU, rows=rows, state_limit=1e6, num_threads=1)
+        bound = None if sens is None else sens.bind(run.q, run.v, rows, dt=1e-3, T=T, seeds=list(range(B)))
+        measure, loop_d = run.take_io(bound, delay)
+        U = np.tile(g + push, (B, 1))
+        if not loop_d:
+            return run.stepper(B, U), measure
+        from rptc_pin._integrate import _delay
+        from rptc_pin._jit import entry_point
+
+        R, L = np.zeros((loop_d + 2, B, n)), batch_buffer(B, T, n)  # the loop's delay line (integrate)
+        shift = entry_point(_delay, 0, 0, U, rows, R, L)
+
+        def io(k, m):
+            if measure is not None:
+                measure(k, m)
+            shift(k, m, U, rows, R, L)
+
+        return run.stepper(B, R[0]), io
+
+    def cpu(case) -> float:
+        advance, io = start(*case)
+        t0 = time.process_time()
+        if io is None:
+            for k in range(steps):
+                advance(k)
+        else:
+            for k in range(steps):
+                io(k, B)
+                advance(k)
+        return 1e6 * (time.process_time() - t0) / (steps * B)
+
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for rep in range(reps + 1):  # the first repetition compiles/loads the kernels
+        for k, case in cases.items():
+            x = cpu(case)
+            if rep:
+                times[k].append(x)
+    off, off_min = statistics.median(times["off"]), min(times["off"])
+    return {k: {"us": statistics.median(v), "us_min": min(v), "cost_us": statistics.median(v) - off,
+                "cost_min_us": min(v) - off_min} for k, v in times.items()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -121,7 +210,22 @@ def main() -> int:
     ap.add_argument("--robots", nargs="+", default=["paper_2dof", "panda"])
     ap.add_argument("--laws", nargs="+", default=["rptc_acc", "pd_gravity"])
     ap.add_argument("--per-effect", action="store_true", help="also each effect alone")
+    ap.add_argument("--plant", action="store_true",
+                    help="the plant side alone (no law), per effect and regime, single and --batch sizes")
     args = ap.parse_args()
+    if args.plant:
+        res = {"load_average_start": os.getloadavg(), "plant": {}}
+        for robot in args.robots:
+            for B in [1, *args.batch]:
+                r = res["plant"][f"{robot}/B={B}"] = plant_costs(robot, B, args.reps)
+                for k, v in r.items():
+                    print(f"{robot:11s} B={B:<3d} {k:34s} {v['us']:6.2f} µs  {v['cost_us']:+5.2f}"
+                          f"  (min {v['us_min']:6.2f}, {v['cost_min_us']:+5.2f})", file=sys.stderr)
+        res["load_average_end"] = os.getloadavg()
+        print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(res, indent=2))
+        return 0
     variants = list(VARIANTS) if args.per_effect else ["on"]
     res = {"load_average_start": os.getloadavg(), "cases": {}}
     for robot in args.robots:

@@ -24,9 +24,12 @@ stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding for
 Why this model: it holds a joint at rest exactly while the needed torque is inside the friction
 band (a regularised tanh model creeps under any constant load) and it needs one
 ``computeMinverse`` of the true plant per RK4 step only while some joint is at rest, nothing
-while all joints slide (for one state, ``computeMinverse(model, data)`` on the data of the
-stage-0 ABA just run at the same q: it reuses that pass's articulated inertias, the same M⁻¹
-to the bit as ``computeMinverse(model, data, q)``, checked by ``tests/test_effects.py``).
+while all joints slide. That M⁻¹ is ``computeMinverse(model, data)`` on the data of a stage-0
+ABA just run at the same q: it reuses that pass's articulated inertias, the same M⁻¹ to the bit
+as ``computeMinverse(model, data, q)`` (``tests/test_effects.py``). One state has that data
+anyway; a batch gets it by running stage 0 row by row when most rows have a stuck candidate
+(each row's ABA alone gives the bits of the batched one), and else runs the batched ABA and
+``computeMinverse(model, data, q)`` for the few rows that need it.
 Its errors (``docs/robustness.md``): the sign-change stop lands at the step's end, not at the
 exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
 the holding torque is frozen at the step's start (the free joints see an O(h) error of the
@@ -37,6 +40,14 @@ first-order lag T_a and the rate limit R, ȧ = clip((c − a)/T_a, −R, R), sol
 sample (a ramp at rate R while |c − a| > R·T_a, then the exponential). T_a = 0 and R = ∞ give
 a = c. The actuator starts at rest on the first command (a(0) = c_0: the loop was running before
 t = 0), so that an effect-free and an effect-on run start alike.
+
+**Sensor and delay in the run's kernels** (:meth:`~rptc_pin._integrate.PlantRun.take_io`): an
+effects run takes the loop's measurement and delay line, so that a sample costs as many
+compiled calls as an effect-free one (each call costs about as much as its work here). The
+measurement of sample k + 1 rides on the final kernel of sample k, which writes that state
+(``sensors.measure_row``, the loop's own row kernel: the same numbers); the delay reads the
+law's torque of sample k − d back from the run's log ``u_law`` in the hold kernel; the friction
+start of a sample's first RK4 step rides on the hold too. The loop then only steps the law.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Sensors: what the controller measures of the true state (the loop side, between plant and law).
+"""Sensors: what the controller measures of the true state (between plant and law).
 
 At every sample t_k, for each joint i (true state q_i, q̇_i of the plant):
 
@@ -13,6 +13,11 @@ At every sample t_k, for each joint i (true state q_i, q̇_i of the plant):
 Controllers receive only (q_m, v̂); metrics use the true state; the log keeps both (extras
 ``q_meas``, ``v_meas``). The noise of run b is ``numpy.random.default_rng(seed_b)``'s standard
 normals, (T, n) in sample order, so a run gives the same measurements alone and in a batch.
+
+Who measures: the loop, before each law step (:attr:`BoundSensor.measure`), or a plant run that
+takes the measurement into its own last kernel of each sample
+(:meth:`~rptc_pin._integrate.PlantRun.take_io`; the effects run of
+:mod:`rptc_pin.plant_effects`), with the same row kernel :func:`measure_row`: the same numbers.
 """
 
 from __future__ import annotations
@@ -91,6 +96,9 @@ class Sensor:
             rows: (B,) the log rows of the running rows (compacted by the loop).
             dt: sampling period [s]; T: samples per run.
             seeds: B noise seeds, one per log row.
+
+        Returns:
+            the :class:`BoundSensor` (its views, ``measure`` and logs).
         """
         B, n = q.shape
         if len(seeds) != B:
