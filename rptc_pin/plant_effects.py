@@ -161,7 +161,7 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
             return _stepper(self, m, command)
 
         def hold(self, k: int, m: int, command: np.ndarray) -> int:
-            return self.fx[0](k, m, command, self.lim, self.UU, self.rows, self.WP, self.Dz, self.E, -1.0, True)
+            return self.fx[0](k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
 
         def compact(self, keep: np.ndarray) -> None:
             super().compact(keep)
@@ -173,7 +173,8 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
 
 # rows of an effects run's per-state array W (B, _TAU + 2·substeps + 1, 3n), besides the RK4
 # stages 0 … 3: the friction torque of the current RK4 step (Coulomb or holding) [N·m], the stuck
-# flags, the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m], the held (clipped)
+# flags (and in column n the row's flag, in column n + 1 its log row, the loop's ``rows[b]``, moved
+# with the row), the torque of the current stage [N·m], b [N·m·s/rad], F_c [N·m], the held (clipped)
 # command of the sample [N·m], the actuator's output at the sample start [N·m] (first n columns;
 # rows of running states, moved with them when the run compacts), then from _TAU on the applied
 # (+ external) torque at each stage time of the sample [N·m]. One array, so that every compiled
@@ -182,7 +183,8 @@ _FR, _SG, _TS, _VISC, _FC, _UA, _ACT, _TAU = 4, 5, 6, 7, 8, 9, 10, 11
 # W's last block P = W[B]: column 0 the actuator parameters T_a [s], R [N·m/s], then the stage
 # time offsets within a sample [s]; column 2 beside them the lag's decay over each offset;
 # column 1 the sample's count of non-finite commands (the hold counts them, the sample's first
-# final kernel returns it) and the delay d [samples] (when the run took it)
+# final kernel returns it) and the delay d [samples] (when the run took it); its last row the
+# effort limits [N·m] (inf: none, the same numbers as no saturation)
 _BAD, _DELAY = 0, 1
 
 
@@ -198,6 +200,8 @@ def _setup(run, effects: PlantEffects) -> None:
     W = WP[:B]
     W[:, :4] = run.WB
     W[:, _VISC, :n], W[:, _FC, :n] = visc, fc
+    W[:, _SG, n + 1] = run.rows  # the log rows (0 … B−1 at the start)
+    WP[B, -1, :n] = run.lim if run.lim.shape[0] else np.inf
     run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
     run.minv_data = model.createData()
@@ -220,13 +224,13 @@ def _logs(run, blocks: int) -> None:
     sensor, W = run.sensor, run.WB
     S, L = (np.zeros((1, 5, n)), E) if sensor is None else (sensor.S, sensor.L)
     run.fx = (
-        entry_point(_hold_begin, 0, 0, run.applied, run.lim, run.UU, run.rows, run.WP, run.Dz, E, 1.0, False),
+        entry_point(_hold_begin, 0, 0, run.applied, run.UU, run.WP, run.Dz, E, 1.0, False),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
         entry_point(_stick_stage, np.zeros((n, n)), run.A1, W, 0.5, 0),
         entry_point(_stick_row, 0, run.no_minv, run.minv_data.ddq, run.A1, W),
-        entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, run.rows, 0, 1.0, E, 0, S, L, 0),
+        entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, 0, 1.0, E, 0, S, L, 0),
     )
     run.SL = S, L
 
@@ -251,7 +255,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     n, h, W, WP = run.n, run.h, run.WB, run.WP
     half_h, sixth_h = 0.5 * h, h / 6.0
     hold_begin, begin, stage, stick, stick_stage, stick_row, final = run.fx
-    X, UU, lim, rows, limit, Dz, E = run.X, run.UU, run.lim, run.rows, run.limit, run.Dz, run.E
+    X, UU, limit, Dz, E = run.X, run.UU, run.limit, run.Dz, run.E
     S, L = run.SL
     measured = run.sensor is not None
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
@@ -299,7 +303,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
 
         def advance_one(k: int) -> int:
-            if hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False):
+            if hold_begin(k, m, command, UU, WP, Dz, E, eps, False):
                 aba(p1, p2, q0, v0, ts, out)
                 stick_stage(minverse(model, p2), A, W, half_h, tb)
             else:
@@ -310,7 +314,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             aba(p1, p2, q2, v2, ts, out)
             stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            return final(WP, A, sixth_h, X, rows, k + 1, limit, E, k, S, L, k + km)
+            return final(WP, A, sixth_h, X, k + 1, limit, E, k, S, L, k + km)
 
         return advance_one
 
@@ -318,7 +322,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         bad = 0
         for ta, tb, tc, s in plan:  # the sample's RK4 steps with friction (module docstring)
             # the first step's friction start rides on the hold (and the actuator), later ones on their own
-            c = hold_begin(k, m, command, lim, UU, rows, WP, Dz, E, eps, False) if s == 0 else begin(m, W, eps, ta)
+            c = hold_begin(k, m, command, UU, WP, Dz, E, eps, False) if s == 0 else begin(m, W, eps, ta)
             if c:
                 stuck(c, tb)
             else:
@@ -329,7 +333,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             aba(p1, p2, q2, v2, ts, out)
             stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            bad += final(WP, A, sixth_h, X, rows, k + 1, limit, E, k if s == 0 else -1, S, L,
+            bad += final(WP, A, sixth_h, X, k + 1, limit, E, k if s == 0 else -1, S, L,
                          k + 1 if measured and s == last else -1)
         return bad
 
@@ -374,21 +378,21 @@ def _decays(P) -> None:
 
 
 @njit(cache=True)
-def _hold_begin(k, m, U, lim, UU, rows, W, D, E, eps, last) -> int:
+def _hold_begin(k, m, U, UU, W, D, E, eps, last) -> int:
     """The zero-order hold of sample k for the m running rows, then the actuator and the
     friction start of the sample's first RK4 step (``last``: the hold alone, nothing integrated).
+    Row b's log row is r = W[b, _SG, n + 1]; P is W's last block (see _setup).
 
     Delay (d = P[_DELAY, 1] > 0, taken from the loop): the law's torque U[b] is logged in
-    E[rows[b], k, 2n:] (``u_law``) and the command held is the one logged at k − d (at 0 before
-    that), or U[b] itself when that is not finite (the run then stops at k). Hold
-    (``_integrate._hold1``): check, clip, log into UU[rows[b], k], held torque W[b, _UA]; the
-    count of non-finite commands goes to P[_BAD, 1] (returned by the sample's final kernel).
-    Actuator: the applied torque (+ the external torque D, if any) at the stage times P[2:, 0]
-    into W[b, _TAU + j], its state W[b, _ACT] moved to the sample's end, its value at t_k logged
-    in E[rows[b], k, :n] (``tau_applied``); at k = 0 it starts on the held command. Then
-    :func:`_fric_begin` with the stage-0 torque W[b, _TAU]. P: W's last block (see _setup).
-    Returns how many rows have a stuck candidate (with ``last``: how many commands are not
-    finite)."""
+    E[r, k, 2n:] (``u_law``) and the command held is the one logged at k − d (at 0 before that),
+    or U[b] itself when that is not finite (the run then stops at k). Hold
+    (``_integrate._hold1``): check, clip at the effort limits P[−1], log into UU[r, k], held
+    torque W[b, _UA]; the count of non-finite commands goes to P[_BAD, 1] (returned by the
+    sample's final kernel). Actuator: the applied torque (+ the external torque D, if any) at the
+    stage times P[2:, 0] into W[b, _TAU + j], its state W[b, _ACT] moved to the sample's end, its
+    value at t_k logged in E[r, k, :n] (``tau_applied``); at k = 0 it starts on the held command.
+    Then :func:`_fric_begin` with the stage-0 torque W[b, _TAU]. Returns how many rows have a
+    stuck candidate (with ``last``: how many commands are not finite)."""
     n = U.shape[1]
     P = W[W.shape[0] - 1]
     lag, rate = P[0, 0], P[1, 0]
@@ -398,10 +402,11 @@ def _hold_begin(k, m, U, lim, UU, rows, W, D, E, eps, last) -> int:
     has_d = D.shape[0] > 0
     i0 = (J - 1) * k  # the first stage-time row of sample k in D
     kd = max(k - d, 0)
+    lim = P[P.shape[0] - 1, :n]
     bad = 0
     for b in range(m):
-        r = rows[b]
         Wb = W[b]
+        r = int(Wb[_SG, n + 1])
         if d > 0:
             u, ul = U[b], E[r, k]
             finite = True
@@ -559,11 +564,12 @@ def _stick_stage(Minv, A, W, c, jt) -> None:
 
 
 @njit(cache=True)
-def _final_fric(WB, A, sixth_h, X, rows, k, limit, E, klog, S, L, kmeas) -> int:
+def _final_fric(WB, A, sixth_h, X, k, limit, E, klog, S, L, kmeas) -> int:
     """The last RK4 stage (as ``_integrate._final``) with the friction events: stuck joints are
     put back to (q at the step's start, 0), a sliding joint whose velocity turned against its
     direction of motion (−sign of its friction) stops at 0. With klog ≥ 0 the friction torque at
-    the step's start (friction − b ⊙ q̇) goes into E[rows[b], klog, n:2n] (``tau_friction``);
+    the step's start (friction − b ⊙ q̇) goes into E[r, klog, n:2n] (``tau_friction``; r the log row,
+    W[b, _SG, n + 1]);
     with kmeas ≥ 0 the new state is measured as sample kmeas (``sensors.measure_row`` into the
     bound sensor's S, L). Returns how many rows are beyond ``limit`` or NaN, plus the sample's
     count of non-finite commands (P[_BAD, 1] of WB's last block, reset)."""
@@ -572,7 +578,8 @@ def _final_fric(WB, A, sixth_h, X, rows, k, limit, E, klog, S, L, kmeas) -> int:
     beyond = int(P[_BAD, 1])
     P[_BAD, 1] = 0.0
     for b in range(A.shape[0]):
-        W, a, r = WB[b], A[b], rows[b]
+        W, a = WB[b], A[b]
+        r = int(W[_SG, n + 1])
         x_log = X[r, k]
         FR, SG = W[_FR], W[_SG]
         out = False
