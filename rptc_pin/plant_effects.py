@@ -161,7 +161,8 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
             return _stepper(self, m, command)
 
         def hold(self, k: int, m: int, command: np.ndarray) -> int:
-            return self.fx[0](k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
+            hold_begin = entry_point(_hold_begin, k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
+            return hold_begin(k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
 
         def compact(self, keep: np.ndarray) -> None:
             super().compact(keep)
@@ -213,18 +214,23 @@ def _setup(run, effects: PlantEffects) -> None:
 
 
 def _logs(run, blocks: int) -> None:
-    """The run's log E (B, T, blocks·n) [tau_applied | tau_friction | u_law], its extras and
-    the kernels' entry points for the arrays they are given."""
+    """The run's log E (B, T, blocks·n) [tau_applied | tau_friction | u_law] and its extras,
+    then the kernels (:func:`_kernels`)."""
     from .log import batch_buffer
 
     B, n = run.B, run.n
-    run.E = E = batch_buffer(B, run.X.shape[1], blocks * n)
+    run.E = batch_buffer(B, run.X.shape[1], blocks * n)
     names = ("tau_applied", "tau_friction", "u_law")[:blocks]
-    run.extras = {name: E[..., j * n : (j + 1) * n] for j, name in enumerate(names)}
-    sensor, W = run.sensor, run.WB
+    run.extras = {name: run.E[..., j * n : (j + 1) * n] for j, name in enumerate(names)}
+    _kernels(run)
+
+
+def _kernels(run) -> None:
+    """The kernels' entry points, compiled for exactly the arrays the run passes them (the
+    sensor's, once taken; the hold's for the command array, in :func:`_stepper`)."""
+    n, E, sensor, W = run.n, run.E, run.sensor, run.WB
     S, L = (np.zeros((1, 5, n)), E) if sensor is None else (sensor.S, sensor.L)
     run.fx = (
-        entry_point(_hold_begin, 0, 0, run.applied, run.UU, run.WP, run.Dz, E, 1.0, False),
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
         entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
@@ -242,7 +248,10 @@ def _take_io(run, sensor, d: int):
     k − d back from its own log ``u_law`` in the hold kernel (no ring: the log is one)."""
     run.sensor = sensor
     run.WP[run.B, _DELAY, 1] = d
-    _logs(run, 3 if d else 2)
+    if d:
+        _logs(run, 3)  # with u_law
+    elif sensor is not None:
+        _kernels(run)
     if sensor is not None:
         sensor.measure(0, run.B)
     return None, 0
@@ -254,9 +263,10 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     friction; the measurement of the new state."""
     n, h, W, WP = run.n, run.h, run.WB, run.WP
     half_h, sixth_h = 0.5 * h, h / 6.0
-    hold_begin, begin, stage, stick, stick_stage, stick_row, final = run.fx
+    begin, stage, stick, stick_stage, stick_row, final = run.fx
     X, UU, limit, Dz, E = run.X, run.UU, run.limit, run.Dz, run.E
     S, L = run.SL
+    hold_begin = entry_point(_hold_begin, 0, m, command, UU, WP, Dz, E, 1.0, False)
     measured = run.sensor is not None
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
     model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
@@ -274,9 +284,9 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     # a batch's stage 0 row by row (stuck()): (n,) views of each running row's state and stage torque
     q_rows, v_rows, ts_rows = ([W[i, j, c : c + n] for i in range(m)] for j, c in ((0, 0), (0, n), (_TS, 0)))
     aba1, world, ddq, no_minv = pin.aba, pin.Convention.WORLD, mdata.ddq, run.no_minv
-    # from how many rows with a candidate the row-by-row stage 0 is cheaper: it saves ≈ 0.5 µs per
-    # such row (M⁻¹ from the row's ABA data instead of a pass at q), costs ≈ 0.9 µs per other row
-    # (a single ABA instead of its share of the batched one), measured on Panda
+    # from how many rows with a candidate the row-by-row stage 0 is cheaper: it saves a pass at q
+    # per such row (M⁻¹ from the row's ABA data), costs a single ABA's call instead of a share of
+    # the batched one per row (docs/robustness.md, "Speed")
     row_wise = max(1, (2 * m + 2) // 3)
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
