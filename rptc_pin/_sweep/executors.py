@@ -32,14 +32,15 @@ def _pool_context():
 
 
 def start_pool(processes: int, controller: str, heap_bytes: int = 0) -> tuple[cf.ProcessPoolExecutor, list[cf.Future]]:
-    """Start a pool of ``processes`` workers; returns it and one future per worker that
-    completes once that worker has started (its kernels loaded, ``heap_bytes`` of memory for
-    its chunks faulted in: see ``init_pool_worker``)."""
+    """Start a pool of ``processes`` workers; returns it and one future per worker, which all
+    complete once every worker has started (its kernels loaded, ``heap_bytes`` of memory for its
+    chunks faulted in: see ``init_pool_worker`` and ``worker_ready``)."""
+    ctx = _pool_context()
     pool = cf.ProcessPoolExecutor(
         max_workers=processes,
-        mp_context=_pool_context(),
+        mp_context=ctx,
         initializer=init_pool_worker,
-        initargs=(controller, os.getpid(), int(heap_bytes)),
+        initargs=(controller, os.getpid(), int(heap_bytes), ctx.Barrier(processes)),
     )
     return pool, [pool.submit(worker_ready) for _ in range(processes)]
 

@@ -263,7 +263,10 @@ def _keep_heap(nbytes: int) -> None:
         np.ones(nbytes // 8)  # allocated, touched, freed: kept in the heap
 
 
-def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0) -> None:
+_READY: Any = None  # the pool's start-up barrier (init_pool_worker), awaited by worker_ready
+
+
+def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0, ready: Any = None) -> None:
     """Start-up of a process of the default pool.
 
     * It cannot outlive the sweep: the kernel kills it when its parent (the forkserver) dies,
@@ -276,6 +279,8 @@ def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0) -> No
       ``heap_bytes`` of memory faulted in for its chunks' buffers (:func:`_keep_heap`). The pool
       is started before the parent builds the scenario, so this overlaps that build.
     """
+    global _READY
+    _READY = ready
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
     parent = os.getppid()
@@ -298,5 +303,15 @@ def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0) -> No
 
 
 def worker_ready() -> int:
-    """A no-op task: the pool has started once every process has answered it."""
+    """The start-up task, one per process: it waits at the pool's barrier (``ready`` of
+    :func:`init_pool_worker`, one party per process) until as many of these tasks run at once
+    as there are processes, which only happens once every process has started (a process runs
+    one task at a time; without the barrier, a process that started first could answer them
+    all while another one still loads its kernels, and the sweep's clock would start before it).
+    Returns this process's id."""
+    if _READY is not None:
+        try:
+            _READY.wait(timeout=600.0)
+        except threading.BrokenBarrierError:  # a process did not start: the pool reports it
+            pass
     return os.getpid()
