@@ -12,6 +12,7 @@ import dataclasses
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -292,10 +293,12 @@ def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0, ready
         from .._simulate import load_kernels
 
         load_kernels()
-        if controller == "rptc":
-            from ..controllers.rptc import load_batch_kernel
+        from ..controllers import CONTROLLERS
 
-            load_batch_kernel()
+        if controller in CONTROLLERS:  # a built-in law whose module loads its batched kernel up front
+            load_batch_kernel = getattr(sys.modules[CONTROLLERS[controller].__module__], "load_batch_kernel", None)
+            if load_batch_kernel is not None:
+                load_batch_kernel()
         _keep_heap(heap_bytes)
     except Exception:  # noqa: BLE001 - only a warm-up: a real fault fails the first chunk, with its message
         # (raising here would break the pool and print the initializer's traceback instead)
