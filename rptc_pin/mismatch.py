@@ -61,6 +61,8 @@ from .model_pair import scale_model
 __all__ = [
     "MismatchBounds",
     "cached_mismatch_bounds",
+    "export_cache",
+    "import_cache",
     "corner_matrix",
     "generalized_eig_range",
     "joint_box",
@@ -591,3 +593,17 @@ def cached_mismatch_bounds(
             _CACHE.clear()
         _CACHE[key] = hit
     return hit
+
+
+def export_cache() -> tuple[tuple[tuple, MismatchBounds], ...]:
+    """The memo of :func:`cached_mismatch_bounds` as picklable (key, bounds) pairs: what a sweep
+    sends its workers with their chunks, so that the estimate the parent made when it built the
+    controller is not made again in every worker."""
+    return tuple(_CACHE.items())
+
+
+def import_cache(entries: tuple[tuple[tuple, MismatchBounds], ...]) -> None:
+    """Add :func:`export_cache`'s pairs to this process's memo (the results are immutable, the
+    keys name the model's content and every parameter of the estimate)."""
+    for key, value in entries:
+        _CACHE.setdefault(key, value)

@@ -105,6 +105,7 @@ class SweepTask(NamedTuple):
     key: str  # digest of what the scenario depends on: the worker's cache key
     scenario: Scenario | None = None
     plant_seed: int | None = None  # --random-plants: the sample's plant is draw_plant(…, (plant_seed, index))
+    memo: tuple = ()  # the parent's automatic controller estimates (mismatch.export_cache), one per chunk
 
 
 def _digest(data: Any) -> str:
@@ -163,17 +164,19 @@ def make_tasks(
     velocity_box: float | Sequence[float],
     scenario: Scenario | None = None,
     random_plants: bool = False,
+    memo: tuple = (),
 ) -> list[SweepTask]:
     """The tasks of the given sample indices (initial states from :func:`sample_state`), each
     carrying ``scenario`` when given (``build_scenario(cfg, spec)``, see :class:`SweepTask`) and,
-    with ``random_plants``, the seed its own true plant is drawn from."""
+    with ``random_plants``, the seed its own true plant is drawn from, and ``memo``, the automatic
+    controller estimates the parent already made (:func:`rptc_pin.mismatch.export_cache`)."""
     key = scenario_key(cfg, spec)
     tasks = []
     for i in indices:
         q0, v0 = sample_state(seed, i, lower, upper, velocity_box)
         tasks.append(
             SweepTask(cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario,
-                      seed if random_plants else None)
+                      seed if random_plants else None, memo)
         )
     return tasks
 

@@ -143,12 +143,12 @@ def sweep(
         done = _resume(out_dir, header, limits, samples, echo)
         todo = [i for i in range(samples) if i not in done]
         t_start = time.perf_counter()
-        pool, nproc, size, setup_s, scenario = _start(cfg, spec, run.controller, todo, executor, workers, batch,
-                                                      n=len(limits[0]))  # fmt: skip
+        pool, nproc, size, setup_s, scenario, memo = _start(cfg, spec, run, todo, executor, workers, batch,
+                                                            n=len(limits[0]))  # fmt: skip
         timing = {"setup_s": setup_s, "pool_start_s": time.perf_counter() - t_start if pool is not None else None}
         tasks = make_tasks(cfg, run, spec, todo, seed=seed, lower=limits[0], upper=limits[1],
                            velocity_box=header["velocity_box"], scenario=scenario,
-                           random_plants=random_plants)  # fmt: skip
+                           random_plants=random_plants, memo=memo)  # fmt: skip
         parts = chunks(tasks, size)
         ex = executor if executor is not None else pool
         t0 = time.perf_counter()
@@ -282,12 +282,16 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
 _MAX_HEAP_WARMUP = 1 << 30
 
 
-def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch, *, n: int):
+def _start(cfg, spec, run, todo: list[int], executor, workers, batch, *, n: int):
     """Start the default process pool (unless an executor is given or one process does), then
-    build the scenario here while the workers start. Returns (pool or None, its processes, chunk
-    size, setup_s, scenario or None). ``n``: the robot's DOF (the size of a chunk's log buffers,
+    build the scenario and the run's controller here while the workers start (the controller
+    once, for its automatic estimates, e.g. rptc_acc's mismatch bounds, which the workers then
+    get with their chunks instead of each making them again, and for a bad parameter to fail
+    here, before any chunk). Returns (pool or None, its processes, chunk size, setup_s, scenario
+    or None, the estimates' memo). ``n``: the robot's DOF (the size of a chunk's log buffers,
     [q | q̇], [u_cmd | u | clipped] and about n + 1 columns of the law's internals, which each
     worker faults in while it starts)."""
+    controller = run.controller
     pool = None
     ready: list[cf.Future] = []
     nproc = 1
@@ -303,6 +307,13 @@ def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch
 
         t_setup = time.perf_counter()
         scenario = build_scenario(cfg, spec) if todo else None  # once, here, for every worker
+        memo: tuple = ()
+        if scenario is not None:
+            from ..mismatch import export_cache
+            from ..runner import build_controller
+
+            build_controller(run, scenario)
+            memo = export_cache()
         setup_s = time.perf_counter() - t_setup
         for f in ready:
             f.result()  # a worker that cannot start fails here, before any chunk
@@ -312,7 +323,7 @@ def _start(cfg, spec, controller: str, todo: list[int], executor, workers, batch
         if isinstance(exc, cf.BrokenExecutor):
             raise SimulationError(f"a worker process of the sweep could not start: {exc}") from None
         raise
-    return pool, nproc, size, setup_s, scenario
+    return pool, nproc, size, setup_s, scenario, memo
 
 
 def _run_chunks(parts, ex, pool, window, resumed: int, samples_path: Path, fp: str, *, desc, total, progress, owned):

@@ -79,8 +79,13 @@ def _cached_scenario(task: SweepTask) -> Scenario:
 
 
 def _task_run(task: SweepTask) -> tuple[Config, Scenario, RunSpec]:
-    """The config, scenario and run that ``task`` is a sample of."""
+    """The config, scenario and run that ``task`` is a sample of (the parent's controller
+    estimates, if it sent any, taken into this process's memo first)."""
     cfg = task.cfg
+    if task.memo:
+        from ..mismatch import import_cache
+
+        import_cache(task.memo)
     return cfg, _cached_scenario(task), next(r for r in cfg.runs if r.label == task.run_label)
 
 
