@@ -154,13 +154,20 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
             super().__init__(model, *args)
             _setup(self, effects)
 
+        @property
+        def extras(self) -> dict[str, np.ndarray]:
+            _ensure_logs(self)
+            return self.log_extras
+
         def take_io(self, sensor, delay_samples: int):
             return _take_io(self, sensor, int(delay_samples))
 
         def stepper(self, m: int, command: np.ndarray) -> Callable[[int], int]:
+            _ensure_logs(self)
             return _stepper(self, m, command)
 
         def hold(self, k: int, m: int, command: np.ndarray) -> int:
+            _ensure_logs(self)
             hold_begin = entry_point(_hold_begin, k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
             return hold_begin(k, m, command, self.UU, self.WP, self.Dz, self.E, -1.0, True)
 
@@ -210,7 +217,16 @@ def _setup(run, effects: PlantEffects) -> None:
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.sensor = None
-    _logs(run, 2)
+    # the log E is allocated once its width is known (take_io: with u_law when it takes a delay):
+    # a (B, T, ·) NaN-filled log is written page by page, and a first one thrown away would cost
+    # as much again (the kernel's page faults: system time of the run)
+    run.E = None
+
+
+def _ensure_logs(run) -> None:
+    """The log without u_law (:func:`_logs`), for a run that was not given the loop's io."""
+    if run.E is None:
+        _logs(run, 2)
 
 
 def _logs(run, blocks: int) -> None:
@@ -221,7 +237,7 @@ def _logs(run, blocks: int) -> None:
     B, n = run.B, run.n
     run.E = batch_buffer(B, run.X.shape[1], blocks * n)
     names = ("tau_applied", "tau_friction", "u_law")[:blocks]
-    run.extras = {name: run.E[..., j * n : (j + 1) * n] for j, name in enumerate(names)}
+    run.log_extras = {name: run.E[..., j * n : (j + 1) * n] for j, name in enumerate(names)}
     _kernels(run)
 
 
@@ -248,10 +264,10 @@ def _take_io(run, sensor, d: int):
     k − d back from its own log ``u_law`` in the hold kernel (no ring: the log is one)."""
     run.sensor = sensor
     run.WP[run.B, _DELAY, 1] = d
-    if d:
-        _logs(run, 3)  # with u_law
-    elif sensor is not None:
-        _kernels(run)
+    if run.E is None or run.E.shape[2] != (3 if d else 2) * run.n:
+        _logs(run, 3 if d else 2)  # with u_law when it takes the delay
+    else:
+        _kernels(run)  # for the sensor's arrays
     if sensor is not None:
         sensor.measure(0, run.B)
     return None, 0
