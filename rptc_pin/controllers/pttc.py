@@ -58,7 +58,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import ConfigError
 from ..log import batch_buffer
 from ._friction import friction_estimate
@@ -298,18 +298,22 @@ class PTTC(Controller):
         if B == 1:
             q, v, L0 = Q[0], V[0], L[0]
             check_state_buffers("pttc", n, q, v)
-            # as few kernel arguments as possible: t as the last column of R, and one work vector
-            # [the run's state X | c·ν (n) | scratch (2n)]
+            # t as the last column of R, one work vector [the run's state X | c·ν (n) | scratch (2n)],
+            # and the kernel's buffers as one integer (BufferTable): M read where crba writes it,
+            # the data's own M (column-major: its transpose is the C-ordered buffer)
             Rt = np.ascontiguousarray(np.hstack([R, t[:, None]]))  # (T, 3n + 1)
             work = np.concatenate([X[0], np.zeros(3 * n)])
             a = work[X.shape[1] : X.shape[1] + n]  # c·ν, what rnea reads
             crba, rnea, data = pin.crba, pin.rnea, model.createData()
-            law = entry_point(_law_at, 0, q, v, crba(model, data, q), Rt, P, work, L0)
+            table = BufferTable([q, v, data.M.T, Rt, P, work, L0], (n, Rt.shape[0]), owner=data)
+            tab = table.address
+            law = entry_point(_law_row, 0, tab)
             if self.friction is None:  # the torque is rnea's own output buffer, data.tau
                 U = data.tau[np.newaxis, :]
 
-                def step(k: int, m: int) -> int:
-                    law(k, q, v, crba(model, data, q), Rt, P, work, L0)
+                def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                    crba(model, data, q)
+                    law(k, tab)
                     rnea(model, data, q, v, a)
                     return 0
 
@@ -317,8 +321,9 @@ class PTTC(Controller):
                 u = U[0]
                 finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
 
-                def step(k: int, m: int) -> int:
-                    law(k, q, v, crba(model, data, q), Rt, P, work, L0)
+                def step(k: int, m: int, _keep=table) -> int:
+                    crba(model, data, q)
+                    law(k, tab)
                     finish(v, rnea(model, data, q, v, a), P, u)
                     return 0
 
@@ -448,11 +453,16 @@ def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
 
 
 @njit(cache=True)
-def _law_at(k, q, v, M, R, P, work, L) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), with
-    work = [X | c·ν (n) | scratch (2n)]; logs into L[k]."""
-    n = q.shape[0]
+def _law_row(k, tab) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), on the
+    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L | n, T]
+    with work = [X | c·ν (n) | scratch (2n)] and Mᵀ the C-ordered transpose of CRBA(q)'s
+    column-major M; logs into L[k]."""
+    n, T = table_int(tab, 7), table_int(tab, 8)
     x = _XJ + 4 * n  # the length of X
+    q, v, M = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (n, n)).T
+    R, P = f64_view(tab, 3, (T, 3 * n + 1)), f64_view(tab, 4, _JOINT + 5 * n)
+    work, L = f64_view(tab, 5, x + 3 * n), f64_view(tab, 6, (T, 2 * n + 1))
     Wk = work[x + n :].reshape((2, n))
     _law(R[k, 3 * n], q, v, M, R[k, :n], R[k, n : 2 * n], R[k, 2 * n : 3 * n], P, work[:x], work[x : x + n], L[k], Wk)
 
