@@ -37,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..log import batch_buffer
 from .base import (
     CompiledLaw,
@@ -169,13 +169,18 @@ class PRSC(Controller):
             q, v, u, L0 = Q[0], V[0], U[0], L[0]
             check_state_buffers("prsc", n, q, v)
             qdd_m, zero = np.empty(n), self._zero
-            pre = entry_point(_reference_at, 0, q, v, R, P, qdd_m)
-            Y0, C = rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v)  # their types
-            law = entry_point(_law_at, 0, q, v, Y0, C, R, P, u, L0)
+            # the kernels' buffers as one integer (BufferTable): M̂ q̈_m + ĝ and Ĉ read where rnea
+            # and computeCoriolisMatrix write them, the data's own tau and C (column-major: its
+            # transpose is the C-ordered buffer; computeCoriolisMatrix leaves tau as rnea wrote it)
+            table = BufferTable([q, v, R, P, qdd_m, data.tau, data.C.T, u, L0], (n, R.shape[0]), owner=data)
+            tab = table.address
+            pre, law = entry_point(_reference_row, 0, tab), entry_point(_law_row1, 0, tab)
 
-            def step(k: int, m: int) -> int:
-                pre(k, q, v, R, P, qdd_m)
-                law(k, q, v, rnea(model, data, q, zero, qdd_m), coriolis(model, data, q, v), R, P, u, L0)
+            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                pre(k, tab)  # q̈_m, what rnea reads
+                rnea(model, data, q, zero, qdd_m)
+                coriolis(model, data, q, v)
+                law(k, tab)
                 return 0
 
         else:
@@ -252,18 +257,28 @@ def _law(q, v, Y0, C, qd, vd, P, u, S) -> None:
     _finish(q, v, u, qd, vd, P, u, S)
 
 
-@njit(cache=True)
-def _reference_at(k, q, v, R, P, qdd_m) -> None:
-    """_reference at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n)."""
-    n = q.shape[0]
-    _reference(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, qdd_m)
+# the single run's kernels take the buffers of a :class:`~rptc_pin._jit.BufferTable`
+# [q, v, R = [q_d | q̇_d | q̈_d] (T, 3n), P, q̈_m, Y0 = M̂ q̈_m + ĝ, Ĉᵀ (n, n), u, L | n, T]
+_TAB_N = 9  # the slot of n (T next)
 
 
 @njit(cache=True)
-def _law_at(k, q, v, Y0, C, R, P, u, L) -> None:
-    """_law at sample k; S into L[k]."""
-    n = q.shape[0]
-    _law(q, v, Y0, C, R[k, :n], R[k, n : 2 * n], P, u, L[k])
+def _reference_row(k, tab) -> None:
+    """_reference at sample k of the bound reference, q̈_m into its slot of the table."""
+    n, T = table_int(tab, _TAB_N), table_int(tab, _TAB_N + 1)
+    q, v, R = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (T, 3 * n))
+    _reference(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], f64_view(tab, 3, _ALPHA + n), f64_view(tab, 4, n))
+
+
+@njit(cache=True)
+def _law_row1(k, tab) -> None:
+    """_law at sample k of the bound reference from the table's Y0 and Ĉ (Ĉᵀ's transpose);
+    torque into u, S into L[k]."""
+    n, T = table_int(tab, _TAB_N), table_int(tab, _TAB_N + 1)
+    q, v, R = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (T, 3 * n))
+    Y0, C = f64_view(tab, 5, n), f64_view(tab, 6, (n, n)).T
+    L = f64_view(tab, 8, (T, n))
+    _law(q, v, Y0, C, R[k, :n], R[k, n : 2 * n], f64_view(tab, 3, _ALPHA + n), f64_view(tab, 7, n), L[k])
 
 
 @njit(cache=True)
