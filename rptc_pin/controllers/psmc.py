@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import DivergenceError
 from ..log import batch_buffer
 from ._kernels import power, sign
@@ -182,10 +182,13 @@ class PSMC(Controller):
         if B == 1:
             q, v, u, L0, st = Q[0], V[0], U[0], L[0], ST[0]
             check_state_buffers("psmc", n, q, v)
-            kernel = entry_point(_step, 0, q, v, R, P, u, L0, st)
+            # the kernel's buffers as one integer (BufferTable)
+            table = BufferTable([q, v, R, P, u, L0, st], (n, R.shape[0]))
+            tab = table.address
+            kernel = entry_point(_step_row, 0, tab)
 
-            def step(k: int, m: int) -> int:
-                return 0 if kernel(k, q, v, R, P, u, L0, st) == _OK else 1
+            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                return kernel(k, tab)
 
         else:
             strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
@@ -265,10 +268,15 @@ def _law(q, v, qd, vd, P, u, S, st) -> int:
 
 
 @njit(cache=True)
-def _step(k, q, v, R, P, u, L, st) -> int:
-    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n); S into L[k]."""
-    n = q.shape[0]
-    return _law(q, v, R[k, :n], R[k, n:], P, u, L[k], st)
+def _step_row(k, tab) -> int:
+    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n), S into L[k], on the
+    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, R, P, u, L, st | n, T]: 0, or 1
+    with the status in st."""
+    n, T = table_int(tab, 7), table_int(tab, 8)
+    q, v, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 4, n)
+    R, L = f64_view(tab, 2, (T, 2 * n)), f64_view(tab, 5, (T, n))
+    st = _law(q, v, R[k, :n], R[k, n:], f64_view(tab, 3, _B2 + 1), u, L[k], f64_view(tab, 6, 2))
+    return 0 if st == _OK else 1
 
 
 @njit(cache=True)
