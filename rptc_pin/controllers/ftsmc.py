@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..log import batch_buffer
 from ._kernels import min_eigenvalue, power, sign
 from .base import (
@@ -176,10 +176,15 @@ class FTSMC(Controller):
             a = Wa[0]
             rnea, data = pin.rnea, model.createData()
             U = data.tau[np.newaxis, :]  # the torque is rnea's own output buffer
-            law = entry_point(_law_at, 0, q, v, crba(model, data, q), R, P, Wa, L0)
+            # the kernel's buffers as one integer (BufferTable): M0 read where crba writes it, the
+            # data's own M (column-major: its transpose is the C-ordered buffer)
+            table = BufferTable([q, v, data.M.T, R, P, Wa, L0], (n, R.shape[0]), owner=data)
+            tab = table.address
+            law = entry_point(_law_row1, 0, tab)
 
-            def step(k: int, m: int) -> int:
-                law(k, q, v, crba(model, data, q), R, P, Wa, L0)
+            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                crba(model, data, q)
+                law(k, tab)
                 rnea(model, data, q, v, a)
                 return 0
 
@@ -244,10 +249,15 @@ def _law(q, v, M0, qd, vd, ad, P, a, S, W) -> None:
 
 
 @njit(cache=True)
-def _law_at(k, q, v, M0, R, P, Wa, L) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), a into Wa[0]
-    (the rest of Wa, (n + 3, n), is scratch); S into L[k]."""
-    n = q.shape[0]
+def _law_row1(k, tab) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), on the buffers of
+    a :class:`~rptc_pin._jit.BufferTable` [q, v, M0ᵀ (n, n), R, P, Wa, L | n, T] (M0ᵀ: the
+    C-ordered transpose of CRBA(q)'s column-major M): a into Wa[0] (the rest of Wa, (n + 3, n),
+    is scratch); S into L[k]."""
+    n, T = table_int(tab, 7), table_int(tab, 8)
+    q, v, M0 = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (n, n)).T
+    R, P = f64_view(tab, 3, (T, 3 * n)), f64_view(tab, 4, _JOINT + 5 * n)
+    Wa, L = f64_view(tab, 5, (n + 3, n)), f64_view(tab, 6, (T, n))
     _law(q, v, M0, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, Wa[0], L[k], Wa[1:])
 
 
