@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -142,27 +142,30 @@ class ComputedTorque(Controller):
         if B == 1:
             q, v = Q[0], V[0]
             check_state_buffers("ctc", n, q, v)
-            # as few kernel arguments as possible: t as the last column of R, a_cmd after X
+            # t as the last column of R, a_cmd after X, and the kernels' buffers as one integer
+            # (BufferTable); τ read where rnea writes it, the data's own tau
             Rt = np.ascontiguousarray(np.hstack([R, t[:, None]]))  # (T, 3n + 1)
             xa = np.concatenate([X[0], np.zeros(n)])  # [∫e | e_last | t_last | a_cmd]
             a = xa[2 * n + 1 :]
             model, data, rnea = self.model, self.model.createData(), pin.rnea
-            command = entry_point(_command_at, 0, q, v, Rt, P, xa)
+            table = BufferTable([q, v, Rt, P, xa, data.tau, U[0]], (n, Rt.shape[0]), owner=data)
+            tab = table.address
+            command = entry_point(_command_row, 0, tab)
             if self.friction is None:  # the torque is rnea's own output buffer, data.tau
                 U = data.tau[np.newaxis, :]
 
-                def step(k: int, m: int) -> int:
-                    command(k, q, v, Rt, P, xa)
+                def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                    command(k, tab)
                     rnea(model, data, q, v, a)
                     return 0
 
             else:
-                u = U[0]
-                finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+                finish = entry_point(_finish_row, tab)
 
-                def step(k: int, m: int) -> int:
-                    command(k, q, v, Rt, P, xa)
-                    finish(v, rnea(model, data, q, v, a), P, u)
+                def step(k: int, m: int, _keep=table) -> int:
+                    command(k, tab)
+                    rnea(model, data, q, v, a)
+                    finish(tab)
                     return 0
 
         else:
@@ -222,13 +225,26 @@ def _command(t, q, v, qd, vd, ad, P, X, a) -> None:
     X[2 * n] = t
 
 
+# the single run's kernels take the buffers of a :class:`~rptc_pin._jit.BufferTable`
+# [q, v, R = [q_d | q̇_d | q̈_d | t] (T, 3n + 1), P, Xa = [X | a_cmd], τ, u | n, T]
+_TAB_N = 7  # the slot of n (T next)
+
+
 @njit(cache=True)
-def _command_at(k, q, v, R, P, Xa) -> None:
-    """_command at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1);
-    Xa = [X | a_cmd]."""
-    n = q.shape[0]
+def _command_row(k, tab) -> None:
+    """_command at sample k of the bound reference, a_cmd into the end of Xa."""
+    n, T = table_int(tab, _TAB_N), table_int(tab, _TAB_N + 1)
+    q, v, R = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (T, 3 * n + 1))
     x = 2 * n + 1
+    P, Xa = f64_view(tab, 3, 1 + 6 * n), f64_view(tab, 4, x + n)
     _command(R[k, 3 * n], q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n : 3 * n], P, Xa[:x], Xa[x:])
+
+
+@njit(cache=True)
+def _finish_row(tab) -> None:
+    """_finish of the table's τ (rnea's output) into its u."""
+    n = table_int(tab, _TAB_N)
+    _finish(f64_view(tab, 1, n), f64_view(tab, 5, n), f64_view(tab, 3, 1 + 6 * n), f64_view(tab, 6, n))
 
 
 @njit(cache=True)
