@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -153,11 +153,16 @@ class PDGravity(Controller):
         if B == 1:
             q, v, u = Q[0], V[0], U[0]
             check_state_buffers("pd_gravity", n, q, v)
-            model, data, grav = self.model, self.data, pin.computeGeneralizedGravity
-            kernel = entry_point(_step, 0, q, v, grav(model, data, q), R, P, u)
+            model, data, grav = self.model, self.model.createData(), pin.computeGeneralizedGravity
+            # the kernel's buffers as one integer (BufferTable); ĝ read where
+            # computeGeneralizedGravity writes it, the data's own g
+            table = BufferTable([q, v, data.g, R, P, u], (n, R.shape[0]), owner=data)
+            tab = table.address
+            kernel = entry_point(_step_row, 0, tab)
 
-            def step(k: int, m: int) -> int:
-                kernel(k, q, v, grav(model, data, q), R, P, u)
+            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                grav(model, data, q)
+                kernel(k, tab)
                 return 0
 
         else:
@@ -203,10 +208,13 @@ def _law(q, v, g, qd, vd, P, u) -> None:
 
 
 @njit(cache=True)
-def _step(k, q, v, g, R, P, u) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n)."""
-    n = q.shape[0]
-    _law(q, v, g, R[k, :n], R[k, n:], P, u)
+def _step_row(k, tab) -> None:
+    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n), on the buffers of a
+    :class:`~rptc_pin._jit.BufferTable` [q, v, ĝ, R, P, u | n, T]."""
+    n, T = table_int(tab, 6), table_int(tab, 7)
+    R = f64_view(tab, 3, (T, 2 * n))
+    P = f64_view(tab, 4, 1 + 5 * n)
+    _law(f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, n), R[k, :n], R[k, n:], P, f64_view(tab, 5, n))
 
 
 @njit(cache=True)
