@@ -305,7 +305,7 @@ class PTTC(Controller):
             work = np.concatenate([X[0], np.zeros(3 * n)])
             a = work[X.shape[1] : X.shape[1] + n]  # c·ν, what rnea reads
             crba, rnea, data = pin.crba, pin.rnea, model.createData()
-            table = BufferTable([q, v, data.M.T, Rt, P, work, L0], (n, Rt.shape[0]), owner=data)
+            table = BufferTable([q, v, data.M.T, Rt, P, work, L0, data.tau, U[0]], (n, Rt.shape[0]), owner=data)
             tab = table.address
             law = entry_point(_law_row, 0, tab)
             if self.friction is None:  # the torque is rnea's own output buffer, data.tau
@@ -317,14 +317,14 @@ class PTTC(Controller):
                     rnea(model, data, q, v, a)
                     return 0
 
-            else:
-                u = U[0]
-                finish = entry_point(_finish, v, rnea(model, data, q, v, a), P, u)
+            else:  # τ̂_f added to rnea's output buffer, into U
+                finish = entry_point(_finish_row, tab)
 
                 def step(k: int, m: int, _keep=table) -> int:
                     crba(model, data, q)
                     law(k, tab)
-                    finish(v, rnea(model, data, q, v, a), P, u)
+                    rnea(model, data, q, v, a)
+                    finish(tab)
                     return 0
 
         else:
@@ -455,10 +455,10 @@ def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
 @njit(cache=True)
 def _law_row(k, tab) -> None:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), on the
-    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L | n, T]
+    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
     with work = [X | c·ν (n) | scratch (2n)] and Mᵀ the C-ordered transpose of CRBA(q)'s
     column-major M; logs into L[k]."""
-    n, T = table_int(tab, 7), table_int(tab, 8)
+    n, T = table_int(tab, 9), table_int(tab, 10)
     x = _XJ + 4 * n  # the length of X
     q, v, M = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (n, n)).T
     R, P = f64_view(tab, 3, (T, 3 * n + 1)), f64_view(tab, 4, _JOINT + 5 * n)
@@ -504,6 +504,14 @@ def _finish(v, tau, P, u) -> None:
         if fr:
             x = x + friction_compensation(v[i], P[j + i], P[j + n + i], P[j + 2 * n + i])
         u[i] = x
+
+
+@njit(cache=True)
+def _finish_row(tab) -> None:
+    """_finish of the :class:`~rptc_pin._jit.BufferTable` of :func:`_law_row`: its τ (rnea's
+    output) into its u."""
+    n = table_int(tab, 9)
+    _finish(f64_view(tab, 1, n), f64_view(tab, 7, n), f64_view(tab, 4, _JOINT + 5 * n), f64_view(tab, 8, n))
 
 
 @njit(cache=True)
