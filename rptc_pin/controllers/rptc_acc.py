@@ -47,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import entry_point
+from .._jit import BufferTable, entry_point, f64_view, i64_view, table_int
 from ..errors import ConfigError, DivergenceError
 from ..log import batch_buffer
 from ..rbd import compile_model, mdot_chi, terms, unsupported_reason
@@ -333,15 +333,14 @@ class RPTCAcc(Controller):
             rb, W = self._rb, self._W
             ints, reals, grav = rb.ints, rb.reals, rb.gravity
             if B == 1:
-                # compiled or loaded now, for the types of the bound buffers
-                kernel = entry_point(_step_compiled, 0, q, v, R, P, u, L0, S, D, ints, reals, grav, W)
+                # the kernel's buffers as one integer (BufferTable); compiled or loaded now
+                buffers = [q, v, R, P, u, L0, S, D, ints, reals, grav, W, status]
+                table = BufferTable(buffers, (n, R.shape[0], P.shape[0], reals.shape[1], W.shape[1]))
+                tab = table.address
+                kernel = entry_point(_step_compiled_row, 0, tab)
 
-                def step(k: int, m: int) -> int:
-                    st = kernel(k, q, v, R, P, u, L0, S, D, ints, reals, grav, W)
-                    if st != _OK:
-                        status[0] = st
-                        return 1
-                    return 0
+                def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
+                    return kernel(k, tab)
 
             else:
                 kernel = load_batch_kernel()
@@ -611,11 +610,23 @@ def _row_pinocchio(q, v, Mu, C, g, qd, vd, ad, P, u, L, S, D) -> float:
 
 
 @njit(cache=True)
-def _step_compiled(k, q, v, R, P, u, L, S, D, ints, reals, grav, W) -> float:
-    """:func:`_row_compiled` at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n);
-    logs into L[k]."""
-    n = q.shape[0]
-    return _row_compiled(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S, D, ints, reals, grav, W)
+def _step_compiled_row(k, tab) -> int:
+    """:func:`_row_compiled` at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n),
+    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, R, P, u, L, S, D, ints,
+    reals, gravity, W, status | n, T, len(P), reals' and W's columns]; logs into L[k]: 0, or 1
+    with the exponent it stopped at in status[0]."""
+    n, T, nP = table_int(tab, 13), table_int(tab, 14), table_int(tab, 15)
+    nr, nw = table_int(tab, 16), table_int(tab, 17)  # columns of reals and W
+    q, v, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 4, n)
+    R, L = f64_view(tab, 2, (T, 3 * n)), f64_view(tab, 5, (T, n + 2))
+    S, D = f64_view(tab, 6, (n + 4, n)), f64_view(tab, 7, (n + 2, n))
+    ints, reals = i64_view(tab, 8, (n, 2)), f64_view(tab, 9, (n, nr))
+    grav, W, P = f64_view(tab, 10, 3), f64_view(tab, 11, (n, nw)), f64_view(tab, 3, nP)
+    st = _row_compiled(q, v, R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, u, L[k], S, D, ints, reals, grav, W)
+    if st != _OK:
+        f64_view(tab, 12, 1)[0] = st
+        return 1
+    return 0
 
 
 @njit(cache=True)
