@@ -53,6 +53,7 @@ start of a sample's first RK4 step rides on the hold too. The loop then only ste
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -148,9 +149,17 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
     the effect-free RK4 run it extends, whose buffers and compaction it keeps; ``args`` are
     its constructor's). It takes the loop's sensor and delay line into its own kernels
     (:meth:`~rptc_pin._integrate.PlantRun.take_io`)."""
+    return _effects_class(base_cls)(model, effects, *args)
+
+
+@functools.cache
+def _effects_class(base_cls):
+    """The effects run class on ``base_cls``, made once: a class is a reference cycle, and one
+    made per run kept that run's arguments (its log buffers X, UU, tens of MB for a batch) alive
+    until the garbage collector's next pass, so that the next run faulted in fresh memory."""
 
     class _EffectsRun(base_cls):
-        def __init__(self) -> None:
+        def __init__(self, model, effects: PlantEffects, *args) -> None:
             super().__init__(model, *args)
             _setup(self, effects)
 
@@ -176,7 +185,7 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
             if self.sensor is not None:
                 self.sensor.compact(keep)
 
-    return _EffectsRun()
+    return _EffectsRun
 
 
 # rows of an effects run's per-state array W (B, _TAU + 2·substeps + 1, 3n), besides the RK4
