@@ -265,6 +265,34 @@ class FailsAt(Controller):
         return np.full_like(u, np.nan) if self.k > self.k_fail else u
 
 
+def test_a_batch_with_every_effect_frees_its_log_buffers_without_the_garbage_collector(paper_robot):
+    """The logs' memory goes back when the last log goes, not at the collector's next pass (a
+    reference cycle holding a batch's buffers makes the next batch fault in fresh memory)."""
+    import gc
+    import weakref
+
+    def owner(x):
+        while x.base is not None:
+            x = x.base
+        return x
+
+    plant = PinocchioPlant(paper_robot.model, PlantEffects(**EVERYTHING))
+    ctrl = make_controller("pd_gravity", ControllerContext(nominal=paper_robot.model), {"kp": 80.0, "kd": 12.0})
+    sensor = Sensor(encoder_counts=2**14, velocity="filter", filter_hz=80.0)
+    Q0 = np.array([[0.2, -0.1], [-0.5, 0.4]])
+    gc.collect()
+    gc.disable()
+    try:
+        logs = simulate(plant, ctrl, _hold(Q0[0], 2), q0=Q0, duration=0.05, sensor=sensor, delay_samples=1)
+        refs = [weakref.ref(owner(logs[0].q)), weakref.ref(owner(logs[0].extras["tau_friction"])),
+                weakref.ref(owner(logs[0].extras["q_meas"]))]
+        del logs
+        alive = [r() is not None for r in refs]
+    finally:
+        gc.enable()
+    assert alive == [False, False, False]
+
+
 def test_a_batch_whose_middle_state_fails_keeps_the_others_equal_to_their_single_runs(paper_robot):
     """Every effect, sensor and delay on, state 1 of 3 returns NaN at sample 40: it stops there,
     the rows behind it move up (the plant's measured rows with them) and states 0 and 2 stay
