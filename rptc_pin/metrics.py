@@ -22,6 +22,7 @@ __all__ = [
     "LOST_TRACKING",
     "SETTLING_THRESHOLDS",
     "TARGET",
+    "batch_metrics",
     "by_joint",
     "CHATTER_CUTOFF_HZ",
     "chattering",
@@ -29,6 +30,7 @@ __all__ = [
     "control_energy",
     "error_integrals",
     "first_time_below",
+    "first_times_below",
     "limit_violations",
     "max_over_joints",
     "performance_metrics",
@@ -88,6 +90,25 @@ def first_time_below(t: np.ndarray, x: np.ndarray, threshold: float) -> float | 
         return round(float(t[0]), 9)
     k = int(above[-1]) + 1
     return round(float(t[k]), 9) if k < len(t) else None
+
+
+def first_times_below(t: np.ndarray, X: np.ndarray, threshold: float) -> list[float | None]:
+    """:func:`first_time_below` of each row of X (B, T) at once, the same rule and numbers.
+
+    Args:
+        t: (T,) increasing sample times [s].
+        X: (B, T) one signal per row.
+    """
+    if len(t) == 0:
+        return [None] * len(X)
+    above = ~(X < threshold)  # (B, T)
+    T = above.shape[1]
+    any_above = above.any(axis=1)
+    k = T - np.argmax(above[:, ::-1], axis=1)  # one past the last index at or above, where any
+    return [
+        (round(float(t[kb]), 9) if kb < T else None) if hit else round(float(t[0]), 9)
+        for kb, hit in zip(k.tolist(), any_above.tolist(), strict=True)
+    ]
 
 
 def settled_by(ts: float | None, tc: float | None) -> bool | None:
@@ -249,6 +270,116 @@ def performance_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
         out[f"hf_power_share{suffix}"] = ch["hf_power_share"]
     out["chatter_cutoff_hz"] = CHATTER_CUTOFF_HZ
     return out
+def batch_metrics(logs: list[SimLog], t_ss: float = 3.0) -> list[dict[str, Any]]:
+    """For each log, :func:`compute_metrics` ``(log, t_ss)`` plus the four performance numbers a
+    sweep's record keeps: ``iae`` (:func:`error_integrals` of the whole run), ``energy``
+    (:func:`control_energy` of the whole run), ``torque_tv_rate_ss`` and ``hf_power_share_ss``
+    (:func:`chattering` over [t_ss, T]).
+
+    The logs that did not diverge and share one time grid and one desired trajectory (a batch's
+    runs) are reduced together, on (B, n, T) arrays with the same reductions along the same rows
+    as those functions, so that the numbers are theirs (tests/test_metrics_batch.py); any other
+    log goes through the functions themselves. A batch's log arrays are rows of its time-major
+    buffers: reading each run once into one (B, n, T) array is much cheaper than the single-run
+    functions' copies and passes, per run.
+    """
+    logs = list(logs)
+    out: list[dict[str, Any] | None] = [None] * len(logs)
+    ref = next((lg for lg in logs if not lg.diverged and len(lg.t) >= 2), None)
+    group = [] if ref is None else [
+        b for b, lg in enumerate(logs)
+        if not lg.diverged and len(lg.t) == len(ref.t) and np.array_equal(lg.t, ref.t)
+        and np.array_equal(lg.q_d, ref.q_d) and np.array_equal(lg.v_d, ref.v_d)
+    ]  # fmt: skip
+    if group:
+        for b, rec in zip(group, _batch_metrics([logs[b] for b in group], t_ss), strict=True):
+            out[b] = rec
+    for b, lg in enumerate(logs):
+        if out[b] is None:
+            rec = compute_metrics(lg, t_ss)
+            chat = chattering(lg, t_ss)
+            rec["iae"], rec["energy"] = error_integrals(lg)["iae"], control_energy(lg)
+            rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = chat["torque_tv_rate"], chat["hf_power_share"]
+            out[b] = rec
+    return out  # type: ignore[return-value]
+
+
+def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
+    """batch_metrics of B ≥ 1 logs that did not diverge, with one time grid t (T ≥ 2) and one q_d, v_d."""
+    ref = logs[0]
+    t, T = ref.t, len(ref.t)
+    stack = lambda name: np.stack([getattr(lg, name).T for lg in logs])  # noqa: E731 - (B, n, T), C-ordered
+    E = stack("q") - by_joint(ref.q_d)  # (B, n, T) [rad], rows of by_joint(log.e)
+    U = stack("u")  # (B, n, T) [N·m]
+    absE = np.abs(E)
+    err = absE.max(axis=1)  # (B, T) max_i |e_i|
+    settle = {f"{th:g}": first_times_below(t, err, th) for th in SETTLING_THRESHOLDS}
+    k0 = _window_start(ref, t_ss)
+    if T - k0 >= 2:
+        # C-ordered windows, as by_joint's: a ufunc on a strided view may lay its result out
+        # otherwise (np.diff of U[:, :, k0:] does), and a reduction then adds in another order
+        own = np.ascontiguousarray
+        e, u = own(E[:, :, k0:]), own(U[:, :, k0:])
+        ed = own((stack("v") - by_joint(ref.v_d))[:, :, k0:])
+        tv = np.sum(np.abs(np.diff(u, axis=2)), axis=2)  # (B, n) [N·m]
+        P = np.abs(np.fft.rfft(u - u.mean(axis=2, keepdims=True), axis=2)) ** 2  # (B, n, F)
+        f = np.fft.rfftfreq(u.shape[2], d=float(t[k0 + 1] - t[k0]))
+        total = P[:, :, 1:].sum(axis=2)
+        high = P[:, :, f > CHATTER_CUTOFF_HZ].sum(axis=2)
+        ss = {
+            "rms_error_ss": np.sqrt(np.mean(e**2, axis=2)).tolist(),
+            "max_abs_error_ss": np.max(np.abs(e), axis=2).tolist(),
+            "rms_velocity_error_ss": np.sqrt(np.mean(ed**2, axis=2)).tolist(),
+            "torque_tv_ss": tv.tolist(),
+            "torque_tv_rate_ss": (tv / (t[-1] - t[k0])).tolist(),
+            "hf_power_share_ss": np.divide(high, total, out=np.zeros_like(total), where=total > 0).tolist(),
+        }
+    else:
+        ss = dict.fromkeys(
+            ("rms_error_ss", "max_abs_error_ss", "rms_velocity_error_ss", "torque_tv_ss", "torque_tv_rate_ss",
+             "hf_power_share_ss"), [None] * len(logs),
+        )  # fmt: skip
+    max_u = np.max(np.abs(U), axis=2).tolist()  # (B, n) [N·m]
+    sat = np.mean(np.stack([lg.saturated.T for lg in logs]).any(axis=1), axis=1).tolist()  # (B,)
+    final = absE[:, :, -1].max(axis=1).tolist()  # (B,) [rad]
+    iae = np.trapezoid(absE, t, axis=2).tolist()  # (B, n) [rad·s]
+    energy = (U[:, :, :-1] ** 2 * np.diff(t)).reshape(len(logs), -1).sum(axis=1).tolist()  # (B,)
+    recs = []
+    for b, lg in enumerate(logs):
+        meta = lg.meta
+        tc = meta.get("Tc")
+        rec: dict[str, Any] = {
+            "label": meta.get("label", ""),
+            "robot": meta.get("robot", ""),
+            "controller": meta.get("controller", ""),
+            "joint_names": meta.get("joint_names"),
+            "plant": meta.get("plant"),
+            "settling_time": {k: v[b] for k, v in settle.items()},
+            "Tc": None if tc is None else float(tc),
+        }
+        rec["settled_by_Tc"] = {k: settled_by(ts, rec["Tc"]) for k, ts in rec["settling_time"].items()}
+        rec.update({k: ss[k][b] for k in ("rms_error_ss", "max_abs_error_ss", "rms_velocity_error_ss", "torque_tv_ss")})
+        rec.update(
+            {
+                "max_abs_torque": max_u[b],
+                "saturation_fraction": float(sat[b]),
+                "diverged": bool(meta.get("diverged", False)),
+                "t_fail": meta.get("t_fail"),
+                "reason": meta.get("reason", ""),
+                "sim_wall_s": meta.get("sim_wall_s"),
+                "steps": meta.get("steps"),
+                "t_ss": t_ss,
+                "final_abs_error": float(final[b]),
+                "limits": limit_violations(lg),
+            }
+        )
+        rec["verdict"] = run_verdict(rec)
+        rec["iae"], rec["energy"] = iae[b], float(energy[b])
+        rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = ss["torque_tv_rate_ss"][b], ss["hf_power_share_ss"][b]
+        recs.append(rec)
+    return recs
+
+
 #: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.
 TARGET = {"rms_error_ss": 1e-3, "saturation_fraction": 0.05}
 

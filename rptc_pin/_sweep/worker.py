@@ -8,7 +8,6 @@ samples equal their single runs to the last bit. The process-pool start-up
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import signal
@@ -21,16 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, RunSpec
-from ..log import SimLog
-from ..metrics import (
-    SETTLING_THRESHOLDS,
-    by_joint,
-    chattering,
-    compute_metrics,
-    control_energy,
-    error_integrals,
-    first_time_below,
-)
+from ..metrics import SETTLING_THRESHOLDS, batch_metrics, by_joint, first_times_below
 from .plan import SweepTask
 
 if TYPE_CHECKING:
@@ -112,7 +102,7 @@ def run_sample(task: SweepTask, fingerprint: str | None = None) -> dict[str, Any
         cfg, run, sc, label=_label(run, task), q0=np.array(task.q0), v0=np.array(task.v0), duration=cfg.duration,
         draw=draw,
     )
-    rec = _record(task, sc, log, fingerprint)
+    rec = _records([task], sc, [log], fingerprint)[0]
     if draw is not None:
         rec["plant_draw"] = draw.describe()
     return rec
@@ -142,66 +132,72 @@ def run_chunk(tasks: Sequence[SweepTask], fingerprint: str | None = None) -> lis
         duration=cfg.duration,
         num_threads=1,
     )
-    return [_record(t, sc, _run_major(log), fingerprint) for t, log in zip(tasks, logs, strict=True)]
-
-
-def _run_major(log: SimLog) -> SimLog:
-    """A batch's log with C-ordered copies of the arrays :func:`_record` reads (q, q̇, u, the
-    saturation flags, the internals): a batch's log arrays are views of its time-major buffers,
-    whose rows of one run lie a whole batch row apart, and the metrics read each of them several
-    times (one C-ordered copy each is cheaper than reading them scattered again and again)."""
-    own = np.ascontiguousarray
-    return dataclasses.replace(
-        log, q=own(log.q), v=own(log.v), u=own(log.u), saturated=own(log.saturated),
-        extras={k: own(x) for k, x in log.extras.items()},
-    )  # fmt: skip
+    return _records(tasks, sc, logs, fingerprint)
 
 
 def _label(run: RunSpec, task: SweepTask) -> str:
     return f"{run.label}[{task.index}]"
 
 
-def _record(task: SweepTask, sc: Scenario, log, fingerprint: str | None) -> dict[str, Any]:
-    """The JSON-ready record of sample ``task`` from its log (see :func:`run_sample`)."""
-    cfg = task.cfg
-    q0 = np.array(task.q0)
-    v0 = np.array(task.v0)
-    met = compute_metrics(log, cfg.t_ss)
+def _records(tasks: Sequence[SweepTask], sc: Scenario, logs: Sequence, fingerprint: str | None) -> list[dict[str, Any]]:
+    """The JSON-ready records of samples ``tasks`` from their logs (see :func:`run_sample`).
+
+    The metrics come from :func:`~rptc_pin.metrics.batch_metrics`, and the χ / V settling times
+    of the logs of one length from one (B, m, T) array (the others one by one, the same rule),
+    so that a batch's logs, rows of its time-major buffers, are each read once.
+    """
+    cfg = tasks[0].cfg
+    mets = batch_metrics(list(logs), cfg.t_ss)
     q_d0, v_d0, _ = sc.trajectory.evaluate(np.zeros(1))
-    e0 = q0 - q_d0[0]  # (n,) [rad]
-    ed0 = v0 - v_d0[0]  # (n,) [rad/s]
-    rec: dict[str, Any] = {
-        "index": task.index,
-        "fingerprint": fingerprint,
-        "q0": list(task.q0),
-        "v0": list(task.v0),
-        "e0": e0.tolist(),
-        "e_dot0": ed0.tolist(),
-        "initial_error_norm": float(np.linalg.norm(e0)),
-        "initial_velocity_error_norm": float(np.linalg.norm(ed0)),
-        "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
-    }
-    rec.update({k: met[k] for k in _METRICS})
-    # the four of metrics.performance_metrics a record keeps, computed alone (the same functions)
-    chat = chattering(log, cfg.t_ss)
-    rec["iae"], rec["energy"] = error_integrals(log)["iae"], control_energy(log)
-    rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = chat["torque_tv_rate"], chat["hf_power_share"]
-    chi = log.extras.get("chi")
-    if chi is not None and len(chi):
-        chi_j = np.abs(by_joint(chi))  # (n, T), see metrics.by_joint
-        V = chi_j.sum(axis=0) + 0.5 * (by_joint(log.e) ** 2).sum(axis=0)  # (T,)
-        chi_max = chi_j.max(axis=0)  # (T,)
-        rec["V0"] = float(V[0])
-        for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
-            rec[name] = {
-                k: (None if log.diverged else first_time_below(log.t, x, th))
-                for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)
-            }
-    else:
+    recs = []
+    for task, met in zip(tasks, mets, strict=True):
+        q0 = np.array(task.q0)
+        v0 = np.array(task.v0)
+        e0 = q0 - q_d0[0]  # (n,) [rad]
+        ed0 = v0 - v_d0[0]  # (n,) [rad/s]
+        rec: dict[str, Any] = {
+            "index": task.index,
+            "fingerprint": fingerprint,
+            "q0": list(task.q0),
+            "v0": list(task.v0),
+            "e0": e0.tolist(),
+            "e_dot0": ed0.tolist(),
+            "initial_error_norm": float(np.linalg.norm(e0)),
+            "initial_velocity_error_norm": float(np.linalg.norm(ed0)),
+            "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
+        }
+        rec.update({k: met[k] for k in _METRICS})
+        # the four of metrics.performance_metrics a record keeps (batch_metrics: the same functions' numbers)
+        rec["iae"], rec["energy"] = met["iae"], met["energy"]
+        rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = met["torque_tv_rate_ss"], met["hf_power_share_ss"]
         rec["V0"] = None
         rec["chi_settling_time"] = {k: None for k in KEYS}
         rec["V_settling_time"] = {k: None for k in KEYS}
-    return rec
+        recs.append(rec)
+    _chi_settling(logs, recs)
+    return recs
+
+
+def _chi_settling(logs: Sequence, recs: list[dict[str, Any]]) -> None:
+    """Fill in ``V0`` and the χ / V settling times of the records of logs that hold χ:
+    V = Σ|χ_i| + ½|e|² (T,), the argument of exp(·) in eq. (23), and max_i |χ_i| (T,), χ of
+    eq. (21), by :func:`~rptc_pin.metrics.first_time_below` (None for a diverged run)."""
+    has = [b for b, lg in enumerate(logs) if lg.extras.get("chi") is not None and len(lg.extras["chi"])]
+    while has:  # the logs of one time grid and one q_d together
+        ref = logs[has[0]]
+        group = [b for b in has if len(logs[b].t) == len(ref.t) and np.array_equal(logs[b].t, ref.t)
+                 and np.array_equal(logs[b].q_d, ref.q_d)]  # fmt: skip
+        has = [b for b in has if b not in group]
+        chi_j = np.abs(np.stack([logs[b].extras["chi"].T for b in group]))  # (B, m, T), rows of by_joint
+        E = np.stack([logs[b].q.T for b in group]) - by_joint(ref.q_d)  # (B, n, T) [rad]
+        V = chi_j.sum(axis=1) + 0.5 * (E**2).sum(axis=1)  # (B, T)
+        chi_max = chi_j.max(axis=1)  # (B, T)
+        for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
+            times = {k: first_times_below(ref.t, x, th) for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)}
+            for i, b in enumerate(group):
+                recs[b][name] = {k: None if logs[b].diverged else times[k][i] for k in KEYS}
+        for i, b in enumerate(group):
+            recs[b]["V0"] = float(V[i, 0])
 
 
 # ---------------------------------------------------------------------------------------------
