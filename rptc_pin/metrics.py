@@ -33,6 +33,7 @@ __all__ = [
     "first_times_below",
     "limit_violations",
     "max_over_joints",
+    "over_joints",
     "performance_metrics",
     "run_verdict",
     "max_abs_torque",
@@ -270,6 +271,8 @@ def performance_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
         out[f"hf_power_share{suffix}"] = ch["hf_power_share"]
     out["chatter_cutoff_hz"] = CHATTER_CUTOFF_HZ
     return out
+
+
 def batch_metrics(logs: list[SimLog], t_ss: float = 3.0) -> list[dict[str, Any]]:
     """For each log, :func:`compute_metrics` ``(log, t_ss)`` plus the four performance numbers a
     sweep's record keeps: ``iae`` (:func:`error_integrals` of the whole run), ``energy``
@@ -304,15 +307,32 @@ def batch_metrics(logs: list[SimLog], t_ss: float = 3.0) -> list[dict[str, Any]]
     return out  # type: ignore[return-value]
 
 
+#: Runs reduced together by :func:`batch_metrics`: their (B, n, T) arrays of a 2-s Panda run stay
+#: within a core's cache, where those of a whole 64-run chunk stream from memory on every pass.
+_BLOCK = 8
+
+
+def over_joints(op, X: np.ndarray) -> np.ndarray:
+    """op-reduction of X (B, n, T) over its joints, (B, T): joint 0, 1, … in order, as numpy
+    reduces axis 0 of a (n, T) array (by_joint's), but along contiguous rows."""
+    out = X[:, 0].copy()
+    for i in range(1, X.shape[1]):
+        op(out, X[:, i], out=out)
+    return out
+
+
 def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
     """batch_metrics of B ≥ 1 logs that did not diverge, with one time grid t (T ≥ 2) and one q_d, v_d."""
+    if len(logs) > _BLOCK:
+        return [rec for i in range(0, len(logs), _BLOCK) for rec in _batch_metrics(logs[i : i + _BLOCK], t_ss)]
     ref = logs[0]
     t, T = ref.t, len(ref.t)
     stack = lambda name: np.stack([getattr(lg, name).T for lg in logs])  # noqa: E731 - (B, n, T), C-ordered
-    E = stack("q") - by_joint(ref.q_d)  # (B, n, T) [rad], rows of by_joint(log.e)
+    Q, Vq = stack("q"), stack("v")  # (B, n, T) [rad], [rad/s]
+    E = Q - by_joint(ref.q_d)  # (B, n, T) [rad], rows of by_joint(log.e)
     U = stack("u")  # (B, n, T) [N·m]
     absE = np.abs(E)
-    err = absE.max(axis=1)  # (B, T) max_i |e_i|
+    err = over_joints(np.maximum, absE)  # (B, T) max_i |e_i|
     settle = {f"{th:g}": first_times_below(t, err, th) for th in SETTLING_THRESHOLDS}
     k0 = _window_start(ref, t_ss)
     if T - k0 >= 2:
@@ -320,7 +340,7 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
         # otherwise (np.diff of U[:, :, k0:] does), and a reduction then adds in another order
         own = np.ascontiguousarray
         e, u = own(E[:, :, k0:]), own(U[:, :, k0:])
-        ed = own((stack("v") - by_joint(ref.v_d))[:, :, k0:])
+        ed = own((Vq - by_joint(ref.v_d))[:, :, k0:])
         tv = np.sum(np.abs(np.diff(u, axis=2)), axis=2)  # (B, n) [N·m]
         P = np.abs(np.fft.rfft(u - u.mean(axis=2, keepdims=True), axis=2)) ** 2  # (B, n, F)
         f = np.fft.rfftfreq(u.shape[2], d=float(t[k0 + 1] - t[k0]))
@@ -340,10 +360,11 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
              "hf_power_share_ss"), [None] * len(logs),
         )  # fmt: skip
     max_u = np.max(np.abs(U), axis=2).tolist()  # (B, n) [N·m]
-    sat = np.mean(np.stack([lg.saturated.T for lg in logs]).any(axis=1), axis=1).tolist()  # (B,)
+    sat = np.mean(over_joints(np.logical_or, np.stack([lg.saturated.T for lg in logs])), axis=1).tolist()  # (B,)
     final = absE[:, :, -1].max(axis=1).tolist()  # (B,) [rad]
     iae = np.trapezoid(absE, t, axis=2).tolist()  # (B, n) [rad·s]
     energy = (U[:, :, :-1] ** 2 * np.diff(t)).reshape(len(logs), -1).sum(axis=1).tolist()  # (B,)
+    limits = _batch_limits(logs, Q, Vq)
     recs = []
     for b, lg in enumerate(logs):
         meta = lg.meta
@@ -370,7 +391,7 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
                 "steps": meta.get("steps"),
                 "t_ss": t_ss,
                 "final_abs_error": float(final[b]),
-                "limits": limit_violations(lg),
+                "limits": limits[b],
             }
         )
         rec["verdict"] = run_verdict(rec)
@@ -378,6 +399,49 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
         rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = ss["torque_tv_rate_ss"][b], ss["hf_power_share_ss"][b]
         recs.append(rec)
     return recs
+
+
+def _batch_limits(logs: list[SimLog], Q: np.ndarray, V: np.ndarray) -> list[dict[str, Any] | None]:
+    """limit_violations of each log, given their positions Q and velocities V (B, n, T): at once
+    when the logs share their limits and joint names (a batch's do), else one by one."""
+    ref = logs[0].meta
+    lim, names = ref.get("limits"), ref.get("joint_names")
+    if not lim or len(lim["lower"]) != Q.shape[1] or any(
+        lg.meta.get("limits") != lim or lg.meta.get("joint_names") != names for lg in logs
+    ):
+        return [limit_violations(lg) for lg in logs]
+
+    def vec(key: str, fill: float) -> np.ndarray:
+        return np.array([fill if x is None else float(x) for x in lim[key]], dtype=float)
+
+    vmax = vec("velocity", np.inf)
+    t = logs[0].t
+    pos = _batch_violations(t, Q, vec("lower", -np.inf), vec("upper", np.inf), names)
+    vel = _batch_violations(t, V, -vmax, vmax, names)
+    return [{"position": p, "velocity": v} for p, v in zip(pos, vel, strict=True)]
+
+
+def _batch_violations(t: np.ndarray, X: np.ndarray, lo: np.ndarray, hi: np.ndarray, names) -> list[dict[str, Any]]:
+    """_violations of each run of X (B, n, T), the same numbers."""
+    over = np.maximum(X - hi[None, :, None], lo[None, :, None] - X)  # (B, n, T), > 0 outside
+    over = np.where(np.isnan(over), np.inf, over)  # a NaN state is outside every limit
+    worst_t = over_joints(np.maximum, over)  # (B, T)
+    bad = worst_t > _LIMIT_TOL
+    out = []
+    for b, count in enumerate(bad.sum(axis=1).tolist()):
+        if count == 0:
+            out.append({"count": 0, "worst_excursion": 0.0, "worst_joint": None, "first_time": None})
+            continue
+        j = int(np.argmax(over[b])) // X.shape[2]
+        out.append(
+            {
+                "count": int(count),
+                "worst_excursion": float(worst_t[b].max()),
+                "worst_joint": str(names[j]) if names is not None and j < len(names) else j,
+                "first_time": float(t[int(np.argmax(bad[b]))]),
+            }
+        )
+    return out
 
 
 #: The target of the any-arm issue: RMS [rad] per joint, saturated fraction, no divergence.

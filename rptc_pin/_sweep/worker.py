@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, RunSpec
-from ..metrics import SETTLING_THRESHOLDS, batch_metrics, by_joint, first_times_below
+from ..metrics import SETTLING_THRESHOLDS, batch_metrics, by_joint, first_times_below, over_joints
 from .plan import SweepTask
 
 if TYPE_CHECKING:
@@ -190,8 +190,8 @@ def _chi_settling(logs: Sequence, recs: list[dict[str, Any]]) -> None:
         has = [b for b in has if b not in group]
         chi_j = np.abs(np.stack([logs[b].extras["chi"].T for b in group]))  # (B, m, T), rows of by_joint
         E = np.stack([logs[b].q.T for b in group]) - by_joint(ref.q_d)  # (B, n, T) [rad]
-        V = chi_j.sum(axis=1) + 0.5 * (E**2).sum(axis=1)  # (B, T)
-        chi_max = chi_j.max(axis=1)  # (B, T)
+        V = over_joints(np.add, chi_j) + 0.5 * over_joints(np.add, E**2)  # (B, T)
+        chi_max = over_joints(np.maximum, chi_j)  # (B, T)
         for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
             times = {k: first_times_below(ref.t, x, th) for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)}
             for i, b in enumerate(group):
