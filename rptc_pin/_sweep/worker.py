@@ -178,6 +178,10 @@ def _records(tasks: Sequence[SweepTask], sc: Scenario, logs: Sequence, fingerpri
     return recs
 
 
+#: Runs whose χ / V are reduced together (as metrics.batch_metrics's blocks: arrays that stay in cache).
+_BLOCK = 8
+
+
 def _chi_settling(logs: Sequence, recs: list[dict[str, Any]]) -> None:
     """Fill in ``V0`` and the χ / V settling times of the records of logs that hold χ:
     V = Σ|χ_i| + ½|e|² (T,), the argument of exp(·) in eq. (23), and max_i |χ_i| (T,), χ of
@@ -188,16 +192,23 @@ def _chi_settling(logs: Sequence, recs: list[dict[str, Any]]) -> None:
         group = [b for b in has if len(logs[b].t) == len(ref.t) and np.array_equal(logs[b].t, ref.t)
                  and np.array_equal(logs[b].q_d, ref.q_d)]  # fmt: skip
         has = [b for b in has if b not in group]
-        chi_j = np.abs(np.stack([logs[b].extras["chi"].T for b in group]))  # (B, m, T), rows of by_joint
-        E = np.stack([logs[b].q.T for b in group]) - by_joint(ref.q_d)  # (B, n, T) [rad]
-        V = over_joints(np.add, chi_j) + 0.5 * over_joints(np.add, E**2)  # (B, T)
-        chi_max = over_joints(np.maximum, chi_j)  # (B, T)
-        for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
-            times = {k: first_times_below(ref.t, x, th) for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)}
-            for i, b in enumerate(group):
-                recs[b][name] = {k: None if logs[b].diverged else times[k][i] for k in KEYS}
+        for i in range(0, len(group), _BLOCK):
+            _chi_block(logs, recs, group[i : i + _BLOCK])
+
+
+def _chi_block(logs: Sequence, recs: list[dict[str, Any]], group: list[int]) -> None:
+    """_chi_settling of the logs ``group`` of one time grid and one q_d (a few: their arrays stay in cache)."""
+    ref = logs[group[0]]
+    chi_j = np.abs(np.stack([logs[b].extras["chi"].T for b in group]))  # (B, m, T), rows of by_joint
+    E = np.stack([logs[b].q.T for b in group]) - by_joint(ref.q_d)  # (B, n, T) [rad]
+    V = over_joints(np.add, chi_j) + 0.5 * over_joints(np.add, E**2)  # (B, T)
+    chi_max = over_joints(np.maximum, chi_j)  # (B, T)
+    for name, x in (("chi_settling_time", chi_max), ("V_settling_time", V)):
+        times = {k: first_times_below(ref.t, x, th) for k, th in zip(KEYS, SETTLING_THRESHOLDS, strict=True)}
         for i, b in enumerate(group):
-            recs[b]["V0"] = float(V[i, 0])
+            recs[b][name] = {k: None if logs[b].diverged else times[k][i] for k in KEYS}
+    for i, b in enumerate(group):
+        recs[b]["V0"] = float(V[i, 0])
 
 
 # ---------------------------------------------------------------------------------------------
