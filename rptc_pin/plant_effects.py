@@ -154,9 +154,9 @@ def make_effects_run(base_cls, model, effects: PlantEffects, *args):
 
 @functools.cache
 def _effects_class(base_cls):
-    """The effects run class on ``base_cls``, made once: a class is a reference cycle, and one
-    made per run kept that run's arguments (its log buffers X, UU, tens of MB for a batch) alive
-    until the garbage collector's next pass, so that the next run faulted in fresh memory."""
+    """The effects run class on ``base_cls``, made once: a class is a reference cycle, so one
+    made per run would keep that run's arguments (its log buffers X, UU, tens of MB for a batch)
+    alive until the garbage collector's next pass, and the next run would fault in fresh memory."""
 
     class _EffectsRun(base_cls):
         def __init__(self, model, effects: PlantEffects, *args) -> None:
