@@ -105,6 +105,11 @@ class SampledReference(NamedTuple):
     v: np.ndarray
     a: np.ndarray
 
+    def stacked(self) -> np.ndarray:
+        """[q_d | q̇_d | q̈_d] per sample, (T, 3n) C-contiguous float64: the one array the compiled
+        laws index by sample (a new array; the reference is not changed)."""
+        return np.ascontiguousarray(np.hstack([self.q, self.v, self.a]), dtype=np.float64)
+
 
 class StateViews(NamedTuple):
     """The simulator's state buffers a compiled law reads, for B states stepped together.

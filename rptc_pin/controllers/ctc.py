@@ -135,7 +135,7 @@ class ComputedTorque(Controller):
         Q, V, rows = state.q, state.v, state.rows
         B = Q.shape[0]
         t = np.ascontiguousarray(reference.t, dtype=np.float64)  # (T,) [s]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        R = reference.stacked()  # (T, 3n)
         U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], a_cmd [rad/s²]
         X = _fresh_state(B, n)  # per log row: [∫e | e_last | t_last]
         P = self._P

@@ -165,7 +165,7 @@ class FTSMC(Controller):
         n = self.n
         Q, V, rows = state.q, state.v, state.rows
         B = Q.shape[0]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        R = reference.stacked()  # (T, 3n)
         L = batch_buffer(B, R.shape[0], n)  # logged S per run and sample, (B, T, n)
         U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], commanded q̈ [rad/s²]
         P, W, model, data, crba = self._P, self._W, self.model, self.data, pin.crba

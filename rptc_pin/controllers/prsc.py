@@ -159,7 +159,7 @@ class PRSC(Controller):
         n = self.n
         Q, V, rows = state.q, state.v, state.rows
         B = Q.shape[0]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        R = reference.stacked()  # (T, 3n)
         L = batch_buffer(B, R.shape[0], n)  # logged S per run and sample, (B, T, n)
         U = np.empty((B, n))  # [N·m]
         P = self._P

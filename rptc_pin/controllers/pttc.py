@@ -290,7 +290,7 @@ class PTTC(Controller):
         Q, V, rows = state.q, state.v, state.rows
         B = Q.shape[0]
         t = np.ascontiguousarray(reference.t, dtype=np.float64)  # (T,) [s]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        R = reference.stacked()  # (T, 3n)
         L = batch_buffer(B, R.shape[0], 2 * n + 1)  # logged [s | e* | w] per run and sample
         U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], c·ν [rad/s²]
         X = _fresh_state(B, n)  # per log row

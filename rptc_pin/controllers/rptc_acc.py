@@ -317,7 +317,7 @@ class RPTCAcc(Controller):
         n = self.n
         Q, V, rows = state.q, state.v, state.rows
         B = Q.shape[0]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v, reference.a]), dtype=np.float64)  # (T, 3n)
+        R = reference.stacked()  # (T, 3n)
         L = batch_buffer(B, R.shape[0], n + 2)  # logged [χ | w | κ_w] per run and sample
         U = np.empty((B, n))  # [N·m]
         status = np.full(B, _OK)  # per running row: _OK or the exponent S^(r−1) it stopped at
