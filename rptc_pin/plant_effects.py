@@ -63,7 +63,7 @@ import pinocchio as pin
 from numba import njit
 
 from ._integrate import _hold1
-from ._jit import entry_point
+from ._jit import BufferTable, entry_point, f64_view, table_int
 from .sensors import measure_row
 
 __all__ = ["STICK_VELOCITY", "PlantEffects"]
@@ -337,6 +337,30 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         tb, tc = _TAU + 1, _TAU + 2
         km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
 
+        table = _one_table(command, UU, WP, Dz, E, A, X, S, L)
+        if table is not None:  # the same kernels on one BufferTable address (no array argument to unbox)
+            tab = table.address
+            begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
+            stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
+            final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
+
+            def advance_table(k: int) -> int:
+                if begin1(k, tab, eps):
+                    aba(p1, p2, q0, v0, ts, out)
+                    stick_stage(minverse(model, p2), A, W, half_h, tb)
+                else:
+                    aba(p1, p2, q0, v0, ts, out)
+                    stage1(tab, 0, half_h, tb)
+                aba(p1, p2, q1, v1, ts, out)
+                stage1(tab, 1, half_h, tb)
+                aba(p1, p2, q2, v2, ts, out)
+                stage1(tab, 2, h, tc)
+                aba(p1, p2, q3, v3, ts, out)
+                return final1(tab, sixth_h, k + 1, limit, k, k + km)
+
+            advance_table.table = table  # the table (and the buffers it names) live as long as the stepper
+            return advance_table
+
         def advance_one(k: int) -> int:
             if hold_begin(k, m, command, UU, WP, Dz, E, eps, False):
                 aba(p1, p2, q0, v0, ts, out)
@@ -373,6 +397,64 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         return bad
 
     return advance
+
+
+def _one_table(command, UU, WP, Dz, E, A, X, S, L) -> BufferTable | None:
+    """The buffers of a single run's sample (B = 1) in one :class:`~rptc_pin._jit.BufferTable`,
+    slot i = the i-th argument, followed by the three dimensions of each (:func:`_dims`); None
+    when one of them is not a C-contiguous float64 array (the stepper then passes the arrays)."""
+    bufs = [command, UU, WP, Dz, E, A, X, S, L]
+    dims = []
+    for x in bufs:
+        shape = tuple(x.shape) + (1,) * (3 - x.ndim)
+        dims.extend(shape[:3])
+    try:
+        return BufferTable(bufs, tuple(dims))
+    except ValueError:
+        return None
+
+
+_NB = 9  # buffers in a single run's table (_one_table)
+
+
+@njit(cache=True, inline="always")
+def _dims(tab, i):
+    """The three dimensions of slot i of a :func:`_one_table` table."""
+    j = _NB + 3 * i
+    return table_int(tab, j), table_int(tab, j + 1), table_int(tab, j + 2)
+
+
+@njit(cache=True)
+def _one_hold_begin(k, tab, eps) -> int:
+    """:func:`_hold_begin` of a single run (m = 1), its arrays read from the table ``tab``."""
+    a, b, _ = _dims(tab, 0)
+    U = f64_view(tab, 0, (a, b))
+    UU = f64_view(tab, 1, _dims(tab, 1))
+    WP = f64_view(tab, 2, _dims(tab, 2))
+    a, b, _ = _dims(tab, 3)
+    D = f64_view(tab, 3, (a, b))
+    E = f64_view(tab, 4, _dims(tab, 4))
+    return _hold_begin(k, 1, U, UU, WP, D, E, eps, False)
+
+
+@njit(cache=True)
+def _one_stage(tab, j, c, jt) -> None:
+    """:func:`_stage_next` of a single run's row, its arrays read from the table ``tab``."""
+    w0, w1, w2 = _dims(tab, 2)
+    W = f64_view(tab, 2, (w0, w1, w2))[: w0 - 1]
+    a, b, _ = _dims(tab, 5)
+    _stage_next(W, f64_view(tab, 5, (a, b)), j, c, jt)
+
+
+@njit(cache=True)
+def _one_final(tab, sixth_h, k, limit, klog, kmeas) -> int:
+    """:func:`_final_fric` of a single run, its arrays read from the table ``tab``."""
+    a, b, _ = _dims(tab, 5)
+    return _final_fric(
+        f64_view(tab, 2, _dims(tab, 2)), f64_view(tab, 5, (a, b)), sixth_h, f64_view(tab, 6, _dims(tab, 6)),
+        k, limit, f64_view(tab, 4, _dims(tab, 4)), klog, f64_view(tab, 7, _dims(tab, 7)),
+        f64_view(tab, 8, _dims(tab, 8)), kmeas,
+    )
 
 
 # --- compiled pieces (numba, no fast-math) ------------------------------------------------------
