@@ -337,44 +337,28 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         tb, tc = _TAU + 1, _TAU + 2
         km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
 
-        table = _one_table(command, UU, WP, Dz, E, A, X, S, L)
-        if table is not None:  # the same kernels on one BufferTable address (no array argument to unbox)
-            tab = table.address
-            begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
-            stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
-            final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
-
-            def advance_table(k: int) -> int:
-                if begin1(k, tab, eps):
-                    aba(p1, p2, q0, v0, ts, out)
-                    stick_stage(minverse(model, p2), A, W, half_h, tb)
-                else:
-                    aba(p1, p2, q0, v0, ts, out)
-                    stage1(tab, 0, half_h, tb)
-                aba(p1, p2, q1, v1, ts, out)
-                stage1(tab, 1, half_h, tb)
-                aba(p1, p2, q2, v2, ts, out)
-                stage1(tab, 2, h, tc)
-                aba(p1, p2, q3, v3, ts, out)
-                return final1(tab, sixth_h, k + 1, limit, k, k + km)
-
-            advance_table.table = table  # the table (and the buffers it names) live as long as the stepper
-            return advance_table
+        # the same kernels on one BufferTable address (no array argument to unbox per call)
+        table = _one_table(run, command, UU, WP, Dz, E, A, X, S, L)
+        tab = table.address
+        begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
+        stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
+        final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
 
         def advance_one(k: int) -> int:
-            if hold_begin(k, m, command, UU, WP, Dz, E, eps, False):
+            if begin1(k, tab, eps):
                 aba(p1, p2, q0, v0, ts, out)
                 stick_stage(minverse(model, p2), A, W, half_h, tb)
             else:
                 aba(p1, p2, q0, v0, ts, out)
-                stage(W, A, 0, half_h, tb)
+                stage1(tab, 0, half_h, tb)
             aba(p1, p2, q1, v1, ts, out)
-            stage(W, A, 1, half_h, tb)
+            stage1(tab, 1, half_h, tb)
             aba(p1, p2, q2, v2, ts, out)
-            stage(W, A, 2, h, tc)
+            stage1(tab, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            return final(WP, A, sixth_h, X, k + 1, limit, E, k, S, L, k + km)
+            return final1(tab, sixth_h, k + 1, limit, k, k + km)
 
+        advance_one.table = table  # the table (and the buffers it names) live as long as the stepper
         return advance_one
 
     def advance(k: int) -> int:  # (the per-step Python work is shared by the m rows)
@@ -399,19 +383,15 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     return advance
 
 
-def _one_table(command, UU, WP, Dz, E, A, X, S, L) -> BufferTable | None:
+def _one_table(run, command, UU, WP, Dz, E, A, X, S, L) -> BufferTable:
     """The buffers of a single run's sample (B = 1) in one :class:`~rptc_pin._jit.BufferTable`,
-    slot i = the i-th argument, followed by the three dimensions of each (:func:`_dims`); None
-    when one of them is not a C-contiguous float64 array (the stepper then passes the arrays)."""
+    slot i = the i-th buffer argument, followed by the three dimensions of each (:func:`_dims`);
+    A is a view of the plant data's ``ddq``, so the table holds that data."""
     bufs = [command, UU, WP, Dz, E, A, X, S, L]
     dims = []
     for x in bufs:
-        shape = tuple(x.shape) + (1,) * (3 - x.ndim)
-        dims.extend(shape[:3])
-    try:
-        return BufferTable(bufs, tuple(dims))
-    except ValueError:
-        return None
+        dims.extend((tuple(x.shape) + (1,) * (3 - x.ndim))[:3])
+    return BufferTable(bufs, tuple(dims), owner=run.data)
 
 
 _NB = 9  # buffers in a single run's table (_one_table)
