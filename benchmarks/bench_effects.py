@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import sys
 import time
@@ -36,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rptc_pin._sweep.worker import keep_heap  # noqa: E402
 from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
 
@@ -74,12 +76,15 @@ def config(robot: str, controller: str, duration: float, variant: str):
     return config_from_dict(data)
 
 
-def _cpu(fn, *args, **kwargs) -> float:
-    """CPU seconds of this process spent in ``fn(*args, **kwargs)`` (robust to other processes
-    on a shared machine, unlike wall time: one run's threads are this process's only)."""
-    t0 = time.process_time()
+def _cpu(fn, *args, **kwargs) -> np.ndarray:
+    """(user, system) CPU seconds of this process spent in ``fn(*args, **kwargs)`` (robust to
+    other processes on a shared machine, unlike wall time: one run's threads are this process's
+    only). Apart, because system time is the kernel's page faults of fresh log memory, which
+    depends on the allocator's history, not on the code measured."""
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
     fn(*args, **kwargs)
-    return time.process_time() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    return np.array([r1.ru_utime - r0.ru_utime, r1.ru_stime - r0.ru_stime])
 
 
 def measure(robot: str, controller: str, duration: float, reps: int, batches: list[int], variants: list[str]) -> dict:
@@ -89,7 +94,8 @@ def measure(robot: str, controller: str, duration: float, reps: int, batches: li
     scs = {k: build_scenario(c, c.robots[0]) for k, c in cfgs.items()}
     short = duration / 10
     steps = round((duration - short) / cfgs["off"].dt)
-    times: dict[str, dict[str, list[float]]] = {"single": {k: [] for k in cfgs}}
+    # name → variant → [(user, system) µs per step of each repetition]
+    times: dict[str, dict[str, list[np.ndarray]]] = {"single": {k: [] for k in cfgs}}
     times.update({f"batch{B}": {k: [] for k in cfgs} for B in batches})
     for rep in range(reps + 1):  # the first repetition compiles/loads the kernels
         for k, cfg in cfgs.items():
@@ -107,12 +113,14 @@ def measure(robot: str, controller: str, duration: float, reps: int, batches: li
                     times[f"batch{B}"][k].append(1e6 * (blong - bshort) / (B * steps))
     out = {}
     for name, d in times.items():
-        off, off_min = statistics.median(d["off"]), min(d["off"])
-        out[name] = {"off": off, "off_min": off_min, "off_all": d["off"]}
+        user = {k: [float(x[0]) for x in v] for k, v in d.items()}
+        system = {k: statistics.median(float(x[1]) for x in v) for k, v in d.items()}
+        off, off_min = statistics.median(user["off"]), min(user["off"])
+        out[name] = {"off": off, "off_min": off_min, "off_all": user["off"], "off_sys": system["off"]}
         for k in variants:
-            on, on_min = statistics.median(d[k]), min(d[k])
+            on, on_min = statistics.median(user[k]), min(user[k])
             out[name][k] = {"us": on, "ratio": on / off, "cost_us": on - off, "us_min": on_min,
-                            "cost_min_us": on_min - off_min, "all": d[k]}
+                            "cost_min_us": on_min - off_min, "all": user[k], "sys_us": system[k]}
     return out
 
 
@@ -213,6 +221,7 @@ def main() -> int:
     ap.add_argument("--plant", action="store_true",
                     help="the plant side alone (no law), per effect and regime, single and --batch sizes")
     args = ap.parse_args()
+    keep_heap(0)  # freed log memory stays in the heap, as in a sweep's worker (page faults once, not per run)
     if args.plant:
         res = {"load_average_start": os.getloadavg(), "plant": {}}
         for robot in args.robots:
@@ -233,10 +242,12 @@ def main() -> int:
             r = measure(robot, controller, args.duration, args.reps, args.batch, variants)
             res["cases"][f"{robot}/{controller}"] = r
             for name, d in r.items():
-                line = f"{robot:11s} {controller:10s} {name:8s} off {d['off']:6.2f} (min {d['off_min']:6.2f}) µs"
+                line = (f"{robot:11s} {controller:10s} {name:8s} off {d['off']:6.2f} (min {d['off_min']:6.2f}) µs"
+                        f" sys {d['off_sys']:4.2f}")
                 for k in variants:
                     v = d[k]
-                    line += f" | {k} {v['ratio']:.2f}x {v['cost_us']:+5.2f} (min {v['cost_min_us']:+5.2f})"
+                    line += (f" | {k} {v['ratio']:.2f}x {v['cost_us']:+5.2f} (min {v['cost_min_us']:+5.2f})"
+                             f" sys {v['sys_us']:4.2f}")
                 print(line, file=sys.stderr)
     res["load_average_end"] = os.getloadavg()
     print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)

@@ -26,7 +26,7 @@ from .plan import SweepTask
 if TYPE_CHECKING:
     from ..runner import Scenario
 
-__all__ = ["init_pool_worker", "run_chunk", "run_sample", "worker_ready"]
+__all__ = ["init_pool_worker", "keep_heap", "run_chunk", "run_sample", "worker_ready"]
 
 KEYS = tuple(f"{th:g}" for th in SETTLING_THRESHOLDS)  # ("0.01", "0.001")
 # metrics of compute_metrics kept per sample (label/robot/controller/t_ss are sweep-wide)
@@ -256,7 +256,7 @@ def _alive(pid: int) -> bool:
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # <malloc.h>
 
 
-def _keep_heap(nbytes: int) -> None:
+def keep_heap(nbytes: int) -> None:
     """Make this process keep the memory its chunks allocate, and fault ``nbytes`` of it in now.
 
     A chunk's log buffers are tens of MB; by default glibc maps each one afresh and unmaps it
@@ -289,7 +289,7 @@ def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0, ready
       what completed.
     * It imports the simulator and loads the compiled kernels its chunks will call (numba's
       cache), which the first chunk would otherwise load inside the measured run, and keeps
-      ``heap_bytes`` of memory faulted in for its chunks' buffers (:func:`_keep_heap`). The pool
+      ``heap_bytes`` of memory faulted in for its chunks' buffers (:func:`keep_heap`). The pool
       is started before the parent builds the scenario, so this overlaps that build.
     """
     global _READY
@@ -311,7 +311,7 @@ def init_pool_worker(controller: str, sweep_pid: int, heap_bytes: int = 0, ready
             load_batch_kernel = getattr(sys.modules[CONTROLLERS[controller].__module__], "load_batch_kernel", None)
             if load_batch_kernel is not None:
                 load_batch_kernel()
-        _keep_heap(heap_bytes)
+        keep_heap(heap_bytes)
     except Exception:  # noqa: BLE001 - only a warm-up: a real fault fails the first chunk, with its message
         # (raising here would break the pool and print the initializer's traceback instead)
         pass
