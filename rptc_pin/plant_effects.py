@@ -13,23 +13,23 @@ stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding for
   viscous part is evaluated at every RK4 stage;
 * at the start of every RK4 step, a joint with F_c,i > 0 and |q̇_i| < :data:`STICK_VELOCITY`
   is a *stuck candidate*: its velocity is set to 0 and the constrained dynamics with q̈_S = 0
-  are solved for the holding torques, τ_S = −((M⁻¹)_SS)⁻¹ q̈⁰_S (q̈⁰: the ABA acceleration with
-  zero friction on S, M⁻¹ of the true plant at q). While some |τ_i| > F_c,i, the joint with the
-  largest ratio |τ_i|/F_c,i is released (it slides with τ_f,i = F_c,i·sign(τ_i), s_i = −sign(τ_i))
-  and the rest is solved again. The holding torques are held over the step and the stuck joints'
-  q, q̇ are projected back to (q_i at the step's start, 0) at its end;
+  are solved for the holding torques: with q̈⁰ the ABA acceleration with zero friction on S and
+  r = M q̈⁰, the free joints F follow M_FF q̈_F = r_F and τ_S = M_SF q̈_F − r_S (M of the true
+  plant at q). While some |τ_i| > F_c,i, the joint with the largest ratio |τ_i|/F_c,i is released
+  (it slides with τ_f,i = F_c,i·sign(τ_i), s_i = −sign(τ_i), added to r_i) and the rest is solved
+  again. The holding torques are held over the step and the stuck joints' q, q̇ are projected
+  back to (q_i at the step's start, 0) at its end;
 * a sliding joint whose velocity changes sign against s_i within a step is stopped at zero
   velocity at the step's end (it is then a stuck candidate for the next step).
 
 Why this model: it holds a joint at rest exactly while the needed torque is inside the friction
-band (a regularised tanh model creeps under any constant load) and it needs one
-``computeMinverse`` of the true plant per RK4 step only while some joint is at rest, nothing
-while all joints slide. That M⁻¹ is ``computeMinverse(model, data)`` on the data of a stage-0
-ABA just run at the same q: it reuses that pass's articulated inertias, the same M⁻¹ to the bit
-as ``computeMinverse(model, data, q)`` (``tests/test_effects.py``). One state has that data
-anyway; a batch gets it by running stage 0 row by row when most rows have a stuck candidate
-(each row's ABA alone gives the bits of the batched one), and else runs the batched ABA and
-``computeMinverse(model, data, q)`` for the few rows that need it.
+band (a regularised tanh model creeps under any constant load) and it needs one ``crba`` of the
+true plant per RK4 step only while some joint is at rest, nothing while all joints slide. The
+stage-0 ABA stays the batch's own (``abaInParallel``: the same bits as a single state's ``aba``);
+each row with a candidate then gets its M(q) from ``crba`` on a Pinocchio data of its own, whose
+``M`` the stick kernel reads in place (one compiled call for all rows). Pinocchio's CRBA, not
+M⁻¹: after a batched ABA there is no per-row ABA data to take M⁻¹ from, and
+``computeMinverse`` at q is a dearer pass than ``crba``.
 Its errors (``docs/robustness.md``): the sign-change stop lands at the step's end, not at the
 exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
 the holding torque is frozen at the step's start (the free joints see an O(h) error of the
@@ -221,8 +221,10 @@ def _setup(run, effects: PlantEffects) -> None:
     WP[B, -1, :n] = run.lim if run.lim.shape[0] else np.inf
     run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
-    run.minv_data = model.createData()
-    run.no_minv = np.zeros((n, n))  # the M⁻¹ argument of a row without a stuck candidate (not read)
+    # M(q) of the true plant for the stick solve: one Pinocchio data per row (its crba writes
+    # data.M in place), the transposes of their M (C-ordered views) in one table for the kernel
+    run.crba_data = [model.createData() for _ in range(B if run.has_coulomb else 0)]
+    run.M_table = BufferTable([d.M.T for d in run.crba_data], owner=run.crba_data)
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.sensor = None
@@ -258,9 +260,7 @@ def _kernels(run) -> None:
     run.fx = (
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
-        entry_point(_stick, 0, np.zeros((n, n)), run.A1, W),
-        entry_point(_stick_stage, np.zeros((n, n)), run.A1, W, 0.5, 0),
-        entry_point(_stick_row, 0, run.no_minv, run.minv_data.ddq, run.A1, W),
+        entry_point(_stick_stage, 0, 0, run.A1, W, 0.5, 0),
         entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, 0, 1.0, E, 0, S, L, 0),
     )
     run.SL = S, L
@@ -288,13 +288,12 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     friction; the measurement of the new state."""
     n, h, W, WP = run.n, run.h, run.WB, run.WP
     half_h, sixth_h = 0.5 * h, h / 6.0
-    begin, stage, stick, stick_stage, stick_row, final = run.fx
+    begin, stage, stick_stage, final = run.fx
     X, UU, limit, Dz, E = run.X, run.UU, run.limit, run.Dz, run.E
     S, L = run.SL
     hold_begin = entry_point(_hold_begin, 0, m, command, UU, WP, Dz, E, 1.0, False)
     measured = run.sensor is not None
     eps = STICK_VELOCITY if run.has_coulomb else -1.0  # no joint is ever a candidate without Coulomb friction
-    model, mdata, minverse = run.model, run.minv_data, pin.computeMinverse
     if run.B == 1:
         aba, p1, p2, out, A = pin.aba, run.model, run.data, pin.Convention.WORLD, run.A1
         qv = [(W[0, j, :n], W[0, j, n : 2 * n]) for j in range(4)]
@@ -306,32 +305,20 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         ts = W[:m, _TS, :n].T
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
     one, flag = run.B == 1, W[:, _SG, n]
-    # a batch's stage 0 row by row (stuck()): (n,) views of each running row's state and stage torque
-    q_rows, v_rows, ts_rows = ([W[i, j, c : c + n] for i in range(m)] for j, c in ((0, 0), (0, n), (_TS, 0)))
-    aba1, world, ddq, no_minv = pin.aba, pin.Convention.WORLD, mdata.ddq, run.no_minv
-    # from how many rows with a candidate the row-by-row stage 0 is cheaper: it saves a pass at q
-    # per such row (M⁻¹ from the row's ABA data), costs a single ABA's call instead of a share of
-    # the batched one per row (docs/robustness.md, "Speed")
-    row_wise = max(1, (2 * m + 2) // 3)
+    # the stick solve's M(q) per row with a candidate: (n,) views of each running row's q at stage 0
+    crba, model, cdata, mtab = pin.crba, run.model, run.crba_data, run.M_table.address
+    q_rows = [W[i, 0, :n] for i in range(m)]
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s) for s in range(run.substeps)]
 
     def stuck(c: int, tb: int) -> None:
-        """Stage 0 with stuck candidates in c rows: the ABA, the holding torques, then stage 1's state."""
-        if one:  # M⁻¹ from the ABA just run at the same q (its data): the same bits, a third of the cost
-            aba(p1, p2, q0, v0, ts, out)
-            stick_stage(minverse(model, p2), A, W, half_h, tb)
-        elif c >= row_wise:  # most rows: each row's ABA alone, its M⁻¹ from that ABA's data (as for one state)
-            for i, f in enumerate(flag[:m].tolist()):
-                aba1(model, mdata, q_rows[i], v_rows[i], ts_rows[i], world)
-                stick_row(i, minverse(model, mdata) if f else no_minv, ddq, A, W)
-            stage(W, A, 0, half_h, tb)
-        else:  # a few rows: the batch's ABA, then M⁻¹ at q of each row with a candidate
-            aba(p1, p2, q0, v0, ts, out)
-            for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():
-                stick(i, minverse(model, mdata, q_rows[i]), A, W)
-            stage(W, A, 0, half_h, tb)
+        """Stage 0 with stuck candidates in c rows: the ABA, M(q) of each such row, the holding
+        torques, then stage 1's state."""
+        aba(p1, p2, q0, v0, ts, out)
+        for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():
+            crba(model, cdata[i], q_rows[i])
+        stick_stage(mtab, m, A, W, half_h, tb)
 
     if run.substeps == 1 and one:  # a single run, one RK4 step per sample: advance() unrolled, stuck() inlined
         tb, tc = _TAU + 1, _TAU + 2
@@ -340,6 +327,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         # the same kernels on one BufferTable address (no array argument to unbox per call)
         table = _one_table(run, command, UU, WP, Dz, E, A, X, S, L)
         tab = table.address
+        cdata0 = cdata[0] if cdata else None
         begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
         stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
         final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
@@ -347,7 +335,8 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         def advance_one(k: int) -> int:
             if begin1(k, tab, eps):
                 aba(p1, p2, q0, v0, ts, out)
-                stick_stage(minverse(model, p2), A, W, half_h, tb)
+                crba(model, cdata0, q0)
+                stick_stage(mtab, 1, A, W, half_h, tb)
             else:
                 aba(p1, p2, q0, v0, ts, out)
                 stage1(tab, 0, half_h, tb)
@@ -581,82 +570,87 @@ def _stage_next(W, A, j, c, jt) -> None:
             Wb[_TS, i] = Wb[jt, i] + Wb[_FR, i] - Wb[_VISC, i] * vn
 
 
+@njit(cache=True, inline="always")
+def _m(Mt, i, j) -> float:
+    """M[i, j] of the true plant from Mt, the C-ordered transpose of Pinocchio's ``data.M`` after
+    ``crba`` (only its upper triangle is read: M[min, max] = Mt[max, min])."""
+    return Mt[j, i] if i <= j else Mt[i, j]
+
+
 @njit(cache=True)
-def _stick(b, Minv, A, W) -> None:
+def _stick(b, Mt, A, W, r, idx, L, y) -> None:
     """Resolve the stuck candidates (SG[b] = 1) of row b: holding torques within the friction
     band, releasing the worst joint until they are (see the module docstring). A[b] is the
-    stage-0 acceleration computed with FR[b] = 0 on the candidates; it becomes the constrained
-    one (exactly 0 on the stuck joints). Minv: M⁻¹ of the true plant (its upper triangle is read)."""
+    stage-0 acceleration q̈⁰ computed with FR[b] = 0 on the candidates; it becomes the
+    constrained one (exactly 0 on the stuck joints S, the free joints F from M_FF q̈_F = r_F with
+    r = M q̈⁰ plus the released joints' friction; the holding torques τ_S = M_SF q̈_F − r_S).
+    Mt: M(q) of the true plant (:func:`_m`); r, idx, L, y: scratch of n, n, (n, n), n."""
     n = A.shape[1]
     a = A[b]
     FR, SG, fc = W[b, _FR], W[b, _SG], W[b, _FC]
-    idx = np.empty(n, dtype=np.int64)
-    L = np.empty((n, n))
-    y = np.empty(n)
+    for i in range(n):  # r = M q̈⁰: the joint force the unconstrained acceleration answers
+        x = 0.0
+        for j in range(n):
+            x += _m(Mt, i, j) * a[j]
+        r[i] = x
     for _ in range(n + 1):
-        ns = 0
+        nf = 0
         for i in range(n):
-            if SG[i] != 0.0:
-                idx[ns] = i
-                ns += 1
-        if ns == 0:
-            return
-        # Cholesky of (M⁻¹)_SS, then solve (M⁻¹)_SS τ = −a_S
-        for r in range(ns):
-            for c in range(r + 1):
-                i, j = idx[r], idx[c]
-                x = Minv[min(i, j), max(i, j)]
-                for p in range(c):
-                    x -= L[r, p] * L[c, p]
-                if r == c:
-                    L[r, r] = math.sqrt(x)
+            if SG[i] == 0.0:
+                idx[nf] = i
+                nf += 1
+        # Cholesky of M_FF, then M_FF y_F = r_F (y holds q̈_F)
+        for p in range(nf):
+            for c in range(p + 1):
+                x = _m(Mt, idx[p], idx[c])
+                for k in range(c):
+                    x -= L[p, k] * L[c, k]
+                if p == c:
+                    L[p, p] = math.sqrt(x)
                 else:
-                    L[r, c] = x / L[c, c]
-        for r in range(ns):
-            x = -a[idx[r]]
-            for p in range(r):
-                x -= L[r, p] * y[p]
-            y[r] = x / L[r, r]
-        for r in range(ns - 1, -1, -1):
-            x = y[r]
-            for p in range(r + 1, ns):
-                x -= L[p, r] * y[p]
-            y[r] = x / L[r, r]
-        worst, wr = -1, 1.0
-        for r in range(ns):
-            ratio = abs(y[r]) / fc[idx[r]]
-            if ratio > wr:
-                worst, wr = r, ratio
+                    L[p, c] = x / L[c, c]
+        for p in range(nf):
+            x = r[idx[p]]
+            for k in range(p):
+                x -= L[p, k] * y[k]
+            y[p] = x / L[p, p]
+        for p in range(nf - 1, -1, -1):
+            x = y[p]
+            for k in range(p + 1, nf):
+                x -= L[k, p] * y[k]
+            y[p] = x / L[p, p]
+        worst, wr, tw = -1, 1.0, 0.0
+        for i in range(n):  # the holding torque of each stuck joint, and the one furthest out of its band
+            if SG[i] != 0.0:
+                x = -r[i]
+                for p in range(nf):
+                    x += _m(Mt, i, idx[p]) * y[p]
+                FR[i] = x
+                ratio = abs(x) / fc[i]
+                if ratio > wr:
+                    worst, wr, tw = i, ratio, x
         if worst < 0:  # every holding torque inside its band: hold
-            for r in range(ns):
-                i = idx[r]
-                FR[i] = y[r]
-                for p in range(n):
-                    a[p] += Minv[min(p, i), max(p, i)] * y[r]
-            for r in range(ns):
-                a[idx[r]] = 0.0
+            for i in range(n):
+                a[i] = 0.0
+            for p in range(nf):
+                a[idx[p]] = y[p]
             return
-        i = idx[worst]  # release: it slides against its holding torque's direction of motion
-        f = fc[i] if y[worst] > 0 else -fc[i]
-        SG[i] = 0.0
-        FR[i] = f
-        for p in range(n):
-            a[p] += Minv[min(p, i), max(p, i)] * f
+        # release: it slides against its holding torque's direction of motion
+        f = fc[worst] if tw > 0 else -fc[worst]
+        SG[worst] = 0.0
+        FR[worst] = f
+        r[worst] += f
 
 
 @njit(cache=True)
-def _stick_row(b, Minv, ddq, A, W) -> None:
-    """Row b's stage-0 acceleration A[b] = ddq (of its own ABA), then :func:`_stick` of row b
-    (nothing to solve without a candidate: Minv is then not read)."""
-    for i in range(ddq.shape[0]):
-        A[b, i] = ddq[i]
-    _stick(b, Minv, A, W)
-
-
-@njit(cache=True)
-def _stick_stage(Minv, A, W, c, jt) -> None:
-    """:func:`_stick` of row 0 then :func:`_stage_next` of stage 0 (one state: one call)."""
-    _stick(0, Minv, A, W)
+def _stick_stage(tab, m, A, W, c, jt) -> None:
+    """:func:`_stick` of each of the m rows with a candidate (W[b, _SG, n] = 1; M of row b in
+    slot b of the table ``tab``), then :func:`_stage_next` of stage 0 for all rows."""
+    n = A.shape[1]
+    r, idx, L, y = np.empty(n), np.empty(n, dtype=np.int64), np.empty((n, n)), np.empty(n)
+    for b in range(m):
+        if W[b, _SG, n] != 0.0:
+            _stick(b, f64_view(tab, b, (n, n)), A, W, r, idx, L, y)
     _stage_next(W, A, 0, c, jt)
 
 

@@ -315,20 +315,60 @@ def test_a_batch_whose_middle_state_fails_keeps_the_others_equal_to_their_single
             np.testing.assert_array_equal(batch[b].extras[name], one.extras[name])
 
 
-@pytest.mark.parametrize("name", ["paper_2dof", "panda"])
-def test_minverse_after_aba_is_the_minverse_of_its_configuration(name):
-    """The single-run stick phase takes M⁻¹ from the stage-0 ABA's data (no second pass): it must
-    be ``computeMinverse(model, data, q)`` to the bit, and leave that ABA's q̈ alone."""
+def _held_reference(M, rhs, fc):
+    """Karnopp holding torques of an arm at rest, solved independently of the plant's kernel: the
+    KKT system [M −E_S; E_Sᵀ 0][q̈; τ_S] = [rhs + released; 0] by numpy, releasing the joint
+    furthest beyond its band (|τ_i| / F_c,i > 1, at ±F_c,i along τ_i) until none is. Returns the
+    friction torque per joint (holding or released) and q̈."""
+    n = len(fc)
+    stuck, fr = list(np.flatnonzero(fc > 0)), np.zeros(n)
+    while True:
+        k = len(stuck)
+        E = np.zeros((n, k))
+        E[stuck, range(k)] = 1.0
+        K = np.block([[M, -E], [E.T, np.zeros((k, k))]])
+        x = np.linalg.solve(K, np.concatenate([rhs + fr, np.zeros(k)]))
+        ddq, y = x[:n], x[n:]
+        ratio = np.abs(y) / fc[stuck] if k else np.zeros(0)
+        if k == 0 or ratio.max() <= 1.0:
+            fr[stuck] = y
+            return fr, ddq
+        w = int(np.argmax(ratio))
+        fr[stuck[w]] = fc[stuck[w]] * np.sign(y[w])
+        del stuck[w]
+
+
+@pytest.mark.parametrize("name", ["paper_2dof", "ur5", "panda"])
+def test_holding_torques_solve_the_constrained_dynamics(name):
+    """An arm at rest under a constant torque: at the first step every joint with Coulomb friction
+    is a stuck candidate, and the plant's holding torques (the logged friction torque) must be the
+    KKT solution of M q̈ = τ − g + τ_f with q̈_S = 0 and |τ_f,i| ≤ F_c,i on the held joints S (the
+    others released at ±F_c,i), as numpy solves it from ``pin.crba``; held joints stay exactly at
+    rest over the step, released ones start along their q̈."""
     import pinocchio as pin
 
     model = load_robot(name).model
-    ref, data = model.createData(), model.createData()
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        q = rng.uniform(-3.0, 3.0, model.nq)
-        pin.aba(model, data, q, rng.standard_normal(model.nv), 10.0 * rng.standard_normal(model.nv),
-                pin.Convention.WORLD)
-        ddq = data.ddq.copy()
-        fast, full = pin.computeMinverse(model, data), pin.computeMinverse(model, ref, q)
-        np.testing.assert_array_equal(np.triu(fast), np.triu(full))
-        np.testing.assert_array_equal(data.ddq, ddq)
+    n, data = model.nv, model.createData()
+    rng = np.random.default_rng(11)
+    checked = set()
+    for _ in range(6):
+        q0 = pin.neutral(model) + rng.uniform(-1.0, 1.0, n)
+        g = pin.computeGeneralizedGravity(model, data, q0)
+        push = rng.uniform(-2.0, 2.0, n)  # [N·m] beyond gravity
+        fc = rng.uniform(0.2, 2.0, n)
+        tau = g + push
+        fr_ref, ddq_ref = _held_reference(pin.crba(model, data, q0), tau - g, fc)
+        ctrl = Replay(ControllerContext(nominal=model), tau[None, :])
+        log = simulate(PinocchioPlant(model, PlantEffects(coulomb=fc)), ctrl, _hold(q0, n), q0=q0,
+                       duration=0.002, effort_limit=np.full(n, 1e6))
+        fr = log.extras["tau_friction"][0]
+        np.testing.assert_allclose(fr, fr_ref, rtol=1e-9, atol=1e-9 * np.abs(fr_ref).max())
+        held = np.abs(np.abs(fr_ref) - fc) > 1e-9 * fc  # strictly inside the band
+        assert np.all(log.v[1, held] == 0.0) and np.all(log.q[1, held] == q0[held])
+        # a released joint: v after one step of h = 1 ms is q̈·h to O(h²) when it moves against its
+        # friction; one that the coupling drives along it is stopped at the step's end (v = 0)
+        against = ~held & (ddq_ref * fr_ref < 0)
+        np.testing.assert_allclose(log.v[1, against], 1e-3 * ddq_ref[against], rtol=0.02, atol=1e-9)
+        assert np.all(log.v[1, ~held & ~against] == 0.0)
+        checked.update({"held"} if held.any() else set(), {"released"} if (~held).any() else set())
+    assert checked == {"held", "released"}  # both branches of the solve were exercised
