@@ -63,7 +63,7 @@ import pinocchio as pin
 from numba import njit
 
 from ._integrate import _hold1
-from ._jit import BufferTable, entry_point, f64_view, table_int
+from ._jit import BufferTable, entry_point, f64_view, i64_view, table_int
 from .sensors import measure_row
 
 __all__ = ["STICK_VELOCITY", "PlantEffects"]
@@ -223,8 +223,10 @@ def _setup(run, effects: PlantEffects) -> None:
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
     # M(q) of the true plant for the stick solve: one Pinocchio data per row (its crba writes
     # data.M in place), the transposes of their M (C-ordered views) in one table for the kernel
+    # (slots 0, 1: the solve's scratch, float64 (n² + 2n,) and int64 (n,); slot 2 + b: row b's M)
     run.crba_data = [model.createData() for _ in range(B if run.has_coulomb else 0)]
-    run.M_table = BufferTable([d.M.T for d in run.crba_data], owner=run.crba_data)
+    scratch = [np.empty(n * n + 2 * n), np.empty(n, dtype=np.int64)]
+    run.M_table = BufferTable(scratch + [d.M.T for d in run.crba_data], owner=run.crba_data)
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.sensor = None
@@ -330,13 +332,14 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         cdata0 = cdata[0] if cdata else None
         begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
         stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
+        stick1 = entry_point(_one_stick_stage, tab, mtab, 0.5, 0)
         final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
 
         def advance_one(k: int) -> int:
             if begin1(k, tab, eps):
                 aba(p1, p2, q0, v0, ts, out)
                 crba(model, cdata0, q0)
-                stick_stage(mtab, 1, A, W, half_h, tb)
+                stick1(tab, mtab, half_h, tb)
             else:
                 aba(p1, p2, q0, v0, ts, out)
                 stage1(tab, 0, half_h, tb)
@@ -577,7 +580,7 @@ def _m(Mt, i, j) -> float:
     return Mt[j, i] if i <= j else Mt[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stick(b, Mt, A, W, r, idx, L, y) -> None:
     """Resolve the stuck candidates (SG[b] = 1) of row b: holding torques within the friction
     band, releasing the worst joint until they are (see the module docstring). A[b] is the
@@ -645,13 +648,23 @@ def _stick(b, Mt, A, W, r, idx, L, y) -> None:
 @njit(cache=True)
 def _stick_stage(tab, m, A, W, c, jt) -> None:
     """:func:`_stick` of each of the m rows with a candidate (W[b, _SG, n] = 1; M of row b in
-    slot b of the table ``tab``), then :func:`_stage_next` of stage 0 for all rows."""
+    slot 2 + b of the table ``tab`` (``run.M_table``), scratch in slots 0, 1), then
+    :func:`_stage_next` of stage 0 for all rows."""
     n = A.shape[1]
-    r, idx, L, y = np.empty(n), np.empty(n, dtype=np.int64), np.empty((n, n)), np.empty(n)
+    x, idx = f64_view(tab, 0, n * n + 2 * n), i64_view(tab, 1, n)
+    r, y, L = x[:n], x[n : 2 * n], x[2 * n :].reshape((n, n))
     for b in range(m):
         if W[b, _SG, n] != 0.0:
-            _stick(b, f64_view(tab, b, (n, n)), A, W, r, idx, L, y)
+            _stick(b, f64_view(tab, 2 + b, (n, n)), A, W, r, idx, L, y)
     _stage_next(W, A, 0, c, jt)
+
+
+@njit(cache=True)
+def _one_stick_stage(tab, mtab, c, jt) -> None:
+    """:func:`_stick_stage` of a single run, its A and W read from its table ``tab``."""
+    w0, w1, w2 = _dims(tab, 2)
+    a, b, _ = _dims(tab, 5)
+    _stick_stage(mtab, 1, f64_view(tab, 5, (a, b)), f64_view(tab, 2, (w0, w1, w2))[: w0 - 1], c, jt)
 
 
 @njit(cache=True)
