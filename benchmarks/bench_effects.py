@@ -2,6 +2,7 @@
 
     python benchmarks/bench_effects.py [--json] [--duration S] [--reps R] [--batch B ...]
                                        [--robots …] [--laws …] [--per-effect] [--plant]
+                                       [--sweep [N]]
 
 Per robot (paper_2dof, Panda) and law (rptc_acc, pd_gravity; ``--laws`` adds e.g. rptc, ctc):
 µs of CPU per control step of ``rptc_pin.runner.run_one`` with no effect, and with every effect
@@ -13,7 +14,10 @@ actuator, delay, sensor), so that its own cost (on − off, µs per sample) can 
 ``--plant`` times the plant side alone (no law, a constant held command; µs per sample and
 state, single and per trajectory-step of each batch size) per effect, with every joint sliding
 and with every joint stuck: the absolute cost of each effect, which the ratios above hide
-behind the law's own cost and the load.
+behind the law's own cost and the load. ``--sweep N`` runs real sweeps instead
+(``rptc_pin.sweep``: N random initial states, the default process pool and chunks), effects off
+and on alternated, and compares their throughput (``sweep.json``'s ``traj_steps_per_s``: wall
+time of the chunks on every core, so the machine must be otherwise idle).
 
 Off and the variants alternate in each repetition; the numbers are medians of CPU time per step
 (this process's CPU seconds, not wall time: robust to other load on a shared machine), set-up
@@ -209,6 +213,27 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
                 "cost_min_us": min(v) - off_min} for k, v in times.items()}
 
 
+def sweep_rates(robot: str, controller: str, samples: int, duration: float, reps: int) -> dict:
+    """``traj_steps_per_s`` of real sweeps (``rptc_pin.sweep``, default pool and chunks) of the
+    config with no effect and with every effect on, alternated ``reps`` times each, into fresh
+    directories; the ratio is off / on of the medians (the cost of the effects in a sweep)."""
+    import tempfile
+
+    from rptc_pin import sweep
+
+    rates: dict[str, list[float]] = {"off": [], "on": []}
+    for _ in range(reps):
+        for k in rates:
+            cfg = config(robot, controller, duration, k)
+            with tempfile.TemporaryDirectory() as tmp:
+                res = sweep(cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep",
+                            plots=False, progress=False, echo=lambda _s: None)
+            rates[k].append(res["timing"]["traj_steps_per_s"])
+    off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
+    return {"samples": samples, "duration": duration, "off": off, "on": on, "ratio": off / on,
+            "off_all": rates["off"], "on_all": rates["on"]}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -220,8 +245,25 @@ def main() -> int:
     ap.add_argument("--per-effect", action="store_true", help="also each effect alone")
     ap.add_argument("--plant", action="store_true",
                     help="the plant side alone (no law), per effect and regime, single and --batch sizes")
+    ap.add_argument("--sweep", type=int, nargs="?", const=256, default=0, metavar="N",
+                    help="real sweeps of N samples (default 256), effects off and on alternated")
     args = ap.parse_args()
     keep_heap(0)  # freed log memory stays in the heap, as in a sweep's worker (page faults once, not per run)
+    if args.sweep:
+        res = {"load_average_start": os.getloadavg(), "sweep": {}}
+        for robot in args.robots:
+            for controller in args.laws:
+                r = res["sweep"][f"{robot}/{controller}"] = sweep_rates(
+                    robot, controller, args.sweep, args.duration, args.reps)
+                each = {k: [round(x / 1e3, 1) for x in r[f"{k}_all"]] for k in ("off", "on")}
+                print(f"{robot:11s} {controller:10s} sweep {args.sweep} x {args.duration:g} s: off "
+                      f"{r['off'] / 1e3:6.1f} k traj-steps/s, on {r['on'] / 1e3:6.1f} k: {r['ratio']:.2f}x "
+                      f"(off {each['off']}, on {each['on']})", file=sys.stderr)
+        res["load_average_end"] = os.getloadavg()
+        print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(res, indent=2))
+        return 0
     if args.plant:
         res = {"load_average_start": os.getloadavg(), "plant": {}}
         for robot in args.robots:

@@ -282,6 +282,22 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
 _MAX_HEAP_WARMUP = 1 << 30
 
 
+def _log_columns(cfg, run, n: int) -> int:
+    """Columns per sample of a chunk's log buffers: [q | q̇], [u_cmd | u | clipped] and about
+    n + 1 of the law's internals, then with plant effects or a delay their log (applied and
+    friction torque, the law's torque), with a sensor its log ([q_m | v̂], noise): at most 3n each."""
+    cols = 6 * n + 1
+    if not run.ideal:
+        p, s = cfg.plant, cfg.sensor
+        effects = (p.viscous != 0.0 or p.coulomb != 0.0 or bool(p.robots) or p.actuator_lag > 0
+                   or p.torque_rate_limit is not None)
+        if effects or p.delay_samples:
+            cols += 3 * n
+        if s.encoder_counts or s.position_noise > 0 or s.velocity != "true":
+            cols += 3 * n
+    return cols
+
+
 def _start(cfg, spec, run, todo: list[int], executor, workers, batch, *, n: int):
     """Start the default process pool (unless an executor is given or one process does), then
     build the scenario and the run's controller here while the workers start (the controller
@@ -300,7 +316,7 @@ def _start(cfg, spec, run, todo: list[int], executor, workers, batch, *, n: int)
     size = chunk_size(batch, controller, len(todo), nproc)
     nproc = min(nproc, -(-len(todo) // size)) if todo else 1
     if nproc > 1:  # started now: the workers import and load their kernels while the scenario is built
-        heap = 8 * size * (round(cfg.duration / cfg.dt) + 1) * (6 * n + 1)
+        heap = 8 * size * (round(cfg.duration / cfg.dt) + 1) * _log_columns(cfg, run, n)
         pool, ready = start_pool(nproc, controller, min(heap, _MAX_HEAP_WARMUP))
     try:
         from ..runner import build_scenario
