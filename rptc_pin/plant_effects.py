@@ -23,13 +23,16 @@ stick-slip friction in mechanical dynamic systems"; the hybrid stuck/sliding for
   velocity at the step's end (it is then a stuck candidate for the next step).
 
 Why this model: it holds a joint at rest exactly while the needed torque is inside the friction
-band (a regularised tanh model creeps under any constant load) and it needs one ``crba`` of the
+band (a regularised tanh model creeps under any constant load) and it needs one M(q) of the
 true plant per RK4 step only while some joint is at rest, nothing while all joints slide. The
-stage-0 ABA stays the batch's own (``abaInParallel``: the same bits as a single state's ``aba``);
-each row with a candidate then gets its M(q) from ``crba`` on a Pinocchio data of its own, whose
-``M`` the stick kernel reads in place (one compiled call for all rows). Pinocchio's CRBA, not
-M⁻¹: after a batched ABA there is no per-row ABA data to take M⁻¹ from, and
-``computeMinverse`` at q is a dearer pass than ``crba``.
+stage-0 ABA stays the batch's own (``abaInParallel``: the same bits as a single state's ``aba``;
+the plant's accelerations are always Pinocchio's); M(q) of each row with a candidate comes from
+the compiled CRBA :func:`rptc_pin.rbd.crba_local` inside the stick kernel (one compiled call for
+all rows; ``pin.crba`` to rounding, ``tests/test_rbd.py``), or, for a model that
+:mod:`rptc_pin.rbd` does not handle, from Pinocchio's ``crba`` on a data of the row's own, whose
+``M`` the kernel reads in place. M, not M⁻¹: after a batched ABA there is no per-row ABA data to
+take M⁻¹ from, and ``computeMinverse`` at q is a dearer pass than a CRBA; the compiled CRBA
+saves a Python call per row.
 Its errors (``docs/robustness.md``): the sign-change stop lands at the step's end, not at the
 exact zero crossing (a position error of at most |q̇|·h/2 per stop), and
 the holding torque is frozen at the step's start (the free joints see an O(h) error of the
@@ -62,6 +65,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from . import rbd
 from ._integrate import _hold1
 from ._jit import BufferTable, entry_point, f64_view, i64_view, table_int
 from .sensors import measure_row
@@ -221,12 +225,19 @@ def _setup(run, effects: PlantEffects) -> None:
     WP[B, -1, :n] = run.lim if run.lim.shape[0] else np.inf
     run.WB, run.WP = W, WP
     run.q, run.v = W[:, 0, :n], W[:, 0, n : 2 * n]
-    # M(q) of the true plant for the stick solve: one Pinocchio data per row (its crba writes
-    # data.M in place), the transposes of their M (C-ordered views) in one table for the kernel
-    # (slots 0, 1: the solve's scratch, float64 (n² + 2n,) and int64 (n,); slot 2 + b: row b's M)
-    run.crba_data = [model.createData() for _ in range(B if run.has_coulomb else 0)]
+    # M(q) of the true plant for the stick solve, in one table for the kernel (slots 0, 1: the
+    # solve's scratch, float64 (n² + 2n,) and int64 (n,)): compiled (rbd.crba_local on the model's
+    # arrays: slot 2 M, 3 its scratch, 4 and 5 the model) when rbd handles the model, else one
+    # Pinocchio data per row, whose crba writes data.M in place (slot 2 + b: row b's Mᵀ, C-ordered)
     scratch = [np.empty(n * n + 2 * n), np.empty(n, dtype=np.int64)]
-    run.M_table = BufferTable(scratch + [d.M.T for d in run.crba_data], owner=run.crba_data)
+    rb = rbd.compile_model(model) if run.has_coulomb else None
+    run.crba_data = [model.createData() for _ in range(B if run.has_coulomb and rb is None else 0)]
+    if rb is not None:
+        bufs = [np.empty((n, n)), np.zeros((n, rbd.LOCAL_COLUMNS)), rb.ints, rb.reals]
+        run.M_table = BufferTable(scratch + bufs, owner=rb)
+    else:
+        run.M_table = BufferTable(scratch + [d.M.T for d in run.crba_data], owner=run.crba_data)
+    run.compiled_m = rb is not None
     run.A1 = run.data.ddq.reshape(1, n) if B == 1 else run.A  # q̈ of one stage (a view of data.ddq for B = 1)
     run.Dz = run.D if run.has_d else np.zeros((0, n))
     run.sensor = None
@@ -262,7 +273,7 @@ def _kernels(run) -> None:
     run.fx = (
         entry_point(_fric_begin, 0, W, 1.0, 0),
         entry_point(_stage_next, W, run.A1, 0, 0.5, 0),
-        entry_point(_stick_stage, 0, 0, run.A1, W, 0.5, 0),
+        entry_point(_stick_stage_rbd if run.compiled_m else _stick_stage, 0, 0, run.A1, W, 0.5, 0),
         entry_point(_final_fric, run.WP, run.A1, 1.0, run.X, 0, 1.0, E, 0, S, L, 0),
     )
     run.SL = S, L
@@ -308,7 +319,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     (q0, v0), (q1, v1), (q2, v2), (q3, v3) = qv
     one, flag = run.B == 1, W[:, _SG, n]
     # the stick solve's M(q) per row with a candidate: (n,) views of each running row's q at stage 0
-    crba, model, cdata, mtab = pin.crba, run.model, run.crba_data, run.M_table.address
+    crba, model, cdata, mtab, compiled_m = pin.crba, run.model, run.crba_data, run.M_table.address, run.compiled_m
     q_rows = [W[i, 0, :n] for i in range(m)]
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
@@ -318,8 +329,9 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         """Stage 0 with stuck candidates in c rows: the ABA, M(q) of each such row, the holding
         torques, then stage 1's state."""
         aba(p1, p2, q0, v0, ts, out)
-        for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():
-            crba(model, cdata[i], q_rows[i])
+        if not compiled_m:
+            for i in range(m) if c == m else np.flatnonzero(flag[:m]).tolist():
+                crba(model, cdata[i], q_rows[i])
         stick_stage(mtab, m, A, W, half_h, tb)
 
     if run.substeps == 1 and one:  # a single run, one RK4 step per sample: advance() unrolled, stuck() inlined
@@ -332,14 +344,15 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         cdata0 = cdata[0] if cdata else None
         begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
         stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
-        stick1 = entry_point(_one_stick_stage, tab, mtab, 0.5, 0)
+        stick1 = entry_point(_one_stick_stage, tab, mtab, 0.5, 0, True)
         final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
 
         def advance_one(k: int) -> int:
             if begin1(k, tab, eps):
                 aba(p1, p2, q0, v0, ts, out)
-                crba(model, cdata0, q0)
-                stick1(tab, mtab, half_h, tb)
+                if not compiled_m:
+                    crba(model, cdata0, q0)
+                stick1(tab, mtab, half_h, tb, compiled_m)
             else:
                 aba(p1, p2, q0, v0, ts, out)
                 stage1(tab, 0, half_h, tb)
@@ -350,7 +363,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             aba(p1, p2, q3, v3, ts, out)
             return final1(tab, sixth_h, k + 1, limit, k, k + km)
 
-        advance_one.table = table  # the table (and the buffers it names) live as long as the stepper
+        advance_one.tables = table, run.M_table  # the tables (and the buffers they name) live as long as the stepper
         return advance_one
 
     def advance(k: int) -> int:  # (the per-step Python work is shared by the m rows)
@@ -372,6 +385,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
                          k + 1 if measured and s == last else -1)
         return bad
 
+    advance.tables = (run.M_table,)  # the kernels hold only its address
     return advance
 
 
@@ -660,11 +674,32 @@ def _stick_stage(tab, m, A, W, c, jt) -> None:
 
 
 @njit(cache=True)
-def _one_stick_stage(tab, mtab, c, jt) -> None:
-    """:func:`_stick_stage` of a single run, its A and W read from its table ``tab``."""
+def _stick_stage_rbd(tab, m, A, W, c, jt) -> None:
+    """:func:`_stick_stage` with M of each row computed here (``rbd.crba_local`` at the row's q,
+    the model's arrays in slots 4, 5 of ``tab``, M in slot 2, its scratch in slot 3)."""
+    n = A.shape[1]
+    x, idx = f64_view(tab, 0, n * n + 2 * n), i64_view(tab, 1, n)
+    r, y, L = x[:n], x[n : 2 * n], x[2 * n :].reshape((n, n))
+    M, Z = f64_view(tab, 2, (n, n)), f64_view(tab, 3, (n, rbd.LOCAL_COLUMNS))
+    ints, reals = i64_view(tab, 4, (n, 2)), f64_view(tab, 5, (n, rbd.REAL_COLUMNS))
+    for b in range(m):
+        if W[b, _SG, n] != 0.0:
+            rbd.crba_local(W[b, 0, :n], ints, reals, Z, M)
+            _stick(b, M, A, W, r, idx, L, y)  # (M symmetric: as its own transpose)
+    _stage_next(W, A, 0, c, jt)
+
+
+@njit(cache=True)
+def _one_stick_stage(tab, mtab, c, jt, compiled) -> None:
+    """:func:`_stick_stage` (or, ``compiled``, :func:`_stick_stage_rbd`) of a single run, its A and
+    W read from its table ``tab``."""
     w0, w1, w2 = _dims(tab, 2)
     a, b, _ = _dims(tab, 5)
-    _stick_stage(mtab, 1, f64_view(tab, 5, (a, b)), f64_view(tab, 2, (w0, w1, w2))[: w0 - 1], c, jt)
+    A, W = f64_view(tab, 5, (a, b)), f64_view(tab, 2, (w0, w1, w2))[: w0 - 1]
+    if compiled:
+        _stick_stage_rbd(mtab, 1, A, W, c, jt)
+    else:
+        _stick_stage(mtab, 1, A, W, c, jt)
 
 
 @njit(cache=True)

@@ -12,7 +12,10 @@ placements, inertias, armature, gravity); the kernels then compute, for a state 
   the gravity-free RNEA(q, 0, χ) in the direction q̇. Pinocchio's Coriolis matrix satisfies
   Ṁ = C + Cᵀ, so this is (C + Cᵀ)χ in O(n) instead of forming C (O(n²)).
 
-Everything is expressed in the world frame with spatial vectors at the world origin, linear
+and, for the true plant's stick–slip phase (:mod:`rptc_pin.plant_effects`), M(q) alone by
+:func:`crba_local`, the CRBA in the joint frames (fewer rotations than the world-frame pass).
+
+Everything else is expressed in the world frame with spatial vectors at the world origin, linear
 part first (Pinocchio's ordering): a joint's motion subspace is S = (p × a, a) for a revolute
 joint of world axis a through the point p and S = (a, 0) for a prismatic one; a body's inertia is
 (m, h = m·c, I_O) with I_O its rotational inertia about the world origin, acting on a motion
@@ -45,6 +48,9 @@ __all__ = [
     "mdot_times",
     "terms",
     "mdot_chi",
+    "crba_local",
+    "LOCAL_COLUMNS",
+    "REAL_COLUMNS",
 ]
 
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -387,3 +393,129 @@ def mdot_chi(chi, ints, W, out) -> None:
             for k in range(6):
                 o[_PHI + k] += w[_PHI + k]
                 o[_PHID + k] += w[_PHID + k]
+
+
+# --- M(q) alone, in the joint frames (the true plant's stick phase: rptc_pin.plant_effects) --------
+
+#: columns of a joint's row in the scratch of :func:`crba_local`: the rotation E (row-major) and
+#: translation t of the joint frame in its parent's (liMi), then the composite inertia in the joint
+#: frame: mass, h = m·c, I_O about the frame origin (xx, xy, xz, yy, yz, zz)
+_LE, _LT, _LM, _LH, _LI, _NLOCAL = 0, 9, 12, 13, 16, 22
+LOCAL_COLUMNS = _NLOCAL  # the scratch width of crba_local
+REAL_COLUMNS = _NREAL  # the width of RigidBodyModel.reals
+
+
+@njit(cache=True)
+def crba_local(q, ints, reals, Z, M) -> None:
+    """M(q) (both triangles, armature included) into M (n, n) by the composite-rigid-body
+    algorithm in the joint frames (Featherstone's CRBA, as Pinocchio's ``crba``): one pass down
+    for each joint's placement in its parent's frame, one pass up that carries the composite
+    inertias (m, h, I_O) and each column's force to the root. Z: (n, :data:`LOCAL_COLUMNS`) scratch.
+    The forward pass of :func:`terms` (world frame) is not needed for M alone; this one rotates
+    fewer inertias and no motion subspaces."""
+    N = ints.shape[0]
+    for i in range(N):  # M_ij = 0 unless one of i, j is an ancestor of the other (a branching tree)
+        for j in range(N):
+            M[i, j] = 0.0
+    for i in range(N):
+        F, z, kind, qi = reals[i], Z[i], ints[i, 1], q[i]
+        ax, ay, az = F[_AX], F[_AX + 1], F[_AX + 2]
+        P = F[_PR : _PR + 9]
+        if kind == 0:  # E = R_placement · R(axis, q_i) (Rodrigues), t = the placement's translation
+            s, c = math.sin(qi), math.cos(qi)
+            u = 1.0 - c
+            j00, j01, j02 = c + u * ax * ax, u * ax * ay - s * az, u * ax * az + s * ay
+            j10, j11, j12 = u * ax * ay + s * az, c + u * ay * ay, u * ay * az - s * ax
+            j20, j21, j22 = u * ax * az - s * ay, u * ay * az + s * ax, c + u * az * az
+            for r in range(3):
+                a0, a1, a2 = P[3 * r], P[3 * r + 1], P[3 * r + 2]
+                z[_LE + 3 * r] = a0 * j00 + a1 * j10 + a2 * j20
+                z[_LE + 3 * r + 1] = a0 * j01 + a1 * j11 + a2 * j21
+                z[_LE + 3 * r + 2] = a0 * j02 + a1 * j12 + a2 * j22
+                z[_LT + r] = F[_PP + r]
+        else:  # E = R_placement, t = translation + R_placement · axis q_i
+            for r in range(3):
+                z[_LE + 3 * r], z[_LE + 3 * r + 1], z[_LE + 3 * r + 2] = P[3 * r], P[3 * r + 1], P[3 * r + 2]
+                z[_LT + r] = F[_PP + r] + (P[3 * r] * ax + P[3 * r + 1] * ay + P[3 * r + 2] * az) * qi
+        # the body's own inertia in its joint frame: I_O = I_c + m(|c|² 1 − c cᵀ)
+        m = F[_MASS]
+        cx, cy, cz = F[_COM], F[_COM + 1], F[_COM + 2]
+        Ic = F[_IC : _IC + 9]
+        z[_LM], z[_LH], z[_LH + 1], z[_LH + 2] = m, m * cx, m * cy, m * cz
+        z[_LI] = Ic[0] + m * (cy * cy + cz * cz)
+        z[_LI + 1] = Ic[1] - m * cx * cy
+        z[_LI + 2] = Ic[2] - m * cx * cz
+        z[_LI + 3] = Ic[4] + m * (cx * cx + cz * cz)
+        z[_LI + 4] = Ic[5] - m * cy * cz
+        z[_LI + 5] = Ic[8] + m * (cx * cx + cy * cy)
+    for i in range(N - 1, -1, -1):
+        z, F = Z[i], reals[i]
+        ax, ay, az = F[_AX], F[_AX + 1], F[_AX + 2]
+        m, hx, hy, hz = z[_LM], z[_LH], z[_LH + 1], z[_LH + 2]
+        ixx, ixy, ixz, iyy, iyz, izz = z[_LI], z[_LI + 1], z[_LI + 2], z[_LI + 3], z[_LI + 4], z[_LI + 5]
+        # the column's force F = Ic S in this frame: revolute (a × h, I_O a), prismatic (m a, h × a)
+        if ints[i, 1] == 0:
+            fx, fy, fz = ay * hz - az * hy, az * hx - ax * hz, ax * hy - ay * hx
+            nx = ixx * ax + ixy * ay + ixz * az
+            ny = ixy * ax + iyy * ay + iyz * az
+            nz = ixz * ax + iyz * ay + izz * az
+            M[i, i] = ax * nx + ay * ny + az * nz + F[_ARM]
+        else:
+            fx, fy, fz = m * ax, m * ay, m * az
+            nx, ny, nz = hy * az - hz * ay, hz * ax - hx * az, hx * ay - hy * ax
+            M[i, i] = m * (ax * ax + ay * ay + az * az) + F[_ARM]
+        # up the chain: the force in each ancestor's frame, f' = E f, n' = E n + t × f'
+        j, k = i, ints[i, 0]
+        while k >= 0:
+            e0, e1, e2, e3, e4, e5, e6, e7, e8 = (Z[j, _LE], Z[j, _LE + 1], Z[j, _LE + 2], Z[j, _LE + 3],
+                                                  Z[j, _LE + 4], Z[j, _LE + 5], Z[j, _LE + 6], Z[j, _LE + 7],
+                                                  Z[j, _LE + 8])
+            t0, t1, t2 = Z[j, _LT], Z[j, _LT + 1], Z[j, _LT + 2]
+            gx = e0 * fx + e1 * fy + e2 * fz
+            gy = e3 * fx + e4 * fy + e5 * fz
+            gz = e6 * fx + e7 * fy + e8 * fz
+            mx = e0 * nx + e1 * ny + e2 * nz + (t1 * gz - t2 * gy)
+            my = e3 * nx + e4 * ny + e5 * nz + (t2 * gx - t0 * gz)
+            mz = e6 * nx + e7 * ny + e8 * nz + (t0 * gy - t1 * gx)
+            fx, fy, fz, nx, ny, nz = gx, gy, gz, mx, my, mz
+            bx, by, bz = reals[k, _AX], reals[k, _AX + 1], reals[k, _AX + 2]
+            x = (bx * nx + by * ny + bz * nz) if ints[k, 1] == 0 else (bx * fx + by * fy + bz * fz)
+            M[i, k] = x
+            M[k, i] = x
+            j, k = k, ints[k, 0]
+        p = ints[i, 0]
+        if p >= 0:  # the composite inertia into the parent's frame: rotate by E, shift by t
+            E, t = z[_LE : _LE + 9], z[_LT : _LT + 3]
+            # A = E I (I symmetric), then R = A Eᵀ (its upper triangle)
+            a00 = E[0] * ixx + E[1] * ixy + E[2] * ixz
+            a01 = E[0] * ixy + E[1] * iyy + E[2] * iyz
+            a02 = E[0] * ixz + E[1] * iyz + E[2] * izz
+            a10 = E[3] * ixx + E[4] * ixy + E[5] * ixz
+            a11 = E[3] * ixy + E[4] * iyy + E[5] * iyz
+            a12 = E[3] * ixz + E[4] * iyz + E[5] * izz
+            a20 = E[6] * ixx + E[7] * ixy + E[8] * ixz
+            a21 = E[6] * ixy + E[7] * iyy + E[8] * iyz
+            a22 = E[6] * ixz + E[7] * iyz + E[8] * izz
+            r00 = a00 * E[0] + a01 * E[1] + a02 * E[2]
+            r01 = a00 * E[3] + a01 * E[4] + a02 * E[5]
+            r02 = a00 * E[6] + a01 * E[7] + a02 * E[8]
+            r11 = a10 * E[3] + a11 * E[4] + a12 * E[5]
+            r12 = a10 * E[6] + a11 * E[7] + a12 * E[8]
+            r22 = a20 * E[6] + a21 * E[7] + a22 * E[8]
+            ex = E[0] * hx + E[1] * hy + E[2] * hz
+            ey = E[3] * hx + E[4] * hy + E[5] * hz
+            ez = E[6] * hx + E[7] * hy + E[8] * hz
+            tx, ty, tz = t[0], t[1], t[2]
+            # I' = R + (2 h·t + m|t|²) 1 − (h tᵀ + t hᵀ + m t tᵀ), h' = E h + m t (h: the rotated one)
+            d = 2.0 * (ex * tx + ey * ty + ez * tz) + m * (tx * tx + ty * ty + tz * tz)
+            zp = Z[p]
+            zp[_LM] += m
+            zp[_LH] += ex + m * tx
+            zp[_LH + 1] += ey + m * ty
+            zp[_LH + 2] += ez + m * tz
+            zp[_LI] += r00 + d - (2.0 * ex * tx + m * tx * tx)
+            zp[_LI + 1] += r01 - (ex * ty + tx * ey + m * tx * ty)
+            zp[_LI + 2] += r02 - (ex * tz + tx * ez + m * tx * tz)
+            zp[_LI + 3] += r11 + d - (2.0 * ey * ty + m * ty * ty)
+            zp[_LI + 4] += r12 - (ey * tz + ty * ez + m * ty * tz)
+            zp[_LI + 5] += r22 + d - (2.0 * ez * tz + m * tz * tz)

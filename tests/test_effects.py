@@ -338,16 +338,23 @@ def _held_reference(M, rhs, fc):
         del stuck[w]
 
 
-@pytest.mark.parametrize("name", ["paper_2dof", "ur5", "panda"])
-def test_holding_torques_solve_the_constrained_dynamics(name):
+@pytest.mark.parametrize("name, m_source", [("paper_2dof", "compiled"), ("ur5", "compiled"), ("panda", "compiled"),
+                                            ("panda", "pinocchio")])
+def test_holding_torques_solve_the_constrained_dynamics(name, m_source, monkeypatch):
     """An arm at rest under a constant torque: at the first step every joint with Coulomb friction
     is a stuck candidate, and the plant's holding torques (the logged friction torque) must be the
     KKT solution of M q̈ = τ − g + τ_f with q̈_S = 0 and |τ_f,i| ≤ F_c,i on the held joints S (the
     others released at ±F_c,i), as numpy solves it from ``pin.crba``; held joints stay exactly at
-    rest over the step, released ones start along their q̈."""
+    rest over the step, released ones start along their q̈. M(q) comes from the compiled CRBA
+    where rbd handles the model, else from Pinocchio's (forced here: ``pinocchio``)."""
     import pinocchio as pin
 
+    from rptc_pin import rbd
+
     model = load_robot(name).model
+    assert rbd.compile_model(model) is not None
+    if m_source == "pinocchio":  # as for a model rbd does not handle (another joint type, mimic joints)
+        monkeypatch.setattr(rbd, "compile_model", lambda _model: None)
     n, data = model.nv, model.createData()
     rng = np.random.default_rng(11)
     checked = set()

@@ -116,6 +116,18 @@ def test_terms_equal_pinocchio(model):
         np.testing.assert_allclose(rbd.gravity(rb, q), g_ref, rtol=0, atol=1e-12 * (1 + np.abs(g_ref).max()))
 
 
+def test_crba_local_equals_pinocchio(model):
+    """M(q) of the joint-frame CRBA (the true plant's stick phase) to rounding, 1e-12 relative to
+    the largest entry, both triangles, armature included (the tree has armature on every joint)."""
+    rb = rbd.compile_model(model)
+    Z, M = np.full((model.nv, rbd.LOCAL_COLUMNS), np.nan), np.full((model.nv, model.nv), np.nan)
+    for q, _, _ in _states(model, 3, count=20):
+        M_ref = _crba(model, q)
+        rbd.crba_local(q, rb.ints, rb.reals, Z, M)
+        np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-12 * np.abs(M_ref).max())
+        np.testing.assert_array_equal(M, M.T)
+
+
 def test_mdot_chi_equals_c_plus_ct_and_finite_differences(model):
     """Ṁχ against (C + Cᵀ)χ of Pinocchio's Coriolis matrix (1e-12 relative) and against a central
     difference of pin.crba along q̇, h = 1e-6 (1e-6 relative: truncation h²‖M'''‖ and rounding
