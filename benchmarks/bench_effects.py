@@ -216,7 +216,8 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
 def sweep_rates(robot: str, controller: str, samples: int, duration: float, reps: int) -> dict:
     """``traj_steps_per_s`` of real sweeps (``rptc_pin.sweep``, default pool and chunks) of the
     config with no effect and with every effect on, alternated ``reps`` times each, into fresh
-    directories; the ratio is off / on of the medians (the cost of the effects in a sweep)."""
+    directories; the ratio is off / on of the medians (the cost of the effects in a sweep), and
+    ``paired_ratio`` the median of each repetition's off / on."""
     import tempfile
 
     from rptc_pin import sweep
@@ -230,8 +231,10 @@ def sweep_rates(robot: str, controller: str, samples: int, duration: float, reps
                             plots=False, progress=False, echo=lambda _s: None)
             rates[k].append(res["timing"]["traj_steps_per_s"])
     off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
+    # each repetition's pair (off, then on, minutes apart at most): the machine's drift cancels
+    paired = statistics.median(a / b for a, b in zip(rates["off"], rates["on"], strict=True))
     return {"samples": samples, "duration": duration, "off": off, "on": on, "ratio": off / on,
-            "off_all": rates["off"], "on_all": rates["on"]}
+            "paired_ratio": paired, "off_all": rates["off"], "on_all": rates["on"]}
 
 
 def main() -> int:
@@ -257,8 +260,8 @@ def main() -> int:
                     robot, controller, args.sweep, args.duration, args.reps)
                 each = {k: [round(x / 1e3, 1) for x in r[f"{k}_all"]] for k in ("off", "on")}
                 print(f"{robot:11s} {controller:10s} sweep {args.sweep} x {args.duration:g} s: off "
-                      f"{r['off'] / 1e3:6.1f} k traj-steps/s, on {r['on'] / 1e3:6.1f} k: {r['ratio']:.2f}x "
-                      f"(off {each['off']}, on {each['on']})", file=sys.stderr)
+                      f"{r['off'] / 1e3:6.1f} k traj-steps/s, on {r['on'] / 1e3:6.1f} k: {r['ratio']:.2f}x, "
+                      f"paired {r['paired_ratio']:.2f}x (off {each['off']}, on {each['on']})", file=sys.stderr)
         res["load_average_end"] = os.getloadavg()
         print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)
         if args.json:
