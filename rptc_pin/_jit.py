@@ -18,13 +18,24 @@ delete the ``*.nbi``/``*.nbc`` files of ``rptc_pin/__pycache__`` after changing 
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
-__all__ = ["BufferTable", "entry_point", "f64_view", "i64_view", "table_int"]
+__all__ = ["BufferTable", "cache_is_cold", "entry_point", "f64_view", "i64_view", "table_int"]
+
+
+def cache_is_cold(*kernels: Any) -> bool:
+    """Whether numba's on-disk cache has no index yet for one of the ``@njit(cache=True)``
+    dispatchers ``kernels``: their first use in this installation compiles them (seconds, not
+    microseconds), which a caller can say before it starts. False when it cannot tell."""
+    try:
+        return any(not os.path.exists(k._cache._cache_file._index_path) for k in kernels)
+    except AttributeError:  # not a cached dispatcher, or numba's layout changed: no notice
+        return False
 
 
 def entry_point(kernel: Any, *args: Any) -> Any:

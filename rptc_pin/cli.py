@@ -279,6 +279,17 @@ def _check_meshes(cfg, args: argparse.Namespace) -> None:
 
 
 @_command("run")
+def _compile_notice() -> None:
+    """One line before the first simulation of a fresh installation, which compiles the numba
+    kernels (there is no progress to show while it does, and without it a silent pause)."""
+    from . import _integrate
+    from ._jit import cache_is_cold
+
+    if cache_is_cold(_integrate._final_row, _integrate._final):
+        print("rptc-pin: first run after installing: compiling the simulator's kernels (once, about half a "
+              "minute; cached for every later run)", file=sys.stderr)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .outdir import locked
     from .report import write_report
@@ -292,6 +303,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     with locked(out):  # one writer: a second run into the same folder fails at once
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
+        _compile_notice()
         result = run_config(cfg, out, plots=not args.no_plots)
         write_report(result, out)
         if args.html:
@@ -410,6 +422,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print("rptc-pin: note: --workers is ignored with --scheduler (the cluster has its own)", file=sys.stderr)
         client, executor = dask_executor(args.scheduler, quiet=True)
         name = f"dask {args.scheduler}"
+    _compile_notice()
     try:
         for i, (run, out) in enumerate(zip(runs, outs, strict=True)):
             try:
