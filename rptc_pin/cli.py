@@ -278,7 +278,6 @@ def _check_meshes(cfg, args: argparse.Namespace) -> None:
         load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
 
 
-@_command("run")
 def _compile_notice() -> None:
     """One line before the first simulation of a fresh installation, which compiles the numba
     kernels (there is no progress to show while it does, and without it a silent pause)."""
@@ -290,6 +289,7 @@ def _compile_notice() -> None:
               "minute; cached for every later run)", file=sys.stderr)
 
 
+@_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .outdir import locked
     from .report import write_report
