@@ -495,7 +495,9 @@ def _hold_begin(k, m, U, UU, W, D, E, eps, last) -> int:
     stage times P[2:, 0] into W[b, _TAU + j], its state W[b, _ACT] moved to the sample's end, its
     value at t_k logged in E[r, k, :n] (``tau_applied``); at k = 0 it starts on the held command.
     Then :func:`_fric_begin` with the stage-0 torque W[b, _TAU]. Returns how many rows have a
-    stuck candidate (with ``last``: how many commands are not finite)."""
+    stuck candidate (with ``last``: how many commands are not finite; the last sample's
+    ``tau_applied`` is the actuator's output at t_k and its ``tau_friction`` the last RK4 step's
+    friction with the viscous part at the final q̇, so that no logged sample is NaN)."""
     n = U.shape[1]
     P = W[W.shape[0] - 1]
     lag, rate = P[0, 0], P[1, 0]
@@ -523,7 +525,10 @@ def _hold_begin(k, m, U, UU, W, D, E, eps, last) -> int:
                 bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
         else:
             bad += _hold1(k, 1, U[b], lim, UU[r], 0, Wb[_UA])
-        if last:
+        if last:  # nothing integrated: the actuator's output at t_k, the last step's friction at q̇(t_k)
+            for i in range(n):
+                E[r, k, i] = Wb[_UA, i] if k == 0 else Wb[_ACT, i]
+                E[r, k, n + i] = Wb[_FR, i] - Wb[_VISC, i] * Wb[0, n + i]
             continue
         for i in range(n):
             c = Wb[_UA, i]

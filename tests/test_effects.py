@@ -75,7 +75,7 @@ def test_coulomb_friction_stops_pd_gravity_inside_the_stiction_band(paper_robot)
     assert np.all(log.v[last] == 0.0)
     assert np.ptp(log.q[last], axis=0).max() == 0.0
     # the logged friction torque is the holding torque: Kp e (exact gravity, q̇ = 0)
-    np.testing.assert_allclose(log.extras["tau_friction"][-2], kp * e_end, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(log.extras["tau_friction"][-2:], np.tile(kp * e_end, (2, 1)), rtol=1e-6, atol=1e-9)
     assert np.max(np.abs(out["none"].e[-1])) < 1e-3 * np.min(fc / kp)  # still converging to 0
 
 
@@ -131,7 +131,7 @@ def test_actuator_lag_and_rate_limit_against_the_closed_form(free_joint):
         ctrl = Replay(ControllerContext(nominal=model), torques)
         log = simulate(PinocchioPlant(model, eff), ctrl, _hold([0.0], 1), q0=[0.0], duration=0.2, dt=dt)
         s = np.maximum(log.t - dt, 0.0)
-        np.testing.assert_allclose(log.extras["tau_applied"][:-1, 0], a_ref(s)[:-1], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(log.extras["tau_applied"][:, 0], a_ref(s), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(log.v[:, 0], v_ref(s), rtol=1e-6, atol=1e-12)  # rate limit: a kink inside a sample
 
 
@@ -240,7 +240,8 @@ def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controlle
         for name in ("q", "v", "u", "u_cmd"):
             np.testing.assert_allclose(getattr(batch[b], name), getattr(one, name), rtol=0, atol=1e-10)
         for name in ("q_meas", "v_meas", "tau_friction", "tau_applied"):
-            np.testing.assert_allclose(batch[b].extras[name], one.extras[name], rtol=0, atol=1e-10, equal_nan=True)
+            assert np.isfinite(one.extras[name]).all(), name  # every sample logged, the last one too
+            np.testing.assert_allclose(batch[b].extras[name], one.extras[name], rtol=0, atol=1e-10)
 
 
 class FailsAt(Controller):
