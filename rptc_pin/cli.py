@@ -278,13 +278,19 @@ def _check_meshes(cfg, args: argparse.Namespace) -> None:
         load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
 
 
-def _compile_notice() -> None:
+def _compile_notice(cfg) -> None:
     """One line before the first simulation of a fresh installation, which compiles the numba
-    kernels (there is no progress to show while it does, and without it a silent pause)."""
+    kernels (there is no progress to show while it does, and without it a silent pause); the
+    plant effects' and sensors' kernels count when ``cfg`` uses them."""
     from . import _integrate
     from ._jit import cache_is_cold
 
-    if cache_is_cold(_integrate._final_row, _integrate._final):
+    kernels = [_integrate._final_row, _integrate._final]
+    if any(not run.ideal for run in cfg.runs) and (cfg.plant.any_effect or not cfg.sensor.ideal):
+        from . import plant_effects, sensors
+
+        kernels += [plant_effects._hold_begin, plant_effects._final_fric, sensors._measure]
+    if cache_is_cold(*kernels):
         print("rptc-pin: first run after installing: compiling the simulator's kernels (once, about half a "
               "minute; cached for every later run)", file=sys.stderr)
 
@@ -303,7 +309,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
     with locked(out):  # one writer: a second run into the same folder fails at once
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
-        _compile_notice()
+        _compile_notice(cfg)
         result = run_config(cfg, out, plots=not args.no_plots)
         write_report(result, out)
         if args.html:
@@ -422,7 +428,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print("rptc-pin: note: --workers is ignored with --scheduler (the cluster has its own)", file=sys.stderr)
         client, executor = dask_executor(args.scheduler, quiet=True)
         name = f"dask {args.scheduler}"
-    _compile_notice()
+    _compile_notice(cfg)
     try:
         for i, (run, out) in enumerate(zip(runs, outs, strict=True)):
             try:

@@ -303,6 +303,13 @@ class PlantSpec:
                 out.append(arr.copy())
         return out[0], out[1]
 
+    @property
+    def any_effect(self) -> bool:
+        """Whether some robot may get friction, an actuator or a delay from this table (a
+        friction value that is not the default 0 counts, whatever it resolves to)."""
+        return (self.viscous != 0.0 or self.coulomb != 0.0 or bool(self.robots) or self.actuator_lag > 0
+                or self.torque_rate_limit is not None or self.delay_samples > 0)
+
     def effects(self, robot, *, friction: tuple[np.ndarray, np.ndarray] | None = None):
         """The :class:`~rptc_pin.plant_effects.PlantEffects` of ``robot`` (``friction``: (b, F_c)
         to use instead of :meth:`friction`, e.g. a random plant's draw)."""
@@ -335,6 +342,11 @@ class SensorSpec:
     velocity: str = "true"
     filter_hz: float | None = None
     seed: int = 0
+
+    @property
+    def ideal(self) -> bool:
+        """Whether the controller reads the exact state (no quantization, noise or estimate)."""
+        return not (self.encoder_counts or self.position_noise > 0 or self.velocity != "true")
 
     def sensor(self):
         """The :class:`~rptc_pin.sensors.Sensor`."""

@@ -288,13 +288,7 @@ def _log_columns(cfg, run, n: int) -> int:
     friction torque, the law's torque), with a sensor its log ([q_m | v̂], noise): at most 3n each."""
     cols = 6 * n + 1
     if not run.ideal:
-        p, s = cfg.plant, cfg.sensor
-        effects = (p.viscous != 0.0 or p.coulomb != 0.0 or bool(p.robots) or p.actuator_lag > 0
-                   or p.torque_rate_limit is not None)
-        if effects or p.delay_samples:
-            cols += 3 * n
-        if s.encoder_counts or s.position_noise > 0 or s.velocity != "true":
-            cols += 3 * n
+        cols += (3 * n if cfg.plant.any_effect else 0) + (0 if cfg.sensor.ideal else 3 * n)
     return cols
 
 
