@@ -338,30 +338,33 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
         tb, tc = _TAU + 1, _TAU + 2
         km = 1 if measured else -(1 << 62)  # k + km: the sample the final kernel measures (< 0: none)
 
-        # the same kernels on one BufferTable address (no array argument to unbox per call)
-        table = _one_table(run, command, UU, WP, Dz, E, A, X, S, L)
+        # the same kernels on one BufferTable address (no array argument to unbox per call), the
+        # sample's constants in the table too (each scalar argument costs its unboxing per call)
+        consts = np.array([eps, half_h, half_h, h, sixth_h, limit])
+        iconsts = np.array([tb, tb, tc, km, int(compiled_m), mtab], dtype=np.int64)
+        table = _one_table(run, command, UU, WP, Dz, E, A, X, S, L, consts, iconsts)
         tab = table.address
         cdata0 = cdata[0] if cdata else None
-        begin1 = entry_point(_one_hold_begin, 0, tab, 1.0)
-        stage1 = entry_point(_one_stage, tab, 0, 0.5, 0)
-        stick1 = entry_point(_one_stick_stage, tab, mtab, 0.5, 0, True)
-        final1 = entry_point(_one_final, tab, 1.0, 0, 1.0, 0, 0)
+        begin1 = entry_point(_one_hold_begin, 0, tab)
+        stage1 = entry_point(_one_stage, tab, 0)
+        stick1 = entry_point(_one_stick_stage, tab)
+        final1 = entry_point(_one_final, tab, 0)
 
         def advance_one(k: int) -> int:
-            if begin1(k, tab, eps):
+            if begin1(k, tab):
                 aba(p1, p2, q0, v0, ts, out)
                 if not compiled_m:
                     crba(model, cdata0, q0)
-                stick1(tab, mtab, half_h, tb, compiled_m)
+                stick1(tab)
             else:
                 aba(p1, p2, q0, v0, ts, out)
-                stage1(tab, 0, half_h, tb)
+                stage1(tab, 0)
             aba(p1, p2, q1, v1, ts, out)
-            stage1(tab, 1, half_h, tb)
+            stage1(tab, 1)
             aba(p1, p2, q2, v2, ts, out)
-            stage1(tab, 2, h, tc)
+            stage1(tab, 2)
             aba(p1, p2, q3, v3, ts, out)
-            return final1(tab, sixth_h, k + 1, limit, k, k + km)
+            return final1(tab, k)
 
         advance_one.tables = table, run.M_table  # the tables (and the buffers they name) live as long as the stepper
         return advance_one
@@ -389,18 +392,21 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     return advance
 
 
-def _one_table(run, command, UU, WP, Dz, E, A, X, S, L) -> BufferTable:
+def _one_table(run, command, UU, WP, Dz, E, A, X, S, L, consts, iconsts) -> BufferTable:
     """The buffers of a single run's sample (B = 1) in one :class:`~rptc_pin._jit.BufferTable`,
     slot i = the i-th buffer argument, followed by the three dimensions of each (:func:`_dims`);
-    A is a view of the plant data's ``ddq``, so the table holds that data."""
-    bufs = [command, UU, WP, Dz, E, A, X, S, L]
+    A is a view of the plant data's ``ddq``, so the table holds that data. The last two slots
+    hold the sample's constants: float64 [eps, c of stages 0, 1, 2, h/6, state limit] and int64
+    [torque row of stages 0, 1, 2, the measured sample's offset, compiled M, the M table's
+    address] (see :func:`_stepper`)."""
+    bufs = [command, UU, WP, Dz, E, A, X, S, L, consts, iconsts]
     dims = []
     for x in bufs:
         dims.extend((tuple(x.shape) + (1,) * (3 - x.ndim))[:3])
     return BufferTable(bufs, tuple(dims), owner=run.data)
 
 
-_NB = 9  # buffers in a single run's table (_one_table)
+_NB = 11  # buffers in a single run's table (_one_table)
 
 
 @njit(cache=True, inline="always")
@@ -411,7 +417,7 @@ def _dims(tab, i):
 
 
 @njit(cache=True)
-def _one_hold_begin(k, tab, eps) -> int:
+def _one_hold_begin(k, tab) -> int:
     """:func:`_hold_begin` of a single run (m = 1), its arrays read from the table ``tab``."""
     a, b, _ = _dims(tab, 0)
     U = f64_view(tab, 0, (a, b))
@@ -420,26 +426,29 @@ def _one_hold_begin(k, tab, eps) -> int:
     a, b, _ = _dims(tab, 3)
     D = f64_view(tab, 3, (a, b))
     E = f64_view(tab, 4, _dims(tab, 4))
-    return _hold_begin(k, 1, U, UU, WP, D, E, eps, False)
+    return _hold_begin(k, 1, U, UU, WP, D, E, f64_view(tab, 9, 6)[0], False)
 
 
 @njit(cache=True)
-def _one_stage(tab, j, c, jt) -> None:
-    """:func:`_stage_next` of a single run's row, its arrays read from the table ``tab``."""
+def _one_stage(tab, j) -> None:
+    """:func:`_stage_next` of stage j of a single run's row, its arrays and constants read from
+    the table ``tab``."""
     w0, w1, w2 = _dims(tab, 2)
     W = f64_view(tab, 2, (w0, w1, w2))[: w0 - 1]
     a, b, _ = _dims(tab, 5)
-    _stage_next(W, f64_view(tab, 5, (a, b)), j, c, jt)
+    _stage_next(W, f64_view(tab, 5, (a, b)), j, f64_view(tab, 9, 6)[1 + j], i64_view(tab, 10, 6)[j])
 
 
 @njit(cache=True)
-def _one_final(tab, sixth_h, k, limit, klog, kmeas) -> int:
-    """:func:`_final_fric` of a single run, its arrays read from the table ``tab``."""
+def _one_final(tab, k) -> int:
+    """:func:`_final_fric` of sample k of a single run (to sample k + 1, logged at k, measured
+    at k + the table's offset), its arrays and constants read from the table ``tab``."""
     a, b, _ = _dims(tab, 5)
+    C, IC = f64_view(tab, 9, 6), i64_view(tab, 10, 6)
     return _final_fric(
-        f64_view(tab, 2, _dims(tab, 2)), f64_view(tab, 5, (a, b)), sixth_h, f64_view(tab, 6, _dims(tab, 6)),
-        k, limit, f64_view(tab, 4, _dims(tab, 4)), klog, f64_view(tab, 7, _dims(tab, 7)),
-        f64_view(tab, 8, _dims(tab, 8)), kmeas,
+        f64_view(tab, 2, _dims(tab, 2)), f64_view(tab, 5, (a, b)), C[4], f64_view(tab, 6, _dims(tab, 6)),
+        k + 1, C[5], f64_view(tab, 4, _dims(tab, 4)), k, f64_view(tab, 7, _dims(tab, 7)),
+        f64_view(tab, 8, _dims(tab, 8)), k + IC[3],
     )
 
 
@@ -695,16 +704,17 @@ def _stick_stage_rbd(tab, m, A, W, c, jt) -> None:
 
 
 @njit(cache=True)
-def _one_stick_stage(tab, mtab, c, jt, compiled) -> None:
-    """:func:`_stick_stage` (or, ``compiled``, :func:`_stick_stage_rbd`) of a single run, its A and
-    W read from its table ``tab``."""
+def _one_stick_stage(tab) -> None:
+    """:func:`_stick_stage` (or, with compiled M, :func:`_stick_stage_rbd`) of a single run, its
+    A, W, constants and M table read from its table ``tab``."""
     w0, w1, w2 = _dims(tab, 2)
     a, b, _ = _dims(tab, 5)
     A, W = f64_view(tab, 5, (a, b)), f64_view(tab, 2, (w0, w1, w2))[: w0 - 1]
-    if compiled:
-        _stick_stage_rbd(mtab, 1, A, W, c, jt)
+    c, IC = f64_view(tab, 9, 6)[1], i64_view(tab, 10, 6)
+    if IC[4] != 0:
+        _stick_stage_rbd(IC[5], 1, A, W, c, IC[0])
     else:
-        _stick_stage(mtab, 1, A, W, c, jt)
+        _stick_stage(IC[5], 1, A, W, c, IC[0])
 
 
 @njit(cache=True)
