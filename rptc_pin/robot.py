@@ -37,7 +37,7 @@ import signal
 import threading
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
 
@@ -671,14 +671,23 @@ def load_robot(
         notices=tuple(notices),
         **arrays,
     )
-    _check_moves_mass(label, robot_obj)
+    line = _check_moves_mass(label, robot_obj)
+    if line is not None:
+        notices.append(line)
+        robot_obj = replace(robot_obj, notices=tuple(notices))
     for line in notices:  # the robot loads: say what was changed or assumed
         warn_load(line)
     return robot_obj
 
 
-def _check_moves_mass(label: str, robot: Robot) -> None:
-    """M(q) must be positive definite at the home posture: every joint moves some inertia."""
+#: λmin/λmax of M(q) at the home posture below which the load warns (real arms: 1e-4 and above)
+NEAR_SINGULAR_RATIO = 1e-9
+
+
+def _check_moves_mass(label: str, robot: Robot) -> str | None:
+    """M(q) must be positive definite at the home posture: every joint moves some inertia.
+    Returns a notice when it is nearly singular (λmin/λmax < :data:`NEAR_SINGULAR_RATIO`): a
+    joint whose links carry almost no inertia makes the closed loop diverge within a few steps."""
     data = robot.model.createData()
     M = pin.crba(robot.model, data, robot.neutral())
     M = np.triu(M) + np.triu(M, 1).T
@@ -688,5 +697,13 @@ def _check_moves_mass(label: str, robot: Robot) -> None:
             raise RobotLoadError(
                 f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular)"
             )
-    if np.linalg.eigvalsh(M)[0] <= 0:
+    w, V = np.linalg.eigh(M)
+    if w[0] <= 0:
         raise RobotLoadError(f"{label}: M(q) is not positive definite at the home posture")
+    if w[0] < NEAR_SINGULAR_RATIO * w[-1]:
+        joints = [robot.joint_names[int(i)] for i in np.argsort(-np.abs(V[:, 0]))[:3] if abs(V[i, 0]) > 0.3]
+        return (f"{label}: M(q) is nearly singular at the home posture (smallest eigenvalue {w[0]:.2g}, "
+                f"{w[0] / w[-1]:.1e} of the largest) along joint(s) {', '.join(joints)}: what they move carries almost "
+                "no inertia, so a closed loop at 1 ms will likely diverge; lock them (lock_joints / --lock) or "
+                "give them armature")
+    return None

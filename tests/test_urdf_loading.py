@@ -492,3 +492,39 @@ def test_a_negative_armature_in_the_srdf_is_an_error(tmp_path):
     )
     with pytest.raises(RobotLoadError, match=r"non-finite or negative armature for joint\(s\) elbow_joint"):
         load_robot(path)
+
+
+NEAR_SINGULAR_URDF = """<?xml version="1.0"?>
+<robot name="near_singular">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="2.0"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0 0 0"/><mass value="1e-9"/>
+    <inertia ixx="1e-13" ixy="0" ixz="0" iyy="1e-13" iyz="0" izz="1e-13"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0.2 0 0"/><mass value="1.0"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="3"/></joint>
+</robot>
+"""
+
+
+def test_a_nearly_singular_inertia_matrix_is_named_with_its_joints(tmp_path):
+    """j2 and j3 turn about the same axis through the same point and j2's own link is nearly
+    massless: M(q) has an eigenvalue ≈ 1e-13 along (j2, −j3) against ≈ 0.05. It loads (M is
+    positive definite), with one notice naming the joints and the way out (lock or armature);
+    the bundled arms load without it."""
+    path = tmp_path / "near_singular.urdf"
+    path.write_text(NEAR_SINGULAR_URDF)
+    with pytest.warns(RobotLoadWarning, match=r"nearly singular .* along joint\(s\) j[23], j[23]: .* lock them"):
+        robot = load_robot(str(path))
+    assert any("nearly singular" in line for line in robot.notices)
+    M = _M(robot, robot.neutral())
+    w = np.linalg.eigvalsh(M)
+    assert w[0] < 1e-9 * w[-1]  # the notice's premise, by numpy
+    for name in ("paper_2dof", "ur5", "panda"):
+        assert not any("nearly singular" in line for line in load_robot(name).notices)
