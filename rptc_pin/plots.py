@@ -62,6 +62,12 @@ def joint_name(log: SimLog, i: int) -> str:
     return str(names[i]) if i < len(names) else f"j{i + 1}"
 
 
+def _dash(k: int) -> object:
+    """Line style of the k-th run: solid for the first len(_COLORS) runs, then (the colours
+    repeat) dash-dotted and dotted, so that no two of 30 runs look alike."""
+    return ("-", "-.", ":")[min(k // len(_COLORS), 2)]
+
+
 def _failure_label(log: SimLog) -> str:
     if not log.diverged:
         return log.label
@@ -90,7 +96,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             if i >= log.n or len(log.t) == 0:
                 continue
             y = getattr(log, series)[:, i]
-            style = dict(color=_COLORS[k % len(_COLORS)], lw=1.1, label=_failure_label(log))
+            style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1, label=_failure_label(log))
             ax_full.plot(log.t, y, **style)
             if log.diverged and np.isfinite(y[-1]):
                 ax_full.plot(log.t[-1], y[-1], "x", color=style["color"], ms=8, mew=2)
@@ -115,15 +121,21 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     fig.suptitle(title, y=0.995, fontsize=11)
     handles, labels = [], []
     for k, log in enumerate(logs):  # every run, also one without samples
-        handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], lw=1.1,
+        handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1,
                                   marker="x" if log.diverged else None))
         labels.append(_failure_label(log))
     for _, color, text in tc_lines:
         handles.append(plt.Line2D([], [], color=color, ls="--", lw=0.8))
         labels.append(text)
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 6), frameon=False,
-               bbox_to_anchor=(0.5, 0.965), fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    # as many columns as fit the figure's width (≈ 5 pt per character of the longest label at 9 pt,
+    # plus the handle and spacing), and room above the axes for as many rows as that makes
+    width_in, height_in = fig.get_size_inches()
+    fit = int(72.0 * width_in // (5.0 * max(len(x) for x in labels) + 45.0))
+    ncol = max(1, min(len(labels), 6, fit))
+    legend_rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
+               bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
     return fig
 
 
