@@ -412,64 +412,74 @@ def crba_local(q, ints, reals, Z, M) -> None:
     for each joint's placement in its parent's frame, one pass up that carries the composite
     inertias (m, h, I_O) and each column's force to the root. Z: (n, :data:`LOCAL_COLUMNS`) scratch.
     The forward pass of :func:`terms` (world frame) is not needed for M alone; this one rotates
-    fewer inertias and no motion subspaces."""
+    fewer inertias and no motion subspaces. Every array is indexed by (row, column) directly:
+    numba's row views and slices cost as much as this kernel's arithmetic."""
     N = ints.shape[0]
     for i in range(N):  # M_ij = 0 unless one of i, j is an ancestor of the other (a branching tree)
         for j in range(N):
             M[i, j] = 0.0
     for i in range(N):
-        F, z, kind, qi = reals[i], Z[i], ints[i, 1], q[i]
-        ax, ay, az = F[_AX], F[_AX + 1], F[_AX + 2]
-        P = F[_PR : _PR + 9]
-        if kind == 0:  # E = R_placement · R(axis, q_i) (Rodrigues), t = the placement's translation
+        qi = q[i]
+        ax, ay, az = reals[i, _AX], reals[i, _AX + 1], reals[i, _AX + 2]
+        p00, p01, p02 = reals[i, _PR], reals[i, _PR + 1], reals[i, _PR + 2]
+        p10, p11, p12 = reals[i, _PR + 3], reals[i, _PR + 4], reals[i, _PR + 5]
+        p20, p21, p22 = reals[i, _PR + 6], reals[i, _PR + 7], reals[i, _PR + 8]
+        tx, ty, tz = reals[i, _PP], reals[i, _PP + 1], reals[i, _PP + 2]
+        if ints[i, 1] == 0:  # E = R_placement · R(axis, q_i) (Rodrigues), t = the placement's translation
             s, c = math.sin(qi), math.cos(qi)
             u = 1.0 - c
             j00, j01, j02 = c + u * ax * ax, u * ax * ay - s * az, u * ax * az + s * ay
             j10, j11, j12 = u * ax * ay + s * az, c + u * ay * ay, u * ay * az - s * ax
             j20, j21, j22 = u * ax * az - s * ay, u * ay * az + s * ax, c + u * az * az
-            for r in range(3):
-                a0, a1, a2 = P[3 * r], P[3 * r + 1], P[3 * r + 2]
-                z[_LE + 3 * r] = a0 * j00 + a1 * j10 + a2 * j20
-                z[_LE + 3 * r + 1] = a0 * j01 + a1 * j11 + a2 * j21
-                z[_LE + 3 * r + 2] = a0 * j02 + a1 * j12 + a2 * j22
-                z[_LT + r] = F[_PP + r]
+            Z[i, _LE] = p00 * j00 + p01 * j10 + p02 * j20
+            Z[i, _LE + 1] = p00 * j01 + p01 * j11 + p02 * j21
+            Z[i, _LE + 2] = p00 * j02 + p01 * j12 + p02 * j22
+            Z[i, _LE + 3] = p10 * j00 + p11 * j10 + p12 * j20
+            Z[i, _LE + 4] = p10 * j01 + p11 * j11 + p12 * j21
+            Z[i, _LE + 5] = p10 * j02 + p11 * j12 + p12 * j22
+            Z[i, _LE + 6] = p20 * j00 + p21 * j10 + p22 * j20
+            Z[i, _LE + 7] = p20 * j01 + p21 * j11 + p22 * j21
+            Z[i, _LE + 8] = p20 * j02 + p21 * j12 + p22 * j22
+            Z[i, _LT], Z[i, _LT + 1], Z[i, _LT + 2] = tx, ty, tz
         else:  # E = R_placement, t = translation + R_placement · axis q_i
-            for r in range(3):
-                z[_LE + 3 * r], z[_LE + 3 * r + 1], z[_LE + 3 * r + 2] = P[3 * r], P[3 * r + 1], P[3 * r + 2]
-                z[_LT + r] = F[_PP + r] + (P[3 * r] * ax + P[3 * r + 1] * ay + P[3 * r + 2] * az) * qi
+            Z[i, _LE], Z[i, _LE + 1], Z[i, _LE + 2] = p00, p01, p02
+            Z[i, _LE + 3], Z[i, _LE + 4], Z[i, _LE + 5] = p10, p11, p12
+            Z[i, _LE + 6], Z[i, _LE + 7], Z[i, _LE + 8] = p20, p21, p22
+            Z[i, _LT] = tx + (p00 * ax + p01 * ay + p02 * az) * qi
+            Z[i, _LT + 1] = ty + (p10 * ax + p11 * ay + p12 * az) * qi
+            Z[i, _LT + 2] = tz + (p20 * ax + p21 * ay + p22 * az) * qi
         # the body's own inertia in its joint frame: I_O = I_c + m(|c|² 1 − c cᵀ)
-        m = F[_MASS]
-        cx, cy, cz = F[_COM], F[_COM + 1], F[_COM + 2]
-        Ic = F[_IC : _IC + 9]
-        z[_LM], z[_LH], z[_LH + 1], z[_LH + 2] = m, m * cx, m * cy, m * cz
-        z[_LI] = Ic[0] + m * (cy * cy + cz * cz)
-        z[_LI + 1] = Ic[1] - m * cx * cy
-        z[_LI + 2] = Ic[2] - m * cx * cz
-        z[_LI + 3] = Ic[4] + m * (cx * cx + cz * cz)
-        z[_LI + 4] = Ic[5] - m * cy * cz
-        z[_LI + 5] = Ic[8] + m * (cx * cx + cy * cy)
+        m = reals[i, _MASS]
+        cx, cy, cz = reals[i, _COM], reals[i, _COM + 1], reals[i, _COM + 2]
+        Z[i, _LM], Z[i, _LH], Z[i, _LH + 1], Z[i, _LH + 2] = m, m * cx, m * cy, m * cz
+        Z[i, _LI] = reals[i, _IC] + m * (cy * cy + cz * cz)
+        Z[i, _LI + 1] = reals[i, _IC + 1] - m * cx * cy
+        Z[i, _LI + 2] = reals[i, _IC + 2] - m * cx * cz
+        Z[i, _LI + 3] = reals[i, _IC + 4] + m * (cx * cx + cz * cz)
+        Z[i, _LI + 4] = reals[i, _IC + 5] - m * cy * cz
+        Z[i, _LI + 5] = reals[i, _IC + 8] + m * (cx * cx + cy * cy)
     for i in range(N - 1, -1, -1):
-        z, F = Z[i], reals[i]
-        ax, ay, az = F[_AX], F[_AX + 1], F[_AX + 2]
-        m, hx, hy, hz = z[_LM], z[_LH], z[_LH + 1], z[_LH + 2]
-        ixx, ixy, ixz, iyy, iyz, izz = z[_LI], z[_LI + 1], z[_LI + 2], z[_LI + 3], z[_LI + 4], z[_LI + 5]
+        ax, ay, az = reals[i, _AX], reals[i, _AX + 1], reals[i, _AX + 2]
+        m, hx, hy, hz = Z[i, _LM], Z[i, _LH], Z[i, _LH + 1], Z[i, _LH + 2]
+        ixx, ixy, ixz = Z[i, _LI], Z[i, _LI + 1], Z[i, _LI + 2]
+        iyy, iyz, izz = Z[i, _LI + 3], Z[i, _LI + 4], Z[i, _LI + 5]
         # the column's force F = Ic S in this frame: revolute (a × h, I_O a), prismatic (m a, h × a)
         if ints[i, 1] == 0:
             fx, fy, fz = ay * hz - az * hy, az * hx - ax * hz, ax * hy - ay * hx
             nx = ixx * ax + ixy * ay + ixz * az
             ny = ixy * ax + iyy * ay + iyz * az
             nz = ixz * ax + iyz * ay + izz * az
-            M[i, i] = ax * nx + ay * ny + az * nz + F[_ARM]
+            M[i, i] = ax * nx + ay * ny + az * nz + reals[i, _ARM]
         else:
             fx, fy, fz = m * ax, m * ay, m * az
             nx, ny, nz = hy * az - hz * ay, hz * ax - hx * az, hx * ay - hy * ax
-            M[i, i] = m * (ax * ax + ay * ay + az * az) + F[_ARM]
+            M[i, i] = m * (ax * ax + ay * ay + az * az) + reals[i, _ARM]
         # up the chain: the force in each ancestor's frame, f' = E f, n' = E n + t × f'
         j, k = i, ints[i, 0]
         while k >= 0:
-            e0, e1, e2, e3, e4, e5, e6, e7, e8 = (Z[j, _LE], Z[j, _LE + 1], Z[j, _LE + 2], Z[j, _LE + 3],
-                                                  Z[j, _LE + 4], Z[j, _LE + 5], Z[j, _LE + 6], Z[j, _LE + 7],
-                                                  Z[j, _LE + 8])
+            e0, e1, e2 = Z[j, _LE], Z[j, _LE + 1], Z[j, _LE + 2]
+            e3, e4, e5 = Z[j, _LE + 3], Z[j, _LE + 4], Z[j, _LE + 5]
+            e6, e7, e8 = Z[j, _LE + 6], Z[j, _LE + 7], Z[j, _LE + 8]
             t0, t1, t2 = Z[j, _LT], Z[j, _LT + 1], Z[j, _LT + 2]
             gx = e0 * fx + e1 * fy + e2 * fz
             gy = e3 * fx + e4 * fy + e5 * fz
@@ -485,37 +495,38 @@ def crba_local(q, ints, reals, Z, M) -> None:
             j, k = k, ints[k, 0]
         p = ints[i, 0]
         if p >= 0:  # the composite inertia into the parent's frame: rotate by E, shift by t
-            E, t = z[_LE : _LE + 9], z[_LT : _LT + 3]
+            e0, e1, e2 = Z[i, _LE], Z[i, _LE + 1], Z[i, _LE + 2]
+            e3, e4, e5 = Z[i, _LE + 3], Z[i, _LE + 4], Z[i, _LE + 5]
+            e6, e7, e8 = Z[i, _LE + 6], Z[i, _LE + 7], Z[i, _LE + 8]
+            tx, ty, tz = Z[i, _LT], Z[i, _LT + 1], Z[i, _LT + 2]
             # A = E I (I symmetric), then R = A Eᵀ (its upper triangle)
-            a00 = E[0] * ixx + E[1] * ixy + E[2] * ixz
-            a01 = E[0] * ixy + E[1] * iyy + E[2] * iyz
-            a02 = E[0] * ixz + E[1] * iyz + E[2] * izz
-            a10 = E[3] * ixx + E[4] * ixy + E[5] * ixz
-            a11 = E[3] * ixy + E[4] * iyy + E[5] * iyz
-            a12 = E[3] * ixz + E[4] * iyz + E[5] * izz
-            a20 = E[6] * ixx + E[7] * ixy + E[8] * ixz
-            a21 = E[6] * ixy + E[7] * iyy + E[8] * iyz
-            a22 = E[6] * ixz + E[7] * iyz + E[8] * izz
-            r00 = a00 * E[0] + a01 * E[1] + a02 * E[2]
-            r01 = a00 * E[3] + a01 * E[4] + a02 * E[5]
-            r02 = a00 * E[6] + a01 * E[7] + a02 * E[8]
-            r11 = a10 * E[3] + a11 * E[4] + a12 * E[5]
-            r12 = a10 * E[6] + a11 * E[7] + a12 * E[8]
-            r22 = a20 * E[6] + a21 * E[7] + a22 * E[8]
-            ex = E[0] * hx + E[1] * hy + E[2] * hz
-            ey = E[3] * hx + E[4] * hy + E[5] * hz
-            ez = E[6] * hx + E[7] * hy + E[8] * hz
-            tx, ty, tz = t[0], t[1], t[2]
+            a00 = e0 * ixx + e1 * ixy + e2 * ixz
+            a01 = e0 * ixy + e1 * iyy + e2 * iyz
+            a02 = e0 * ixz + e1 * iyz + e2 * izz
+            a10 = e3 * ixx + e4 * ixy + e5 * ixz
+            a11 = e3 * ixy + e4 * iyy + e5 * iyz
+            a12 = e3 * ixz + e4 * iyz + e5 * izz
+            a20 = e6 * ixx + e7 * ixy + e8 * ixz
+            a21 = e6 * ixy + e7 * iyy + e8 * iyz
+            a22 = e6 * ixz + e7 * iyz + e8 * izz
+            r00 = a00 * e0 + a01 * e1 + a02 * e2
+            r01 = a00 * e3 + a01 * e4 + a02 * e5
+            r02 = a00 * e6 + a01 * e7 + a02 * e8
+            r11 = a10 * e3 + a11 * e4 + a12 * e5
+            r12 = a10 * e6 + a11 * e7 + a12 * e8
+            r22 = a20 * e6 + a21 * e7 + a22 * e8
+            ex = e0 * hx + e1 * hy + e2 * hz
+            ey = e3 * hx + e4 * hy + e5 * hz
+            ez = e6 * hx + e7 * hy + e8 * hz
             # I' = R + (2 h·t + m|t|²) 1 − (h tᵀ + t hᵀ + m t tᵀ), h' = E h + m t (h: the rotated one)
             d = 2.0 * (ex * tx + ey * ty + ez * tz) + m * (tx * tx + ty * ty + tz * tz)
-            zp = Z[p]
-            zp[_LM] += m
-            zp[_LH] += ex + m * tx
-            zp[_LH + 1] += ey + m * ty
-            zp[_LH + 2] += ez + m * tz
-            zp[_LI] += r00 + d - (2.0 * ex * tx + m * tx * tx)
-            zp[_LI + 1] += r01 - (ex * ty + tx * ey + m * tx * ty)
-            zp[_LI + 2] += r02 - (ex * tz + tx * ez + m * tx * tz)
-            zp[_LI + 3] += r11 + d - (2.0 * ey * ty + m * ty * ty)
-            zp[_LI + 4] += r12 - (ey * tz + ty * ez + m * ty * tz)
-            zp[_LI + 5] += r22 + d - (2.0 * ez * tz + m * tz * tz)
+            Z[p, _LM] += m
+            Z[p, _LH] += ex + m * tx
+            Z[p, _LH + 1] += ey + m * ty
+            Z[p, _LH + 2] += ez + m * tz
+            Z[p, _LI] += r00 + d - (2.0 * ex * tx + m * tx * tx)
+            Z[p, _LI + 1] += r01 - (ex * ty + tx * ey + m * tx * ty)
+            Z[p, _LI + 2] += r02 - (ex * tz + tx * ez + m * tx * tz)
+            Z[p, _LI + 3] += r11 + d - (2.0 * ey * ty + m * ty * ty)
+            Z[p, _LI + 4] += r12 - (ey * tz + ty * ez + m * ty * tz)
+            Z[p, _LI + 5] += r22 + d - (2.0 * ez * tz + m * tz * tz)
