@@ -320,7 +320,7 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
     one, flag = run.B == 1, W[:, _SG, n]
     # the stick solve's M(q) per row with a candidate: (n,) views of each running row's q at stage 0
     crba, model, cdata, mtab, compiled_m = pin.crba, run.model, run.crba_data, run.M_table.address, run.compiled_m
-    q_rows = [W[i, 0, :n] for i in range(m)]
+    q_rows = [] if compiled_m else [W[i, 0, :n] for i in range(m)]  # (pin.crba's argument per row)
     last = run.substeps - 1
     # per RK4 step: the W rows of its stage torques at t, t + h/2, t + h, and its index s
     plan = [(_TAU + 2 * s, _TAU + 2 * s + 1, _TAU + 2 * s + 2, s) for s in range(run.substeps)]
@@ -673,14 +673,20 @@ def _stick(b, Mt, A, W, r, idx, L, y) -> None:
         r[worst] += f
 
 
+@njit(cache=True, inline="always")
+def _stick_scratch(tab, n):
+    """The stick solve's scratch in slots 0, 1 of an M table: r, y (n,), L (n, n), idx (n,) int64."""
+    x = f64_view(tab, 0, n * n + 2 * n)
+    return x[:n], x[n : 2 * n], x[2 * n :].reshape((n, n)), i64_view(tab, 1, n)
+
+
 @njit(cache=True)
 def _stick_stage(tab, m, A, W, c, jt) -> None:
     """:func:`_stick` of each of the m rows with a candidate (W[b, _SG, n] = 1; M of row b in
     slot 2 + b of the table ``tab`` (``run.M_table``), scratch in slots 0, 1), then
     :func:`_stage_next` of stage 0 for all rows."""
     n = A.shape[1]
-    x, idx = f64_view(tab, 0, n * n + 2 * n), i64_view(tab, 1, n)
-    r, y, L = x[:n], x[n : 2 * n], x[2 * n :].reshape((n, n))
+    r, y, L, idx = _stick_scratch(tab, n)
     for b in range(m):
         if W[b, _SG, n] != 0.0:
             _stick(b, f64_view(tab, 2 + b, (n, n)), A, W, r, idx, L, y)
@@ -692,8 +698,7 @@ def _stick_stage_rbd(tab, m, A, W, c, jt) -> None:
     """:func:`_stick_stage` with M of each row computed here (``rbd.crba_local`` at the row's q,
     the model's arrays in slots 4, 5 of ``tab``, M in slot 2, its scratch in slot 3)."""
     n = A.shape[1]
-    x, idx = f64_view(tab, 0, n * n + 2 * n), i64_view(tab, 1, n)
-    r, y, L = x[:n], x[n : 2 * n], x[2 * n :].reshape((n, n))
+    r, y, L, idx = _stick_scratch(tab, n)
     M, Z = f64_view(tab, 2, (n, n)), f64_view(tab, 3, (n, rbd.LOCAL_COLUMNS))
     ints, reals = i64_view(tab, 4, (n, 2)), f64_view(tab, 5, (n, rbd.REAL_COLUMNS))
     for b in range(m):
