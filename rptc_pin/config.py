@@ -34,6 +34,8 @@ Keys (units in brackets; the defaults are the specs' fields)::
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params),
                   ideal = false (true: this run ignores [plant] effects and [sensor])
+    [tune.<label>] <key> = [lo, hi] or [lo, hi, "log"]   (search space of `rptc-pin tune`,
+                  read by :mod:`rptc_pin.tune.space`; ignored by every other command)
 
 The module is longer than most (about 700 lines) on purpose: each spec's fields (types,
 defaults) and the parsing rules of its table sit side by side, so one key reads in one place.
@@ -424,6 +426,7 @@ class Config:
     sensor: SensorSpec = SensorSpec()
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
+    tune: FrozenTable = dataclasses.field(default_factory=FrozenTable)  # [tune]: rptc_pin.tune.space reads it
     source: str | None = None
 
     def with_duration(self, duration: float) -> Config:
@@ -450,6 +453,7 @@ class Config:
             "sensor": None if self.sensor == SensorSpec() else self.sensor.to_dict(),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
+            "tune": _plain(self.tune) or None,
             "runs": [r.to_dict() for r in self.runs],
         }
 
@@ -460,7 +464,7 @@ def _keys(cls) -> set[str]:
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs",
+    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs", "tune",
 }  # fmt: skip
 _ROBOT = _keys(RobotSpec)
 _RUN = _keys(RunSpec)
@@ -780,6 +784,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         sensor=_sensor_spec(data.get("sensor", {})),
         saturation=saturation,
         effort_limit=effort_limit,
+        tune=FrozenTable(_table(data.get("tune", {}), "tune")),
         source=source,
     )
     _check_against_robots(cfg)

@@ -186,7 +186,16 @@ class ControllerContext:
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Params:
-    """Base of every controller's parameter set: frozen, keyword-only, validated."""
+    """Base of every controller's parameter set: frozen, keyword-only, validated.
+
+    ``tunable`` declares the default search space of ``rptc-pin tune`` (:mod:`rptc_pin.tune`):
+    parameter name → ``(low, high)`` or ``(low, high, "log")``, each a scalar parameter tuned as
+    one number (a per-joint gain gets the same value on every joint). The ranges are where
+    search starts, not the law's rules: a point that breaks ``validate`` is an infeasible trial.
+    Empty (the base): nothing to tune unless a config's ``[tune]`` table or ``--space`` says what.
+    """
+
+    tunable: ClassVar[Mapping[str, tuple]] = {}
 
     def validate(self, n: int) -> None:  # pragma: no cover - overridden
         """Raise :class:`ConfigError` when a value breaks its rule; ``n`` is the DOF."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -63,6 +63,9 @@ class ComputedTorqueParams(Params):
     kd: float | list[float] | tuple[float, ...] = 20.0
     ki: float | list[float] | tuple[float, ...] = 0.0
     friction_estimate: Mapping[str, Any] | None = None
+
+    #: search space of ``rptc-pin tune`` [1/s², 1/s]
+    tunable: ClassVar[Mapping[str, tuple]] = {"kp": (1.0, 1e4, "log"), "kd": (1.0, 300.0, "log")}
 
     def validate(self, n: int) -> None:
         """``kp`` and ``kd`` must be > 0, ``ki`` ≥ 0 (scalar or n values)."""

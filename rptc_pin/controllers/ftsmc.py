@@ -41,6 +41,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -86,6 +88,12 @@ class FTSMCParams(Params):
     c0: float = 12.0
     c1: float = 2.2
     c2: float = 2.8
+
+    #: search space of ``rptc-pin tune``
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "Gamma1": (1.05, 4.0), "Gamma2": (1.05, 1.95), "M1": (0.1, 100.0, "log"), "M2": (0.1, 100.0, "log"),
+        "c0": (0.1, 100.0, "log"), "c1": (0.01, 30.0, "log"), "c2": (0.01, 30.0, "log"),
+    }  # fmt: skip
 
     def validate(self, n: int) -> None:
         """Γ1 > 1 (no 0^negative in |e|^(Γ1−1)), 1 < Γ2 < 2 (Sig^(2−Γ2), |ė|^(Γ2−1)), rest > 0."""

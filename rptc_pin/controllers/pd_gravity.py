@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -72,6 +72,9 @@ class PDGravityParams(Params):
     samples: int = 200
     seed: int = 0
     friction_estimate: Mapping[str, Any] | None = None
+
+    #: search space of ``rptc-pin tune`` [N·m/rad, N·m·s/rad] (per unit inertia with per_inertia)
+    tunable: ClassVar[Mapping[str, tuple]] = {"kp": (1.0, 1e4, "log"), "kd": (0.1, 1000.0, "log")}
 
     def validate(self, n: int) -> None:
         """``kp`` and ``kd`` must be > 0 (scalar or n values)."""

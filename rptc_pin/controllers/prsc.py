@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -75,6 +77,12 @@ class PRSCParams(Params):
     Tc: float = 1.0
     k: float = 150.0
     delta: float = 0.2
+
+    #: search space of ``rptc-pin tune`` (Tc is the law's specification: fixed)
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "alpha": (0.5, 50.0, "log"), "gamma": (1e-3, 1.0, "log"), "eta": (0.1, 1.0), "k": (1.0, 500.0, "log"),
+        "delta": (0.01, 1.0, "log"),
+    }  # fmt: skip
 
     def validate(self, n: int) -> None:
         """Every parameter must be > 0 (text under (50)); ``alpha`` may be per joint."""

@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
@@ -86,6 +88,12 @@ class PSMCParams(Params):
     b0: float = 12.0
     b1: float = 2.2
     b2: float = 2.8
+
+    #: search space of ``rptc-pin tune`` (Tc1, Tc2 are the law's specification: fixed)
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "q1": (1.0, 1.95), "p1": (0.5, 2.0), "q2": (0.1, 0.95), "p2": (0.5, 2.0), "alpha2": (1e-4, 1.0, "log"),
+        "beta2": (0.1, 1.5), "b0": (0.1, 100.0, "log"), "b1": (0.01, 30.0, "log"), "b2": (0.01, 30.0, "log"),
+    }  # fmt: skip
 
     def validate(self, n: int) -> None:
         """Check the rules stated under (39)–(43); ``n`` is the DOF (unused: all scalars)."""

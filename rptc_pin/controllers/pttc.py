@@ -52,7 +52,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -164,6 +164,11 @@ class PTTCParams(Params):
     samples: int = 1000
     seed: int = 0
     friction_estimate: Mapping[str, Any] | None = None
+
+    #: search space of ``rptc-pin tune`` (Tc, the predefined time, is the specification: fixed)
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "lam": (5.0, 500.0, "log"), "bandwidth": (50.0, 1000.0, "log"), "eta": (0.1, 20.0, "log"),
+    }
 
     def validate(self, n: int) -> None:
         """The conditions of the derivation: Tc > 0, 0 < margin < Tc, λ, β, η > 0, σ < 1, …"""

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -78,6 +80,12 @@ class RPTCParams(Params):
     gamma1: float | None = None
     gamma2: float | None = None
     sign: str = "smooth"
+
+    #: search space of ``rptc-pin tune`` (Tc is the law's specification, not a gain: fixed)
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "lam": (0.5, 100.0, "log"), "alpha": (1.01, 2.0), "r": (1.01, 3.0), "kappa": (10.0, 1000.0, "log"),
+        "a0": (0.1, 100.0, "log"), "a1": (0.01, 30.0, "log"),
+    }  # fmt: skip
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc: lam")

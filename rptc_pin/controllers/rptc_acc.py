@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -131,6 +131,12 @@ class RPTCAccParams(Params):
     surface_speed: str | float | tuple[float, ...] | list[float] | None = None
     saturation: str = "scale"
     friction_estimate: Mapping[str, Any] | None = None
+
+    #: search space of ``rptc-pin tune`` (Tc is the law's specification, not a gain: fixed)
+    tunable: ClassVar[Mapping[str, tuple]] = {
+        "lam": (5.0, 500.0, "log"), "alpha": (1.01, 2.0), "r": (1.01, 3.0), "kappa": (10.0, 1000.0, "log"),
+        "bandwidth": (50.0, 1000.0, "log"),
+    }  # fmt: skip
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc_acc: lam")
