@@ -274,8 +274,8 @@ def performance_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
 
 
 def batch_metrics(logs: list[SimLog], t_ss: float = 3.0) -> list[dict[str, Any]]:
-    """For each log, :func:`compute_metrics` ``(log, t_ss)`` plus the four performance numbers a
-    sweep's record keeps: ``iae`` (:func:`error_integrals` of the whole run), ``energy``
+    """For each log, :func:`compute_metrics` ``(log, t_ss)`` plus the performance numbers a
+    sweep's record keeps: ``iae``, ``ise``, ``itae`` (:func:`error_integrals` of the whole run), ``energy``
     (:func:`control_energy` of the whole run), ``torque_tv_rate_ss`` and ``hf_power_share_ss``
     (:func:`chattering` over [t_ss, T]).
 
@@ -301,7 +301,9 @@ def batch_metrics(logs: list[SimLog], t_ss: float = 3.0) -> list[dict[str, Any]]
         if out[b] is None:
             rec = compute_metrics(lg, t_ss)
             chat = chattering(lg, t_ss)
-            rec["iae"], rec["energy"] = error_integrals(lg)["iae"], control_energy(lg)
+            ints = error_integrals(lg)
+            rec["iae"], rec["ise"], rec["itae"] = ints["iae"], ints["ise"], ints["itae"]
+            rec["energy"] = control_energy(lg)
             rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = chat["torque_tv_rate"], chat["hf_power_share"]
             out[b] = rec
     return out  # type: ignore[return-value]
@@ -363,6 +365,8 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
     sat = np.mean(over_joints(np.logical_or, np.stack([lg.saturated.T for lg in logs])), axis=1).tolist()  # (B,)
     final = absE[:, :, -1].max(axis=1).tolist()  # (B,) [rad]
     iae = np.trapezoid(absE, t, axis=2).tolist()  # (B, n) [rad·s]
+    ise = np.trapezoid(absE**2, t, axis=2).tolist()  # (B, n) [rad²·s]
+    itae = np.trapezoid(absE * t, t, axis=2).tolist()  # (B, n) [rad·s²]
     energy = (U[:, :, :-1] ** 2 * np.diff(t)).reshape(len(logs), -1).sum(axis=1).tolist()  # (B,)
     limits = _batch_limits(logs, Q, Vq)
     recs = []
@@ -395,7 +399,7 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
             }
         )
         rec["verdict"] = run_verdict(rec)
-        rec["iae"], rec["energy"] = iae[b], float(energy[b])
+        rec["iae"], rec["ise"], rec["itae"], rec["energy"] = iae[b], ise[b], itae[b], float(energy[b])
         rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = ss["torque_tv_rate_ss"][b], ss["hf_power_share_ss"][b]
         recs.append(rec)
     return recs

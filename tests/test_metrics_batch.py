@@ -40,7 +40,8 @@ def _close(a, b, path="") -> None:
 def _reference(log: SimLog, t_ss: float) -> dict:
     out = compute_metrics(log, t_ss)
     chat = chattering(log, t_ss)
-    out["iae"], out["energy"] = error_integrals(log)["iae"], control_energy(log)
+    ints = error_integrals(log)
+    out["iae"], out["ise"], out["itae"], out["energy"] = ints["iae"], ints["ise"], ints["itae"], control_energy(log)
     out["torque_tv_rate_ss"], out["hf_power_share_ss"] = chat["torque_tv_rate"], chat["hf_power_share"]
     return out
 

@@ -167,8 +167,8 @@ def _records(tasks: Sequence[SweepTask], sc: Scenario, logs: Sequence, fingerpri
             "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
         }
         rec.update({k: met[k] for k in _METRICS})
-        # the four of metrics.performance_metrics a record keeps (batch_metrics: the same functions' numbers)
-        rec["iae"], rec["energy"] = met["iae"], met["energy"]
+        # the ones of metrics.performance_metrics a record keeps (batch_metrics: the same functions' numbers)
+        rec["iae"], rec["ise"], rec["itae"], rec["energy"] = met["iae"], met["ise"], met["itae"], met["energy"]
         rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = met["torque_tv_rate_ss"], met["hf_power_share_ss"]
         rec["V0"] = None
         rec["chi_settling_time"] = {k: None for k in KEYS}
