@@ -466,6 +466,13 @@ def add_override_options(sp: argparse.ArgumentParser) -> None:
                     help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
 
 
+@_command("tune")
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .tune.commands import run_tune
+
+    return run_tune(args, _resolve_config)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -555,6 +562,9 @@ def _parser() -> argparse.ArgumentParser:
     mesh_args(sp)
 
     add_sweep_parser(sub)
+    from .tune.commands import add_tune_parser
+
+    add_tune_parser(sub)
     return p
 
 
