@@ -23,9 +23,21 @@ from rptc_pin.tune.space import Range, parse_space_arg, run_space
 optuna = pytest.importorskip("optuna")
 
 REPO = Path(__file__).resolve().parents[1]
-# the study of the slow tests: paper_2dof's CTC, a kd range partly below the law's kd > 0
-TUNE_ARGS = ["paper_2dof", "--run", "ctc", "--trials", "13", "--samples", "3", "--duration", "1.0",
-             "--workers", "1", "--seed", "3", "--space", "ctc.kd=-20:300", "--no-plots"]  # fmt: skip
+# the study of the slow tests: paper_2dof's CTC for 2 s without saturation, a kd range partly
+# below the law's kd > 0 (infeasible trials)
+STUDY_TOML = """
+robot = "paper_2dof"
+duration = 2.0
+t_ss = 1.0
+saturation = false
+[model]
+uncertainty = 0.2
+[[runs]]
+label = "ctc"
+controller = "ctc"
+"""
+TUNE_ARGS = ["--run", "ctc", "--trials", "13", "--samples", "3", "--workers", "1", "--seed", "3",
+             "--space", "ctc.kd=-100:300", "--space", "ctc.kp=10:2000:log", "--no-plots"]  # fmt: skip
 
 
 def _cfg(tune=None):
@@ -188,9 +200,12 @@ def _done_count(db: Path) -> int:
 @pytest.mark.slow
 def test_same_seed_same_study_and_a_study_killed_by_sigterm_resumes_to_the_same_trials(tmp_path):
     env = {**os.environ, "RPTC_HEADLESS": "1", "MPLBACKEND": "Agg", "PYTHONPATH": str(REPO)}
+    config = tmp_path / "study.toml"
+    config.write_text(STUDY_TOML, encoding="utf-8")
+    args = [str(config), *TUNE_ARGS]
     # two uninterrupted studies, in this process
     for name in ("a", "b"):
-        assert main(["tune", *TUNE_ARGS, "--out", str(tmp_path / name)]) == 0
+        assert main(["tune", *args, "--out", str(tmp_path / name)]) == 0
     ra, rb = (json.loads((tmp_path / n / "tune.json").read_text()) for n in ("a", "b"))
     assert ra["best_params"] == rb["best_params"] and ra["heldout_value"] == rb["heldout_value"]
     assert _trials(tmp_path / "a" / "study.db") == _trials(tmp_path / "b" / "study.db")
@@ -198,7 +213,7 @@ def test_same_seed_same_study_and_a_study_killed_by_sigterm_resumes_to_the_same_
     assert ra["heldout_samples"] == 12
 
     # the same study, stopped by SIGTERM after 4 trials, then run again with the same command
-    cmd = [sys.executable, "-m", "rptc_pin.cli", "tune", *TUNE_ARGS, "--out", str(tmp_path / "c")]
+    cmd = [sys.executable, "-m", "rptc_pin.cli", "tune", *args, "--out", str(tmp_path / "c")]
     db = tmp_path / "c" / "study.db"
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
