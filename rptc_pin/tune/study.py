@@ -10,7 +10,8 @@ Data flow::
     samples S … 5S − 1 → tune.json, tuned.toml, report.md, figures (outputs.py)
 
 Reproducible and resumable: trial k (the k-th done, counting complete and pruned trials) is
-sampled by a sampler seeded from (seed, k), so the same command gives the same trials, and a
+sampled by a sampler seeded from (seed, k, trials running elsewhere: 0 in one process), so the
+same command gives the same trials, and a
 study stopped by SIGTERM or Ctrl-C resumes where it stopped when the command is run again: the
 trial that was running is marked failed and its parameters are queued again, so it is neither
 lost nor counted twice. A process killed outright (SIGKILL, a lost machine) leaves its trial
@@ -31,6 +32,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import sys
 import threading
 import warnings
@@ -43,7 +45,7 @@ import numpy as np
 from .. import __version__
 from .._sweep.plan import config_digest, pick_robot, pick_run
 from ..config import Config, FrozenTable
-from ..errors import ConfigError, ResultError
+from ..errors import BoundsError, ConfigError, DivergenceError, ResultError
 from ..outdir import locked
 from .evaluate import Evaluator
 from .objective import (
@@ -109,9 +111,11 @@ def _set_constraints(trial, values: Sequence[float]) -> None:
     trial.set_user_attr("constraint", [float(v) for v in values])
 
 
-def _make_sampler(optuna, kind: str, seed: int, k: int, trials: int):
-    """The sampler of the k-th trial done, seeded from (seed, k) (module docstring)."""
-    s = int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
+def _make_sampler(optuna, kind: str, seed: int, k: int, running: int, trials: int):
+    """The sampler of the k-th trial done while ``running`` others run (0 in one process),
+    seeded from (seed, k, running): the same trials serially, and other draws on machines that
+    ask at once (module docstring)."""
+    s = int(np.random.SeedSequence([seed, k, running]).generate_state(1)[0])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if kind == "tpe":
@@ -133,7 +137,9 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
             )  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - sqlalchemy's parse/connect/driver errors, one line each
         msg = " ".join(str(exc).split())[:300] or type(exc).__name__
-        raise ResultError(f"cannot open the study database {url!r}: {type(exc).__name__}: {msg}") from None
+        raise ResultError(
+            f"cannot open the study database {_masked(url)!r}: {type(exc).__name__}: {_masked(msg)}"
+        ) from None
     single = len(objectives) == 1
     pruner = optuna.pruners.MedianPruner(n_startup_trials=5) if prune and single else optuna.pruners.NopPruner()
     study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True, pruner=pruner,
@@ -144,6 +150,11 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
     elif stored != json.loads(json.dumps(settings)):
         raise ResultError(f"study {name!r} in {url!r} was made with other settings")
     return study, storage
+
+
+def _masked(text: str) -> str:
+    """A database URL (or a message quoting one) without its password."""
+    return re.sub(r"(://[^:/@\s]*):[^@\s]*@", r"\1:***@", text)
 
 
 def _done(optuna, study) -> int:
@@ -205,7 +216,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
     TS = optuna.trial.TrialState
     try:
         prepared = ev.prepare(dict(trial.params))
-    except ConfigError as exc:  # the law rejects these parameters: infeasible, nothing runs
+    except (ConfigError, BoundsError, DivergenceError) as exc:  # the law rejects them: infeasible, nothing runs
         _set_constraints(trial, invalid_constraints())
         trial.set_user_attr("invalid", str(exc))
         if kind == "cmaes":
@@ -226,6 +237,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
                     raise optuna.TrialPruned
 
     stop = threading.Event()
+    storage.record_heartbeat(trial._trial_id)  # at once: a trial without one is never found stale
     beat = threading.Thread(target=_heartbeat, args=(storage, trial._trial_id, stop), daemon=True)
     beat.start()
     pruned = False
@@ -310,7 +322,8 @@ def _optimize(optuna, study, storage, ev, objectives, space: Space, trials: int,
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 warnings.filterwarnings("ignore", "Heartbeat of storage", UserWarning)
                 optuna.storages.fail_stale_trials(study)
-                study.sampler = _make_sampler(optuna, kind, seed, done, trials)
+                running = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)))
+                study.sampler = _make_sampler(optuna, kind, seed, done, running, trials)
                 trial = study.ask(dists)
             try:
                 _run_trial(optuna, study, storage, trial, ev, objectives, train, kind, prune)
@@ -449,12 +462,12 @@ def tune(
                     "seed": seed,
                     "random_plants": bool(random_plants),
                     "duration": cfg.duration,
-                    "storage": url if storage is not None else STUDY_FILE,
+                    "storage": _masked(url) if storage is not None else STUDY_FILE,
                     "study_name": name,
                     "executor": executor_name or ("serial" if ev.executor is None else type(ev.executor).__name__),
                     "best_trial": None if best is None else best.number,
                     "best_params": None if best is None else dict(best.params),
-                    "default_params": {k: run.params_for(ev.robot_name).get(k) for k in sp},
+                    "default_params": _shipped(run, ev.robot_name, sp),
                     "train_value": None if best is None else _one(best.values),
                     "heldout_value": None if best is None else _one(heldout["tuned"]["values"]),
                     "default_heldout_value": _one(heldout["default"]["values"]),
@@ -468,6 +481,17 @@ def tune(
                 write_outputs(out_dir, result, study=study, optuna=optuna, objectives=objs, evaluator=ev,
                               best=best, heldout_index=held[0], plots=plots)  # fmt: skip
     return result
+
+
+def _shipped(run, robot_name: str, space: Space) -> dict[str, Any]:
+    """The run's own value of each searched parameter (the law's default where the config gives none)."""
+    import dataclasses
+
+    from ..controllers import controller_class
+
+    given = run.params_for(robot_name)
+    defaults = {f.name: f.default for f in dataclasses.fields(controller_class(run.controller).Params)}
+    return {k: given.get(k, defaults.get(k)) for k in space}
 
 
 def _one(values):
