@@ -85,6 +85,7 @@ class Evaluator:
                     raise
                 self._own_pool = self.executor = pool
         self.batch_law = has_batch_law(run.controller)
+        self.prepare({})  # once, before any trial: the law's automatic estimates (e.g. rptc_acc's bounds)
 
     def close(self) -> None:
         """Stop the pool started here (at once: a chunk still running is lost)."""

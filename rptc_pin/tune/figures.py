@@ -30,7 +30,9 @@ def _save(fig, path: Path) -> None:
 
 
 def _feasible(t) -> bool:
-    return all(c <= 0 for c in t.user_attrs.get("constraint", [1.0]))
+    from .study import constraints_of
+
+    return all(c <= 0 for c in constraints_of(t))
 
 
 def plot_history(study, optuna, objectives):

@@ -104,11 +104,17 @@ def _sampler_kind(sampler: str, n_objectives: int) -> str:
     return sampler
 
 
-def _set_constraints(trial, values: Sequence[float]) -> None:
-    """The constraints of a trial, for the samplers (Optuna's ``set_constraint``) and for us."""
-    for name, v in zip(CONSTRAINTS, values, strict=True):
-        trial.set_constraint(name, float(v))
-    trial.set_user_attr("constraint", [float(v) for v in values])
+def _record(trial, summary: dict[str, Any]) -> None:
+    """A trial's summary (its constraints among them, :data:`CONSTRAINTS`) for us, and its
+    constraints for the samplers, as the list Optuna reads from the system attribute
+    ``"constraints"``: two writes (one per ``Trial.set_constraint`` would cost four reads more)."""
+    trial.storage.set_trial_system_attr(trial._trial_id, "constraints", [float(c) for c in summary["constraint"]])
+    trial.set_user_attr("summary", summary)
+
+
+def constraints_of(t) -> list[float]:
+    """The constraint values of a finished trial (a trial without a summary: infeasible)."""
+    return (t.user_attrs.get("summary") or {}).get("constraint") or invalid_constraints()
 
 
 def _make_sampler(optuna, kind: str, seed: int, k: int, running: int, trials: int):
@@ -140,6 +146,8 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
         raise ResultError(
             f"cannot open the study database {_masked(url)!r}: {type(exc).__name__}: {_masked(msg)}"
         ) from None
+    if url.startswith("sqlite"):
+        _fast_sqlite(storage)
     single = len(objectives) == 1
     pruner = optuna.pruners.MedianPruner(n_startup_trials=5) if prune and single else optuna.pruners.NopPruner()
     study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True, pruner=pruner,
@@ -150,6 +158,22 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
     elif stored != json.loads(json.dumps(settings)):
         raise ResultError(f"study {name!r} in {url!r} was made with other settings")
     return study, storage
+
+
+def _fast_sqlite(storage) -> None:
+    """Write-ahead logging without a sync per commit (a crash of the process loses nothing; a
+    power cut may lose the last trials, never corrupt the file): each of a trial's writes then
+    costs about half."""
+    from sqlalchemy import event
+
+    @event.listens_for(storage.engine, "connect")
+    def _pragmas(conn, _record) -> None:
+        cur = conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute("PRAGMA synchronous=NORMAL")
+        cur.close()
+
+    storage.engine.dispose()  # the connections opened so far: reopened with the pragmas
 
 
 def _masked(text: str) -> str:
@@ -217,8 +241,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
     try:
         prepared = ev.prepare(dict(trial.params))
     except (ConfigError, BoundsError, DivergenceError) as exc:  # the law rejects them: infeasible, nothing runs
-        _set_constraints(trial, invalid_constraints())
-        trial.set_user_attr("invalid", str(exc))
+        _record(trial, {"constraint": invalid_constraints(), "feasible": False, "invalid": str(exc)})
         if kind == "cmaes":
             return study.tell(trial, state=TS.PRUNED)
         return study.tell(trial, [math.inf] * len(objectives))
@@ -250,8 +273,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
     finally:
         stop.set()
     summ = _summary(objectives, records)
-    _set_constraints(trial, summ["constraint"])
-    trial.set_user_attr("summary", summ)
+    _record(trial, summ)
     if pruned and summ["feasible"]:
         return study.tell(trial, state=TS.PRUNED)
     if not summ["feasible"] and kind == "cmaes":
@@ -263,7 +285,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
 
 
 def _feasible(t) -> bool:
-    return all(c <= 0 for c in t.user_attrs.get("constraint", invalid_constraints()))
+    return all(c <= 0 for c in constraints_of(t))
 
 
 def best_trials(optuna, study, objectives: list[Objective]) -> tuple[Any, list[Any]]:
@@ -275,6 +297,9 @@ def best_trials(optuna, study, objectives: list[Objective]) -> tuple[Any, list[A
     if not trials:
         return None, []
     sign = np.array([1.0 if o.direction == "minimize" else -1.0 for o in objectives])
+    if len(objectives) == 1:
+        best = min(trials, key=lambda t: (sign[0] * t.values[0], t.number))
+        return best, [best]
     key = {t.number: sign * np.asarray(t.values, dtype=float) for t in trials}
     front = [t for t in trials
              if not any(np.all(key[u.number] <= key[t.number]) and np.any(key[u.number] < key[t.number])
@@ -322,7 +347,7 @@ def _optimize(optuna, study, storage, ev, objectives, space: Space, trials: int,
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 warnings.filterwarnings("ignore", "Heartbeat of storage", UserWarning)
                 optuna.storages.fail_stale_trials(study)
-                running = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)))
+                running = sum(t.state == optuna.trial.TrialState.RUNNING for t in study.get_trials(deepcopy=False))
                 study.sampler = _make_sampler(optuna, kind, seed, done, running, trials)
                 trial = study.ask(dists)
             try:
@@ -334,7 +359,7 @@ def _optimize(optuna, study, storage, ev, objectives, space: Space, trials: int,
                 raise
             done = _done(optuna, study)
             bar.update(min(done, trials) - bar.n)
-            best, _ = best_trials(optuna, study, objectives)
+            best = best_trials(optuna, study, objectives)[0] if not bar.disable else None
             if best is not None:
                 bar.set_postfix_str(f"best {objectives[0].name} {best.values[0]:.4g} (trial {best.number})")
     finally:
