@@ -1,7 +1,7 @@
 """What ``rptc-pin tune`` adds to the sweeps it runs: the optimiser's and the database's share.
 
     python benchmarks/bench_tune.py [--json] [--robot paper_2dof] [--run rptc_acc] [--trials 30]
-                                    [--samples 16] [--duration 2] [--workers 1] [--sampler tpe]
+                                    [--samples 16] [--duration 2] [--workers 1] [--sampler tpe] [--q-box B]
 
 One study (the default config of ``--robot``, run ``--run``, SQLite in a temporary folder) is
 timed in two parts: the wall time of the optimisation loop (ask → evaluate → tell, for every
@@ -30,7 +30,8 @@ from rptc_pin.tune import evaluate as tune_evaluate  # noqa: E402
 from rptc_pin.tune import study as tune_study  # noqa: E402
 
 
-def bench(robot: str, run: str, trials: int, samples: int, duration: float, workers: int, sampler: str) -> dict:
+def bench(robot: str, run: str, trials: int, samples: int, duration: float, workers: int, sampler: str,
+          q_box: float | None = None) -> dict:
     cfg = default_config(robot, duration=duration)
     eval_s = [0.0]
     loop_s = [0.0]
@@ -58,14 +59,16 @@ def bench(robot: str, run: str, trials: int, samples: int, duration: float, work
     try:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            result = tune_study.tune(cfg, trials=trials, samples=samples, out_dir=tmp, run_label=run, workers=workers,
-                                     sampler=sampler, plots=False, progress=False, echo=lambda s: None)  # fmt: skip
+            result = tune_study.tune(cfg, trials=trials, samples=samples, out_dir=tmp, run_label=run,
+                                     workers=workers, sampler=sampler, q_box=q_box, plots=False, progress=False,
+                                     echo=lambda s: None)  # fmt: skip
             total = time.perf_counter() - t0
     finally:
         tune_evaluate.Evaluator.evaluate, tune_study._optimize = evaluate, optimize
     over = loop_s[0] - eval_s[0]
     return {
-        "robot": robot, "run": run, "trials": trials, "samples": samples, "duration": duration, "workers": workers,
+        "robot": robot, "run": run, "trials": trials, "samples": samples, "duration": duration, "q_box": q_box,
+        "workers": workers,
         "sampler": result["sampler"], "trial_counts": result["trials"], "loop_s": loop_s[0], "evaluate_s": eval_s[0],
         "overhead_s": over, "overhead_fraction": over / eval_s[0] if eval_s[0] > 0 else None,
         "overhead_ms_per_trial": 1e3 * over / trials, "total_s": total, "load_average": os.getloadavg()[0],
@@ -81,9 +84,10 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=2.0)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--sampler", default="tpe")
+    p.add_argument("--q-box", type=float, default=None, help="q0 within q_d(0) ± B rad (default the whole limits)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
-    r = bench(a.robot, a.run, a.trials, a.samples, a.duration, a.workers, a.sampler)
+    r = bench(a.robot, a.run, a.trials, a.samples, a.duration, a.workers, a.sampler, a.q_box)
     if a.json:
         print(json.dumps(r, indent=2))
         return

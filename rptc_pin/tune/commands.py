@@ -76,6 +76,10 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
     )
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the samples on a Dask cluster")
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
+    sp.add_argument("--q-box", type=float, default=None, metavar="B",
+                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits, as sweep)")
+    sp.add_argument("--velocity-box", type=float, default=None, metavar="V",
+                    help="v0 uniform in [-V, V] rad/s (default per joint min(1, 0.5·v_max), as sweep)")
     sp.add_argument("--robot", default=None, metavar="NAME", help="which robot of a multi-robot config")
     sp.add_argument("--no-prune", action="store_true", help="evaluate every trial on all its samples")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -108,6 +112,7 @@ def run_tune(args: argparse.Namespace, resolve_config) -> int:
                       robot=args.robot, space=args.space or (), objectives=args.objective,
                       random_plants=args.random_plants, seed=args.seed, storage=args.storage, executor=executor,
                       workers=args.workers, executor_name=name, sampler=args.sampler, prune=not args.no_prune,
+                      q_box=args.q_box, velocity_box=args.velocity_box,
                       plots=not args.no_plots)  # fmt: skip
     except KeyboardInterrupt:
         where = args.storage or str(out / STUDY_FILE)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .._sweep.executors import execute, start_pool, stop_pool
-from .._sweep.plan import chunks, default_velocity_box, has_batch_law, make_tasks
+from .._sweep.plan import chunks, default_velocity_box, has_batch_law, make_tasks, velocity_box_of
 from ..config import Config, FrozenTable, RobotSpec, RunSpec, load_robot_spec
 from ..errors import ConfigError, SimulationError
 
@@ -52,10 +52,15 @@ class Evaluator:
         executor: any :class:`concurrent.futures.Executor` (a Dask client's); None: a process
             pool of ``workers`` processes, started here, or serially when ``workers == 1``.
         workers: size of the default pool (default ``os.cpu_count()``).
+        q_box: half-width b of the q0 box around q_d(0), scalar or (n,) [rad] (q0 uniform in
+            [q_d(0) − b, q_d(0) + b] ∩ joint limits); None: the whole joint limits, as a sweep.
+        velocity_box: half-width of the v0 box, scalar or (n,) [rad/s]; None: the sweep's
+            default, per joint min(1, 0.5·v_max).
     """
 
     def __init__(self, cfg: Config, run: RunSpec, spec: RobotSpec, *, seed: int, random_plants: bool = False,
-                 executor: cf.Executor | None = None, workers: int | None = None) -> None:  # fmt: skip
+                 executor: cf.Executor | None = None, workers: int | None = None, q_box=None,
+                 velocity_box=None) -> None:  # fmt: skip
         from ..runner import build_scenario
 
         self.cfg, self.run, self.spec = cfg, run, spec
@@ -65,8 +70,15 @@ class Evaluator:
         self.upper = np.asarray(rob.upper, dtype=float)  # (n,) [rad]
         if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
             raise ConfigError(f"{rob.name}: joint limits must be finite to sample initial states")
-        self.velocity_box = default_velocity_box(rob.velocity_limit)  # [rad/s], the sweep's default
+        if velocity_box is None:
+            self.velocity_box = default_velocity_box(rob.velocity_limit)  # [rad/s], the sweep's default
+        else:
+            self.velocity_box = velocity_box_of(velocity_box, rob.n)
         self.scenario = build_scenario(cfg, spec)
+        if q_box is not None:  # the sweep's q0 box around q_d(0), inside the joint limits
+            b = np.asarray(velocity_box_of(q_box, rob.n, "q_box", "rad"), dtype=float)
+            q_d0 = self.scenario.trajectory.evaluate(np.zeros(1))[0][0]  # (n,) [rad]
+            self.lower, self.upper = np.maximum(self.lower, q_d0 - b), np.minimum(self.upper, q_d0 + b)
         self.robot_name = self.scenario.robot.name
         self._own_pool = None
         self.executor = executor

@@ -384,6 +384,8 @@ def tune(
     executor_name: str | None = None,
     sampler: str = "auto",
     prune: bool = True,
+    q_box: float | Sequence[float] | None = None,
+    velocity_box: float | Sequence[float] | None = None,
     progress: bool = True,
     plots: bool = True,
     echo=None,
@@ -407,6 +409,8 @@ def tune(
         executor_name: how to describe ``executor`` in tune.json.
         sampler: ``auto`` (TPE, or NSGA-II with several objectives), ``tpe``, ``cmaes``, ``nsga2``.
         prune: prune unpromising trials on their partial samples (one objective).
+        q_box, velocity_box: the boxes the initial states are drawn in, as for a sweep
+            (:class:`.evaluate.Evaluator`; default the whole joint limits and the sweep's v0 box).
         progress: a progress bar on a terminal.
         plots: write the figures.
         echo: where to print notes (default stderr).
@@ -442,6 +446,10 @@ def tune(
         "sampler": kind,
         "prune": bool(prune),
     }
+    if q_box is not None:
+        settings["q_box"] = q_box
+    if velocity_box is not None:
+        settings["velocity_box"] = velocity_box
     name = f"{cfg.name}.{run.label}.{_digest(settings)}"
     train = range(samples)
     from .outputs import write_outputs
@@ -460,7 +468,7 @@ def tune(
         )
         if True:
             with Evaluator(cfg, run, spec, seed=seed, random_plants=random_plants, executor=executor,
-                           workers=workers) as ev:  # fmt: skip
+                           workers=workers, q_box=q_box, velocity_box=velocity_box) as ev:  # fmt: skip
                 _optimize(optuna, study, store, ev, objs, sp, trials, kind, seed, prune, train, progress)
                 best, front = best_trials(optuna, study, objs)
                 held = heldout_indices(samples)
@@ -486,6 +494,8 @@ def tune(
                     "heldout_samples": len(held),
                     "seed": seed,
                     "random_plants": bool(random_plants),
+                    "q_box": q_box,
+                    "velocity_box": ev.velocity_box,
                     "duration": cfg.duration,
                     "storage": _masked(url) if storage is not None else STUDY_FILE,
                     "study_name": name,
