@@ -5,7 +5,7 @@
                                        [--sweep [N]]
 
 Per robot (paper_2dof, Panda) and law (rptc_acc, pd_gravity; ``--laws`` adds e.g. rptc, ctc):
-µs of CPU per control step of ``rptc_pin.runner.run_one`` with no effect, and with every effect
+µs of CPU per control step of ``rptc_pin.scenario.runner.run_one`` with no effect, and with every effect
 on (Coulomb + viscous friction, actuator lag, torque rate limit, a 1-sample delay, a 2^16-count
 encoder with position noise and a filtered-difference velocity); then the same per
 trajectory-step for batches of B samples (``run_batch``, one thread: a sweep's worker; the
@@ -41,9 +41,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin._sweep.worker import keep_heap  # noqa: E402
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
+from rptc_pin.sweeps.worker import keep_heap  # noqa: E402
 
 PLANT = {"coulomb": 0.02, "viscous": 0.01, "actuator_lag": 0.002, "torque_rate_limit": 2e4, "delay_samples": 1}
 SENSOR = {"encoder_counts": 2**16, "position_noise": 1e-5, "velocity": {"filter": 100.0}}
@@ -135,12 +135,13 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
     command pushes 5 N·m past gravity) and every joint stuck (the command is gravity at q0)."""
     import pinocchio as pin
 
-    from rptc_pin._integrate import PinocchioPlant, integrate  # noqa: F401  (the plant seam)
-    from rptc_pin.disturbances import NoDisturbance
-    from rptc_pin.log import batch_buffer
-    from rptc_pin.plant_effects import PlantEffects
-    from rptc_pin.robot import load_robot
-    from rptc_pin.sensors import Sensor
+    from rptc_pin.model.robot import load_robot
+    from rptc_pin.plant.disturbances import NoDisturbance
+    from rptc_pin.plant.effects import PlantEffects
+    from rptc_pin.plant.pinocchio import PinocchioPlant  # noqa: F401  (the plant seam)
+    from rptc_pin.sim.log import batch_buffer
+    from rptc_pin.sim.loop import integrate  # noqa: F401
+    from rptc_pin.sim.sensors import Sensor
 
     robot = load_robot(robot_name)
     model, n = robot.model, robot.n
@@ -177,8 +178,8 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
         U = np.tile(g + push, (B, 1))
         if not loop_d:
             return run.stepper(B, U), measure
-        from rptc_pin._integrate import _delay
-        from rptc_pin._jit import entry_point
+        from rptc_pin.sim.loop import _delay
+        from rptc_pin.util.jit import entry_point
 
         R, L = np.zeros((loop_d + 2, B, n)), batch_buffer(B, T, n)  # the loop's delay line (integrate)
         shift = entry_point(_delay, 0, 0, U, rows, R, L)

@@ -7,7 +7,7 @@ Per robot (paper_2dof, ur5, panda), in one process, medians over ``--repeat`` re
 - the same closed loop (:func:`rptc_pin.simulate`) on both plants: computed torque, RK4 at 1 ms,
   ``--duration`` seconds; µs per control step from each run's own ``sim_wall_s / steps``;
 - the plant alone, per control step: Pinocchio's floor (four ``aba`` calls back to back, one RK4
-  step, no state update) and :meth:`rptc_pin.mujoco_plant.MujocoPlant.step` (state in, one
+  step, no state update) and :meth:`rptc_pin.plant.mujoco.MujocoPlant.step` (state in, one
   MuJoCo RK4 step under a held torque, state out), and MuJoCo's bare ``mj_step``.
 
 These are measurements, not tests: on a shared machine compare the columns of one row (they are
@@ -30,9 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rptc_pin import simulate  # noqa: E402
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.mujoco_plant import build_mujoco_plant, import_mujoco  # noqa: E402
-from rptc_pin.runner import build_controller, build_scenario, initial_state, run_one, simulation_settings  # noqa: E402
+from rptc_pin.plant.mujoco import build_mujoco_plant, import_mujoco  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.runner import build_controller, build_scenario, initial_state, run_one, simulation_settings  # noqa: E402
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 

@@ -3,7 +3,7 @@
     python benchmarks/bench_laws.py [--quick] [--json] [--robots paper_2dof,ur5] [--laws ctc,psmc]
 
 Per robot (paper_2dof, ur5, panda) and law (rptc, rptc_acc, psmc, prsc, ftsmc, ctc, pd_gravity,
-pttc): µs per control step of the real simulator (``rptc_pin.runner.run_one``, RK4 plant at
+pttc): µs per control step of the real simulator (``rptc_pin.scenario.runner.run_one``, RK4 plant at
 1 ms; the run's own ``sim_wall_s / steps``), the law's OWN floor measured right before and after
 each run in the same process, and their ratio (median over repetitions). The scenarios are those
 of ``bench_step.py`` (:func:`bench_step.robot_configs`): the paper's 2-DOF arm with the Figs. 2-5
@@ -17,7 +17,7 @@ arrays (:data:`FLOORS`):
 
 * rptc:       rnea(q, q̇, 0)                                  (C0 q̇ + g0 of eq. (20))
 * rptc_acc:   crba + computeCoriolisMatrix + computeGeneralizedGravity (what its nominal terms
-              M̂, Ĉ, ĝ cost from Pinocchio; on a model :mod:`rptc_pin.rbd` supports the law
+              M̂, Ĉ, ĝ cost from Pinocchio; on a model :mod:`rptc_pin.model.rbd` supports the law
               computes them in its own compiled kernel and calls none of the three, so the
               table also gives every law's ratio to the plant alone, the ``x plant`` column)
 * psmc:       nothing (the law is model-free)
@@ -53,8 +53,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_step import TABLE1, robot_configs  # noqa: E402
 
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.runner import build_scenario, run_one  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.runner import build_scenario, run_one  # noqa: E402
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 LAWS = ("rptc", "rptc_acc", "psmc", "prsc", "ftsmc", "ctc", "pd_gravity", "pttc")

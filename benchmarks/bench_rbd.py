@@ -8,7 +8,7 @@ process on the same 64 random states, medians printed with the load average:
 
 * ``pinocchio``: ``crba`` + ``computeCoriolisMatrix`` + ``computeGeneralizedGravity`` from
   Python, what the fallback (and the law before the compiled module) calls per state and sample;
-* ``compiled``: :func:`rptc_pin.rbd.terms` (M, n = Cq̇ + g) + :func:`rptc_pin.rbd.mdot_chi` (Ṁχ),
+* ``compiled``: :func:`rptc_pin.model.rbd.terms` (M, n = Cq̇ + g) + :func:`rptc_pin.model.rbd.mdot_chi` (Ṁχ),
   inside one compiled loop over the states, as the batched law calls them;
 * ``rneaInParallel``: one batched call for the 64 states, one thread (the faithful RPTC's term).
 """
@@ -28,8 +28,8 @@ from numba import njit
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin import rbd  # noqa: E402
-from rptc_pin.robot import load_robot  # noqa: E402
+from rptc_pin.model import rbd  # noqa: E402
+from rptc_pin.model.robot import load_robot  # noqa: E402
 
 
 @njit(cache=True)

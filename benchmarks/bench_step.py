@@ -3,12 +3,12 @@
     python benchmarks/bench_step.py [--json] [--quick] [--plots DIR] [--skip-scaling] [--sweep-only]
 
 Per robot (paper_2dof, ur5, panda): µs per control step of the real simulator
-(``rptc_pin.runner.run_one``, RPTC, RK4 plant at 1 ms, 10 s; the number is the run's own
+(``rptc_pin.scenario.runner.run_one``, RPTC, RK4 plant at 1 ms, 10 s; the number is the run's own
 ``sim_wall_s / steps``), the *floor* measured right before and after it in the same process, and
 their ratio (median over repetitions). The floor is what no Python simulator can beat: one
 ``nonLinearEffects`` of the nominal model (the controller) plus four ``aba`` of the true plant (one
 RK4 step, in the WORLD convention the simulator uses), called back to back on preallocated
-arrays. Then the batched throughput (``rptc_pin.runner.run_batch``: trajectory-steps per
+arrays. Then the batched throughput (``rptc_pin.scenario.runner.run_batch``: trajectory-steps per
 second, against the one-core floor 1/floor), the throughput of real Panda sweeps
 (``rptc_pin.sweep``, its own ``traj_steps_per_s``) of the faithful and the practical RPTC, each
 against the ceiling measured after it, the scaling with the DOF and with the batch size B, and
@@ -35,12 +35,12 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin._simulate import default_threads  # noqa: E402
-from rptc_pin._sweep.plan import DEFAULT_BATCH  # noqa: E402
-from rptc_pin.bounds import mass_matrices, sample_postures  # noqa: E402
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.robot import load_robot, resolve_robot_path  # noqa: E402
-from rptc_pin.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
+from rptc_pin.design.bounds import mass_matrices, sample_postures  # noqa: E402
+from rptc_pin.model.robot import load_robot, resolve_robot_path  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.runner import build_scenario, initial_state, run_batch, run_one  # noqa: E402
+from rptc_pin.sim.simulate import default_threads  # noqa: E402
+from rptc_pin.sweeps.plan import DEFAULT_BATCH  # noqa: E402
 
 TABLE1 = {
     "lam": [5.0, 5.0],
@@ -278,7 +278,7 @@ def _bare_batched(args) -> tuple[int, float]:
 
 
 #: The runs of Panda's default config whose sweeps are measured: the faithful RPTC and the
-#: practical one (rptc_pin.runner.DEFAULT_RUNS labels).
+#: practical one (rptc_pin.scenario.runner.DEFAULT_RUNS labels).
 SWEEP_RUNS = ("rptc_paper", "rptc_acc")
 
 
@@ -292,7 +292,7 @@ def bench_sweep(samples: int, duration: float, reps: int, run_label: str = "rptc
     import tempfile
 
     from rptc_pin import sweep
-    from rptc_pin.runner import default_config
+    from rptc_pin.scenario.runner import default_config
 
     cfg = default_config("panda")
     _, sc = scenario("panda", 1.0)

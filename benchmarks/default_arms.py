@@ -3,7 +3,7 @@
 For each arm it runs, as a user would, ``rptc-pin run URDF`` (the default config) and
 ``rptc-pin sweep URDF --samples N`` (the default sweep: ``rptc_acc`` from N random initial states),
 then prints one Markdown table row: DOF, ``rptc_acc``'s worst-joint steady-state RMS, its saturated
-fraction, its settling time ts(1e-3), the verdict of :func:`rptc_pin.metrics.run_verdict`, the CTC
+fraction, its settling time ts(1e-3), the verdict of :func:`rptc_pin.analysis.metrics.run_verdict`, the CTC
 reference's RMS and verdict, and the sweep's diverged, lost (verdict) and settled (1e-3 rad)
 counts. The target of issue 13: RMS ≤ 1e-3 rad, saturated < 5 %, no diverged sweep sample.
 
@@ -47,7 +47,7 @@ ARMS = {
 
 
 def _robots_dir() -> Path:
-    from rptc_pin.robot import _erd_share_dir
+    from rptc_pin.model.robot import _erd_share_dir
 
     return _erd_share_dir() / "robots"
 
@@ -64,7 +64,7 @@ def _last_error(proc: subprocess.CompletedProcess) -> str:
 
 def measure(name: str, urdf: Path, out: Path, duration: float, samples: int) -> dict:
     """One arm: the default run, then the default sweep; a dict of the table's cells."""
-    from rptc_pin.metrics import run_verdict
+    from rptc_pin.analysis.metrics import run_verdict
 
     row: dict = {"robot": name, "urdf": str(urdf)}
     run_dir = out / f"{urdf.stem}-run"

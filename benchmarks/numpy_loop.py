@@ -27,7 +27,7 @@ from bench_step import floor_us, scenario  # noqa: E402
 
 from rptc_pin import simulate  # noqa: E402
 from rptc_pin.controllers import ControllerContext, make_controller  # noqa: E402
-from rptc_pin.runner import initial_state  # noqa: E402
+from rptc_pin.scenario.runner import initial_state  # noqa: E402
 
 
 def numpy_loop(plant, ctrl, q_d, v_d, a_d, q0, v0, dt, lim=None):

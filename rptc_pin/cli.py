@@ -32,7 +32,7 @@ def _fmt_vec(v, digits: int = 4) -> str:
 
 @_command("crosscheck")
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import Tolerances, crosscheck, format_table
+    from .scenario.crosscheck import Tolerances, crosscheck, format_table
 
     cfg = _resolve_config(args.target, args.duration)
     tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
@@ -62,8 +62,8 @@ def _add_crosscheck_parser(sub) -> None:
 def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .overrides import automatic_locks
-    from .robot import load_robot
+    from .model.robot import load_robot
+    from .scenario.overrides import automatic_locks
 
     locks = _lock_arg(args)
     robot = load_robot(args.robot, lock_joints=locks, strict_inertia=args.strict_inertia)
@@ -126,9 +126,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_bounds(args: argparse.Namespace) -> int:
     import time
 
-    from .bounds import check_assumption, compute_bounds
-    from .model_pair import make_model_pair, scale_model
-    from .robot import load_robot
+    from .design.bounds import check_assumption, compute_bounds
+    from .model.model_pair import make_model_pair, scale_model
+    from .model.robot import load_robot
 
     robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
     t0 = time.perf_counter()
@@ -182,7 +182,7 @@ def _resolve_config(target: str, duration: float | None, args: argparse.Namespac
     cfg = _resolve_target(target, duration)
     if args is None:
         return cfg
-    from .overrides import parse_lock_list, with_locks, with_params
+    from .scenario.overrides import parse_lock_list, with_locks, with_params
 
     cfg = with_locks(cfg, parse_lock_list(getattr(args, "lock", None)), auto=not getattr(args, "no_auto_lock", False))
     return with_params(cfg, getattr(args, "set", None) or ())
@@ -192,9 +192,9 @@ def _resolve_target(target: str, duration: float | None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
     from pathlib import Path
 
-    from .budget import check_run_size
-    from .config import bundled_config_dir, load_config
-    from .runner import default_config
+    from .scenario.config import bundled_config_dir, load_config
+    from .scenario.runner import default_config
+    from .util.budget import check_run_size
 
     path = Path(target)
     if target.endswith(".toml") or path.is_file() and path.suffix == ".toml":
@@ -225,8 +225,8 @@ def _limits(r: dict) -> str:
 
 
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.metrics.run_verdict`'s."""
-    from .metrics import run_verdict
+    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.analysis.metrics.run_verdict`'s."""
+    from .analysis.metrics import run_verdict
 
     rows = result["runs"]
     hdr = (
@@ -272,7 +272,7 @@ def _mesh_kwargs(args: argparse.Namespace) -> dict:
 
 def _check_meshes(cfg, args: argparse.Namespace) -> None:
     """Build every robot's visual geometry once: its meshes are found and readable."""
-    from .config import load_robot_spec
+    from .scenario.config import load_robot_spec
 
     for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
         load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
@@ -282,14 +282,15 @@ def _compile_notice(cfg) -> None:
     """One line before the first simulation of a fresh installation, which compiles the numba
     kernels (there is no progress to show while it does, and without it a silent pause); the
     plant effects' and sensors' kernels count when ``cfg`` uses them."""
-    from . import _integrate
-    from ._jit import cache_is_cold
+    from .plant import pinocchio
+    from .util.jit import cache_is_cold
 
-    kernels = [_integrate._final_row, _integrate._final]
+    kernels = [*pinocchio.cache_probes()]
     if any(not run.ideal for run in cfg.runs) and (cfg.plant.any_effect or not cfg.sensor.ideal):
-        from . import plant_effects, sensors
+        from .plant import effects
+        from .sim import sensors
 
-        kernels += [plant_effects._hold_begin, plant_effects._final_fric, sensors._measure]
+        kernels += [*effects.cache_probes(), *sensors.cache_probes()]
     if cache_is_cold(*kernels):
         print("rptc-pin: first run after installing: compiling the simulator's kernels (once, about half a "
               "minute; cached for every later run)", file=sys.stderr)
@@ -297,9 +298,9 @@ def _compile_notice(cfg) -> None:
 
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .outdir import locked
-    from .report import write_report
-    from .runner import prepare_out_dir, run_config
+    from .analysis.report import write_report
+    from .scenario.outdir import locked
+    from .scenario.runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration, args)
     if args.strict_inertia:
@@ -361,7 +362,7 @@ def _count(text: str) -> int:
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``rptc-pin sweep`` to an argparse sub-parser collection; returns the sub-parser."""
-    from ._sweep.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX, VELOCITY_BOX_RULE
+    from .sweeps.plan import DEFAULT_BATCH, DEFAULT_VELOCITY_BOX, VELOCITY_BOX_RULE
 
     sp = subparsers.add_parser(
         "sweep", help="run one run of a config from N random initial states (process pool or Dask)"
@@ -404,12 +405,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     """``rptc-pin sweep``: resolve the config as ``run`` does, sweep, print the verdict."""
     from pathlib import Path
 
-    from ._sweep import store
-    from ._sweep.executors import dask_executor
-    from ._sweep.plan import pick_run
-    from ._sweep.summary import verdict_lines
-    from ._sweep.sweep import sweep
-    from .budget import check_samples
+    from .sweeps import store
+    from .sweeps.executors import dask_executor
+    from .sweeps.plan import pick_run
+    from .sweeps.summary import verdict_lines
+    from .sweeps.sweep import sweep
+    from .util.budget import check_samples
 
     if args.samples < 1:
         raise ConfigError(f"samples must be an integer ≥ 1, got {args.samples}")
@@ -452,13 +453,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _lock_arg(args: argparse.Namespace):
     """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
-    from .overrides import lock_joints, parse_lock_list
+    from .scenario.overrides import lock_joints, parse_lock_list
 
     return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
 
 
 def add_override_options(sp: argparse.ArgumentParser) -> None:
-    """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.overrides`)."""
+    """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.scenario.overrides`)."""
     sp.add_argument("--lock", default=None, metavar="J1,J2",
                     help="joints to lock at 0, in addition to the automatic (gripper) locks")
     sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
@@ -470,7 +471,7 @@ def add_override_options(sp: argparse.ArgumentParser) -> None:
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .starter import write_starter
+    from .scenario.starter import write_starter
 
     path = write_starter(args.robot, Path(args.out) if args.out else None)
     print(path)
@@ -508,7 +509,7 @@ def _parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("bounds", help="sample the bounds γ1, γ2 of M⁻¹ and M0, σ of eqs. (14)-(17)")
     robot_args(sp)
     sp.add_argument("--samples", type=int, default=None,
-                    help="uniform postures (default: rptc_pin.bounds.DEFAULT_SAMPLES)")
+                    help="uniform postures (default: rptc_pin.design.bounds.DEFAULT_SAMPLES)")
     sp.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     sp.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
                     help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)")

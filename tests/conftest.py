@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin.robot import load_robot
+from rptc_pin.model.robot import load_robot
 
 
 @pytest.fixture(scope="session")

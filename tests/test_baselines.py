@@ -28,8 +28,8 @@ from rptc_pin.controllers.pd_gravity import PDGravity
 from rptc_pin.controllers.prsc import PRSC
 from rptc_pin.controllers.psmc import PSMC, psmc_gains
 from rptc_pin.errors import ConfigError, DivergenceError
-from rptc_pin.model_pair import make_model_pair
-from rptc_pin.robot import load_robot
+from rptc_pin.model.model_pair import make_model_pair
+from rptc_pin.model.robot import load_robot
 
 RTOL = 1e-9  # relative tolerance of every torque comparison
 

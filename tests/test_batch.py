@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from rptc_pin import simulate
-from rptc_pin.config import load_config
 from rptc_pin.controllers import ControllerContext, Reference, make_controller
 from rptc_pin.controllers.base import Controller, Params, SampledReference, StateViews
 from rptc_pin.controllers.pd_gravity import PDGravity, PDGravityParams
-from rptc_pin.disturbances import PaperDisturbance
 from rptc_pin.errors import SimulationError
-from rptc_pin.runner import build_scenario, run_batch, run_one
+from rptc_pin.plant.disturbances import PaperDisturbance
+from rptc_pin.scenario.config import load_config
+from rptc_pin.scenario.runner import build_scenario, run_batch, run_one
 
 TOL = 1e-10
 ARRAYS = ("t", "q", "v", "q_d", "v_d", "a_d", "u", "u_cmd", "saturated", "d")
@@ -258,7 +258,7 @@ def test_a_stateful_plain_controller_given_once_runs_batched_like_single_runs(fi
 
 
 def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
-    from rptc_pin.log import SimLog
+    from rptc_pin.sim.log import SimLog
 
     cfg, sc = fig9
     ctrl = make_controller("rptc", _context(sc), cfg.runs[0].params)
@@ -280,8 +280,8 @@ def test_batch_logs_are_read_only_views_that_save_and_load(fig9, tmp_path):
 def test_rptc_acc_batch_equals_single_runs(saturate):
     """The acceleration-level RPTC's batched law (nominal terms row by row, the plant's ABA
     batched) reproduces its single runs; one sample overflows exp(·) at t = 0 and is dropped."""
-    from rptc_pin._sweep.plan import has_batch_law
-    from rptc_pin.config import config_from_dict
+    from rptc_pin.scenario.config import config_from_dict
+    from rptc_pin.sweeps.plan import has_batch_law
 
     assert has_batch_law("rptc_acc")
     cfg = config_from_dict(

@@ -1,4 +1,4 @@
-"""Bounds γ1, γ2 of M⁻¹(q) (rptc_pin.bounds), eqs. (14)–(17).
+"""Bounds γ1, γ2 of M⁻¹(q) (rptc_pin.design.bounds), eqs. (14)–(17).
 
 For ``paper_2dof`` M depends on q2 only, so a dense 1-D scan of the closed form (34) is an
 independent reference for the extremes. For Panda the reference is a fresh random sample:
@@ -11,9 +11,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rptc_pin.bounds import InertiaBounds, check_assumption, compute_bounds, mass_matrices, sample_postures
+from rptc_pin.design.bounds import InertiaBounds, check_assumption, compute_bounds, mass_matrices, sample_postures
 from rptc_pin.errors import BoundsError, ConfigError
-from rptc_pin.model_pair import make_model_pair, scale_model
+from rptc_pin.model.model_pair import make_model_pair, scale_model
 
 J = 5.0  # J1 = J2 [kg·m²], armature, never scaled
 M_TRUE = np.array([0.5, 1.5])  # [kg]

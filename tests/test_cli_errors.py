@@ -16,7 +16,7 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import ConfigError, RobotLoadError, RptcError
-from rptc_pin.robot import load_robot
+from rptc_pin.model.robot import load_robot
 
 GOOD_INERTIA = (0.1, 0.0, 0.0, 0.1, 0.0, 0.1)  # ixx ixy ixz iyy iyz izz [kg·m²]
 
@@ -180,7 +180,7 @@ def test_bad_bounds_options(capsys, extra, pattern):
 
 
 def test_bad_bounds_options_are_config_errors(paper_robot):
-    from rptc_pin.bounds import compute_bounds
+    from rptc_pin.design.bounds import compute_bounds
 
     for kwargs in ({"samples": 0}, {"uncertainty": 1.5}):
         with pytest.raises(ConfigError):

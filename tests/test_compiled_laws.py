@@ -24,8 +24,8 @@ from rptc_pin import simulate
 from rptc_pin.controllers import make_controller
 from rptc_pin.controllers._kernels import min_eigenvalue
 from rptc_pin.controllers.base import ControllerContext, Reference, SampledReference, StateViews
-from rptc_pin.model_pair import make_model_pair
-from rptc_pin.trajectories import make_trajectory
+from rptc_pin.model.model_pair import make_model_pair
+from rptc_pin.scenario.trajectories import make_trajectory
 
 FRICTION = {"viscous": 0.3, "coulomb": [0.5, 0.2], "velocity_band": 0.05}
 PTTC = {"Tc": 1.0, "sigma": 0.3, "inertia_scale": 1.1, "inertia_ref": 2.0, "a0": 1.0, "a1": 0.5}

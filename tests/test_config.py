@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from rptc_pin.cli import main
-from rptc_pin.config import config_from_dict, load_config
 from rptc_pin.errors import ConfigError, RobotLoadError
+from rptc_pin.scenario.config import config_from_dict, load_config
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 RPTC_RUN = {"label": "rptc", "controller": "rptc", "q0": [-2.0, 2.5],
@@ -113,8 +113,8 @@ def test_config_specs_are_frozen_typed_and_json_as_before():
 
 
 def test_a_run_loads_each_robot_once(tmp_path, monkeypatch):
-    import rptc_pin.robot as robot_mod
-    from rptc_pin.runner import run_config
+    import rptc_pin.model.robot as robot_mod
+    from rptc_pin.scenario.runner import run_config
 
     calls = []
     real = robot_mod.load_robot
@@ -180,7 +180,7 @@ def test_cli_run_writes_figures(tmp_path):
 
 
 def test_configured_effort_limits_saturate(tmp_path):
-    from rptc_pin.runner import run_config
+    from rptc_pin.scenario.runner import run_config
 
     cfg = config_from_dict(base(duration=0.5, t_ss=0.2, effort_limit=[60.0, 50.0]))
     res = run_config(cfg, tmp_path, plots=False, echo=lambda s: None)
@@ -194,7 +194,7 @@ def test_configured_effort_limits_saturate(tmp_path):
 
 
 def test_robot_params_override_per_robot():
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     data = {"robots": ["paper_2dof", "ur5"], "duration": 0.05, "t_ss": 0.0,
             "runs": [{"label": "pd", "controller": "pd_gravity", "params": {"kp": 100.0, "kd": 10.0},
@@ -214,8 +214,8 @@ def test_robot_params_override_per_robot():
 def test_default_run_of_a_relative_urdf_path_records_an_absolute_path(tmp_path, monkeypatch):
     import shutil
 
-    from rptc_pin.log import SimLog
-    from rptc_pin.runner import default_config, run_config
+    from rptc_pin.scenario.runner import default_config, run_config
+    from rptc_pin.sim.log import SimLog
 
     shutil.copy(CONFIGS.parent / "urdf" / "paper_2dof.urdf", tmp_path / "arm.urdf")
     monkeypatch.chdir(tmp_path)

@@ -15,16 +15,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from rptc_pin.analysis.metrics import LOST_EXCURSION, compute_metrics, limit_violations, run_verdict
+from rptc_pin.analysis.report import render_report
 from rptc_pin.cli import main, print_summary
-from rptc_pin.config import load_config
 from rptc_pin.controllers import ControllerContext, make_controller
 from rptc_pin.controllers.base import Reference
 from rptc_pin.errors import ConfigError, ResultError
-from rptc_pin.log import SimLog
-from rptc_pin.metrics import LOST_EXCURSION, compute_metrics, limit_violations, run_verdict
-from rptc_pin.report import render_report
-from rptc_pin.runner import DEFAULT_RUNS, default_config
-from rptc_pin.trajectories import Sinusoid, fit_to_limits
+from rptc_pin.scenario.config import load_config
+from rptc_pin.scenario.runner import DEFAULT_RUNS, default_config
+from rptc_pin.scenario.trajectories import Sinusoid, fit_to_limits
+from rptc_pin.sim.log import SimLog
 
 
 def _peak_ratios(model, traj, effort, vmax, t):
@@ -116,8 +116,8 @@ def test_rptc_acc_capped_surface(ur5_robot):
 
 def test_ctc_integral_action_removes_a_gravity_error(paper_robot):
     from rptc_pin import simulate
-    from rptc_pin.model_pair import scale_model
-    from rptc_pin.trajectories import PointToPoint
+    from rptc_pin.model.model_pair import scale_model
+    from rptc_pin.scenario.trajectories import PointToPoint
 
     nominal = scale_model(paper_robot.model, 0.8)  # the paper's wrong nominal model
     hold = PointToPoint(start=np.array([0.5, 0.3]), goal=np.array([0.5, 0.3]), duration=1.0)
@@ -192,7 +192,7 @@ def test_verdict_is_one_rule():
 
 
 def _erd_robots():
-    from rptc_pin.robot import _erd_share_dir
+    from rptc_pin.model.robot import _erd_share_dir
 
     return _erd_share_dir() / "robots"
 
@@ -216,7 +216,7 @@ def test_lock_adds_to_the_automatic_locks(capsys):
 
 
 def test_set_is_validated_like_a_config_value():
-    from rptc_pin.overrides import parse_set, with_locks, with_params
+    from rptc_pin.scenario.overrides import parse_set, with_locks, with_params
 
     cfg = default_config("paper_2dof", duration=1.0)
     out = with_params(cfg, ["rptc_acc.lam=80", "ctc.kp=[10, 20]", "rptc_acc.robust=sgn"])
@@ -258,7 +258,7 @@ def test_many_joint_figures_are_capped_named_and_list_failed_runs():
     import matplotlib
 
     matplotlib.use("Agg")
-    from rptc_pin.plots import MAX_ROWS, MAX_SIZE, plot_errors
+    from rptc_pin.analysis.plots import MAX_ROWS, MAX_SIZE, plot_errors
 
     names = [f"arm_joint_{i}" for i in range(15)]
     good = _log(np.random.default_rng(0).normal(size=(50, 15)) * 1e-3, names=names)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from rptc_pin import simulate
-from rptc_pin._integrate import PinocchioPlant
 from rptc_pin.controllers import make_controller
 from rptc_pin.controllers.base import Controller, ControllerContext, Params
-from rptc_pin.plant_effects import PlantEffects
-from rptc_pin.robot import load_robot
-from rptc_pin.sensors import Sensor
-from rptc_pin.trajectories import PaperExp, PointToPoint
+from rptc_pin.model.robot import load_robot
+from rptc_pin.plant.effects import PlantEffects
+from rptc_pin.plant.pinocchio import PinocchioPlant
+from rptc_pin.scenario.trajectories import PaperExp, PointToPoint
+from rptc_pin.sim.sensors import Sensor
 
 
 class Replay(Controller):
@@ -220,8 +220,8 @@ EVERYTHING = dict(
 
 @pytest.mark.parametrize("controller", ["rptc_acc", "pd_gravity"])
 def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controller):
-    from rptc_pin.bounds import compute_bounds
-    from rptc_pin.model_pair import make_model_pair
+    from rptc_pin.design.bounds import compute_bounds
+    from rptc_pin.model.model_pair import make_model_pair
 
     pair = make_model_pair(paper_robot, nominal_scale=0.9)
     bounds = compute_bounds(pair.nominal, lower=paper_robot.lower, upper=paper_robot.upper, samples=2000, seed=0)
@@ -350,7 +350,7 @@ def test_holding_torques_solve_the_constrained_dynamics(name, m_source, monkeypa
     where rbd handles the model, else from Pinocchio's (forced here: ``pinocchio``)."""
     import pinocchio as pin
 
-    from rptc_pin import rbd
+    from rptc_pin.model import rbd
 
     model = load_robot(name).model
     assert rbd.compile_model(model) is not None

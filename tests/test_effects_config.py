@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin.config import config_from_dict
 from rptc_pin.errors import ConfigError
-from rptc_pin.plant_draw import draw_plant
-from rptc_pin.robot import load_robot
+from rptc_pin.model.robot import load_robot
+from rptc_pin.plant.draw import draw_plant
+from rptc_pin.scenario.config import config_from_dict
 
 BASE = {"robot": "paper_2dof", "duration": 0.2, "t_ss": 0.1, "runs": [{"controller": "pd_gravity"}]}
 

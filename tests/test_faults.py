@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 
 from rptc_pin import sweep
-from rptc_pin._sweep.store import META_FILE, SAMPLES_FILE
 from rptc_pin.cli import main
-from rptc_pin.config import load_config
 from rptc_pin.errors import ConfigError, ResultError, SimulationError
-from rptc_pin.log import SimLog
-from rptc_pin.outdir import LOCK_FILE, atomic_write
+from rptc_pin.scenario.config import load_config
+from rptc_pin.scenario.outdir import LOCK_FILE, atomic_write
+from rptc_pin.sim.log import SimLog
+from rptc_pin.sweeps.store import META_FILE, SAMPLES_FILE
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "paper_fig11.toml"
@@ -187,7 +187,7 @@ def test_play_ends_with_130_on_ctrl_c_and_stops_its_server(tmp_path, paper_robot
 def _hold_lock(path: Path) -> subprocess.Popen:
     """Another process holding ``path``'s lock until its stdin closes."""
     code = (
-        "import sys\nfrom rptc_pin.outdir import locked\n"
+        "import sys\nfrom rptc_pin.scenario.outdir import locked\n"
         f"with locked({str(path)!r}):\n    print('locked', flush=True)\n    sys.stdin.read()\n"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=ENV, stdin=subprocess.PIPE,

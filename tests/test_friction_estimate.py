@@ -1,5 +1,5 @@
 """A controller's own friction estimate (controllers/_friction.py) against hand computations and
-the plant's true friction (rptc_pin.plant_effects)."""
+the plant's true friction (rptc_pin.plant.effects)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from rptc_pin import simulate
-from rptc_pin._integrate import PinocchioPlant
 from rptc_pin.controllers import make_controller
 from rptc_pin.controllers.base import ControllerContext, Reference
 from rptc_pin.controllers.rptc_acc import RPTCAcc
 from rptc_pin.errors import ConfigError
-from rptc_pin.plant_effects import PlantEffects
-from rptc_pin.trajectories import PointToPoint, Sinusoid
+from rptc_pin.plant.effects import PlantEffects
+from rptc_pin.plant.pinocchio import PinocchioPlant
+from rptc_pin.scenario.trajectories import PointToPoint, Sinusoid
 
 ESTIMATE = {"viscous": [0.7, 0.3], "coulomb": [1.5, 0.4], "velocity_band": [0.02, 0.05]}
 LAWS = {
@@ -154,7 +154,7 @@ def test_bad_estimates_are_one_line_errors(paper_robot, law, estimate, needle):
 
 def test_a_config_with_a_bad_per_robot_estimate_fails_at_load():
     """A run's ``robot_params`` estimate is validated when the config loads, with the run's label."""
-    from rptc_pin.config import config_from_dict
+    from rptc_pin.scenario.config import config_from_dict
 
     run = {"label": "pd-fric", "controller": "pd_gravity", "params": {"kp": 100.0},
            "robot_params": {"paper_2dof": {"friction_estimate": {"coulomb": [1.0, 1.0, 1.0]}}}}

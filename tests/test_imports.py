@@ -17,8 +17,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "rptc_pin"
 # what `--help` and `info` must not load: the compiler and every simulator module
-HEAVY = ("numba", "rptc_pin.simulate", "rptc_pin._simulate", "rptc_pin._integrate", "rptc_pin.batch",
-         "rptc_pin.runner", "rptc_pin._sweep.sweep", "rptc_pin._sweep.worker")  # fmt: skip
+HEAVY = ("numba", "rptc_pin.simulate", "rptc_pin.sim.simulate", "rptc_pin.sim.loop", "rptc_pin.plant.pinocchio",
+         "rptc_pin.scenario.runner", "rptc_pin.sweeps.sweep", "rptc_pin.sweeps.worker")  # fmt: skip
 
 
 def _modules() -> dict[str, tuple[Path, bool]]:
@@ -115,3 +115,111 @@ def test_light_commands_load_neither_numba_nor_the_simulator(argv):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, check=True
     )
     assert out.stdout.splitlines()[-1] == "0 []", out.stdout[-2000:] + out.stderr[-2000:]
+
+
+# --- layer rules on the same import graph -------------------------------------------------------
+
+#: (importer prefix, forbidden prefixes, why): a module under the first may import none of the second.
+LAYER_RULES = (
+    ("rptc_pin.controllers", ("rptc_pin.plant", "rptc_pin.sim.loop", "rptc_pin.sim.simulate"),
+     "a controller sees the nominal model only; the true plant and the loop are the simulator's"),
+    ("rptc_pin.analysis", ("rptc_pin.plant",), "analysis reads logs, never the plant"),
+    ("rptc_pin.model", ("rptc_pin.controllers", "rptc_pin.sim", "rptc_pin.scenario", "rptc_pin.sweeps"),
+     "the model layer comes first in the data flow"),
+    ("rptc_pin.design", ("rptc_pin.controllers", "rptc_pin.sim", "rptc_pin.scenario", "rptc_pin.sweeps"),
+     "bounds are designed from models, before any law or run"),
+)  # fmt: skip
+
+
+def _under(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def layer_violations(graph: dict[str, set[str]], rules=LAYER_RULES) -> list[str]:
+    """Every edge of ``graph`` (module -> imported modules) that a rule forbids."""
+    out = []
+    for mod, deps in sorted(graph.items()):
+        for importer, forbidden, why in rules:
+            if _under(mod, importer):
+                out += [f"{mod} imports {d} ({why})" for d in sorted(deps) if any(_under(d, f) for f in forbidden)]
+    return out
+
+
+def private_imports(mods) -> list[str]:
+    """``from X import _name`` where _name is another module's private name (or a private module
+    of another subpackage)."""
+    out = []
+    for name, (path, is_pkg) in sorted(mods.items()):
+        pkg = name if is_pkg else name.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                base = name.split(".") if is_pkg else name.split(".")[:-1]
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if not mod.startswith("rptc_pin"):
+                continue
+            for a in node.names:
+                target = f"{mod}.{a.name}"
+                if target in mods:  # a module: private only if it is another package's
+                    if a.name.startswith("_") and mod != pkg:
+                        out.append(f"{name} imports the private module {target}")
+                elif a.name.startswith("_") and not a.name.startswith("__"):
+                    out.append(f"{name} imports the private name {a.name} of {mod}")
+            parts = mod.split(".")
+            for i, p in enumerate(parts[1:], 1):  # a private module of another subpackage on the path
+                if p.startswith("_") and not _under(pkg, ".".join(parts[:i])):
+                    out.append(f"{name} imports from the private module {mod}")
+                    break
+    return out
+
+
+def _graph():
+    mods = _modules()
+    return mods, {m: _imports(m, f, p, mods) for m, (f, p) in mods.items()}
+
+
+def test_the_layer_checker_finds_a_violation():
+    bad = {
+        "rptc_pin.controllers.x": {"rptc_pin.plant.pinocchio", "rptc_pin.sim.log"},
+        "rptc_pin.plant.y": {"rptc_pin.controllers.x"},
+    }
+    found = layer_violations(bad)
+    assert len(found) == 1 and found[0].startswith("rptc_pin.controllers.x imports rptc_pin.plant.pinocchio")
+    assert layer_violations({"rptc_pin.analysis.m": {"rptc_pin.plant.effects"}})
+    assert layer_violations({"rptc_pin.analysis.m": {"rptc_pin.sim.log"}}) == []
+
+
+def test_the_private_name_checker_finds_one(tmp_path):
+    pkg = tmp_path / "rptc_pin"
+    (pkg / "a").mkdir(parents=True)
+    (pkg / "b").mkdir()
+    (pkg / "a" / "x.py").write_text("_secret = 1\npublic = 2\n")
+    (pkg / "a" / "_helpers.py").write_text("public = 3\n")
+    (pkg / "a" / "y.py").write_text("from .x import public\nfrom ._helpers import public as p2\n")
+    (pkg / "b" / "z.py").write_text("from ..a.x import _secret\nfrom ..a._helpers import public\n")
+    mods = {}
+    for f in pkg.rglob("*.py"):
+        parts = list(f.relative_to(tmp_path).with_suffix("").parts)
+        mods[".".join(parts)] = (f, False)
+    for d in ("rptc_pin", "rptc_pin.a", "rptc_pin.b"):
+        mods[d] = (tmp_path / "empty.py", True)
+    (tmp_path / "empty.py").write_text("")
+    found = private_imports(mods)
+    assert found == [
+        "rptc_pin.b.z imports the private name _secret of rptc_pin.a.x",
+        "rptc_pin.b.z imports from the private module rptc_pin.a._helpers",
+    ], found
+
+
+def test_the_package_keeps_its_layers():
+    mods, graph = _graph()
+    assert len(graph) > 40
+    assert layer_violations(graph) == []
+
+
+def test_no_module_imports_another_modules_private_names():
+    assert private_imports(_modules()) == []

@@ -1,11 +1,11 @@
-"""rptc_pin._jit: whether numba's on-disk cache already holds a kernel (the first-run notice)."""
+"""rptc_pin.util.jit: whether numba's on-disk cache already holds a kernel (the first-run notice)."""
 
 from __future__ import annotations
 
 import importlib
 import sys
 
-from rptc_pin._jit import cache_is_cold
+from rptc_pin.util.jit import cache_is_cold
 
 KERNEL = """
 from numba import njit

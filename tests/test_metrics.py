@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin.log import SimLog
-from rptc_pin.metrics import compute_metrics, saturation_fraction, settling_time, steady_state
+from rptc_pin.analysis.metrics import compute_metrics, saturation_fraction, settling_time, steady_state
+from rptc_pin.sim.log import SimLog
 
 
 def make_log(t, e, *, u=None, saturated=None, meta=None, v=None):

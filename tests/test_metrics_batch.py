@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rptc_pin.log import SimLog
-from rptc_pin.metrics import (
+from rptc_pin.analysis.metrics import (
     batch_metrics,
     chattering,
     compute_metrics,
@@ -17,6 +16,7 @@ from rptc_pin.metrics import (
     first_time_below,
     first_times_below,
 )
+from rptc_pin.sim.log import SimLog
 
 REL = 1e-12  # sums may add in another order; observed: bitwise equal
 
@@ -90,7 +90,7 @@ def test_batch_metrics_are_the_single_run_metrics_on_random_logs(B, T, t_ss):
 
 
 def test_batch_metrics_are_the_single_run_metrics_on_a_batch_of_panda_runs():
-    from rptc_pin.runner import build_scenario, default_config, run_batch
+    from rptc_pin.scenario.runner import build_scenario, default_config, run_batch
 
     cfg = default_config("panda", duration=1.0)
     sc = build_scenario(cfg, cfg.robots[0])

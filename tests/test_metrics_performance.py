@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from rptc_pin.metrics import chattering, control_energy, error_integrals, performance_metrics
+from rptc_pin.analysis.metrics import chattering, control_energy, error_integrals, performance_metrics
 from tests.test_metrics import make_log
 
 T_END, DT = 5.0, 1e-3

@@ -1,4 +1,4 @@
-"""The model pair (rptc_pin.model_pair): closed-form dynamics of the paper's arm, scaled models.
+"""The model pair (rptc_pin.model.model_pair): closed-form dynamics of the paper's arm, scaled models.
 
 Part 1 checks Pinocchio's M(q), g(q) and C(q, q̇)q̇ of ``paper_2dof`` (the URDF + SRDF as loaded)
 against the closed form of eqs. (34), (36), (37) and the Christoffel-symbol Coriolis matrix
@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from rptc_pin.errors import ConfigError
-from rptc_pin.model_pair import (
+from rptc_pin.model.model_pair import (
     link_names,
     make_model_pair,
     random_link_factors,
@@ -373,7 +373,7 @@ def test_a_point_mass_link_with_rounding_below_zero_scales(tmp_path):
     the scaled bodies make M(q) − A exactly f·(M(q) − A) (A the unscaled armature)."""
     import xml.etree.ElementTree as ET
 
-    from rptc_pin.robot import load_robot, resolve_robot_path
+    from rptc_pin.model.robot import load_robot, resolve_robot_path
 
     root = ET.parse(resolve_robot_path("ur5")[0]).getroot()
     link = next(lk for lk in root.findall("link") if lk.get("name") == "forearm_link")

@@ -21,15 +21,15 @@ mujoco = pytest.importorskip("mujoco")
 
 from rptc_pin import simulate  # noqa: E402
 from rptc_pin.cli import main  # noqa: E402
-from rptc_pin.config import config_from_dict  # noqa: E402
 from rptc_pin.controllers import make_controller  # noqa: E402
 from rptc_pin.controllers.base import Controller, ControllerContext, Params  # noqa: E402
-from rptc_pin.crosscheck import Tolerances, crosscheck  # noqa: E402
 from rptc_pin.errors import EngineError  # noqa: E402
-from rptc_pin.model_pair import make_model_pair, scale_model  # noqa: E402
-from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences  # noqa: E402
-from rptc_pin.robot import _erd_share_dir, load_robot  # noqa: E402
-from rptc_pin.trajectories import PaperExp, make_trajectory  # noqa: E402
+from rptc_pin.model.model_pair import make_model_pair, scale_model  # noqa: E402
+from rptc_pin.model.robot import _erd_share_dir, load_robot  # noqa: E402
+from rptc_pin.plant.mujoco import build_mujoco_plant, model_differences  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.crosscheck import Tolerances, crosscheck  # noqa: E402
+from rptc_pin.scenario.trajectories import PaperExp, make_trajectory  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -152,7 +152,7 @@ def test_closed_loops_agree_on_panda(panda_robot, law):
 
 
 def test_plant_engine_mujoco_routes_a_config_run_to_mujoco():
-    from rptc_pin.runner import build_scenario, run_batch, run_one
+    from rptc_pin.scenario.runner import build_scenario, run_batch, run_one
 
     runs = [{"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 100.0, "kd": 20.0}}]
     logs = {}

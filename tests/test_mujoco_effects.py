@@ -15,12 +15,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.crosscheck import MODELS_DIFFER, Tolerances, crosscheck  # noqa: E402
 from rptc_pin.errors import EngineError  # noqa: E402
-from rptc_pin.mujoco_plant import build_mujoco_plant  # noqa: E402
-from rptc_pin.plant_effects import PlantEffects  # noqa: E402
-from rptc_pin.robot import load_robot  # noqa: E402
+from rptc_pin.model.robot import load_robot  # noqa: E402
+from rptc_pin.plant.effects import PlantEffects  # noqa: E402
+from rptc_pin.plant.mujoco import build_mujoco_plant  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.crosscheck import MODELS_DIFFER, Tolerances, crosscheck  # noqa: E402
 
 H = 1e-3  # RK4 step [s]
 
@@ -121,7 +121,7 @@ def test_coulomb_runs_are_reported_as_different_models_not_judged():
 
 
 def test_friction_with_engine_mujoco_builds_and_actuator_effects_are_one_line():
-    from rptc_pin.runner import build_scenario
+    from rptc_pin.scenario.runner import build_scenario
 
     cfg = _cfg(["paper_2dof"], engine="mujoco", viscous=2.0, coulomb=[3.0, 4.0])
     sc = build_scenario(cfg, cfg.robots[0])

@@ -21,9 +21,9 @@ import pytest
 import umsgpack
 
 from rptc_pin.errors import ConfigError, ResultError
-from rptc_pin.log import SimLog
+from rptc_pin.model.robot import BUNDLED_ROBOTS, load_robot
 from rptc_pin.playback import export_html
-from rptc_pin.robot import BUNDLED_ROBOTS, load_robot
+from rptc_pin.sim.log import SimLog
 
 T_END = 10.0  # [s]
 DT = 1e-3  # [s]

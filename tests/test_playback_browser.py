@@ -34,8 +34,8 @@ import pytest
 import umsgpack
 from test_playback import embedded, write_result_dir
 
-from rptc_pin.html_export import render_html
 from rptc_pin.playback import export_html
+from rptc_pin.playback.html_export import render_html
 
 pytestmark = pytest.mark.browser
 

@@ -23,8 +23,8 @@ from nbformat.v4 import new_code_cell, new_notebook
 from test_playback import write_result_dir
 from test_playback_live import final_pose, port_open, transforms
 
-from rptc_pin.log import SimLog
 from rptc_pin.playback import export_html, inline_html
+from rptc_pin.sim.log import SimLog
 
 # For the browser test's first-frame script (which pauses ``window.viewer``): the viewer inside the cell's iframe.
 VIEWER_OF_THE_IFRAME = (

@@ -26,8 +26,8 @@ from test_playback import write_result_dir
 
 from rptc_pin import playback
 from rptc_pin.errors import ConfigError, ResultError, RptcError
-from rptc_pin.log import SimLog
 from rptc_pin.playback import live
+from rptc_pin.sim.log import SimLog
 
 
 @pytest.fixture(scope="module")
@@ -210,7 +210,7 @@ def test_play_user_errors(tmp_path, paper_dir, servers, monkeypatch):
     with pytest.raises(ConfigError, match="speed must be > 0"):
         playback.play(paper_dir, speed=0)
     assert servers == []  # nothing was started for a bad request
-    monkeypatch.setattr(live, "_SERVER_TIMEOUT", 0.3)
+    monkeypatch.setattr(live, "SERVER_TIMEOUT", 0.3)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         free = s.getsockname()[1]

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from rptc_pin import sweep
-from rptc_pin.config import config_from_dict, load_config
 from rptc_pin.errors import ConfigError
-from rptc_pin.runner import build_scenario, run_config, run_one
+from rptc_pin.scenario.config import config_from_dict, load_config
+from rptc_pin.scenario.runner import build_scenario, run_config, run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "my_controller.toml"
@@ -76,7 +76,7 @@ def test_run_writes_metrics_logs_and_report(tmp_path, capsys):
 
 
 def test_batched_equals_single_runs(cfg):
-    from rptc_pin.runner import run_batch
+    from rptc_pin.scenario.runner import run_batch
 
     sc = build_scenario(cfg, cfg.robots[0])
     run = cfg.runs[0]
@@ -171,9 +171,9 @@ def test_cli_bad_plugin_is_one_line_exit_2(tmp_path, capsys):
 def test_a_controller_is_given_typed_nominal_objects_only(cfg):
     """What a plug-in's __init__ receives: the nominal model, InertiaBounds of it (nothing of the
     true plant), the effort limits; anything else is refused when the context is made."""
-    from rptc_pin.bounds import InertiaBounds
     from rptc_pin.controllers import ControllerContext
-    from rptc_pin.runner import build_controller
+    from rptc_pin.design.bounds import InertiaBounds
+    from rptc_pin.scenario.runner import build_controller
 
     sc = build_scenario(cfg, cfg.robots[0])
     ctrl, _ = build_controller(cfg.runs[0], sc)

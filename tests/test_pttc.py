@@ -109,7 +109,7 @@ def test_generator_constants():
 def test_exact_model_follows_the_nominal_error(paper_robot):
     """No mismatch, no disturbance: e(t) = e*(t) up to the sampling, so e is 0 from t_s on."""
     from rptc_pin import simulate
-    from rptc_pin.trajectories import make_trajectory
+    from rptc_pin.scenario.trajectories import make_trajectory
 
     model = paper_robot.model
     exact = dict(Tc=1.0, sigma=0.0, inertia_scale=1.0, inertia_ref=1.0, a0=0.0, a1=0.0)
@@ -124,8 +124,8 @@ def test_exact_model_follows_the_nominal_error(paper_robot):
 
 def test_torque_bound_covers_a_corner_run(ur5_robot):
     """The bound of the torque from a corner of the box is above the peak torque measured there."""
-    from rptc_pin.config import load_config
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.scenario.config import load_config
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     cfg = load_config(ROOT / "configs" / "predefined_time_ur5.toml").with_duration(1.2)
     sc = build_scenario(cfg, cfg.robots[0])
@@ -172,7 +172,7 @@ def test_bad_parameters_name_the_condition(paper_robot, params, condition):
 def test_paper_arm_sweep_settles_by_tc(tmp_path):
     """N = 50 initial states of the config's box: every one below 1e-3 rad by Tc, none diverged."""
     from rptc_pin import sweep
-    from rptc_pin.config import load_config
+    from rptc_pin.scenario.config import load_config
 
     cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof.toml")
     res = sweep(
@@ -188,8 +188,8 @@ def test_paper_arm_sweep_settles_by_tc(tmp_path):
 def test_sweep_q_box_draws_initial_errors_around_the_reference(tmp_path):
     """``q_box``: q0 inside q_d(0) ± b ∩ joint limits; a rerun with another box is refused."""
     from rptc_pin import sweep
-    from rptc_pin.config import load_config
     from rptc_pin.errors import ResultError
+    from rptc_pin.scenario.config import load_config
 
     cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof.toml")
     kw = dict(samples=6, duration=0.01, velocity_box=0.1, workers=1, progress=False, plots=False)
@@ -210,8 +210,8 @@ def test_paper_arm_realistic_plant_settles_by_tc_to_two_encoder_counts():
     delay, 2^16-count encoder, filtered-difference velocity), five seeded initial states of the
     box (two at its corners) stay within 2 encoder counts (2·2π/2^16 = 1.9e-4 rad) from Tc on:
     the floor the note derives for this arm (docs/predefined-time.md, "Under the realistic plant")."""
-    from rptc_pin.config import load_config
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.scenario.config import load_config
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     cfg = load_config(ROOT / "configs" / "predefined_time_paper_2dof_realistic.toml")
     sc = build_scenario(cfg, cfg.robots[0])

@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 
-from rptc_pin._sweep.store import SAMPLES_FILE
-from rptc_pin._sweep.sweep import sweep
-from rptc_pin.config import config_from_dict
-from rptc_pin.plant_draw import draw_plant
-from rptc_pin.robot import load_robot
-from rptc_pin.runner import build_scenario, run_one
+from rptc_pin.model.robot import load_robot
+from rptc_pin.plant.draw import draw_plant
+from rptc_pin.scenario.config import config_from_dict
+from rptc_pin.scenario.runner import build_scenario, run_one
+from rptc_pin.sweeps.store import SAMPLES_FILE
+from rptc_pin.sweeps.sweep import sweep
 
 CFG = {
     "robot": "paper_2dof", "duration": 0.3, "t_ss": 0.1,
@@ -42,7 +42,7 @@ def test_random_plant_sweep_records_reproducible_draws_and_resumes(tmp_path):
         d = draw_plant(robot, cfg.model, cfg.plant, (4, i))
         assert d.describe() == draws[i]
         log = run_one(cfg, cfg.runs[0], sc, q0=np.array(recs[i]["q0"]), v0=np.array(recs[i]["v0"]), draw=d)
-        from rptc_pin.metrics import compute_metrics
+        from rptc_pin.analysis.metrics import compute_metrics
 
         assert compute_metrics(log, cfg.t_ss)["rms_error_ss"] == recs[i]["rms_error_ss"]
     # resume: only the new sample runs, the old records stay as they were

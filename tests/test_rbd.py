@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rptc_pin import rbd
 from rptc_pin.controllers.base import ControllerContext, Reference, SampledReference, StateViews
 from rptc_pin.controllers.rptc_acc import RPTCAcc, RPTCAccParams
+from rptc_pin.model import rbd
 
 TREE_URDF = """<?xml version="1.0"?>
 <robot name="tree">
@@ -68,7 +68,7 @@ def tree_model(tmp_path_factory):
 
 
 def _models(request, tree_model):
-    from rptc_pin.robot import load_robot
+    from rptc_pin.model.robot import load_robot
 
     return tree_model if request == "tree" else load_robot(request).model
 
@@ -205,7 +205,7 @@ def test_rptc_acc_single_equals_batched_on_panda(panda_robot):
     """One compiled call per sample for B states and the single run's kernel: the same closed
     loop, ≤ 1e-10 (to the bit, in fact, on this machine: the same row kernel)."""
     from rptc_pin import simulate
-    from rptc_pin.trajectories import make_trajectory
+    from rptc_pin.scenario.trajectories import make_trajectory
 
     ctx = ControllerContext(nominal=panda_robot.model)
     ctrl = RPTCAcc(ctx, RPTCAccParams(**{**FIXED, "lam": 60.0, "inertia_ref": 3.0}))

@@ -3,8 +3,8 @@
 ``tests/data/paper_reference.json`` was written by the code *before* the closed loop was
 optimised (``python tests/test_regression_paper.py`` regenerates it — do that only when a result
 is meant to change, and say why in the commit). The runs go through the same path as
-``rptc-pin run`` (:func:`rptc_pin.runner.build_scenario`, :func:`~rptc_pin.runner.run_one`,
-:func:`~rptc_pin.metrics.compute_metrics`), at the configs' full 10 s.
+``rptc-pin run`` (:func:`rptc_pin.scenario.runner.build_scenario`, :func:`~rptc_pin.scenario.runner.run_one`,
+:func:`~rptc_pin.analysis.metrics.compute_metrics`), at the configs' full 10 s.
 
 A run whose controller is not registered (yet) in :data:`rptc_pin.controllers.CONTROLLERS` is
 left out of the reference when it is generated; one present in the reference but no longer
@@ -35,10 +35,10 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from rptc_pin.config import config_from_dict
+from rptc_pin.analysis.metrics import compute_metrics
 from rptc_pin.controllers import CONTROLLERS
-from rptc_pin.metrics import compute_metrics
-from rptc_pin.runner import build_scenario, run_one
+from rptc_pin.scenario.config import config_from_dict
+from rptc_pin.scenario.runner import build_scenario, run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path(__file__).with_name("data") / "paper_reference.json"

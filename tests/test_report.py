@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rptc_pin.report import meets_target, render_report, robot_key, write_report
+from rptc_pin.analysis.report import meets_target, render_report, robot_key, write_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -119,10 +119,10 @@ def test_write_report_links_the_figures_present(tmp_path):
 @pytest.mark.slow
 def test_compare_arms_end_to_end(tmp_path):
     """configs/compare_arms.toml shortened to 2.5 s (window from 0.75 s): all runs, a report."""
-    from rptc_pin.config import load_config
     from rptc_pin.controllers import CONTROLLERS
     from rptc_pin.controllers.rptc_acc import RPTCAcc
-    from rptc_pin.runner import run_config
+    from rptc_pin.scenario.config import load_config
+    from rptc_pin.scenario.runner import run_config
 
     CONTROLLERS.setdefault(RPTCAcc.name, RPTCAcc)  # until the registry line lands
     cfg = load_config(ROOT / "configs" / "compare_arms.toml").with_duration(2.5)

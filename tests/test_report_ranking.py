@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rptc_pin.report import render_report
+from rptc_pin.analysis.report import render_report
 
 
 def _run(label, rms, ts, energy, tv):

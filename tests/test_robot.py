@@ -1,4 +1,4 @@
-"""Robot loading (rptc_pin.robot.load_robot): DOF, joint names, limits, locking, continuous joints.
+"""Robot loading (rptc_pin.model.robot.load_robot): DOF, joint names, limits, locking, continuous joints.
 
 References are independent of the loader: limits and masses are read back from the URDF text with
 ElementTree, and the model's dynamics are compared with what the URDF says.
@@ -16,7 +16,7 @@ import pinocchio as pin
 import pytest
 
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning, RptcError
-from rptc_pin.robot import bundled_robot_names, load_robot
+from rptc_pin.model.robot import bundled_robot_names, load_robot
 
 PI = np.pi
 
@@ -282,7 +282,7 @@ def test_a_ctrl_c_while_yourdfpy_loads_is_raised_after_it_not_swallowed(tmp_path
 
     import yourdfpy
 
-    from rptc_pin import robot as robot_mod
+    from rptc_pin.model import robot as robot_mod
 
     real_load = yourdfpy.URDF.load
     seen = []
@@ -366,7 +366,7 @@ _ERD_ARMS = {  # URDF under example-robot-data/robots → the joints the automat
 @pytest.mark.parametrize("rel", sorted(_ERD_ARMS))
 def test_automatic_locks_keep_every_arm_joint_of_the_wheel_arms(rel):
     """The names come from Pinocchio's own model of the wheel's URDF; only the gripper's joints go."""
-    from rptc_pin.robot import is_hand_joint, resolve_robot_path
+    from rptc_pin.model.robot import is_hand_joint, resolve_robot_path
 
     root = resolve_robot_path("ur5")[0].parents[2]  # .../example-robot-data/robots
     model = pin.buildModelFromUrdf(str(root / rel))
@@ -380,7 +380,7 @@ def test_hand_joints_are_locked_by_default_and_info_lists_them(capsys):
     import json
 
     from rptc_pin.cli import main
-    from rptc_pin.robot import is_hand_joint, resolve_robot_path
+    from rptc_pin.model.robot import is_hand_joint, resolve_robot_path
 
     robots = resolve_robot_path("ur5")[0].parents[2] / "tiago_description" / "robots"
     with warnings.catch_warnings():

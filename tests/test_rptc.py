@@ -16,8 +16,8 @@ import pytest
 from rptc_pin.controllers.base import ControllerContext, Reference
 from rptc_pin.controllers.rptc import RPTC, RPTCParams
 from rptc_pin.errors import ConfigError, DivergenceError
-from rptc_pin.model_pair import make_model_pair
-from rptc_pin.robot import load_robot
+from rptc_pin.model.model_pair import make_model_pair
+from rptc_pin.model.robot import load_robot
 
 PAPER = dict(lam=[5.0, 5.0], alpha=1.1, r=1.2, Tc=1.8, a0=12.0, a1=2.8, kappa=100.0, gamma1=0.09, gamma2=0.2)
 
@@ -126,7 +126,7 @@ def test_rptc_constants_are_exact(paper_nominal):
 
 
 def test_rptc_takes_automatic_bounds(paper_nominal):
-    from rptc_pin.bounds import compute_bounds
+    from rptc_pin.design.bounds import compute_bounds
 
     b = compute_bounds(paper_nominal, lower=[-np.pi] * 2, upper=[np.pi] * 2, samples=2000)
     p = {k: v for k, v in PAPER.items() if not k.startswith("gamma")}

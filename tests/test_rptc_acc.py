@@ -15,18 +15,18 @@ import pinocchio as pin
 import pytest
 import scipy.linalg as sla
 
-from rptc_pin.bounds import mass_matrices, sample_postures
 from rptc_pin.controllers import CONTROLLERS
 from rptc_pin.controllers.base import ControllerContext, Reference, SampledReference, StateViews
 from rptc_pin.controllers.rptc_acc import RPTCAcc, RPTCAccParams
-from rptc_pin.errors import ConfigError
-from rptc_pin.mismatch import (
+from rptc_pin.design.bounds import mass_matrices, sample_postures
+from rptc_pin.design.mismatch import (
     cached_mismatch_bounds,
     generalized_eig_range,
     mismatch_bounds,
     mismatch_on_plant,
 )
-from rptc_pin.model_pair import make_model_pair, scale_model
+from rptc_pin.errors import ConfigError
+from rptc_pin.model.model_pair import make_model_pair, scale_model
 
 CONTROLLERS.setdefault(RPTCAcc.name, RPTCAcc)  # until the registry line lands
 
@@ -194,7 +194,7 @@ def test_closed_loop_fast_path_matches_the_plain_interface(ur5_robot):
     """simulate() takes the compiled law for rptc_acc; a subclass that overrides compute_torque
     (same law) is run through the plain interface: one loop, the same logs to the bit."""
     from rptc_pin import simulate
-    from rptc_pin.trajectories import make_trajectory
+    from rptc_pin.scenario.trajectories import make_trajectory
 
     class Plain(RPTCAcc):
         def compute_torque(self, t, q, v, ref):
@@ -333,9 +333,9 @@ def test_params_are_validated(bad, msg):
 @pytest.mark.parametrize("robot", ["panda", "ur5"])
 def test_closed_loop_converges_on_perturbed_arm(robot):
     """2.5 s on the ±20 % plant with saturation at the URDF limits: below 1e-3 rad within Tc."""
-    from rptc_pin.config import config_from_dict
-    from rptc_pin.metrics import compute_metrics
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.analysis.metrics import compute_metrics
+    from rptc_pin.scenario.config import config_from_dict
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     cfg = config_from_dict(
         {

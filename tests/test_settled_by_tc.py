@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from rptc_pin import sweep
-from rptc_pin.config import config_from_dict
-from rptc_pin.metrics import first_time_below, settled_by
-from rptc_pin.report import render_report
-from rptc_pin.runner import run_config
+from rptc_pin.analysis.metrics import first_time_below, settled_by
+from rptc_pin.analysis.report import render_report
+from rptc_pin.scenario.config import config_from_dict
+from rptc_pin.scenario.runner import run_config
 
 ROOT = Path(__file__).resolve().parents[1]
 TC_DEFAULT, TC_OWN = 3.0, 1.8  # [s]

@@ -10,14 +10,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from rptc_pin import simulate
+from rptc_pin.analysis.metrics import compute_metrics
 from rptc_pin.controllers.base import CompiledLaw, Controller, ControllerContext, Params, Reference
 from rptc_pin.controllers.rptc import RPTC, RPTCParams
-from rptc_pin.disturbances import PaperDisturbance
 from rptc_pin.errors import SimulationError
-from rptc_pin.log import SimLog
-from rptc_pin.metrics import compute_metrics
-from rptc_pin.model_pair import make_model_pair
-from rptc_pin.trajectories import PaperExp
+from rptc_pin.model.model_pair import make_model_pair
+from rptc_pin.plant.disturbances import PaperDisturbance
+from rptc_pin.scenario.trajectories import PaperExp
+from rptc_pin.sim.log import SimLog
 
 PAPER = dict(lam=[5.0, 5.0], alpha=1.1, r=1.2, Tc=1.8, a0=12.0, a1=2.8, kappa=100.0, gamma1=0.09, gamma2=0.2)
 
@@ -315,8 +315,8 @@ def test_a_plant_plugged_in_through_the_seam_closes_the_same_loop(pair):
     """A plant of its own (the state advanced by scipy's DOP853, through HeldTorqueRun, which
     does the hold) gives the closed loop of the built-in RK4 plant: the same held, clipped and
     logged torques, states within the RK4 error."""
-    from rptc_pin._integrate import HeldTorqueRun, Plant
     from rptc_pin.controllers.pd_gravity import PDGravity, PDGravityParams
+    from rptc_pin.plant.base import HeldTorqueRun, Plant
 
     class ScipyPlant(Plant):
         def __init__(self, model):

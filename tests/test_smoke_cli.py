@@ -24,7 +24,7 @@ def test_the_package_exports_resolve_and_the_cli_module_imports_light():
     assert set(rptc_pin.__all__) == set(rptc_pin._EXPORTS) | {"__version__"}
     for name in rptc_pin.__all__:
         assert getattr(rptc_pin, name) is not None, name
-    from rptc_pin._simulate import simulate
+    from rptc_pin.sim.simulate import simulate
 
     assert rptc_pin.simulate is simulate and callable(rptc_pin.simulate)
     # ... and the console script's module does not load numba or Pinocchio before main() runs,

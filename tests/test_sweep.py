@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 
 from rptc_pin import sweep
-from rptc_pin._sweep.plan import sample_state
-from rptc_pin._sweep.store import SAMPLES_FILE
-from rptc_pin._sweep.summary import summarize
 from rptc_pin.cli import main
-from rptc_pin.config import load_config
 from rptc_pin.errors import ConfigError, ResultError, SimulationError
+from rptc_pin.scenario.config import load_config
+from rptc_pin.sweeps.plan import sample_state
+from rptc_pin.sweeps.store import SAMPLES_FILE
+from rptc_pin.sweeps.summary import summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "paper_fig11.toml"
@@ -296,7 +296,7 @@ def test_batched_chunks_give_the_unbatched_records(cfg, serial7, tmp_path):
 
 
 def test_default_batch_follows_the_batched_law():
-    from rptc_pin._sweep.plan import DEFAULT_BATCH, has_batch_law
+    from rptc_pin.sweeps.plan import DEFAULT_BATCH, has_batch_law
 
     assert DEFAULT_BATCH == 64
     from rptc_pin.controllers import CONTROLLERS
@@ -364,10 +364,10 @@ def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
 
     import pinocchio as pin
 
-    from rptc_pin._sweep.plan import make_tasks
-    from rptc_pin._sweep.worker import run_chunk
-    from rptc_pin.robot import load_robot
-    from rptc_pin.runner import build_scenario
+    from rptc_pin.model.robot import load_robot
+    from rptc_pin.scenario.runner import build_scenario
+    from rptc_pin.sweeps.plan import make_tasks
+    from rptc_pin.sweeps.worker import run_chunk
 
     short = cfg.with_duration(1.0)
     run, spec = short.runs[0], short.robots[0]
@@ -387,11 +387,11 @@ def test_a_shipped_scenario_gives_the_records_of_one_built_by_the_worker(cfg):
 
 
 def test_default_velocity_box_is_half_the_velocity_limit_capped_at_one():
-    from rptc_pin._sweep.plan import default_velocity_box
+    from rptc_pin.sweeps.plan import default_velocity_box
 
     assert default_velocity_box([0.63, 2.0, np.inf, 1.5]) == [0.315, 1.0, 1.0, 0.75]
     assert default_velocity_box([np.inf, 3.0]) == 1.0  # one number when every joint gets the same
-    from rptc_pin._sweep.summary import vbox_text
+    from rptc_pin.sweeps.summary import vbox_text
 
     assert vbox_text([np.pi / 10, 1.0]) == "|v0_i| ≤ [0.314, 1] rad/s"
 
@@ -399,7 +399,7 @@ def test_default_velocity_box_is_half_the_velocity_limit_capped_at_one():
 def test_lost_samples_count_as_failed_beside_the_diverged(serial):
     """A run that left its joint range is not 'diverged' (the simulation went on), but it failed:
     sweep.json counts it under ``failed`` and the printed verdict names it."""
-    from rptc_pin._sweep.summary import verdict_lines
+    from rptc_pin.sweeps.summary import verdict_lines
 
     recs = [dict(r) for r in serial[1]["samples"]]
     assert not any(r["diverged"] for r in recs)
@@ -433,8 +433,8 @@ def test_a_dask_sweep_on_the_mujoco_plant_records_its_engine(tmp_path):
     pytest.importorskip("mujoco")
     import distributed
 
-    from rptc_pin._sweep.summary import verdict_lines
-    from rptc_pin.config import config_from_dict
+    from rptc_pin.scenario.config import config_from_dict
+    from rptc_pin.sweeps.summary import verdict_lines
 
     def cfg_of(engine):
         data = {

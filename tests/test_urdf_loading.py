@@ -20,9 +20,9 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning, RptcError
-from rptc_pin.inertia import judge_inertia, nearest_physical
-from rptc_pin.robot import load_robot, resolve_robot_path
-from rptc_pin.urdf_text import c_stderr_captured
+from rptc_pin.model.inertia import judge_inertia, nearest_physical
+from rptc_pin.model.robot import load_robot, resolve_robot_path
+from rptc_pin.model.urdf_text import c_stderr_captured
 
 
 def _sym(M):
@@ -162,7 +162,7 @@ def test_a_slightly_non_physical_moving_link_is_repaired_with_one_warning(tmp_pa
     rc, out, err = _cli(capsys, ["info", str(path)])
     assert rc == 0 and err.startswith("rptc-pin: warning: ") and len(err.splitlines()) == 1
 
-    from rptc_pin.config import config_from_dict, load_robot_spec
+    from rptc_pin.scenario.config import config_from_dict, load_robot_spec
 
     runs = [{"label": "a", "controller": "ctc"}]
     cfg = config_from_dict({"robot": {"name": str(path)}, "runs": runs})
@@ -404,8 +404,8 @@ def test_run_html_checks_meshes_before_simulating(tmp_path, capsys):
 
 
 def test_bounds_in_tiny_chunks_equal_one_batch(monkeypatch, paper_robot, capsys):
-    from rptc_pin import bounds as bmod
-    from rptc_pin.model_pair import make_model_pair
+    from rptc_pin.design import bounds as bmod
+    from rptc_pin.model.model_pair import make_model_pair
 
     pair = make_model_pair(paper_robot, nominal_scale=0.8, uncertainty=0.1, seed=4)
     lo, hi = paper_robot.lower, paper_robot.upper
@@ -435,7 +435,7 @@ def test_bounds_in_tiny_chunks_equal_one_batch(monkeypatch, paper_robot, capsys)
 
 
 def test_long_bounds_work_prints_an_estimate_and_progress(monkeypatch, paper_robot, capsys):
-    from rptc_pin import bounds as bmod
+    from rptc_pin.design import bounds as bmod
 
     monkeypatch.setattr(bmod, "PROGRESS_AFTER", 0.0)
     bmod.compute_bounds(paper_robot, samples=2000, refine=1)

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rptc_pin.config import load_config
-from rptc_pin.plant_draw import draw_plant
-from rptc_pin.runner import build_scenario, run_one
+from rptc_pin.plant.draw import draw_plant
+from rptc_pin.scenario.config import load_config
+from rptc_pin.scenario.runner import build_scenario, run_one
 
 config, out = sys.argv[1], Path(sys.argv[2])
 records = [json.loads(line) for line in (out / "sweep_samples.jsonl").read_text().splitlines()]

@@ -16,13 +16,13 @@ import numpy as np
 import pinocchio as pin
 
 from rptc_pin import simulate
-from rptc_pin._integrate import PinocchioPlant
 from rptc_pin.controllers import make_controller
 from rptc_pin.controllers.base import Controller, ControllerContext, Params
-from rptc_pin.mujoco_plant import build_mujoco_plant
-from rptc_pin.plant_effects import PlantEffects
-from rptc_pin.robot import load_robot
-from rptc_pin.trajectories import PaperExp, Sinusoid
+from rptc_pin.model.robot import load_robot
+from rptc_pin.plant.effects import PlantEffects
+from rptc_pin.plant.mujoco import build_mujoco_plant
+from rptc_pin.plant.pinocchio import PinocchioPlant
+from rptc_pin.scenario.trajectories import PaperExp, Sinusoid
 
 
 class OpenLoop(Controller):

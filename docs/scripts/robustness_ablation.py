@@ -22,9 +22,9 @@ import tomllib
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin.config import config_from_dict  # noqa: E402
-from rptc_pin.metrics import compute_metrics, performance_metrics  # noqa: E402
-from rptc_pin.runner import build_scenario, run_one  # noqa: E402
+from rptc_pin.analysis.metrics import compute_metrics, performance_metrics  # noqa: E402
+from rptc_pin.scenario.config import config_from_dict  # noqa: E402
+from rptc_pin.scenario.runner import build_scenario, run_one  # noqa: E402
 
 
 def variants(plant: dict, sensor: dict) -> dict[str, tuple[dict, dict]]:

@@ -43,7 +43,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..bounds import InertiaBounds
+from ..design.bounds import InertiaBounds
 from ..errors import ConfigError, DivergenceError
 
 __all__ = [
@@ -158,7 +158,7 @@ class ControllerContext:
 
     Attributes:
         nominal: the nominal Pinocchio model (never the true plant).
-        bounds: the :class:`~rptc_pin.bounds.InertiaBounds` of the nominal model (and the
+        bounds: the :class:`~rptc_pin.design.bounds.InertiaBounds` of the nominal model (and the
             uncertainty box it covers), or None; it holds nothing about the true plant.
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
@@ -253,7 +253,7 @@ def require_optional(law: str, x: object, rule: Callable[[float], bool], key: st
 def check_mismatch_params(law: str, p: Params, n: int) -> None:
     """The checks of the mismatch-bound parameters that the acceleration-level laws share
     (``uncertainty``, ``sigma``, ``inertia_scale``, ``inertia_ref``, ``a0``, ``a1``, ``d_bar``,
-    ``samples``, ``seed``; :func:`rptc_pin.mismatch.mismatch_bounds` computes those left None).
+    ``samples``, ``seed``; :func:`rptc_pin.design.mismatch.mismatch_bounds` computes those left None).
 
     Raises:
         ConfigError: ``"<law>: <key> must be …, got …"``.

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -225,7 +225,7 @@ def _command(t, q, v, qd, vd, ad, P, X, a) -> None:
     X[2 * n] = t
 
 
-# the single run's kernels take the buffers of a :class:`~rptc_pin._jit.BufferTable`
+# the single run's kernels take the buffers of a :class:`~rptc_pin.util.jit.BufferTable`
 # [q, v, R = [q_d | q̇_d | q̈_d | t] (T, 3n + 1), P, Xa = [X | a_cmd], τ, u | n, T]
 _TAB_N = 7  # the slot of n (T next)
 

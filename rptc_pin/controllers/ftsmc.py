@@ -46,8 +46,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._kernels import min_eigenvalue, power, sign
 from .base import (
     CompiledLaw,
@@ -251,7 +251,7 @@ def _law(q, v, M0, qd, vd, ad, P, a, S, W) -> None:
 @njit(cache=True)
 def _law_row1(k, tab) -> None:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), on the buffers of
-    a :class:`~rptc_pin._jit.BufferTable` [q, v, M0ᵀ (n, n), R, P, Wa, L | n, T] (M0ᵀ: the
+    a :class:`~rptc_pin.util.jit.BufferTable` [q, v, M0ᵀ (n, n), R, P, Wa, L | n, T] (M0ᵀ: the
     C-ordered transpose of CRBA(q)'s column-major M): a into Wa[0] (the rest of Wa, (n + 3, n),
     is scratch); S into L[k]."""
     n, T = table_int(tab, 7), table_int(tab, 8)

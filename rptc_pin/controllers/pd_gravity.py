@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -210,7 +210,7 @@ def _law(q, v, g, qd, vd, P, u) -> None:
 @njit(cache=True)
 def _step_row(k, tab) -> None:
     """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n), on the buffers of a
-    :class:`~rptc_pin._jit.BufferTable` [q, v, ĝ, R, P, u | n, T]."""
+    :class:`~rptc_pin.util.jit.BufferTable` [q, v, ĝ, R, P, u | n, T]."""
     n, T = table_int(tab, 6), table_int(tab, 7)
     R = f64_view(tab, 3, (T, 2 * n))
     P = f64_view(tab, 4, 1 + 5 * n)
@@ -227,7 +227,7 @@ def _step_batch(k, Q, V, G, R, P, U) -> None:
 
 def _effective_inertia(model: pin.Model, samples: int, seed: int) -> np.ndarray:
     """1 / max over ``samples`` seeded postures (and the neutral one) of (M̂⁻¹(q))_ii, (n,) [kg·m²]."""
-    from ..mismatch import joint_box
+    from ..design.mismatch import joint_box
 
     lo, hi = joint_box(model)
     rng = np.random.default_rng(seed)

@@ -37,8 +37,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from .base import (
     CompiledLaw,
     Controller,
@@ -257,7 +257,7 @@ def _law(q, v, Y0, C, qd, vd, P, u, S) -> None:
     _finish(q, v, u, qd, vd, P, u, S)
 
 
-# the single run's kernels take the buffers of a :class:`~rptc_pin._jit.BufferTable`
+# the single run's kernels take the buffers of a :class:`~rptc_pin.util.jit.BufferTable`
 # [q, v, R = [q_d | q̇_d | q̈_d] (T, 3n), P, q̈_m, Y0 = M̂ q̈_m + ĝ, Ĉᵀ (n, n), u, L | n, T]
 _TAB_N = 9  # the slot of n (T next)
 

@@ -35,9 +35,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import DivergenceError
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._kernels import power, sign
 from .base import (
     CompiledLaw,
@@ -270,7 +270,7 @@ def _law(q, v, qd, vd, P, u, S, st) -> int:
 @njit(cache=True)
 def _step_row(k, tab) -> int:
     """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n), S into L[k], on the
-    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, R, P, u, L, st | n, T]: 0, or 1
+    buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, R, P, u, L, st | n, T]: 0, or 1
     with the status in st."""
     n, T = table_int(tab, 7), table_int(tab, 8)
     q, v, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 4, n)

@@ -7,7 +7,7 @@ Host: the acceleration-level form of ``docs/any-arm.md``. With M̂ = c·M_nom, n
     u = M̂(q) ν + n̂(q, q̇)  =  rnea_nom(q, q̇, c·ν)                                   (P1)
 
 leaves ë = ν − q̈_d + ρ, ρ = −Eν + M⁻¹δ, with ‖Eν‖_W ≤ σ‖ν‖_W and ‖M⁻¹δ‖_W ≤ ā0 + ā1‖q̇‖²
-(W = M̂/m_ref; σ, c, m_ref, ā0, ā1 from :mod:`rptc_pin.mismatch`).
+(W = M̂/m_ref; σ, c, m_ref, ā0, ā1 from :mod:`rptc_pin.design.mismatch`).
 
 The law. At the first sample t0 after :meth:`PTTC.reset` the controller latches e0 = e(t0),
 ė0 = ė(t0) (e = q − q_d, (5)) and fixes the nominal error trajectory, a time-base generator
@@ -58,9 +58,9 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import ConfigError
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -141,7 +141,7 @@ class PTTCParams(Params):
         uncertainty: p ∈ [0, 1) of the per-link set the automatic σ, c, ā0, ā1 cover.
         sigma, inertia_scale, inertia_ref, a0, a1: σ ∈ [0, 1), c > 0, m_ref > 0 [kg·m²],
             ā0 ≥ 0 [rad/s²], ā1 ≥ 0 [1/rad] as in ``rptc_acc``; None: automatic
-            (:func:`rptc_pin.mismatch.cached_mismatch_bounds`).
+            (:func:`rptc_pin.design.mismatch.cached_mismatch_bounds`).
         d_bar: disturbance bound |d_i| ≤ d̄_i [N·m] used by the automatic ā0, ≥ 0.
         samples, seed: posture samples and seed of the automatic estimates.
         friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
@@ -202,7 +202,7 @@ class PTTC(Controller):
         self._model = context.nominal
         self._data = context.nominal.createData()
         if any(x is None for x in (p.sigma, p.inertia_scale, p.inertia_ref, p.a0, p.a1)):
-            from ..mismatch import cached_mismatch_bounds
+            from ..design.mismatch import cached_mismatch_bounds
 
             mb = cached_mismatch_bounds(
                 context.nominal,
@@ -455,7 +455,7 @@ def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
 @njit(cache=True)
 def _law_row(k, tab) -> None:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), on the
-    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
+    buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
     with work = [X | c·ν (n) | scratch (2n)] and Mᵀ the C-ordered transpose of CRBA(q)'s
     column-major M; logs into L[k]."""
     n, T = table_int(tab, 9), table_int(tab, 10)
@@ -508,7 +508,7 @@ def _finish(v, tau, P, u) -> None:
 
 @njit(cache=True)
 def _finish_row(tab) -> None:
-    """_finish of the :class:`~rptc_pin._jit.BufferTable` of :func:`_law_row`: its τ (rnea's
+    """_finish of the :class:`~rptc_pin.util.jit.BufferTable` of :func:`_law_row`: its τ (rnea's
     output) into its u."""
     n = table_int(tab, 9)
     _finish(f64_view(tab, 1, n), f64_view(tab, 7, n), f64_view(tab, 4, _JOINT + 5 * n), f64_view(tab, 8, n))
@@ -571,7 +571,7 @@ def _rows(model: pin.Model, lo: np.ndarray, hi: np.ndarray, samples: int, seed: 
     """At sampled postures q_k in [lo, hi], of the heaviest corner (every body × (1 + p),
     armature fixed): |M_ij(q_k)| (S, n, n), |g_i(q_k)| (S, n) and the Coriolis coefficient
     max_u |(C(q_k, u)u)_i| over unit velocity directions u (S, n)."""
-    from ..model_pair import scale_model
+    from ..model.model_pair import scale_model
 
     heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model
     data = heavy.createData()
@@ -642,7 +642,7 @@ def torque_bound(
     t_s = PTTCParams(Tc=Tc, margin=margin).t_s
     vec = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()  # noqa: E731
     qb, vb, rv, ra, db = vec(q_box), vec(v_box), vec(ref_v), vec(ref_a), vec(d_bar)
-    from ..mismatch import _model_key, joint_box
+    from ..design.mismatch import joint_box, model_key
 
     lo, hi = joint_box(model)
     reach = qb + H1_MAX * t_s * vb  # (n,) [rad]: |e*(t)| ≤ |e0| + t_s|ė0|·max|h1|
@@ -650,7 +650,7 @@ def torque_bound(
         lo = np.maximum(lo, np.asarray(ref_lower, dtype=float) - reach)
     if ref_upper is not None:
         hi = np.minimum(hi, np.asarray(ref_upper, dtype=float) + reach)
-    key = (_model_key(model), tuple(lo), tuple(hi), samples, seed, float(uncertainty))
+    key = (model_key(model), tuple(lo), tuple(hi), samples, seed, float(uncertainty))
     if key not in _ROWS_CACHE:
         if len(_ROWS_CACHE) > 256:
             _ROWS_CACHE.clear()
@@ -692,8 +692,8 @@ def print_feasible_boxes(
     :func:`feasible_box` allows for ``robot`` (a bundled name or URDF) on the trajectory of kind
     ``trajectory`` (its range, speed and acceleration over its first 10 s), and the demand per
     joint at that box."""
-    from ..robot import load_robot
-    from ..trajectories import make_trajectory
+    from ..model.robot import load_robot
+    from ..scenario.trajectories import make_trajectory
 
     rob = load_robot(robot)
     q, v, a = make_trajectory({"kind": trajectory}, rob.lower, rob.upper).evaluate(np.arange(0.0, 10.0, 1e-3))

@@ -32,9 +32,9 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import ConfigError, DivergenceError
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sliding_variable, smooth_sign
 from .base import (
     CompiledLaw,
@@ -158,7 +158,7 @@ class RPTC(Controller):
         Same law, same floating-point results as :meth:`compute_torque`, without the per-step
         conversions: the reference rows are indexed inside the compiled kernel, χ and w are
         written straight into per-run logs, and the kernel is called through its compiled entry
-        point (no per-call type dispatch, :func:`rptc_pin._jit.entry_point`), which the fixed
+        point (no per-call type dispatch, :func:`rptc_pin.util.jit.entry_point`), which the fixed
         types of the bound buffers make safe. One state: one ``rnea`` of the nominal model per
         sample; B states: C0 q̇ + g0 of all of them is one ``pinocchio.rneaInParallel`` call
         (q̈ = 0) on a pool of the nominal model, then the kernel runs row by row (each row's
@@ -304,7 +304,7 @@ def _law(q, v, nle, qd, vd, ad, P, u, L, sg) -> float:
 @njit(cache=True)
 def _step_row(k, tab) -> int:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n), [χ | w] into L[k],
-    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, nle, R, P, u, L, status,
+    on the buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, nle, R, P, u, L, status,
     scratch | n, T]: 0, or 1 with the exponent of (23) in status[0]."""
     n, T = table_int(tab, 9), table_int(tab, 10)
     R, L = f64_view(tab, 3, (T, 3 * n)), f64_view(tab, 6, (T, n + 1))

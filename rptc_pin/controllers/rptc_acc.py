@@ -13,7 +13,7 @@ Two forms of the robust direction φ, ``robust`` =
 
 * ``"unit"`` (default): φ(χ) = χ/‖χ‖_W with ‖x‖_W = √(xᵀWx), W = M̂/m_ref (m_ref a constant,
   by default max_q λmax(M̂) so that W ⪯ I), S = ‖χ‖_W + ½‖e‖², norms in (25) W-weighted. Then
-  σ = max |1 − λ(M̂, M)| over the uncertainty set is a rigorous bound (:mod:`rptc_pin.mismatch`)
+  σ = max |1 − λ(M̂, M)| over the uncertainty set is a rigorous bound (:mod:`rptc_pin.design.mismatch`)
   and dS/dt ≤ −exp(S^(r−1))/((r−1)Tc) wherever χ ≠ 0. The −½M̂⁻¹(dM̂/dt)χ term
   (dM̂/dt = c(Ĉ + Ĉᵀ)) cancels the derivative of the weight.
 * ``"sgn"``: φ(χ) = Sgn(χ), S = Σ|χ_i| + ½‖e‖², Euclidean norms in (25), no weight term: the
@@ -27,11 +27,11 @@ as the linear −(κ_w w/2)χ = −bandwidth·χ, whatever w is (the layer is w/
 loop (ZOH, 1 ms) does not chatter: bandwidth·dt ≲ 1. ``bandwidth = 0`` keeps the paper's κ.
 
 σ, c, ā0, ā1 left ``None`` are computed once, at construction, from the nominal model, its
-joint limits and the uncertainty p the design covers (:func:`rptc_pin.mismatch.mismatch_bounds`);
+joint limits and the uncertainty p the design covers (:func:`rptc_pin.design.mismatch.mismatch_bounds`);
 a runner that knows better (limits, disturbance bound) passes them explicitly.
 
 The nominal terms M̂, n̂ and (dM̂/dt)χ come from the compiled rigid-body module
-(:mod:`rptc_pin.rbd`) when it handles the model, else from Pinocchio's calls per state
+(:mod:`rptc_pin.model.rbd`) when it handles the model, else from Pinocchio's calls per state
 (``nominal_dynamics`` says which). The module is longer than most (≈ 650 lines): the law's
 compiled kernels stay next to the law and its parameters, whose layout they share.
 """
@@ -47,10 +47,10 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, i64_view, table_int
 from ..errors import ConfigError, DivergenceError
-from ..log import batch_buffer
-from ..rbd import compile_model, mdot_chi, terms, unsupported_reason
+from ..model.rbd import compile_model, mdot_chi, terms, unsupported_reason
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, i64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import EXP_LIMIT, REACH_LIMIT, reaching_term, sign, sliding_variable, smooth_sign
 from .base import (
@@ -173,8 +173,8 @@ class RPTCAcc(Controller):
 
     Attributes (after construction):
         sigma, inertia_scale, inertia_ref, a0, a1: the values in use (given or automatic).
-        mismatch: the :class:`~rptc_pin.mismatch.MismatchBounds` when anything was automatic.
-        nominal_dynamics: ``"compiled"`` (the nominal terms from :mod:`rptc_pin.rbd`) or
+        mismatch: the :class:`~rptc_pin.design.mismatch.MismatchBounds` when anything was automatic.
+        nominal_dynamics: ``"compiled"`` (the nominal terms from :mod:`rptc_pin.model.rbd`) or
             ``"pinocchio (<why>)"``, the fallback to Pinocchio's calls for a model the compiled
             module does not handle; the runner records it in the log meta and metrics.
     """
@@ -193,7 +193,7 @@ class RPTCAcc(Controller):
         self.mismatch = None
         need = [p.sigma, p.inertia_scale, p.a0, p.a1]
         if any(x is None for x in need):
-            from ..mismatch import cached_mismatch_bounds
+            from ..design.mismatch import cached_mismatch_bounds
 
             self.mismatch = cached_mismatch_bounds(
                 context.nominal,
@@ -215,7 +215,7 @@ class RPTCAcc(Controller):
         elif self.mismatch is not None:
             m_ref = self.mismatch.inertia_ref
         else:
-            from ..mismatch import max_inertia_eig
+            from ..design.mismatch import max_inertia_eig
 
             m_ref = c * max_inertia_eig(context.nominal, seed=int(p.seed))
         self.inertia_ref = float(m_ref)
@@ -239,7 +239,7 @@ class RPTCAcc(Controller):
         self._S = np.empty((n + 4, n))  # scratch of the law: M̂ (then its Cholesky factor), 4 vectors
         self._D = np.empty((n + 2, n))  # the nominal terms of one state: M, n̂, Ṁχ
         self._last: dict[str, np.ndarray] = {}
-        # the nominal dynamics: compiled (rptc_pin.rbd) when the model is a tree of 1-DOF joints,
+        # the nominal dynamics: compiled (rptc_pin.model.rbd) when the model is a tree of 1-DOF joints,
         # else Pinocchio's crba / computeCoriolisMatrix / computeGeneralizedGravity per state
         self._rb = compile_model(context.nominal)
         if self._rb is not None:
@@ -573,7 +573,7 @@ def _finish(v, M, md, nle, P, u, L, S, ee, ede, vv) -> float:
 
 @njit(cache=True)
 def _row_compiled(q, v, qd, vd, ad, P, u, L, S, D, ints, reals, grav, W) -> float:
-    """The law at one state with the compiled nominal dynamics (:mod:`rptc_pin.rbd`): M, n̂ and
+    """The law at one state with the compiled nominal dynamics (:mod:`rptc_pin.model.rbd`): M, n̂ and
     Ṁχ into D ((n + 2, n): M, n̂, Ṁχ), W the rigid-body workspace; see :func:`_finish`."""
     n = q.shape[0]
     M, nle, md = D[:n], D[n], D[n + 1]
@@ -612,7 +612,7 @@ def _row_pinocchio(q, v, Mu, C, g, qd, vd, ad, P, u, L, S, D) -> float:
 @njit(cache=True)
 def _step_compiled_row(k, tab) -> int:
     """:func:`_row_compiled` at sample k of the bound reference R = [q_d | q̇_d | q̈_d], (T, 3n),
-    on the buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, R, P, u, L, S, D, ints,
+    on the buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, R, P, u, L, S, D, ints,
     reals, gravity, W, status | n, T, len(P), reals' and W's columns]; logs into L[k]: 0, or 1
     with the exponent it stopped at in status[0]."""
     n, T, nP = table_int(tab, 13), table_int(tab, 14), table_int(tab, 15)
@@ -648,7 +648,7 @@ def load_batch_kernel():
     """The compiled entry point of the batched kernel (:func:`_step_batch_compiled`), compiled or
     loaded from numba's cache now, for the arguments :meth:`RPTCAcc.compiled_law` passes: states
     as strided (m, n) views (any strides, which C-ordered arrays also satisfy), logs as
-    ``batch_buffer`` lays them out, the rigid-body arrays of :mod:`rptc_pin.rbd`. A sweep worker
+    ``batch_buffer`` lays them out, the rigid-body arrays of :mod:`rptc_pin.model.rbd`. A sweep worker
     may call it when it starts, so that its first chunk does not pay it."""
     L = batch_buffer(2, 2, 2)  # a strided (B, T, m) buffer (T = 1 or B = 1 would be C-ordered)
     Q = np.zeros((2, 2, 1))[:, 0]  # a strided (m, n) view

@@ -1,8 +1,8 @@
 """The offline playback: the scene and the whole motion as one self-contained HTML file.
 
 :func:`export_html` records the scene of :mod:`.scene` and the motion as a meshcat animation
-in an in-process :class:`~rptc_pin.html_export.RecordingWindow` and writes one HTML file that
-opens from ``file://`` with no server and no network (see :mod:`rptc_pin.html_export`).
+in an in-process :class:`~rptc_pin.playback.html_export.RecordingWindow` and writes one HTML file that
+opens from ``file://`` with no server and no network (see :mod:`rptc_pin.playback.html_export`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from ..errors import ConfigError
-from ..html_export import RecordingWindow
-from ..outdir import atomic_write
+from ..scenario.outdir import atomic_write
+from .html_export import RecordingWindow
 from .scene import Scene, build_scene, group_runs, legend, load_runs, playback_title
 
 __all__ = ["export_html"]
@@ -86,7 +86,7 @@ def export_html(
         runs: labels of the runs to show, in this order; default all, in metrics order.
         out: the file to write; default ``<result_dir>/playback.html``.
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
-        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.model.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:

@@ -23,7 +23,7 @@ import zmq
 
 from ..errors import ConfigError, ResultError, RptcError
 from .scene import Scene, one_line
-from .stream import _SERVER_TIMEOUT, _stream
+from .stream import SERVER_TIMEOUT, stream_motion
 
 __all__ = ["LivePlayback", "in_jupyter_kernel", "inline_html"]
 
@@ -106,9 +106,9 @@ class LivePlayback:
                 if not _await_viewer(self._vis.window.zmq_socket, self._halt):
                     return
                 self._viewer_seen = True
-            _stream(self._scene, self.speed, self._fps, self._loop, stop=self._halt)
+            stream_motion(self._scene, self.speed, self._fps, self._loop, stop=self._halt)
         except zmq.Again:
-            self.error = f"the meshcat server stopped answering (no reply in {_SERVER_TIMEOUT:g} s)"
+            self.error = f"the meshcat server stopped answering (no reply in {SERVER_TIMEOUT:g} s)"
         except (zmq.ZMQError, RptcError) as exc:
             self.error = one_line(exc)
         if self.error is not None:

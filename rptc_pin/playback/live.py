@@ -27,7 +27,7 @@ import zmq
 
 from ..errors import ConfigError, RptcError
 from .scene import build_scene, group_runs, load_runs, one_line
-from .stream import _SERVER_TIMEOUT, _stream
+from .stream import SERVER_TIMEOUT, stream_motion
 
 if TYPE_CHECKING:
     from .jupyter import LivePlayback
@@ -101,14 +101,14 @@ class _Server:
 
     def _read_urls(self) -> tuple[str, str]:
         found: dict[str, str] = {}
-        deadline = time.monotonic() + _SERVER_TIMEOUT
+        deadline = time.monotonic() + SERVER_TIMEOUT
         with selectors.DefaultSelector() as sel:
             sel.register(self.proc.stdout, selectors.EVENT_READ)
             while len(found) < 2:
                 left = deadline - time.monotonic()
                 if left <= 0 or not sel.select(left):
                     raise RptcError(
-                        f"the meshcat server did not start within {_SERVER_TIMEOUT:g} s"
+                        f"the meshcat server did not start within {SERVER_TIMEOUT:g} s"
                     )
                 line = self.proc.stdout.readline().decode("utf-8", "replace").strip()
                 if not line and self.proc.poll() is not None:
@@ -137,7 +137,7 @@ def _check_server(zmq_url: str) -> None:
     """Fail fast (instead of hanging) when nothing answers at zmq_url."""
     sock = zmq.Context.instance().socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.RCVTIMEO, int(_SERVER_TIMEOUT * 1000))
+    sock.setsockopt(zmq.RCVTIMEO, int(SERVER_TIMEOUT * 1000))
     try:
         sock.connect(zmq_url)
         sock.send(b"url")
@@ -206,7 +206,7 @@ def play(
         fps: frames per second sent to the viewer, in [1, 120].
         keep_alive: keep a server that ``play`` started running after the motion, until
             Ctrl-C; default True unless headless.
-        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
+        package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.model.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
 
     Returns:
@@ -242,7 +242,7 @@ def play(
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL its own way
             vis = meshcat.Visualizer(zmq_url=zmq_url)
         sock = vis.window.zmq_socket
-        sock.setsockopt(zmq.RCVTIMEO, int(_SERVER_TIMEOUT * 1000))
+        sock.setsockopt(zmq.RCVTIMEO, int(SERVER_TIMEOUT * 1000))
         sock.setsockopt(zmq.LINGER, 0)
         url = vis.url()
         print(f"meshcat viewer: {url}", flush=True)
@@ -268,7 +268,7 @@ def play(
             _wait_for_browser(sock)
         elif not headless and open_browser:
             webbrowser.open(url, new=2)
-        _stream(scene, float(speed), float(fps), loop and not headless)
+        stream_motion(scene, float(speed), float(fps), loop and not headless)
         if keep_alive is None:
             keep_alive = not headless
         if server is not None and keep_alive and not headless:
@@ -277,7 +277,7 @@ def play(
                 time.sleep(0.5)
     except zmq.Again:
         raise RptcError(
-            f"the meshcat server at {zmq_url} stopped answering (no reply in {_SERVER_TIMEOUT:g} s)"
+            f"the meshcat server at {zmq_url} stopped answering (no reply in {SERVER_TIMEOUT:g} s)"
         ) from None
     finally:
         if vis is not None:

@@ -36,9 +36,9 @@ from pinocchio.visualize import MeshcatVisualizer
 from pinocchio.visualize import meshcat_visualizer as _pin_mv
 
 from ..errors import ResultError
-from ..html_export import LegendEntry
-from ..log import SimLog
-from ..robot import Robot, load_robot
+from ..model.robot import Robot, load_robot
+from ..sim.log import SimLog
+from .html_export import LegendEntry
 
 __all__ = [
     "DESIRED_COLOR",

@@ -10,10 +10,10 @@ from .scene import Scene
 
 __all__: list[str] = []
 
-_SERVER_TIMEOUT = 20.0  # [s] to start or reach a meshcat server
+SERVER_TIMEOUT = 20.0  # [s] to start or reach a meshcat server
 
 
-def _stream(
+def stream_motion(
     scene: Scene, speed: float, fps: float, loop: bool, stop: threading.Event | None = None
 ) -> int:
     """Show the motion in real time × speed; returns the number of frames shown.

@@ -1,0 +1,225 @@
+"""Figures in the style of the paper's Figs. 2–11. Functions return figures; nothing is shown.
+
+Each error/torque figure has one panel pair per joint: the whole run, and a zoom on the
+steady-state window [t_ss, T]. Up to :data:`MAX_ROWS` joints are stacked; more joints fill
+further columns, and the figure size is capped (:data:`MAX_SIZE`), so a 15-DOF arm stays
+readable. Panels carry the joint names of the log (``meta["joint_names"]``). Dashed vertical
+lines mark the predefined times Tc the runs' controllers declare (``log.meta["Tc"]``): black for a
+Tc several runs share, in the run's colour for one that only that run has. A run that diverged is drawn up to
+its failure, marked with a cross there and "(diverged at t = … s)" in the legend; one with no
+sample at all is still listed in the legend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..scenario.outdir import atomic_write
+from ..sim.log import SimLog
+
+__all__ = ["MAX_ROWS", "MAX_SIZE", "joint_name", "plot_errors", "plot_torques", "plot_tracking", "save_figures"]
+
+_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
+def _tc_lines(logs: Sequence[SimLog]) -> list[tuple[float, str, str]]:
+    """(Tc [s], colour, legend label) per distinct Tc of the runs (``meta["Tc"]``)."""
+    by_tc: dict[float, list[int]] = {}
+    for c, log in enumerate(logs):
+        tc = log.meta.get("Tc")
+        if tc is not None:
+            by_tc.setdefault(float(tc), []).append(c)
+    lines = []
+    for tc, runs in by_tc.items():
+        if len(runs) == 1 and len(logs) > 1:
+            c = runs[0]
+            lines.append((tc, _COLORS[c % len(_COLORS)], f"Tc = {tc:g} s ({logs[c].label})"))
+        else:
+            lines.append((tc, "k", f"Tc = {tc:g} s"))
+    return lines
+
+
+#: At most this many joints are stacked in one column of panels.
+MAX_ROWS = 4
+
+#: The largest figure, (width, height) [inches] (at the runner's 110 dpi: 1980 × 1100 px).
+MAX_SIZE = (18.0, 10.0)
+
+
+def _grid(n: int) -> tuple[int, int]:
+    """(rows, joint columns) for n joints: ≤ MAX_ROWS rows, as few columns as that allows."""
+    rows = min(n, MAX_ROWS)
+    return rows, -(-n // rows)
+
+
+def joint_name(log: SimLog, i: int) -> str:
+    """Joint i's name from the log's meta (``j<i+1>`` when the log carries none)."""
+    names = log.meta.get("joint_names") or ()
+    return str(names[i]) if i < len(names) else f"j{i + 1}"
+
+
+def _dash(k: int) -> object:
+    """Line style of the k-th run: solid for the first len(_COLORS) runs, then (the colours
+    repeat) dash-dotted and dotted, so that no two of 30 runs look alike."""
+    return ("-", "-.", ":")[min(k // len(_COLORS), 2)]
+
+
+def _failure_label(log: SimLog) -> str:
+    if not log.diverged:
+        return log.label
+    t = log.meta.get("t_fail")
+    when = f" at t = {t:.3g} s" if isinstance(t, (int, float)) else ""
+    return f"{log.label} (diverged{when}" + (", no samples)" if len(log.t) == 0 else ")")
+
+
+def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_ss: float, title: str):
+    n = max(log.n for log in logs)
+    rows, jcols = _grid(n)
+    width = min(MAX_SIZE[0], 11.0 if jcols == 1 else 4.6 * jcols)
+    height = min(MAX_SIZE[1], 1.9 * rows + 1.2)
+    fig, axes = plt.subplots(rows, 2 * jcols, figsize=(width, height), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.2, 1.0] * jcols})
+    tc_lines = _tc_lines(logs)
+    small = jcols > 1
+    for i in range(rows * jcols):
+        r, c = i % rows, i // rows
+        ax_full, ax_zoom = axes[r, 2 * c], axes[r, 2 * c + 1]
+        if i >= n:
+            ax_full.set_visible(False)
+            ax_zoom.set_visible(False)
+            continue
+        for k, log in enumerate(logs):
+            if i >= log.n or len(log.t) == 0:
+                continue
+            y = getattr(log, series)[:, i]
+            style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1, label=_failure_label(log))
+            ax_full.plot(log.t, y, **style)
+            if log.diverged and np.isfinite(y[-1]):
+                ax_full.plot(log.t[-1], y[-1], "x", color=style["color"], ms=8, mew=2)
+            m = log.t >= t_ss
+            if m.any():
+                ax_zoom.plot(log.t[m], y[m], **style)
+        for tc, color, _ in tc_lines:
+            ax_full.axvline(tc, color=color, ls="--", lw=0.8)
+        name = joint_name(logs[0], i)
+        ax_full.set_title(name, fontsize=8 if small else 9, loc="left")
+        if c == 0:
+            ax_full.set_ylabel(f"${symbol}$ [{unit}]")
+        for ax in (ax_full, ax_zoom):
+            ax.grid(alpha=0.3)
+            if small:
+                ax.tick_params(labelsize=7)
+            if r == rows - 1 or i == n - 1:
+                ax.set_xlabel("t [s]", fontsize=8 if small else None)
+        ax_zoom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+        if r == 0:
+            ax_zoom.set_title(f"zoom: t ≥ {t_ss:g} s", fontsize=8 if small else 9, loc="right")
+    fig.suptitle(title, y=0.995, fontsize=11)
+    handles, labels = [], []
+    for k, log in enumerate(logs):  # every run, also one without samples
+        handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1,
+                                  marker="x" if log.diverged else None))
+        labels.append(_failure_label(log))
+    for _, color, text in tc_lines:
+        handles.append(plt.Line2D([], [], color=color, ls="--", lw=0.8))
+        labels.append(text)
+    # as many columns as fit the figure's width (≈ 5 pt per character of the longest label at 9 pt,
+    # plus the handle and spacing), and room above the axes for as many rows as that makes
+    width_in, height_in = fig.get_size_inches()
+    fit = int(72.0 * width_in // (5.0 * max(len(x) for x in labels) + 45.0))
+    ncol = max(1, min(len(labels), 6, fit))
+    legend_rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
+               bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
+    return fig
+
+
+def plot_errors(logs: Sequence[SimLog], *, t_ss: float = 3.0, velocity: bool = False, title: str | None = None):
+    """Position (Figs. 3, 6, 9, 11) or velocity (Figs. 4, 7) tracking errors of several runs."""
+    what = "velocity tracking errors" if velocity else "position tracking errors"
+    head = f"{title}: {what}" if title else what
+    if velocity:
+        return _two_column(logs, "e_dot", r"\dot e", "rad/s", t_ss, head)
+    return _two_column(logs, "e", "e", "rad", t_ss, head)
+
+
+def plot_torques(logs: Sequence[SimLog], *, t_ss: float = 3.0, title: str | None = None):
+    """Applied torques of several runs (Figs. 5, 8, 10)."""
+    return _two_column(logs, "u", "u", "N·m", t_ss, f"{title}: input torques" if title else "input torques")
+
+
+def plot_tracking(log: SimLog, *, title: str | None = None):
+    """Desired and actual joint positions of one run (Fig. 2), ≤ MAX_ROWS joints per column."""
+    n = log.n
+    rows, cols = _grid(n)
+    fig, axes = plt.subplots(rows, cols, figsize=(min(MAX_SIZE[0], 8.0 if cols == 1 else 4.5 * cols),
+                                                  min(MAX_SIZE[1], 1.8 * rows + 1.0)), squeeze=False, sharex=True)
+    for i in range(rows * cols):
+        ax = axes[i % rows, i // rows]
+        if i >= n:
+            ax.set_visible(False)
+            continue
+        ax.plot(log.t, log.q_d[:, i], "k--", lw=1.0, label="desired $q_d$")
+        ax.plot(log.t, log.q[:, i], color=_COLORS[0], lw=1.1, label=f"{_failure_label(log)} $q$")
+        ax.set_title(joint_name(log, i), fontsize=9, loc="left")
+        if i // rows == 0:
+            ax.set_ylabel("$q$ [rad]")
+        ax.grid(alpha=0.3)
+        if i % rows == rows - 1 or i == n - 1:
+            ax.set_xlabel("t [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{title}: position tracking, {log.label}" if title else f"position tracking: {log.label}",
+                 fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def save_figures(
+    logs: Sequence[SimLog], out_dir: Path, *, t_ss: float = 3.0, prefix: str = "", title: str | None = None
+) -> list[Path]:
+    """Write tracking, position-error, velocity-error and torque figures as PNG; return their paths.
+
+    Runs with fewer than two samples (diverged at once) have no curve but stay in the legends;
+    ``title`` (the config or robot name) heads every figure.
+    """
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    logs = list(logs)
+    drawable = [log for log in logs if len(log.t) > 1]
+    if not drawable:
+        return written
+
+    def _save(fig, name: str) -> None:
+        path = out_dir / f"{prefix}{name}.png"
+        with atomic_write(path, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    _save(plot_tracking(drawable[0], title=title), "tracking")
+    _save(plot_errors(logs, t_ss=t_ss, title=title), "position_errors")
+    _save(plot_errors(logs, t_ss=t_ss, velocity=True, title=title), "velocity_errors")
+    _save(plot_torques(logs, t_ss=t_ss, title=title), "torques")
+    return written
+
+
+def histogram_settling(times: np.ndarray, tc: float | None, threshold: float, ax=None):
+    """Histogram of settling times (NaN = never settled) with the Tc marker; returns the axes."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 3.5))
+    finite = times[np.isfinite(times)]
+    if finite.size:
+        ax.hist(finite, bins=30, color=_COLORS[0], alpha=0.8)
+    if tc:
+        ax.axvline(tc, color="k", ls="--", lw=1.0, label=f"Tc = {tc:g} s")
+        ax.legend()
+    never = int(np.sum(~np.isfinite(times)))
+    ax.set_title(f"settling time to {threshold:g} rad ({never} never settled)")
+    ax.set_xlabel("settling time [s]")
+    ax.set_ylabel("samples")
+    return ax
