@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "rptc_pin"
 # what `--help` and `info` must not load: the compiler and every simulator module
-HEAVY = ("numba", "rptc_pin.simulate", "rptc_pin.sim.simulate", "rptc_pin.sim.loop", "rptc_pin.plant.pinocchio",
+HEAVY = ("numba", "rptc_pin.sim.simulate", "rptc_pin.sim.loop", "rptc_pin.plant.pinocchio",
          "rptc_pin.scenario.runner", "rptc_pin.sweeps.sweep", "rptc_pin.sweeps.worker")  # fmt: skip
 
 

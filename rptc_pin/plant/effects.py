@@ -199,7 +199,7 @@ def _effects_class(base_cls):
 # command of the sample [N·m], the actuator's output at the sample start [N·m] (first n columns;
 # rows of running states, moved with them when the run compacts), then from _TAU on the applied
 # (+ external) torque at each stage time of the sample [N·m]. One array, so that every compiled
-# call between two ABA calls takes few arguments (each costs ≈ 0.04 µs, a call ≈ 0.08 µs).
+# call between two ABA calls takes few arguments (each one costs, as does each call).
 _FR, _SG, _TS, _VISC, _FC, _UA, _ACT, _TAU = 4, 5, 6, 7, 8, 9, 10, 11
 # W's last block P = W[B]: column 0 the actuator parameters T_a [s], R [N·m/s], then the stage
 # time offsets within a sample [s]; column 2 beside them the lag's decay over each offset;

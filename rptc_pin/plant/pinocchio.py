@@ -5,11 +5,11 @@
 the external torque d(t) evaluated in continuous time at every RK4 stage.
 
 **How the RK4 plant is built** (``docs/performance.md`` has the measurements): one sample costs
-four ABA calls, ≈ 1–4 µs each from Python, while one numpy operation on a small array costs
-≈ 0.5–1 µs; so the sample calls nothing but Pinocchio and compiled kernels (numba, no fast-math:
-IEEE arithmetic in the written order) through their compiled entry points
-(:func:`rptc_pin.util.jit.entry_point`), with as few array arguments as possible (unboxing each
-costs about as much as a small kernel's work); without saturation and disturbance the hold's
+four ABA calls, and one numpy operation on a small array costs a good fraction of one; so the
+sample calls nothing but Pinocchio and compiled kernels (numba, no fast-math: IEEE arithmetic in
+the written order) through their compiled entry points (:func:`rptc_pin.util.jit.entry_point`),
+with as few array arguments as possible (unboxing each costs about as much as a small kernel's
+work); without saturation and disturbance the hold's
 check and log ride on the first RK4 stage's kernel. The RK4 stage states of all B states live
 in one (B, 4, 3n) array whose rows Pinocchio reads as views. The same RK4 call sequence, in two
 forms: for one state, ``pinocchio.aba`` on (n,) views, its q̈ read from the plant data's own

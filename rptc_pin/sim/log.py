@@ -47,10 +47,9 @@ def batch_buffer(batch: int, T: int, m: int) -> np.ndarray:
     but stored time-major: it is the (B, T, m) transposed view of a C-ordered (T, B, m) array.
 
     A batched loop writes sample k of every run at once; time-major, those B rows are one
-    contiguous block, where a run-major (B, T, m) array scatters them over B pages. Measured on
-    Panda (64 runs of 5 s, one thread per process, the two layouts alternated in one process,
-    docs/performance.md): the same speed alone, about 4 % faster with two processes side by side
-    (the sweep's case), where the scattered writes of each slow the other down.
+    contiguous block, where a run-major (B, T, m) array scatters them over B pages, and the
+    scattered writes of two processes side by side (the sweep's case) slow each other down
+    (docs/performance.md).
     """
     return np.full((T, batch, m), np.nan).transpose(1, 0, 2)
 

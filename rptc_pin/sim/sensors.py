@@ -103,7 +103,7 @@ class Sensor:
         B, n = q.shape
         if len(seeds) != B:
             raise ValueError(f"{len(seeds)} sensor seeds for {B} states")
-        # one array of the kernel's own numbers, so that it takes few arguments (each costs ≈ 0.04 µs):
+        # one array of the kernel's own numbers, so that it takes few arguments (each one costs):
         # S[b, 0:2] the measured [q_m, v̂] of running row b (the views the law reads); S[r, 2:4]
         # the last measured position [rad] and estimate [rad/s] of log row r (S[·, 4] unused); the
         # extra block S[B, :, 0] the parameters [σ, Δ, velocity mode, α, dt] (its first column: n ≥ 1)

@@ -145,7 +145,7 @@ def append_record(fh: IO[str], rec: dict[str, Any]) -> None:
 
 def append_records(fh: IO[str], recs: list[dict[str, Any]]) -> None:
     """Append records, one line each, and make them durable before returning (one ``fsync`` for
-    all: a sweep writes a chunk's records together, and an fsync costs ≈ 0.3 ms here)."""
+    all: a sweep writes a chunk's records together, and each fsync is a disk round trip)."""
     fh.write("".join(json.dumps(rec, default=json_default, allow_nan=True) + "\n" for rec in recs))
     fh.flush()
     os.fsync(fh.fileno())

@@ -260,8 +260,7 @@ def keep_heap(nbytes: int) -> None:
     """Make this process keep the memory its chunks allocate, and fault ``nbytes`` of it in now.
 
     A chunk's log buffers are tens of MB; by default glibc maps each one afresh and unmaps it
-    when freed, so every chunk pays the page faults again (≈ 0.1 s for 64 Panda runs of 2 s on
-    the first chunk, with transparent huge pages; ≈ 10 ms later). Raised thresholds (glibc
+    when freed, so every chunk pays the page faults again (docs/performance.md). Raised thresholds (glibc
     ``mallopt``; a no-op elsewhere) keep them in the heap, and the first chunk finds them
     there, faulted in while the sweep's parent builds the scenario."""
     try:

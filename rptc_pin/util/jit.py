@@ -6,14 +6,14 @@ Two tools, both for kernels called once or a few times per sample:
   without the dispatcher's type resolution;
 * :class:`BufferTable`: the buffers a kernel works on, passed as ONE integer (the address of a
   table of their addresses) instead of one array argument each. Unboxing an array argument costs
-  about as much as a small kernel's work (≈ 40 ns each, on top of ≈ 80 ns per call); a kernel
-  of a single run then takes its buffers from the table (:func:`f64_view`, :func:`i64_view`).
+  about as much as a small kernel's work (docs/performance.md); a kernel of a single run then
+  takes its buffers from the table (:func:`f64_view`, :func:`i64_view`).
 
 Both skip every check numba would make: the caller guarantees the types by construction.
 
 numba's on-disk cache keys a kernel on its own source file only: a kernel that inlines
 :func:`f64_view` (or any helper of another module) is not recompiled when that helper changes;
-delete the ``*.nbi``/``*.nbc`` files of ``rptc_pin/__pycache__`` after changing one.
+delete the ``*.nbi``/``*.nbc`` files under ``rptc_pin/`` after changing one.
 """
 
 from __future__ import annotations
@@ -40,10 +40,9 @@ def cache_is_cold(*kernels: Any) -> bool:
 
 def entry_point(kernel: Any, *args: Any) -> Any:
     """The compiled function of the numba dispatcher ``kernel`` for the types of ``args``.
-
-    Calling a dispatcher resolves the numba type of every argument at every call, ≈ 0.15 µs per
-    array argument (measured: a 4-argument kernel costs 0.30 µs through its dispatcher and 0.17 µs
-    through this entry point). The entry point is the function the dispatcher itself ends up
+     Calling a dispatcher resolves the numba type of every argument at every call, a cost per
+    array argument comparable to a small kernel's work (docs/performance.md). The entry point is
+    the function the dispatcher itself ends up
     calling; it is compiled here (or loaded from numba's cache) before any hot loop runs.
 
     It does NOT check its arguments: an array of another dtype, dimension or layout than the
