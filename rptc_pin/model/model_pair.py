@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError, RobotLoadError
+from .payload import Payload, add_payload
 from .robot import Robot
 
 __all__ = ["ModelPair", "link_names", "make_model_pair", "random_link_factors", "scale_model"]
@@ -154,12 +155,15 @@ def make_model_pair(
     true_scale: float | Sequence[float] | Mapping[str, float] = 1.0,
     uncertainty: float = 0.0,
     seed: int | None = 0,
+    payload: Payload | None = None,
 ) -> ModelPair:
     """Build the (nominal, true) pair from a robot's URDF model.
 
     The URDF is taken as the reference. ``nominal_scale`` and ``true_scale`` scale it
     explicitly; ``uncertainty = p > 0`` additionally multiplies the true plant's bodies by
     random factors in [1 − p, 1 + p] (seeded), so the controller never sees the exact plant.
+    ``payload`` (:class:`~rptc_pin.model.payload.Payload`) is fixed to the true plant only: an
+    unmodelled tool.
 
     The paper's pair is ``make_model_pair(load_robot("paper_2dof"), nominal_scale=0.8)``.
     """
@@ -173,7 +177,12 @@ def make_model_pair(
     return ModelPair(
         robot=robot,
         nominal=scale_model(robot.model, fn),
-        true=scale_model(robot.model, ft),
+        true=_with_payload(scale_model(robot.model, ft), payload),
         nominal_factors=fn,
         true_factors=ft,
     )
+
+
+def _with_payload(model: pin.Model, payload: Payload | None) -> pin.Model:
+    """``model`` carrying ``payload`` (a new model), or ``model`` itself without one."""
+    return model if payload is None else add_payload(model, payload)

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.model_pair import factor_vector, random_link_factors, scale_model
+from ..model.payload import add_payload
 
 __all__ = ["PlantDraw", "draw_plant"]
 
@@ -60,8 +61,8 @@ def draw_plant(robot, model_spec: Any, plant_spec: Any, seed: tuple[int, ...] | 
 
     Args:
         robot: the loaded :class:`~rptc_pin.model.robot.Robot`.
-        model_spec: the ``[model]`` table (``true_scale``, ``uncertainty``), a mapping or an
-            object with those attributes.
+        model_spec: the ``[model]`` table (``true_scale``, ``uncertainty``, ``payload``), a
+            mapping or an object with those attributes.
         plant_spec: the :class:`~rptc_pin.scenario.config.PlantSpec` (friction, its ± range, actuator).
         seed: the draw's entropy, e.g. (sweep seed, sample index).
     """
@@ -82,7 +83,7 @@ def draw_plant(robot, model_spec: Any, plant_spec: Any, seed: tuple[int, ...] | 
         fc = fc * (1.0 + r * rng.uniform(-1.0, 1.0, robot.n))
     effects = plant_spec.effects(robot, friction=(b, fc))
     return PlantDraw(
-        model=scale_model(robot.model, factors),
+        model=add_payload(scale_model(robot.model, factors), get("payload", None)),
         effects=effects if effects.active else None,
         noise_seed=int(noise_seq.generate_state(1)[0]),
         true_factors=np.asarray(factors, dtype=float),
