@@ -49,3 +49,8 @@ class RptcWarning(UserWarning):
 
 class RobotLoadWarning(RptcWarning):
     """A robot loaded with a change or an assumption (an inertia repaired, a base fixed)."""
+
+
+class DataError(RptcError):
+    """A measured log cannot be used: a missing file, topic or joint column, too few samples, or
+    data that cannot identify a model (e.g. a trajectory that excites nothing)."""
