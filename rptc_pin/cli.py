@@ -466,6 +466,27 @@ def add_override_options(sp: argparse.ArgumentParser) -> None:
                     help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
 
 
+@_command("excite")
+def _cmd_excite(args: argparse.Namespace) -> int:
+    from .ident.commands import run_excite
+
+    return run_excite(args)
+
+
+@_command("identify")
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from .ident.commands import run_identify
+
+    return run_identify(args)
+
+
+@_command("predict-torque")
+def _cmd_predict_torque(args: argparse.Namespace) -> int:
+    from .ident.commands import run_predict
+
+    return run_predict(args)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -555,6 +576,9 @@ def _parser() -> argparse.ArgumentParser:
     mesh_args(sp)
 
     add_sweep_parser(sub)
+    from .ident.commands import add_parsers as add_identification_parsers
+
+    add_identification_parsers(sub)  # excite, identify, predict-torque (rptc_pin/ident/commands.py)
     return p
 
 

@@ -20,7 +20,7 @@ Keys (units in brackets; the defaults are the specs' fields)::
     robots = [...]                (instead of robot: every run is repeated on each robot)
     [model]       nominal_scale, true_scale, uncertainty, seed      (ModelSpec)
     [bounds]      samples, seed, margin, uncertainty                 (BoundsSpec)
-    [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
+    [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic" | "file", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
     [plant]       engine = "pinocchio" | "mujoco", viscous [N·m·s/rad], coulomb [N·m] (one number,
                   one per joint, "urdf": the URDF's <dynamics damping friction>, or "p%" of the
@@ -593,6 +593,14 @@ def _kind_spec(cls, x, key: str):
     return cls(kind=kind, options=FrozenTable(t))
 
 
+def _with_base_path(spec: TrajectorySpec, base: Path | None) -> TrajectorySpec:
+    """A ``file`` trajectory's relative ``path`` resolved against the config's folder."""
+    path = spec.options.get("path")
+    if spec.kind != "file" or not isinstance(path, str) or base is None or Path(path).is_absolute():
+        return spec
+    return dataclasses.replace(spec, options=FrozenTable({**spec.options, "path": str(Path(base) / path)}))
+
+
 def _nonneg(x, key: str, *, integer: bool = False) -> Any:
     ok = not isinstance(x, bool) and isinstance(x, int if integer else (int, float)) and math.isfinite(x) and x >= 0
     if not ok:
@@ -774,7 +782,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         t_ss=float(t_ss),
         model=_model_spec(data.get("model", {})),
         bounds=_bounds_spec(data.get("bounds", {})),
-        trajectory=_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"),
+        trajectory=_with_base_path(_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"), base),
         disturbance=_kind_spec(DisturbanceSpec, data.get("disturbance", {}), "disturbance"),
         plant=_plant_spec(data.get("plant", {})),
         sensor=_sensor_spec(data.get("sensor", {})),
@@ -804,7 +812,7 @@ def _check_against_robots(cfg: Config) -> None:
             make_model_pair(robot, **cfg.model.kwargs())
         except ConfigError as exc:
             raise ConfigError(f"[model] on {robot.name}: {exc}") from None
-        make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+        make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper, joint_names=robot.joint_names)
         make_disturbance(cfg.disturbance.to_dict()).evaluate(np.zeros(1), robot.n)
         effort_limit_for(cfg, robot)
         cfg.plant.friction(robot)  # lengths, percentages of effort limits

@@ -136,7 +136,7 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
     fraction of the effort and velocity limits on the nominal model (:func:`fit_to_limits`)."""
     spec = cfg.trajectory.to_dict()
     fraction = spec.pop("effort_fraction", None)
-    trajectory = make_trajectory(spec, robot.lower, robot.upper)
+    trajectory = make_trajectory(spec, robot.lower, robot.upper, joint_names=robot.joint_names)
     if fraction is None:
         return trajectory, None
     if not isinstance(trajectory, Sinusoid):

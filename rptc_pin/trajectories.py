@@ -15,6 +15,7 @@ from .errors import ConfigError
 from .jsonutil import describe
 
 __all__ = [
+    "FromFile",
     "LimitFit",
     "PaperExp",
     "PaperSine",
@@ -165,13 +166,66 @@ class PointToPoint(Trajectory):
         return self.start + s * delta, np.where(inside, ds * delta, 0.0), np.where(inside, dds * delta, 0.0)
 
 
-def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) -> Trajectory:
+@dataclasses.dataclass(frozen=True, eq=False)
+class FromFile(Trajectory):
+    """A trajectory read from a CSV (``time``, ``position/<joint>``, optionally ``velocity/<joint>``,
+    ``acceleration/<joint>``; :func:`rptc_pin.ident.logs.read_trajectory`), e.g. ``rptc-pin excite``'s.
+
+    Between samples q, q̇, q̈ are interpolated linearly; without velocity (acceleration) columns
+    they are the central differences of the positions (velocities). Before the first sample and
+    after the last it holds that sample's position at rest. Time is the file's, shifted to start at 0.
+    """
+
+    kind: ClassVar[str] = "file"
+    path: str
+    t: np.ndarray  # (T,) [s]
+    q: np.ndarray  # (T, n) [rad]
+    v: np.ndarray  # (T, n) [rad/s]
+    a: np.ndarray  # (T, n) [rad/s²]
+
+    @classmethod
+    def read(cls, path: str, joint_names) -> FromFile:
+        from .errors import DataError
+        from .ident.logs import read_trajectory
+
+        try:
+            t, q, v, a = read_trajectory(path, joint_names)
+        except DataError as exc:
+            raise ConfigError(f"trajectory 'file': {exc}") from None
+        t = t - t[0]
+        v = np.gradient(q, t, axis=0) if v is None else v
+        a = np.gradient(v, t, axis=0) if a is None else a
+        for x in (t, q, v, a):
+            x.setflags(write=False)
+        return cls(path=str(path), t=t, q=q, v=v, a=a)
+
+    @property
+    def n(self) -> int:  # type: ignore[override]
+        return self.q.shape[1]
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        inside = ((t >= self.t[0]) & (t <= self.t[-1]))[:, None]
+
+        def at(x):
+            return np.column_stack([np.interp(t, self.t, x[:, j]) for j in range(x.shape[1])])
+
+        return at(self.q), np.where(inside, at(self.v), 0.0), np.where(inside, at(self.a), 0.0)
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "path": self.path, "samples": len(self.t), "duration": float(self.t[-1])}
+
+
+def make_trajectory(
+    spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray, *, joint_names=None
+) -> Trajectory:
     """Build a trajectory from a config table (``kind`` plus that kind's keys).
 
     Kinds: ``paper_exp`` (52), ``paper_sine`` (58), ``sinusoid`` (keys home, amplitude,
     frequency [Hz], phase, margin; defaults keep it inside the joint limits; ``effort_fraction``
     is checked here and applied by the runner, :func:`fit_to_limits`), ``quintic``
-    (keys start, goal, duration [s]).
+    (keys start, goal, duration [s]), ``file`` (key path: a CSV, :class:`FromFile`, its columns
+    matched to ``joint_names``).
     """
     spec = dict(spec)
     kind = spec.pop("kind", "sinusoid")
@@ -207,7 +261,19 @@ def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) 
         if not dur > 0:
             raise ConfigError(f"trajectory 'quintic': duration must be > 0, got {dur}")
         return PointToPoint(start=_vec(spec["start"], n, "start"), goal=_vec(spec["goal"], n, "goal"), duration=dur)
-    raise ConfigError(f"unknown trajectory kind '{kind}' (paper_exp, paper_sine, sinusoid, quintic)")
+    if kind == "file":
+        _check({"path"})
+        if not isinstance(spec.get("path"), str):
+            raise ConfigError("trajectory 'file' needs 'path', a CSV file (time, position/<joint>, …)")
+        if joint_names is None:
+            raise ConfigError("trajectory 'file' needs the robot's joint names")
+        tr = FromFile.read(spec["path"], joint_names)
+        low, high = np.asarray(lower) - 1e-9, np.asarray(upper) + 1e-9  # [rad]
+        outside = np.flatnonzero((tr.q < low).any(axis=0) | (tr.q > high).any(axis=0))
+        if outside.size:
+            raise ConfigError(f"trajectory 'file' {spec['path']}: joint '{joint_names[outside[0]]}' leaves its limits")
+        return tr
+    raise ConfigError(f"unknown trajectory kind '{kind}' (paper_exp, paper_sine, sinusoid, quintic, file)")
 
 
 def _vec(value, n: int, key: str):

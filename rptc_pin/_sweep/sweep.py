@@ -248,7 +248,8 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
     if qb is not None:  # the box of initial errors around q_d(0), inside the joint limits
         from ..trajectories import make_trajectory
 
-        q_d0 = make_trajectory(cfg.trajectory.to_dict(), rob.lower, rob.upper).evaluate(np.zeros(1))[0][0]
+        traj = make_trajectory(cfg.trajectory.to_dict(), rob.lower, rob.upper, joint_names=rob.joint_names)
+        q_d0 = traj.evaluate(np.zeros(1))[0][0]
         lower, upper = np.maximum(lower, q_d0 - np.asarray(qb)), np.minimum(upper, q_d0 + np.asarray(qb))
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=rob.n,
                    disturbance=cfg.disturbance.kind != "none",

@@ -2,7 +2,8 @@
 
 The filter: a Butterworth low-pass of order :data:`ORDER`, run forward and backward
 (``scipy.signal.sosfiltfilt``), on the positions and on the efforts alike; the velocities and
-accelerations are central differences of the filtered positions (``numpy.gradient``).
+accelerations are central differences of the filtered positions (``numpy.gradient``). When the
+log has velocities, q̇ is the filtered measured velocity instead, and q̈ its difference.
 
 Why this one:
 
@@ -112,7 +113,10 @@ def states_of(log: JointLog, *, cutoff: float = DEFAULT_CUTOFF) -> States:
         tg = t0 + dt * np.arange(m)
 
         q = _lowpass(sos, _grid(tg, log.t[idx], log.q[idx]))
-        v = np.gradient(q, dt, axis=0)
+        if log.v is None:
+            v = np.gradient(q, dt, axis=0)
+        else:  # a measured velocity (a tachometer's, a drive's estimate) beats a difference of encoder counts
+            v = _lowpass(sos, _grid(tg, log.t[idx], log.v[idx]))
         a = np.gradient(v, dt, axis=0)
         keep = slice(trim, m - trim)
         out["t"].append(tg[keep])

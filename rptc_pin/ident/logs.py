@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import DataError
 
-__all__ = ["MIN_SAMPLES", "JointLog", "read_log", "write_csv"]
+__all__ = ["MIN_SAMPLES", "JointLog", "read_log", "read_trajectory", "write_csv"]
 
 #: Fewest usable samples a log may have after the rules above.
 MIN_SAMPLES = 20
@@ -165,7 +165,8 @@ def _float(s: str) -> float:
         return np.nan
 
 
-def _read_csv(path: Path, names):
+def _read_csv(path: Path, names, kinds: tuple[str, ...] = ("position", "velocity", "effort")):
+    """time and one (T, n) block per kind (None when the file has no column of that kind)."""
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     if not rows:
@@ -178,12 +179,11 @@ def _read_csv(path: Path, names):
     if missing:
         raise DataError(f"log '{path}' has no column position/{missing[0]} (joint '{missing[0]}' of the robot)")
     width = len(header)
-    data = np.array([[_float(x) for x in r] + [np.nan] * (width - len(r)) for r in rows[1:] if r], dtype=float)
+    data = np.array([[_float(x) for x in r[:width]] + [np.nan] * (width - len(r)) for r in rows[1:] if r])
     if data.size == 0:
         raise DataError(f"log '{path}' has a header but no samples")
-    data = data[:, :width]
 
-    def block(kind: str, required: bool):
+    def block(kind: str):
         have = [f"{kind}/{n}" in col for n in names]
         if not any(have):
             return None
@@ -192,7 +192,27 @@ def _read_csv(path: Path, names):
             raise DataError(f"log '{path}' has {kind} columns but none for joint '{miss}' ({kind}/{miss})")
         return data[:, [col[f"{kind}/{n}"] for n in names]]
 
-    return data[:, col["time"]], block("position", True), block("velocity", False), block("effort", False)
+    return (data[:, col["time"]], *(block(k) for k in kinds))
+
+
+def read_trajectory(path: str | Path, joint_names: Sequence[str]):
+    """A desired trajectory from a CSV (``time``, ``position/<joint>``, optionally
+    ``velocity/<joint>`` and ``acceleration/<joint>``): (t (T,), q, v | None, a | None, each (T, n)).
+
+    Raises:
+        DataError: a missing file or joint, a NaN, time stamps not strictly increasing, fewer than
+            2 samples.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"trajectory file '{path}' does not exist")
+    t, q, v, a = _read_csv(path, tuple(joint_names), ("position", "velocity", "acceleration"))
+    for kind, x in (("time", t), ("position", q), ("velocity", v), ("acceleration", a)):
+        if x is not None and not np.all(np.isfinite(x)):
+            raise DataError(f"trajectory file '{path}': a {kind} value is empty, NaN or infinite")
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        raise DataError(f"trajectory file '{path}': time must increase strictly over ≥ 2 samples")
+    return t, q, v, a
 
 
 def _read_npz(path: Path, names):
