@@ -40,6 +40,8 @@ EFFORT_FRACTION = 0.8  #: of the URDF effort limit, on the nominal model
 DEFAULT_ACCELERATION = 8.0  #: [rad/s²] acceleration limit when none is given
 DEFAULT_VELOCITY = 2.0  #: [rad/s] velocity limit of a joint whose URDF gives none
 GRID = 240  #: samples of one period for the search
+FINE = 50  #: the final limits are checked on GRID·FINE samples of a period
+SAFETY = 0.999  #: the final trajectory's peak as a fraction of the binding limit (peaks between samples)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -125,9 +127,9 @@ def design_excitation(
     w = 2 * np.pi * base_frequency * np.arange(1, K + 1)
     t = np.arange(GRID) / (GRID * base_frequency)  # one period
 
-    def feasible(a, b) -> Excitation:
+    def feasible(a, b, grid=t, safety=1.0) -> Excitation:
         ex = Excitation(q0=q0.copy(), a=a, b=b, base_frequency=base_frequency)
-        q, v, acc = ex.evaluate(t)
+        q, v, acc = ex.evaluate(grid)
         ratio = np.max(
             np.stack(
                 [
@@ -138,7 +140,7 @@ def design_excitation(
             ),
             axis=0,
         )  # (n,)
-        scale = 1.0 / np.maximum(ratio, 1e-12)
+        scale = safety / np.maximum(ratio, 1e-12)
         return Excitation(q0=q0.copy(), a=a * scale[:, None], b=b * scale[:, None], base_frequency=base_frequency)
 
     def cost(ex: Excitation) -> tuple[float, float]:
@@ -161,6 +163,8 @@ def design_excitation(
             if c < best_cost:
                 best, best_cost = ex, c
         opt.tell(told)
+    # the limits between the search's samples: on a grid FINE times finer, with a margin of SAFETY
+    best = feasible(np.array(best.a), np.array(best.b), np.arange(GRID * FINE) / (GRID * FINE * base_frequency), SAFETY)
     # the effort limit, if the search left it broken: shrink every joint alike
     _, over = cost(best)
     f = 1.0

@@ -155,7 +155,7 @@ def _toml(x) -> str:
     if isinstance(x, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml(v) for v in x) + "]"
     if isinstance(x, str):
-        return json.dumps(x)
+        return json.dumps(x, ensure_ascii=False)
     if isinstance(x, bool):
         return "true" if x else "false"
     return f"{float(x):.6g}" if isinstance(x, float) else str(x)

@@ -24,7 +24,7 @@ Why this one:
 Uneven stamps and gaps: a log is cut into **segments** where two stamps are more than
 :data:`GAP_FACTOR` times the median step apart; each segment is resampled by linear interpolation
 onto a uniform grid of the median step, filtered on its own, and loses :func:`edge` samples at
-each end (where the filter and the differences have no neighbours). A segment shorter than
+each end (where the filter's start-up transient and the differences' missing neighbours are). A segment shorter than
 :data:`MIN_SEGMENT` filter time constants is dropped.
 """
 
@@ -44,6 +44,7 @@ ORDER = 4  #: Butterworth order of one pass (forward-backward: 2·ORDER)
 DEFAULT_CUTOFF = 10.0  #: [Hz] low-pass cut-off
 GAP_FACTOR = 5.0  #: a step longer than this many median steps cuts the log
 MIN_SEGMENT = 4.0  #: fewest 1/f_c of samples a segment must keep
+EDGE = 3.0  #: periods 1/f_c trimmed at each end of a segment, where the filter's start-up transient is
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -78,8 +79,8 @@ class States:
 
 
 def edge(dt: float, cutoff: float) -> int:
-    """Samples trimmed at each end of a segment: one time constant 1/f_c, at least 2."""
-    return max(2, int(round(1.0 / (cutoff * dt))))
+    """Samples trimmed at each end of a segment: :data:`EDGE` periods 1/f_c, at least 2."""
+    return max(2, int(round(EDGE / (cutoff * dt))))
 
 
 def _grid(tg: np.ndarray, t: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -138,11 +138,15 @@ class _Projector:
         self.solver = "CLARABEL" if "CLARABEL" in cp.installed_solvers() else "SCS"
 
     def __call__(self, beta_t: np.ndarray) -> np.ndarray:
+        import warnings
+
         import cvxpy as cp
 
         self.target.value = np.asarray(beta_t, dtype=float) * self.scale
         try:
-            self.problem.solve(solver=self.solver)
+            with warnings.catch_warnings():  # "optimal_inaccurate" is judged below, not printed
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver)
         except cp.error.SolverError as exc:
             raise DataError(f"the physically consistent fit failed: {' '.join(str(exc).split())}") from None
         if self.problem.status not in ("optimal", "optimal_inaccurate"):
