@@ -695,7 +695,8 @@ def _check_moves_mass(label: str, robot: Robot) -> str | None:
     for i, d in enumerate(diag):
         if d <= 1e-12 * max(1.0, float(diag.max())):
             raise RobotLoadError(
-                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular)"
+                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular); "
+                "identify the arm from a log of it moving (rptc-pin identify LOG --robot URDF, docs/identification.md)"
             )
     w, V = np.linalg.eigh(M)
     if w[0] <= 0:

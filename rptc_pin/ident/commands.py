@@ -5,14 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
 __all__ = ["add_parsers", "run_excite", "run_identify", "run_predict"]
 
 
 def add_parsers(sub) -> None:
     """Add the three sub-parsers to the CLI's subparsers."""
-    from .logs import DEFAULT_TOPIC  # light: the parser is built for every command
+    from . import DEFAULT_TOPIC  # the parser is built for every command: nothing heavy here
 
     sp = sub.add_parser(
         "excite",
@@ -68,6 +66,8 @@ def add_parsers(sub) -> None:
 
 
 def run_excite(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..errors import ConfigError
     from .excitation import design_excitation
     from .logs import write_csv

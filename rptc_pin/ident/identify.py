@@ -18,10 +18,11 @@ import pinocchio as pin
 
 from ..errors import DataError, ResultError
 from ..robot import Robot, load_robot
+from . import DEFAULT_TOPIC
 from .export import config_text, relative_rms, uncertainty_of, write_srdf, write_urdf
 from .filtering import DEFAULT_CUTOFF, States, states_of
 from .fit import Fit, fit
-from .logs import DEFAULT_TOPIC, read_log
+from .logs import read_log
 from .regressor import parameter_space
 
 __all__ = ["Identified", "identify", "predict_torque", "write_identified"]

@@ -42,13 +42,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
+from . import DEFAULT_TOPIC
 
 __all__ = ["MIN_SAMPLES", "JointLog", "read_log", "read_trajectory", "write_csv"]
 
 #: Fewest usable samples a log may have after the rules above.
 MIN_SAMPLES = 20
-
-DEFAULT_TOPIC = "/joint_states"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
