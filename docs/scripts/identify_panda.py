@@ -149,7 +149,27 @@ def main(argv=None) -> int:
         print(f"identify from the {kind}: exit {code}, {time.perf_counter() - t0:.1f} s")
         if code:
             return code
-    return cli(["info", str(out / "identified_csv" / "identified.urdf"), "--strict-inertia"])
+    code = cli(["info", str(out / "identified_csv" / "identified.urdf"), "--strict-inertia"])
+    bounds_cover(out / "identified_csv")
+    return code
+
+
+def bounds_cover(directory: Path) -> None:
+    """γ1, γ2 of M⁻¹ from the identified model over its ±p set against the real arm (‖E‖ ≤ σ)
+    and against the URDF's ±20 % guess; and each nominal's distance to the real M(q)."""
+    import json
+
+    from rptc_pin.bounds import check_assumption, compute_bounds
+
+    robot = load_robot("panda")
+    arm = true_arm(robot)
+    ident = load_robot(directory / "identified.urdf", strict_inertia=True)
+    p = json.loads((directory / "fit.json").read_text())["uncertainty"]
+    for label, model, unc in (("identified", ident.model, p), ("URDF", robot.model, 0.2)):
+        b = compute_bounds(model, lower=robot.lower, upper=robot.upper, uncertainty=unc)
+        c = check_assumption(b, arm)
+        print(f"{label:>10} ±{unc:.3g}: σ = {b.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {c.E_max_true:.4g} "
+              f"({'holds' if c.holds else 'VIOLATED'})")
 
 
 if __name__ == "__main__":
