@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from rptc_pin.ident.excitation import Excitation  # noqa: E402
 from rptc_pin.ident.logs import write_csv  # noqa: E402
-from rptc_pin.robot import load_robot  # noqa: E402
+from rptc_pin.model.robot import load_robot  # noqa: E402
 
 
 def _demo():

@@ -77,8 +77,8 @@ def test_excite_identify_predict_on_paper_2dof(tmp_path, capsys, paper_robot):
         np.testing.assert_allclose(a[k], 0.0, atol=1e-9)
 
     # the trajectory file as a config's trajectory, relative to the config's folder
-    from rptc_pin.config import load_config
-    from rptc_pin.trajectories import make_trajectory
+    from rptc_pin.scenario.config import load_config
+    from rptc_pin.scenario.trajectories import make_trajectory
 
     (tmp_path / "track.toml").write_text(
         'robot = "paper_2dof"\nduration = 2.0\nt_ss = 1.0\n[trajectory]\nkind = "file"\npath = "traj.csv"\n'

@@ -96,7 +96,7 @@ def test_noise_free_data_recover_the_base_parameters(panda_robot, tmp_path):
 
     # the identified URDF loads strictly and is the fitted model
     from rptc_pin.ident.export import write_srdf, write_urdf
-    from rptc_pin.robot import load_robot
+    from rptc_pin.model.robot import load_robot
 
     write_urdf(tmp_path / "identified.urdf", robot, result)
     write_srdf(tmp_path / "identified.srdf", robot, result)
@@ -109,7 +109,7 @@ def test_noise_free_data_recover_the_base_parameters(panda_robot, tmp_path):
 def _ctc_on_mujoco(robot, true, effects, ex, duration, dt=1e-3):
     """A computed-torque loop on the nominal (URDF) model driving the MuJoCo plant along ``ex``:
     (t, q, applied torque) at every step."""
-    from rptc_pin.mujoco_plant import build_mujoco_plant
+    from rptc_pin.plant.mujoco import build_mujoco_plant
 
     plant = build_mujoco_plant(robot, true, effects)
     nominal, data = robot.model, robot.model.createData()
@@ -132,7 +132,7 @@ def test_mujoco_plant_with_friction_is_predicted_on_a_held_out_trajectory(ur5_ro
     from rptc_pin.ident.export import relative_rms
     from rptc_pin.ident.filtering import states_of
     from rptc_pin.ident.logs import JointLog
-    from rptc_pin.plant_effects import PlantEffects
+    from rptc_pin.plant.effects import PlantEffects
 
     robot = ur5_robot
     rng = np.random.default_rng(2)
@@ -158,7 +158,7 @@ def test_mujoco_plant_with_friction_is_predicted_on_a_held_out_trajectory(ur5_ro
     np.testing.assert_allclose(result.pi[11 * n : 12 * n], b, rtol=0.25, atol=0.1)
     np.testing.assert_allclose(result.pi[12 * n :], fc, rtol=0.25, atol=0.1)
     # M(q) (armature included) of the identified model against MuJoCo's own mass matrix
-    from rptc_pin.mujoco_plant import build_mujoco_plant
+    from rptc_pin.plant.mujoco import build_mujoco_plant
 
     plant, ident = build_mujoco_plant(robot, true), model_of(space, result.pi)
     data = ident.createData()

@@ -111,7 +111,7 @@ def test_bag_joints_matched_by_name_other_publishers_skipped(tmp_path, storage):
 
 
 def test_npz_run_log(tmp_path):
-    from rptc_pin.log import SimLog
+    from rptc_pin.sim.log import SimLog
 
     T, n = 50, 2
     t = 1e-3 * np.arange(T)

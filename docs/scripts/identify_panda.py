@@ -25,7 +25,7 @@ import pinocchio as pin
 from rptc_pin.ident.excitation import design_excitation
 from rptc_pin.ident.logs import write_csv
 from rptc_pin.ident.regressor import parameter_space
-from rptc_pin.robot import load_robot
+from rptc_pin.model.robot import load_robot
 
 COUNTS = 2**16  # encoder counts per revolution
 NOISE = 0.01  # effort noise σ as a fraction of each joint's RMS effort
@@ -159,7 +159,7 @@ def bounds_cover(directory: Path) -> None:
     and against the URDF's ±20 % guess; and each nominal's distance to the real M(q)."""
     import json
 
-    from rptc_pin.bounds import check_assumption, compute_bounds
+    from rptc_pin.design.bounds import check_assumption, compute_bounds
 
     robot = load_robot("panda")
     arm = true_arm(robot)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..robot import Robot
+from ..model.robot import Robot
 from .fit import Fit, model_of
 
 __all__ = ["config_text", "relative_rms", "uncertainty_of", "write_srdf", "write_urdf"]
@@ -102,7 +102,7 @@ def _inertial_element(params: np.ndarray) -> ET.Element:
 def write_urdf(path: Path, robot: Robot, fit: Fit) -> Path:
     """identified.urdf (module docstring); mesh paths made absolute so it loads from anywhere."""
     from ..errors import RobotLoadError
-    from ..meshes import resolve_meshes
+    from ..model.meshes import resolve_meshes
 
     xml = robot.urdf_xml
     try:
@@ -165,7 +165,7 @@ def config_text(robot: Robot, fit: Fit, p: float, sources: list[str]) -> str:
     """identified.toml: the identified robot (identified.urdf beside it, loaded strictly), its
     friction as the true plant's ``[plant]`` and as rptc_acc's and CTC's ``friction_estimate``, and
     the identified ±p in place of the guessed ±20 % (``[model]``, ``[bounds]``, rptc_acc)."""
-    from ..runner import DEFAULT_EFFORT_FRACTION, DEFAULT_RUNS
+    from ..scenario.runner import DEFAULT_EFFORT_FRACTION, DEFAULT_RUNS
 
     n = fit.space.n
     b = [round(float(x), 6) for x in fit.pi[11 * n : 12 * n]]  # [N·m·s/rad]

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DataError, ResultError
-from ..robot import Robot, load_robot
+from ..model.robot import Robot, load_robot
 from . import DEFAULT_TOPIC
 from .export import config_text, relative_rms, uncertainty_of, write_srdf, write_urdf
 from .filtering import DEFAULT_CUTOFF, States, states_of
@@ -168,7 +168,7 @@ def write_identified(ident: Identified, out: str | Path, *, force: bool = False,
     Raises:
         ResultError: DIR exists and is not empty (without ``force``), or cannot be written.
     """
-    from ..outdir import atomic_write
+    from ..scenario.outdir import atomic_write
     from .report import write_report
 
     out = Path(out)

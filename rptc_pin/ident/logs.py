@@ -15,7 +15,7 @@ Formats (chosen by the path: a ``.csv`` file, a ``.npz`` file, or a bag director
   order in the message. Messages that do not name every joint of the robot (another publisher on
   the same topic, e.g. a gripper's) are skipped; an empty ``velocity`` or ``effort`` array reads
   as NaN.
-* **npz**: a rptc-pin run's log (:class:`rptc_pin.log.SimLog`): its ``q``, ``v`` and the applied
+* **npz**: a rptc-pin run's log (:class:`rptc_pin.sim.log.SimLog`): its ``q``, ``v`` and the applied
   torque ``u`` (the motor torque: the external disturbance ``d`` is not part of it, as no sensor
   on a real arm would see it), joints in the robot's order.
 
@@ -215,7 +215,7 @@ def read_trajectory(path: str | Path, joint_names: Sequence[str]):
 
 
 def _read_npz(path: Path, names):
-    from ..log import SimLog
+    from ..sim.log import SimLog
 
     log = SimLog.load(path)
     if log.n != len(names):
@@ -274,7 +274,7 @@ def _read_bag(path: Path, names, topic: str):
 def write_csv(path: str | Path, t: np.ndarray, columns: dict[str, tuple[Sequence[str], np.ndarray]]) -> Path:
     """Write ``time`` and blocks of per-joint columns ``<kind>/<joint>`` (e.g. ``{"effort": (names,
     (T, n) array)}``) as a CSV; the file is written whole or not at all."""
-    from ..outdir import atomic_write
+    from ..scenario.outdir import atomic_write
 
     path = Path(path)
     header = ["time"]

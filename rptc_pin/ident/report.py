@@ -48,7 +48,7 @@ def residual_figure(states, pred, names):
 
 def write_report(out: Path, ident, data: dict, *, figures: bool = True) -> Path:
     """report.md (and fig_fit.png, fig_residuals.png, fig_held_out.png with ``figures``)."""
-    from ..outdir import atomic_write
+    from ..scenario.outdir import atomic_write
 
     names = ident.robot.joint_names
     fit = ident.fit

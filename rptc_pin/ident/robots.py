@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..errors import RobotLoadError, RobotLoadWarning
-from ..robot import Robot, load_robot, resolve_robot_path
+from ..model.robot import Robot, load_robot, resolve_robot_path
 
 __all__ = ["PLACEHOLDER_MASS", "for_identification"]
 
