@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rptc_pin.runner import default_config  # noqa: E402
+from rptc_pin.scenario.runner import default_config  # noqa: E402
 from rptc_pin.tune import evaluate as tune_evaluate  # noqa: E402
 from rptc_pin.tune import study as tune_study  # noqa: E402
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from rptc_pin.cli import main
-from rptc_pin.config import config_from_dict, load_config
 from rptc_pin.errors import ConfigError
+from rptc_pin.scenario.config import config_from_dict, load_config
 from rptc_pin.tune.objective import Objective, constraints, parse_objective
 from rptc_pin.tune.space import Range, parse_space_arg, run_space
 

@@ -92,8 +92,8 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
 def run_tune(args: argparse.Namespace, resolve_config) -> int:
     """Run ``rptc-pin tune``; ``resolve_config(target, duration)`` is the CLI's config resolver.
     Exit 0 with a feasible best trial, 1 without one."""
-    from .._sweep.executors import dask_executor
-    from .._sweep.plan import pick_run
+    from ..sweeps.executors import dask_executor
+    from ..sweeps.plan import pick_run
     from .study import STUDY_FILE, tune
 
     if args.trials < 1:

@@ -1,10 +1,10 @@
-"""One trial's Monte Carlo evaluation, through the sweep engine (:mod:`rptc_pin._sweep`).
+"""One trial's Monte Carlo evaluation, through the sweep engine (:mod:`rptc_pin.sweeps`).
 
 The scenario (robot, model pair, bounds, trajectory, plant effects) is built once for the whole
 study; a trial only changes the run's parameters. Its samples are the sweep's: sample i starts
-at :func:`rptc_pin._sweep.plan.sample_state` ``(seed, i)`` and, with ``random_plants``, runs on
+at :func:`rptc_pin.sweeps.plan.sample_state` ``(seed, i)`` and, with ``random_plants``, runs on
 its own true plant ``draw_plant(…, (seed, i))``; the tasks, chunks, workers and executors are the
-sweep's own (:func:`~rptc_pin._sweep.plan.make_tasks`, :func:`~rptc_pin._sweep.executors.execute`),
+sweep's own (:func:`~rptc_pin.sweeps.plan.make_tasks`, :func:`~rptc_pin.sweeps.executors.execute`),
 so a trial's records are those ``rptc-pin sweep`` writes for the same run and parameters.
 """
 
@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from .._sweep.executors import execute, start_pool, stop_pool
-from .._sweep.plan import chunks, default_velocity_box, has_batch_law, make_tasks, velocity_box_of
-from ..config import Config, FrozenTable, RobotSpec, RunSpec, load_robot_spec
 from ..errors import ConfigError, SimulationError
+from ..scenario.config import Config, FrozenTable, RobotSpec, RunSpec, load_robot_spec
+from ..sweeps.executors import execute, start_pool, stop_pool
+from ..sweeps.plan import chunks, default_velocity_box, has_batch_law, make_tasks, velocity_box_of
 
 __all__ = ["Evaluator", "with_run_params"]
 
@@ -48,7 +48,7 @@ class Evaluator:
     Args:
         cfg, run, spec: the config, the run tuned and its robot.
         seed: the samples' seed (initial states and, with ``random_plants``, plants).
-        random_plants: every sample on its own true plant (:mod:`rptc_pin.plant_draw`).
+        random_plants: every sample on its own true plant (:mod:`rptc_pin.plant.draw`).
         executor: any :class:`concurrent.futures.Executor` (a Dask client's); None: a process
             pool of ``workers`` processes, started here, or serially when ``workers == 1``.
         workers: size of the default pool (default ``os.cpu_count()``).
@@ -61,7 +61,7 @@ class Evaluator:
     def __init__(self, cfg: Config, run: RunSpec, spec: RobotSpec, *, seed: int, random_plants: bool = False,
                  executor: cf.Executor | None = None, workers: int | None = None, q_box=None,
                  velocity_box=None) -> None:  # fmt: skip
-        from ..runner import build_scenario
+        from ..scenario.runner import build_scenario
 
         self.cfg, self.run, self.spec = cfg, run, spec
         self.seed, self.random_plants = seed, random_plants
@@ -115,8 +115,8 @@ class Evaluator:
         """The config and run with ``values``, and the controller's automatic estimates for the
         workers (its ``memo``); the controller is built once here, so that parameters the law
         rejects raise its :class:`ConfigError` before any sample runs."""
-        from ..mismatch import export_cache
-        from ..runner import build_controller
+        from ..design.mismatch import export_cache
+        from ..scenario.runner import build_controller
 
         cfg, run = with_run_params(self.cfg, self.run, self.robot_name, values)
         build_controller(run, self.scenario)

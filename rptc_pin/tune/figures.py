@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..outdir import atomic_write
+from ..scenario.outdir import atomic_write
 
 __all__ = ["save_figures"]
 
@@ -129,14 +129,14 @@ def plot_pareto(study, optuna, objectives, front):
 
 def _sample_log(evaluator, values: dict[str, Any], index: int):
     """One run of sample ``index`` with ``values`` set (the sweep's initial state and plant)."""
-    from .._sweep.plan import sample_state
-    from ..runner import run_one
+    from ..scenario.runner import run_one
+    from ..sweeps.plan import sample_state
 
     cfg, run, _ = evaluator.prepare(values)
     q0, v0 = sample_state(evaluator.seed, index, evaluator.lower, evaluator.upper, evaluator.velocity_box)
     draw = None
     if evaluator.random_plants:
-        from ..plant_draw import draw_plant
+        from ..plant.draw import draw_plant
 
         sc = evaluator.scenario
         draw = draw_plant(sc.robot, cfg.model, cfg.plant, (evaluator.seed, index))

@@ -2,7 +2,7 @@
 feasibility constraints a trial must meet.
 
 An objective is ``METRIC:AGGREGATE`` (e.g. ``itae:q90``). The metric is read from a sweep
-record (:mod:`rptc_pin._sweep.worker`, the numbers of :mod:`rptc_pin.metrics`), one number per
+record (:mod:`rptc_pin.sweeps.worker`, the numbers of :mod:`rptc_pin.analysis.metrics`), one number per
 sample; the aggregate reduces the S samples of a trial to one number. The default,
 :data:`DEFAULT_OBJECTIVE` = ``itae:q90``, is the 90 % quantile over the samples of
 ITAE = Σ_i ∫ t·|e_i| dt: the time weight makes the error late in the run cost most (steady-state
@@ -13,9 +13,9 @@ sample decide, as ``worst`` does.
 Constraints are not mixed into the objective (:func:`constraints`): a trial is feasible when
 every value is ≤ 0, and the samplers compare infeasible trials by how much they violate them:
 
-* ``failed``: samples that diverged or were lost (:func:`rptc_pin.metrics.run_verdict`);
+* ``failed``: samples that diverged or were lost (:func:`rptc_pin.analysis.metrics.run_verdict`);
 * ``saturation``: mean over the samples of the fraction of time a torque was clipped, minus
-  :data:`MAX_SATURATION` (the target of :data:`rptc_pin.metrics.TARGET`);
+  :data:`MAX_SATURATION` (the target of :data:`rptc_pin.analysis.metrics.TARGET`);
 * ``limits``: fraction of the samples that left a joint-position or velocity limit.
 
 A trial whose parameters break the law's own rules gets ``invalid`` = 1 (and no simulation).
@@ -29,8 +29,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..analysis.metrics import TARGET
 from ..errors import ConfigError
-from ..metrics import TARGET
 
 __all__ = [
     "AGGREGATES",

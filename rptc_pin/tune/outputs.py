@@ -19,9 +19,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..config import Config, config_from_dict
 from ..errors import ResultError
-from ..outdir import write_json
+from ..scenario.config import Config, config_from_dict
+from ..scenario.outdir import write_json
 
 __all__ = [
     "FIGURES",
@@ -115,7 +115,7 @@ def config_toml(cfg: Config, header: str = "") -> str:
 
 def _write_tuned(out_dir: Path, cfg: Config, result: dict[str, Any]) -> Path:
     """tuned.toml, loaded back and compared with ``cfg`` before it is kept."""
-    from .._sweep.plan import config_digest
+    from ..sweeps.plan import config_digest
 
     header = (f"rptc-pin tune: {result['config']}/{result['run']} on {result['robot']}, objective "
               f"{result['objective']}; best trial {result['best_trial']}\n"

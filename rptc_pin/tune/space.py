@@ -20,8 +20,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-from ..config import Config, RunSpec
 from ..errors import ConfigError
+from ..scenario.config import Config, RunSpec
 
 __all__ = ["Range", "Space", "parse_space_arg", "run_space"]
 

@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from .._sweep.plan import config_digest, pick_robot, pick_run
-from ..config import Config, FrozenTable
 from ..errors import BoundsError, ConfigError, DivergenceError, ResultError
-from ..outdir import locked
+from ..scenario.config import Config, FrozenTable
+from ..scenario.outdir import locked
+from ..sweeps.plan import config_digest, pick_robot, pick_run
 from .evaluate import Evaluator
 from .objective import (
     CONSTRAINTS,
@@ -402,7 +402,7 @@ def tune(
         run_label, robot: the run tuned (default the first) and its robot (default its first).
         space: ``LABEL.KEY=LO:HI[:log]`` overrides of the search space (:mod:`.space`).
         objectives: ``METRIC:AGGREGATE`` names (:mod:`.objective`); several → NSGA-II.
-        random_plants: every sample on its own true plant (:mod:`rptc_pin.plant_draw`).
+        random_plants: every sample on its own true plant (:mod:`rptc_pin.plant.draw`).
         seed: seed of the samples and of the samplers.
         storage: an Optuna RDB URL (default ``sqlite:///DIR/study.db``).
         executor, workers: where the samples run (see :class:`.evaluate.Evaluator`).
