@@ -240,3 +240,32 @@ def test_same_seed_same_study_and_a_study_killed_by_sigterm_resumes_to_the_same_
     ctc = next(r for r in tuned.runs if r.label == "ctc")
     assert {k: ctc.params[k] for k in rc["best_params"]} == rc["best_params"]
     assert np.isfinite(rc["heldout_value"]) and np.isfinite(rc["default_heldout_value"])
+
+
+# --------------------------------------------------------------------------- tuned.toml
+
+
+@pytest.mark.parametrize("target", ["robustness", "paper_2dof"])
+def test_a_config_written_as_toml_loads_back_as_the_same_config(target):
+    import tomllib
+
+    from rptc_pin.scenario.config import bundled_config_dir
+    from rptc_pin.scenario.runner import default_config
+    from rptc_pin.sweeps.plan import config_digest
+    from rptc_pin.tune.outputs import config_toml
+
+    cfg = load_config(bundled_config_dir() / "robustness.toml") if target == "robustness" else default_config(target)
+    back = config_from_dict(tomllib.loads(config_toml(cfg, "a header\nof two lines")), name=cfg.name)
+    assert config_digest(back) == config_digest(cfg)
+
+
+def test_tuned_values_win_over_the_robot_params_of_the_robot_tuned():
+    from rptc_pin.tune.evaluate import with_run_params
+
+    cfg = load_config(REPO / "configs" / "robustness.toml")
+    run = next(r for r in cfg.runs if r.label == "rptc_acc-fric80")
+    new_cfg, new = with_run_params(cfg, run, "ur5", {"lam": 42.0, "friction_estimate": None})
+    assert new.params_for("ur5")["lam"] == 42.0 and new.params_for("ur5")["friction_estimate"] is None
+    assert new.params_for("panda")["friction_estimate"] == run.params_for("panda")["friction_estimate"]  # untouched
+    assert next(r for r in new_cfg.runs if r.label == run.label) is new
+    assert run.params["lam"] == 100.0  # the input is not changed
