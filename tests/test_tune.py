@@ -269,3 +269,26 @@ def test_tuned_values_win_over_the_robot_params_of_the_robot_tuned():
     assert new.params_for("panda")["friction_estimate"] == run.params_for("panda")["friction_estimate"]  # untouched
     assert next(r for r in new_cfg.runs if r.label == run.label) is new
     assert run.params["lam"] == 100.0  # the input is not changed
+
+
+@pytest.mark.slow
+def test_two_objectives_give_a_feasible_pareto_front_and_cmaes_runs(tmp_path):
+    config = tmp_path / "study.toml"
+    config.write_text(STUDY_TOML, encoding="utf-8")
+    base = [str(config), "--run", "ctc", "--trials", "8", "--samples", "2", "--workers", "1",
+            "--space", "ctc.kp=10:2000:log"]  # fmt: skip
+    out = tmp_path / "pareto"
+    assert main(["tune", *base, "--objective", "itae:mean", "--objective", "energy:mean", "--out", str(out)]) == 0
+    r = json.loads((out / "tune.json").read_text())
+    assert r["sampler"] == "nsga2" and r["direction"] == ["minimize", "minimize"]
+    front = r["pareto_front"]
+    assert front and r["best_trial"] == front[0]["trial"]
+    for a in front:  # no point of the front dominates another
+        assert not any(b is not a and all(x <= y for x, y in zip(b["values"], a["values"], strict=True))
+                       and b["values"] != a["values"] for b in front)  # fmt: skip
+    assert (out / "tune_pareto.png").is_file() and (out / "tune_tracking.png").is_file()
+    out = tmp_path / "cma"
+    assert main(["tune", *base, "--space", "ctc.kd=5:300:log", "--sampler", "cmaes", "--no-plots",
+                 "--out", str(out)]) in (0, 1)  # fmt: skip
+    r = json.loads((out / "tune.json").read_text())
+    assert r["sampler"] == "cmaes" and sum(r["trials"].values()) - r["trials"]["failed"] == 8

@@ -76,10 +76,20 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
     )
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the samples on a Dask cluster")
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
-    sp.add_argument("--q-box", type=float, default=None, metavar="B",
-                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits, as sweep)")
-    sp.add_argument("--velocity-box", type=float, default=None, metavar="V",
-                    help="v0 uniform in [-V, V] rad/s (default per joint min(1, 0.5·v_max), as sweep)")
+    sp.add_argument(
+        "--q-box",
+        type=float,
+        default=None,
+        metavar="B",
+        help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits, as sweep)",
+    )
+    sp.add_argument(
+        "--velocity-box",
+        type=float,
+        default=None,
+        metavar="V",
+        help="v0 uniform in [-V, V] rad/s (default per joint min(1, 0.5·v_max), as sweep)",
+    )
     sp.add_argument("--robot", default=None, metavar="NAME", help="which robot of a multi-robot config")
     sp.add_argument("--no-prune", action="store_true", help="evaluate every trial on all its samples")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")

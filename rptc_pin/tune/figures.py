@@ -2,7 +2,9 @@
 
 * history: the objective of every trial (feasible complete, pruned at their last report,
   infeasible where they have a value) and the best feasible value so far;
-* importance: fANOVA importances of the parameters for the objective, over the feasible trials;
+* importance: PED-ANOVA importances of the parameters for the objective (how much each one's
+  distribution among the best 10 % of the feasible trials differs from all of them; needs no
+  scikit-learn, which fANOVA would), over the feasible trials;
 * Pareto front (two objectives): the feasible trials and their front;
 * tracking: max_i |e_i|(t) and ‖u(t)‖ of the shipped and of the tuned parameters on the first
   held-out sample.
@@ -80,7 +82,7 @@ def plot_history(study, optuna, objectives):
 
 
 def plot_importance(study, optuna, objectives):
-    """fANOVA importances over the feasible complete trials (None with fewer than 4 of them)."""
+    """PED-ANOVA importances over the feasible complete trials (None with fewer than 4 of them)."""
     import matplotlib.pyplot as plt
 
     TS = optuna.trial.TrialState
@@ -92,14 +94,14 @@ def plot_importance(study, optuna, objectives):
     tmp.add_trials(good)
     try:
         imp = optuna.importance.get_param_importances(
-            tmp, evaluator=optuna.importance.FanovaImportanceEvaluator(seed=0), target=lambda t: t.values[0]
+            tmp, evaluator=optuna.importance.PedAnovaImportanceEvaluator(), target=lambda t: t.values[0]
         )
-    except (RuntimeError, ValueError):
+    except (RuntimeError, ValueError, ImportError):
         return None
     names = list(imp)[::-1]
     fig, ax = plt.subplots(figsize=(6.5, 0.4 * len(names) + 1.5))
     ax.barh(names, [imp[k] for k in names], color="C0")
-    ax.set_xlabel(f"importance for {objectives[0].name} (fANOVA, {len(good)} feasible trials)")
+    ax.set_xlabel(f"importance for {objectives[0].name} (PED-ANOVA, {len(good)} feasible trials)")
     ax.set_xlim(0, 1)
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()

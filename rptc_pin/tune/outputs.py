@@ -6,7 +6,7 @@
   (``rptc-pin run DIR/tuned.toml``); written only when a feasible trial exists, and checked by
   loading it back.
 * ``report.md`` and ``tune_history.png`` (objective per trial, best so far),
-  ``tune_importance.png`` (fANOVA importances of the parameters over the feasible trials),
+  ``tune_importance.png`` (PED-ANOVA importances of the parameters over the feasible trials),
   ``tune_pareto.png`` (two objectives), ``tune_tracking.png`` (default vs tuned tracking error
   and torque on the first held-out sample).
 """
@@ -184,6 +184,14 @@ def report_md(result: dict[str, Any]) -> str:
     if r["best_params"] is None:
         lines += ["**No feasible trial**: no parameters in the space met the constraints; widen the space "
                   "(`--space`), or the law cannot meet them on this arm. No tuned.toml was written.", ""]  # fmt: skip
+        least = r.get("least_infeasible")
+        if least:
+            bad = ", ".join(f"{k} {v:+.3g}" for k, v in least["constraints"].items() if v > 0)
+            lines += [f"Least infeasible: trial {least['trial']} ({_fmt(list(least['params'].values()))} for "
+                      f"{', '.join(least['params'])}) on {least['samples']} samples violates {bad} "
+                      f"(constraint values > 0; saturation mean {_fmt(least['saturation_mean'])}, worst excursion "
+                      f"beyond the velocity limits {_fmt(least['velocity_excursion'])} rad/s, beyond the joint "
+                      f"limits {_fmt(least['position_excursion'])} rad).", ""]  # fmt: skip
     else:
         lines += [f"Best trial {r['best_trial']}, train value {_fmt(r['train_value'])}.", "",
                   "| parameter | range | shipped | tuned |", "|---|---|---|---|"]  # fmt: skip
@@ -191,17 +199,19 @@ def report_md(result: dict[str, Any]) -> str:
             lines.append(f"| {k} | {_fmt(rng)} | {_fmt(r['default_params'].get(k))} | {_fmt(r['best_params'][k])} |")
         lines.append("")
     lines += [f"## Held-out: {r['heldout_samples']} samples never seen while tuning", "",
-              "| parameters | objective | feasible | failed | saturation mean | RMS e_ss q90 [rad] | meets target |",
-              "|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| parameters | objective | feasible | failed | saturation mean | RMS e_ss q90 [rad] | meets target "
+              "| worst beyond v limits [rad/s] |",
+              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for name in ("default", "tuned"):
         h = r["heldout"].get(name)
         if h is None:
             continue
         meets = "n/a" if h["meets_target"] is None else f"{100 * h['meets_target']:.0f} %"
+        vex = h.get("velocity_excursion")
         sat = "n/a" if h["saturation_mean"] is None else f"{100 * h['saturation_mean']:.2f} %"
         who, ok = ("shipped" if name == "default" else "tuned"), ("yes" if h["feasible"] else "no")
         rms = _fmt(h["rms_ss_q90"])
-        lines.append(f"| {who} | {_fmt(h['values'])} | {ok} | {h['failed']} | {sat} | {rms} | {meets} |")
+        lines.append(f"| {who} | {_fmt(h['values'])} | {ok} | {h['failed']} | {sat} | {rms} | {meets} | {_fmt(vex)} |")
     lines.append("")
     figs = r.get("figures") or {}
     if figs:

@@ -221,6 +221,11 @@ def _summary(objectives: list[Objective], records: list[dict[str, Any]]) -> dict
     rms = [METRICS["rms_ss"].of(r) for r in records]
     meets = [bool((r.get("verdict") or {}).get("meets_target")) for r in records]
     cons = constraints(records)
+
+    def excursion(kind: str) -> float:  # the worst, over the samples, beyond a limit [rad] / [rad/s]
+        return max((float(((r.get("limits") or {}).get(kind) or {}).get("worst_excursion") or 0.0)
+                    for r in records), default=0.0)  # fmt: skip
+
     return {
         "samples": len(records),
         "values": [o.value(records) for o in objectives],
@@ -232,6 +237,8 @@ def _summary(objectives: list[Objective], records: list[dict[str, Any]]) -> dict
         "rms_ss_q90": Objective("rms_ss:q90", "rms_ss", "q90", 90.0).value(records),
         "rms_ss_max": max((x for x in rms if x is not None), default=None),
         "meets_target": float(np.mean(meets)) if meets else None,
+        "position_excursion": excursion("position"),
+        "velocity_excursion": excursion("velocity"),
     }
 
 
@@ -466,56 +473,77 @@ def tune(
             f"rptc-pin: tune {cfg.name}/{run.label} on {spec.name}: {trials} trials × {samples} samples, "
             f"{', '.join(o.name for o in objs)}, {kind} → {out_dir}" + (f" (resuming: {done} done)" if done else "")
         )
-        if True:
-            with Evaluator(cfg, run, spec, seed=seed, random_plants=random_plants, executor=executor,
-                           workers=workers, q_box=q_box, velocity_box=velocity_box) as ev:  # fmt: skip
-                _optimize(optuna, study, store, ev, objs, sp, trials, kind, seed, prune, train, progress)
-                best, front = best_trials(optuna, study, objs)
-                held = heldout_indices(samples)
-                heldout = {"default": _summary(objs, ev.evaluate(ev.prepare({}), held))}
-                if best is not None:
-                    heldout["tuned"] = _summary(objs, ev.evaluate(ev.prepare(dict(best.params)), held))
-                result = {
-                    "format": "rptc-pin tune 1",
-                    "rptc_pin_version": __version__,
-                    "config": cfg.name,
-                    "source": cfg.source,
-                    "run": run.label,
-                    "controller": run.controller,
-                    "robot": spec.name,
-                    "objective": [o.name for o in objs] if len(objs) > 1 else objs[0].name,
-                    "direction": [o.direction for o in objs] if len(objs) > 1 else objs[0].direction,
-                    "constraints": list(CONSTRAINTS),
-                    "space": settings["space"],
-                    "sampler": kind,
-                    "trials": counts(optuna, study),
-                    "trials_requested": trials,
-                    "samples": samples,
-                    "heldout_samples": len(held),
-                    "seed": seed,
-                    "random_plants": bool(random_plants),
-                    "q_box": q_box,
-                    "velocity_box": ev.velocity_box,
-                    "duration": cfg.duration,
-                    "storage": _masked(url) if storage is not None else STUDY_FILE,
-                    "study_name": name,
-                    "executor": executor_name or ("serial" if ev.executor is None else type(ev.executor).__name__),
-                    "best_trial": None if best is None else best.number,
-                    "best_params": None if best is None else dict(best.params),
-                    "default_params": _shipped(run, ev.robot_name, sp),
-                    "train_value": None if best is None else _one(best.values),
-                    "heldout_value": None if best is None else _one(heldout["tuned"]["values"]),
-                    "default_heldout_value": _one(heldout["default"]["values"]),
-                    "heldout": heldout,
-                    "pareto_front": [
-                        {"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in front
-                    ]
-                    if len(objs) > 1
-                    else None,  # fmt: skip
-                }
-                write_outputs(out_dir, result, study=study, optuna=optuna, objectives=objs, evaluator=ev,
-                              best=best, heldout_index=held[0], plots=plots)  # fmt: skip
+        with Evaluator(cfg, run, spec, seed=seed, random_plants=random_plants, executor=executor,
+                       workers=workers, q_box=q_box, velocity_box=velocity_box) as ev:  # fmt: skip
+            _optimize(optuna, study, store, ev, objs, sp, trials, kind, seed, prune, train, progress)
+            best, front = best_trials(optuna, study, objs)
+            held = heldout_indices(samples)
+            heldout = {"default": _summary(objs, ev.evaluate(ev.prepare({}), held))}
+            if best is not None:
+                heldout["tuned"] = _summary(objs, ev.evaluate(ev.prepare(dict(best.params)), held))
+            result = {
+                **_describe(cfg, run, spec, settings, objs, trials),
+                "least_infeasible": _least_infeasible(optuna, study) if best is None else None,
+                "trials": counts(optuna, study),
+                "heldout_samples": len(held),
+                "velocity_box": ev.velocity_box,
+                "storage": _masked(url) if storage is not None else STUDY_FILE,
+                "study_name": name,
+                "executor": executor_name or ("serial" if ev.executor is None else type(ev.executor).__name__),
+                "best_trial": None if best is None else best.number,
+                "best_params": None if best is None else dict(best.params),
+                "default_params": _shipped(run, ev.robot_name, sp),
+                "train_value": None if best is None else _one(best.values),
+                "heldout_value": None if best is None else _one(heldout["tuned"]["values"]),
+                "default_heldout_value": _one(heldout["default"]["values"]),
+                "heldout": heldout,
+                "pareto_front": None if len(objs) == 1 else [
+                    {"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in front
+                ],
+            }  # fmt: skip
+            write_outputs(out_dir, result, study=study, optuna=optuna, objectives=objs, evaluator=ev,
+                          best=best, heldout_index=held[0], plots=plots)  # fmt: skip
     return result
+
+
+def _describe(cfg: Config, run, spec, settings: dict[str, Any], objs: list[Objective], trials: int) -> dict[str, Any]:
+    """The head of tune.json: what was tuned, how, against what."""
+    one = len(objs) == 1
+    return {
+        "format": "rptc-pin tune 1",
+        "rptc_pin_version": __version__,
+        "config": cfg.name,
+        "source": cfg.source,
+        "run": run.label,
+        "controller": run.controller,
+        "robot": spec.name,
+        "objective": objs[0].name if one else [o.name for o in objs],
+        "direction": objs[0].direction if one else [o.direction for o in objs],
+        "constraints": list(CONSTRAINTS),
+        "space": settings["space"],
+        "sampler": settings["sampler"],
+        "trials_requested": trials,
+        "samples": settings["samples"],
+        "seed": settings["seed"],
+        "random_plants": settings["random_plants"],
+        "q_box": settings.get("q_box"),
+        "duration": cfg.duration,
+    }
+
+
+def _least_infeasible(optuna, study) -> dict[str, Any] | None:
+    """Without a feasible trial: the one that violates its constraints least (their positive
+    parts summed), with what it violates, so that a report can say why."""
+    TS = optuna.trial.TrialState
+    cands = [t for t in study.get_trials(deepcopy=False, states=(TS.COMPLETE, TS.PRUNED))
+             if (t.user_attrs.get("summary") or {}).get("samples")]  # fmt: skip
+    if not cands:
+        return None
+    t = min(cands, key=lambda t: (sum(max(c, 0.0) for c in constraints_of(t)), t.number))
+    summ = t.user_attrs["summary"]
+    keys = ("samples", "failed", "saturation_mean", "position_excursion", "velocity_excursion", "rms_ss_q90")
+    return {"trial": t.number, "params": dict(t.params), "constraints": dict(zip(CONSTRAINTS, constraints_of(t),
+            strict=True)), **{k: summ.get(k) for k in keys}}  # fmt: skip
 
 
 def _shipped(run, robot_name: str, space: Space) -> dict[str, Any]:
