@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -92,10 +93,13 @@ def plot_importance(study, optuna, objectives):
         return None
     tmp = optuna.create_study(directions=study.directions)
     tmp.add_trials(good)
+    sign = 1.0 if objectives[0].direction == "minimize" else -1.0  # PED-ANOVA looks for low targets
     try:
-        imp = optuna.importance.get_param_importances(
-            tmp, evaluator=optuna.importance.PedAnovaImportanceEvaluator(), target=lambda t: t.values[0]
-        )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "PedAnovaImportanceEvaluator computes", UserWarning)
+            imp = optuna.importance.get_param_importances(
+                tmp, evaluator=optuna.importance.PedAnovaImportanceEvaluator(), target=lambda t: sign * t.values[0]
+            )
     except (RuntimeError, ValueError, ImportError):
         return None
     names = list(imp)[::-1]

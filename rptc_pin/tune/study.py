@@ -358,7 +358,9 @@ def _optimize(optuna, study, storage, ev, objectives, space: Space, trials: int,
                 study.sampler = _make_sampler(optuna, kind, seed, done, running, trials)
                 trial = study.ask(dists)
             try:
-                _run_trial(optuna, study, storage, trial, ev, objectives, train, kind, prune)
+                with warnings.catch_warnings():  # CMA-ES ignores constraints by design (module docstring)
+                    warnings.filterwarnings("ignore", "Constraints have been set, but CmaEsSampler", UserWarning)
+                    _run_trial(optuna, study, storage, trial, ev, objectives, train, kind, prune)
             except BaseException:  # Ctrl-C, SIGTERM, a worker lost: this trial runs again next time
                 frozen = storage.get_trial(trial._trial_id)
                 if frozen.state == optuna.trial.TrialState.RUNNING:
