@@ -488,6 +488,13 @@ def _cmd_predict_torque(args: argparse.Namespace) -> int:
     return run_predict(args)
 
 
+@_command("tune")
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .tune.commands import run_tune
+
+    return run_tune(args, _resolve_config)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -580,6 +587,9 @@ def _parser() -> argparse.ArgumentParser:
     from .ident.commands import add_parsers as add_identification_parsers
 
     add_identification_parsers(sub)  # excite, identify, predict-torque (rptc_pin/ident/commands.py)
+    from .tune.commands import add_tune_parser
+
+    add_tune_parser(sub)
     return p
 
 
