@@ -47,10 +47,17 @@ import pinocchio as pin
 from .errors import RobotLoadError
 from .inertia import SLIGHT, judge_inertia
 from .meshes import package_search_dirs
+from .urdf_grammar import (
+    check_built_inertias,
+    check_numbers,
+    check_tree,
+    drop_vendor_extensions,
+    parse_xml_text,
+    read_text_file,
+)
 from .urdf_text import (
     Joints,
     c_stderr_captured,
-    check_finite,
     lock_in_xml,
     locks_with_mimics,
     rewrite_joints,
@@ -433,35 +440,35 @@ def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
     )
 
 
-def _read_urdf(label: str, urdf_path: Path) -> ET.Element:
-    """The URDF's XML tree: readable, a named <robot> with links, every number finite."""
-    try:
-        text = urdf_path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RobotLoadError(f"{label}: cannot read URDF: {_one_line(exc)}") from exc
-    try:
-        xml_root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotLoadError(f"{label}: malformed URDF XML: {_one_line(exc)}") from None
+def _read_urdf(label: str, urdf_path: Path) -> tuple[ET.Element, list[str]]:
+    """The URDF's XML tree as urdfdom reads it (:mod:`rptc_pin.urdf_grammar`): a regular file, a
+    named <robot> with links forming a tree, every number by urdfdom's grammar and finite, vendor
+    extensions dropped. Returns the tree and the notices of what was dropped."""
+    xml_root = parse_xml_text(label, read_text_file(label, urdf_path, "URDF"), "URDF")
     if xml_root.tag != "robot":
         raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
     if not xml_root.get("name"):
         raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
     if xml_root.find("link") is None:
         raise RobotLoadError(f"{label}: the URDF has no <link>")
-    check_finite(label, xml_root)
-    return xml_root
+    notices = drop_vendor_extensions(label, xml_root)
+    check_numbers(label, xml_root)
+    check_tree(label, xml_root)
+    return xml_root, notices
 
 
-def _parse_structure(label: str, urdf_path: Path):
+def _parse_structure(label: str, xml_root: ET.Element):
     """yourdfpy's data model of the URDF: a structural check (links, joints, their parents)."""
+    import io
+
     with _ctrl_c_deferred():
         import yourdfpy
 
         with c_stderr_captured() as said:
             try:
                 parsed = yourdfpy.URDF.load(
-                    str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+                    io.BytesIO(ET.tostring(xml_root)), build_scene_graph=False, load_meshes=False,
+                    load_collision_meshes=False,
                 )
                 failure = None
             except Exception as exc:
@@ -592,8 +599,8 @@ def load_robot(
             raise RobotLoadError(f"SRDF '{srdf}' does not exist")
     label = str(robot) if bundled else str(urdf_path)
     name = str(robot) if bundled else urdf_path.stem
-    xml_root = _read_urdf(label, urdf_path)
-    parsed = _parse_structure(label, urdf_path)
+    xml_root, read_notices = _read_urdf(label, urdf_path)
+    parsed = _parse_structure(label, xml_root)
     joints = rewrite_joints(label, xml_root)
     if not joints.movable:
         raise RobotLoadError(f"{label}: the URDF has no movable joint")
@@ -601,11 +608,12 @@ def load_robot(
     lock, values = _choose_locks(label, full, lock_joints, bundled, joints)
     lock_in_xml(xml_root, values)
 
-    notices = _check_inertials(
+    notices = read_notices + _check_inertials(
         label, xml_root, welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
     )
     xml = ET.tostring(xml_root, encoding="unicode")
     model = _build_model(label, xml)
+    check_built_inertias(label, model, xml_root)
     if model.nq != model.nv:
         raise RobotLoadError(f"{label}: unsupported joint kinds (nq={model.nq} ≠ nv={model.nv})")
     for j in range(1, model.njoints):

@@ -2,8 +2,7 @@
 written in, and what the C-level parsers print captured.
 
 :func:`rptc_pin.robot.load_robot` runs these on the parsed XML (``xml.etree``) in its steps 1–3
-(``docs/urdf-loading.md``): :func:`check_finite` (every number finite, or an error naming the
-element), :func:`rewrite_joints` (``continuous`` → one turn, a floating/planar root → fixed, mimic
+(``docs/urdf-loading.md``): :func:`rewrite_joints` (``continuous`` → one turn, a floating/planar root → fixed, mimic
 joints collected), :func:`locks_with_mimics` and :func:`lock_in_xml` (a locked joint becomes
 fixed, its origin absorbing the joint motion), :func:`welded_links` (links no joint moves), and
 :func:`c_stderr_captured` (urdfdom's and assimp's fd-2 output turned into our one line). Pure
@@ -13,7 +12,6 @@ text work: no Pinocchio model is built here.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import re
 import sys
@@ -31,7 +29,6 @@ from .errors import RobotLoadError, RobotLoadWarning
 __all__ = [
     "Joints",
     "c_stderr_captured",
-    "check_finite",
     "lock_in_xml",
     "locks_with_mimics",
     "rewrite_joints",
@@ -85,53 +82,6 @@ def with_said(message: str, said: list[str]) -> str:
 
 
 # --------------------------------------------------------------------------- URDF checks
-
-#: The attributes that hold numbers (one or several, space separated), by element tag.
-_NUMERIC_ATTRS = {
-    "origin": ("xyz", "rpy"),
-    "mass": ("value",),
-    "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
-    "axis": ("xyz",),
-    "limit": ("lower", "upper", "effort", "velocity"),
-    "dynamics": ("damping", "friction"),
-    "mimic": ("multiplier", "offset"),
-    "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
-    "calibration": ("rising", "falling", "reference_position"),
-    "box": ("size",),
-    "cylinder": ("radius", "length"),
-    "capsule": ("radius", "length"),
-    "sphere": ("radius",),
-    "mesh": ("scale",),
-    "color": ("rgba",),
-}
-
-
-def check_finite(label: str, xml_root: ET.Element) -> None:
-    """Every number of every link, joint and material is a finite float, or a one-line error
-    naming the element (``link 'l2' <inertial/origin>``) and the attribute."""
-
-    def walk(el: ET.Element, path: str, owner: str) -> None:
-        for attr in _NUMERIC_ATTRS.get(el.tag, ()):
-            text = el.get(attr)
-            if text is None:
-                continue
-            for tok in text.split():
-                try:
-                    x = float(tok)
-                except ValueError:
-                    raise RobotLoadError(
-                        f"{label}: {owner} <{path}> {attr}=\"{text}\" is not a number"
-                    ) from None
-                if not math.isfinite(x):
-                    raise RobotLoadError(f"{label}: {owner} <{path}> {attr}=\"{text}\" is not finite")
-        for child in el:
-            if isinstance(child.tag, str):
-                walk(child, f"{path}/{child.tag}", owner)
-
-    for top in xml_root:
-        if top.tag in ("link", "joint", "material"):
-            walk(top, top.tag, f"{top.tag} '{top.get('name', '?')}'")
-
 
 def warn_load(message: str) -> None:
     warnings.warn(message, RobotLoadWarning, stacklevel=3)
