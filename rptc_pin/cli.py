@@ -12,6 +12,7 @@ import warnings
 from collections.abc import Callable, Sequence
 
 from .errors import ConfigError, RptcError, RptcWarning
+from .load_flags import add_load_flags, load_kwargs, robot_options
 
 __all__ = ["main"]
 
@@ -34,7 +35,7 @@ def _fmt_vec(v, digits: int = 4) -> str:
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from .crosscheck import Tolerances, crosscheck, format_table
 
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
     result = crosscheck(cfg, states=args.states, tolerances=tol,
                         echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
@@ -56,6 +57,7 @@ def _add_crosscheck_parser(sub) -> None:
     sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
                     help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
+    add_load_flags(sp)
 
 
 @_command("info")
@@ -66,11 +68,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .robot import load_robot
 
     locks = _lock_arg(args)
-    robot = load_robot(args.robot, lock_joints=locks, strict_inertia=args.strict_inertia)
+    robot = load_robot(args.robot, lock_joints=locks, **load_kwargs(args))
     if locks is None:  # the loader's default: every lock is automatic
         auto = robot.locked_joints
     else:
-        auto = () if args.no_auto_lock else automatic_locks(args.robot)
+        auto = () if args.no_auto_lock else automatic_locks(args.robot, **load_kwargs(args))
     auto_locked = [j for j in robot.locked_joints if j in auto]
     given = [j for j in robot.locked_joints if j not in auto]
     if args.json:
@@ -109,17 +111,30 @@ def _cmd_info(args: argparse.Namespace) -> int:
         for k, limb in enumerate(robot.limbs, start=1):
             print(f"limb {k:<4} {','.join(limb)}")
     print()
-    hdr = f"{'joint':<24}{'lower':>9}{'upper':>9}{'effort':>9}{'vel':>8}{'mass[kg]':>10}{'armature':>10}"
+    _print_joint_table(robot)
+    return 0
+
+
+def _print_joint_table(robot) -> None:
+    """One row per joint: range, effort and velocity limits in the joint's own units."""
+    import numpy as np
+
+    w = max(24, max(len(n) for n in robot.joint_names) + 2)
+    hdr = (f"{'joint':<{w}}{'unit':<5}{'lower':>9}{'upper':>9}{'effort':>10}{'vel':>9}"
+           f"{'mass[kg]':>10}{'armature':>10}")
     print(hdr)
     print("-" * len(hdr))
     for i, name in enumerate(robot.joint_names):
+        unit = "m" if robot.prismatic[i] else "rad"
         cont = " (continuous)" if robot.continuous[i] else ""
+        eff = f"{robot.effort_limit[i]:.4g}" if np.isfinite(robot.effort_limit[i]) else "no limit"
+        vel = f"{robot.velocity_limit[i]:.3g}" if np.isfinite(robot.velocity_limit[i]) else "none"
         print(
-            f"{name:<24}{robot.lower[i]:>9.4g}{robot.upper[i]:>9.4g}{robot.effort_limit[i]:>9.4g}"
-            f"{robot.velocity_limit[i]:>8.3g}{robot.link_masses[i]:>10.4g}{robot.armature[i]:>10.4g}{cont}"
+            f"{name:<{w}}{unit:<5}{robot.lower[i]:>9.4g}{robot.upper[i]:>9.4g}{eff:>10}{vel:>9}"
+            f"{robot.link_masses[i]:>10.4g}{robot.armature[i]:>10.4g}{cont}"
         )
-    print("\nlimits in rad (m for prismatic), effort in N·m (N), velocity in rad/s, mass of the body each joint moves")
-    return 0
+    print("\nlower/upper in the unit shown; effort in N·m (N for a joint in m), velocity in rad/s (m/s); mass of "
+          "the body each joint moves; 'no limit': the model gives no effort limit (effort_limit in a config clips)")
 
 
 @_command("bounds")
@@ -130,7 +145,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from .model_pair import make_model_pair, scale_model
     from .robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), **load_kwargs(args))
     t0 = time.perf_counter()
     true_model = None
     if args.true_uncertainty is not None:
@@ -179,7 +194,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
 def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
     with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
-    cfg = _resolve_target(target, duration)
+    cfg = _resolve_target(target, duration, robot_options(args) if args is not None else None)
     if args is None:
         return cfg
     from .overrides import parse_lock_list, with_locks, with_params
@@ -188,8 +203,9 @@ def _resolve_config(target: str, duration: float | None, args: argparse.Namespac
     return with_params(cfg, getattr(args, "set", None) or ())
 
 
-def _resolve_target(target: str, duration: float | None):
-    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
+def _resolve_target(target: str, duration: float | None, options: dict | None = None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
+    ``options``: the loader flags' keys, set in every robot table (:mod:`rptc_pin.load_flags`)."""
     from pathlib import Path
 
     from .budget import check_run_size
@@ -198,10 +214,11 @@ def _resolve_target(target: str, duration: float | None):
 
     path = Path(target)
     if target.endswith(".toml") or path.is_file() and path.suffix == ".toml":
-        cfg = load_config(path)
+        cfg = load_config(path, robot_options=options)
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
-        cfg = load_config(bundled) if bundled.exists() else default_config(target)
+        cfg = (load_config(bundled, robot_options=options) if bundled.exists()
+               else default_config(target, robot_options=options))
     cfg = cfg.with_duration(duration) if duration is not None else cfg
     # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
@@ -252,20 +269,6 @@ def print_summary(result: dict) -> None:
     print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
 
 
-def _with_strict_inertia(cfg):
-    """The config with ``strict_inertia = true`` on every robot it names."""
-    import dataclasses
-
-    def strict(spec):
-        return None if spec is None else dataclasses.replace(spec, strict_inertia=True)
-
-    return dataclasses.replace(
-        cfg,
-        robots=tuple(strict(r) for r in cfg.robots),
-        runs=tuple(dataclasses.replace(r, robot=strict(r.robot)) for r in cfg.runs),
-    )
-
-
 def _mesh_kwargs(args: argparse.Namespace) -> dict:
     return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
 
@@ -302,8 +305,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import prepare_out_dir, run_config
 
     cfg = _resolve_config(args.target, args.duration, args)
-    if args.strict_inertia:
-        cfg = _with_strict_inertia(cfg)
     if args.html:
         _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
     out = prepare_out_dir(cfg.name, args.out, force=args.force)
@@ -396,6 +397,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                     "([plant] random_friction) and sensor-noise seed, recorded in its record")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     add_override_options(sp)  # --lock, --no-auto-lock, --set
+    add_load_flags(sp)
     return sp
 
 
@@ -489,17 +491,13 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--lock", default=None, metavar="J1,J2",
                         help="joints to lock at 0, in addition to the automatic (gripper) locks")
         sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
-        strict_inertia_arg(sp)
+        add_load_flags(sp)
 
     def mesh_args(sp):
         sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
                         help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
         sp.add_argument("--allow-outside-meshes", action="store_true",
                         help="let playback read mesh files outside the robot's package roots")
-
-    def strict_inertia_arg(sp):
-        sp.add_argument("--strict-inertia", action="store_true",
-                        help="refuse a slightly non-physical link inertia instead of repairing it")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -529,7 +527,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
-    strict_inertia_arg(sp)
+    add_load_flags(sp, package_dir=False)
     mesh_args(sp)
     add_override_options(sp)
 

@@ -149,6 +149,18 @@ class RobotSpec:
     gravity: float | None = None
     srdf: str | None = None
     strict_inertia: bool = False  # refuse a slightly non-physical link inertia (default: repair it)
+    repair_inertia: bool = False  # repair any non-physical link inertia (default: refuse a gross one)
+    inertia_from_geometry: float | None = None  # [kg/m³] inertias of links without <inertial> from geometry
+    package_dirs: tuple[str, ...] = ()  # folders D holding packages D/NAME (package://, $(find NAME))
+    xacro_args: tuple[tuple[str, str], ...] = ()  # NAME=VALUE arguments of a .xacro file
+
+    def load_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`rptc_pin.robot.load_robot` besides the name and the locks."""
+        return {
+            "gravity": self.gravity, "srdf": self.srdf, "strict_inertia": self.strict_inertia,
+            "repair_inertia": self.repair_inertia, "inertia_from_geometry": self.inertia_from_geometry,
+            "package_dirs": self.package_dirs, "xacro_args": dict(self.xacro_args),
+        }
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -157,6 +169,10 @@ class RobotSpec:
             "gravity": self.gravity,
             "srdf": self.srdf,
             "strict_inertia": self.strict_inertia,
+            "repair_inertia": self.repair_inertia,
+            "inertia_from_geometry": self.inertia_from_geometry,
+            "package_dirs": list(self.package_dirs),
+            "xacro_args": dict(self.xacro_args),
         }
 
 
@@ -495,10 +511,10 @@ def _table(x, key: str) -> dict[str, Any]:
     return dict(x)
 
 
-def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
+def _robot_spec(x, where: str, base: Path | None, options: Mapping[str, Any] | None = None) -> RobotSpec:
     if isinstance(x, str):
         x = {"name": x}
-    x = _table(x, where)
+    x = {**_table(x, where), **(options or {})}  # the command line's loader flags win
     _unknown(where, x, _ROBOT)
     if "name" not in x or not isinstance(x["name"], str) or not x["name"]:
         raise ConfigError(f"{where}: needs a robot name (bundled name or URDF path)")
@@ -518,16 +534,37 @@ def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
     srdf = x.get("srdf")
     if srdf is not None and not isinstance(srdf, str):
         raise ConfigError(f"{where}: srdf must be a path, got {srdf!r}")
-    strict = x.get("strict_inertia", False)
-    if not isinstance(strict, bool):
-        raise ConfigError(f"{where}: strict_inertia must be true or false, got {strict!r}")
+    flags = {k: x.get(k, False) for k in ("strict_inertia", "repair_inertia")}
+    for k, v in flags.items():
+        if not isinstance(v, bool):
+            raise ConfigError(f"{where}: {k} must be true or false, got {v!r}")
+    if flags["strict_inertia"] and flags["repair_inertia"]:
+        raise ConfigError(f"{where}: strict_inertia and repair_inertia contradict each other: give one")
+    rho = x.get("inertia_from_geometry")
+    if rho is not None and (isinstance(rho, bool) or not isinstance(rho, (int, float)) or not math.isfinite(rho)
+                            or rho <= 0):
+        raise ConfigError(f"{where}: inertia_from_geometry must be a density > 0 [kg/m³], got {rho!r}")
+    dirs = x.get("package_dirs", [])
+    if not isinstance(dirs, list) or not all(isinstance(d, str) and d for d in dirs):
+        raise ConfigError(f"{where}: package_dirs must be a list of folders, got {dirs!r}")
+    dirs = [str((base / d).resolve()) if base is not None and not Path(d).is_absolute() else d for d in dirs]
+    xargs = x.get("xacro_args", {})
+    if not isinstance(xargs, Mapping) or not all(isinstance(v, (str, int, float, bool)) for v in xargs.values()):
+        raise ConfigError(f"{where}: xacro_args must be a table of NAME = VALUE, got {xargs!r}")
     return RobotSpec(
         name=name,
         lock_joints=None if lock is None else tuple(lock),
         gravity=None if gravity is None else float(gravity),
         srdf=srdf,
-        strict_inertia=strict,
+        inertia_from_geometry=None if rho is None else float(rho),
+        package_dirs=tuple(dirs),
+        xacro_args=tuple((str(k), _xacro_value(v)) for k, v in sorted(xargs.items())),
+        **flags,
     )
+
+
+def _xacro_value(v) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
 
 def _vector(x, key: str) -> tuple[float, ...]:
@@ -665,7 +702,7 @@ def _sensor_spec(x) -> SensorSpec:
     )
 
 
-def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
+def _run_spec(i: int, r, labels: set[str], base: Path | None, options: Mapping[str, Any] | None = None) -> RunSpec:
     from .controllers import controller_class
     from .controllers.plugin import canonical_spec, is_plugin_spec
 
@@ -701,7 +738,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
         raise ConfigError(f"{where}: q0_offset must be a number or a list of numbers, got {off!r}")
     else:
         off = float(off)
-    run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+    run_robot = _robot_spec(r["robot"], f"{where} robot", base, options) if "robot" in r else None
     ideal = r.get("ideal", False)
     if not isinstance(ideal, bool):
         raise ConfigError(f"{where}: ideal must be true or false, got {ideal!r}")
@@ -710,7 +747,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
 
 
 def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
-                     base: Path | None = None) -> Config:
+                     base: Path | None = None, robot_options: Mapping[str, Any] | None = None) -> Config:
     """Validate a config mapping (as parsed from TOML) into a :class:`Config`.
 
     Every key is checked here, against every robot it is used with (module docstring).
@@ -728,9 +765,9 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     if "robots" in data:
         if not isinstance(data["robots"], list) or not data["robots"]:
             raise ConfigError("config: robots must be a non-empty list")
-        robots = tuple(_robot_spec(r, f"robots[{i}]", base) for i, r in enumerate(data["robots"]))
+        robots = tuple(_robot_spec(r, f"robots[{i}]", base, robot_options) for i, r in enumerate(data["robots"]))
     else:
-        robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base),)
+        robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base, robot_options),)
 
     d = {f.name: f.default for f in dataclasses.fields(Config)}
     duration = _positive(data.get("duration", d["duration"]), "duration")
@@ -758,7 +795,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     if not isinstance(runs_in, list) or not runs_in:
         raise ConfigError("config: needs at least one [[runs]] entry")
     labels: set[str] = set()
-    runs = tuple(_run_spec(i, r, labels, base) for i, r in enumerate(runs_in))
+    runs = tuple(_run_spec(i, r, labels, base, robot_options) for i, r in enumerate(runs_in))
 
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
@@ -878,10 +915,7 @@ def load_robot_spec(spec: RobotSpec):
     key = (spec, _stamp(spec.name), _stamp(spec.srdf))
     robot = _ROBOTS.get(key)
     if robot is None:
-        robot = load_robot(
-            spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf,
-            strict_inertia=spec.strict_inertia,
-        )
+        robot = load_robot(spec.name, lock_joints=spec.lock_joints, **spec.load_kwargs())
         while len(_ROBOTS) >= _MAX_ROBOTS:
             _ROBOTS.pop(next(iter(_ROBOTS)))
         _ROBOTS[key] = robot
@@ -897,8 +931,9 @@ def bundled_config_dir() -> Path:
     return here / "_data" / "configs"
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file."""
+def load_config(path: str | Path, *, robot_options: Mapping[str, Any] | None = None) -> Config:
+    """Read and validate a TOML config file; ``robot_options`` (the command line's loader flags,
+    e.g. ``{"repair_inertia": True}``) are set in every robot table it names."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config '{path}' does not exist")
@@ -908,4 +943,4 @@ def load_config(path: str | Path) -> Config:
         raise ConfigError(f"config '{path}' is not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read config '{path}': {exc}") from None
-    return config_from_dict(data, name=path.stem, source=str(path), base=path.parent)
+    return config_from_dict(data, name=path.stem, source=str(path), base=path.parent, robot_options=robot_options)

@@ -10,8 +10,9 @@ judged by its *excess*, the amount by which it breaks that rule [kg·m²]:
 and the tolerances below are documented in ``docs/urdf-loading.md``:
 
 * **rounding**: excess ≤ ``ROUNDING`` · J_ref, with J_ref = (total mass) · (robot size)² the
-  robot's inertia scale. Accepted as is, silently (e.g. principal moments −2e-22 against 3e-06
-  on a 20 kg robot).
+  robot's inertia scale, and excess ≤ ``SLIGHT`` · c (a per-link test: a robot's scale never
+  passes a link grossly wrong for its own size). Accepted as is, silently (e.g. principal moments
+  −2e-22 against 3e-06 on a 20 kg robot).
 * **slight**: excess ≤ ``SLIGHT`` · c (10 % of the link's own largest moment), or
   excess ≤ ``NEGLIGIBLE`` · J_ref (too small to matter at the robot's scale). The link is
   *repaired* to the nearest physical inertia (:func:`nearest_physical`: principal axes, mass and
@@ -21,7 +22,10 @@ and the tolerances below are documented in ``docs/urdf-loading.md``:
   distribution, and MuJoCo refuses such a body: repairing gives one physical body that every
   plant (Pinocchio, MuJoCo) and every bound of M(q) agree on, changed by at most the violation.
   It changes less than MuJoCo's ``balanceinertia``, which sets all three moments to their mean.
-* **gross**: anything else (or a negative mass). Refused, naming the link.
+* **gross**: anything else (or a negative mass). Refused, naming the link, unless the user asks
+  for the repair of any non-physical inertia (``repair_inertia``): then the nearest physical one
+  too (:attr:`InertiaVerdict.repaired` is given for every non-physical verdict with m ≥ 0; for a
+  massless link it is no inertia at all, PyBullet's dummy inertia on a massless link dropped).
 """
 
 from __future__ import annotations
@@ -74,8 +78,8 @@ class InertiaVerdict:
         moments: principal moments as given, ascending, (3,) [kg·m²].
         excess: c − a − b, or c for a massless link [kg·m²] (≤ 0 when physical).
         relative: excess / c (1 for a massless link with inertia).
-        repaired: the nearest physical inertia about the COM, (3, 3) [kg·m²] (``kind ==
-            "slight"`` only; None otherwise).
+        repaired: the nearest physical inertia about the COM, (3, 3) [kg·m²] (a ``"slight"`` or
+            ``"gross"`` verdict of a link with m ≥ 0; None otherwise).
     """
 
     kind: str
@@ -122,9 +126,10 @@ def judge_inertia(mass: float, inertia: np.ndarray, j_ref: float) -> InertiaVerd
     if excess <= 0.0:
         return InertiaVerdict("physical", lam, excess, 0.0)
     relative = excess / c if c > 0 else float("inf")
-    if excess <= ROUNDING * j_ref:
+    if excess <= ROUNDING * j_ref and relative <= SLIGHT:
         return InertiaVerdict("rounding", lam, excess, relative)
+    repaired = vec @ np.diag(target) @ vec.T
+    repaired = 0.5 * (repaired + repaired.T)
     if (mass > 0.0 and relative <= SLIGHT) or excess <= NEGLIGIBLE * j_ref:
-        repaired = vec @ np.diag(target) @ vec.T
-        return InertiaVerdict("slight", lam, excess, relative, 0.5 * (repaired + repaired.T))
-    return InertiaVerdict("gross", lam, excess, relative)
+        return InertiaVerdict("slight", lam, excess, relative, repaired)
+    return InertiaVerdict("gross", lam, excess, relative, repaired)

@@ -28,7 +28,7 @@ from urllib.parse import unquote
 
 from .errors import RobotLoadError
 
-__all__ = ["MeshPlan", "package_search_dirs", "resolve_meshes"]
+__all__ = ["MeshPlan", "mesh_file", "package_search_dirs", "resolve_meshes"]
 
 
 @dataclass(frozen=True)
@@ -114,34 +114,9 @@ def resolve_meshes(
         for mesh in link.findall("visual/geometry/mesh"):
             uri = mesh.get("filename", "")
             where = f"{label}: link '{link.get('name', '?')}' visual mesh '{uri}'"
-            if uri.startswith("package://"):
-                pkg, _, rest = uri[len("package://"):].partition("/")
-                tried = [d / pkg for d in search]
-                hits = [t for t in tried if t.is_dir()]
-                if not hits:
-                    raise RobotLoadError(
-                        f"{where}: package '{pkg}' not found (looked in {', '.join(map(str, search))}); "
-                        f"give the folder that holds '{pkg}/' with --package-dir DIR"
-                    )
-                cands = [(h / unquote(rest), h.resolve()) for h in hits]
-                found = next(((p, r) for p, r in cands if p.exists()), None)
-                if found is None:
-                    raise RobotLoadError(
-                        f"{where}: no such file (looked in {', '.join(str(p) for p, _ in cands)}); "
-                        f"give the folder that holds '{pkg}/' with --package-dir DIR"
-                    )
-                path, pkg_root = found[0].resolve(), found[1]
-                if pkg_root not in roots:
-                    roots.append(pkg_root)
-            elif "://" in uri and not uri.startswith("file://"):
-                raise RobotLoadError(f"{where}: only package://, file:// and plain paths are supported")
-            else:
-                raw = Path(unquote(uri[len("file://"):] if uri.startswith("file://") else uri))
-                path = (raw if raw.is_absolute() else urdf_path.parent / raw).resolve()
-                if not path.exists():
-                    raise RobotLoadError(f"{where}: no such file '{path}'")
-            if not path.is_file():
-                raise RobotLoadError(f"{where}: '{path}' is not a file")
+            path, pkg_root = _locate(where, uri, urdf_path, search)
+            if pkg_root is not None and pkg_root not in roots:
+                roots.append(pkg_root)
             if not allow_outside and not _inside(path, roots):
                 raise RobotLoadError(
                     f"{where} resolves to '{path}', outside the robot's package roots "
@@ -152,3 +127,51 @@ def resolve_meshes(
             if path not in files:
                 files.append(path)
     return MeshPlan(ET.tostring(root, encoding="unicode"), tuple(files), tuple(roots))
+
+
+def _plain_package(where: str, pkg: str) -> None:
+    """A package name is one plain path component: not empty, not ``.``/``..``, no separator."""
+    if not pkg or pkg in (".", "..") or "/" in pkg or "\\" in pkg or "\0" in pkg:
+        raise RobotLoadError(f"{where}: '{pkg}' is not a package name (one plain folder name)")
+
+
+def _locate(where: str, uri: str, urdf_path: Path, search: Sequence[Path]) -> tuple[Path, Path | None]:
+    """The file a mesh URI names and the package root it was found in (None for a plain path)."""
+    if uri.startswith("package://"):
+        pkg, _, rest = uri[len("package://"):].partition("/")
+        pkg = unquote(pkg)
+        _plain_package(where, pkg)
+        tried = [d / pkg for d in search]
+        hits = [t for t in tried if t.is_dir()]
+        if not hits:
+            raise RobotLoadError(
+                f"{where}: package '{pkg}' not found (looked in {', '.join(map(str, search))}); "
+                f"give the folder that holds '{pkg}/' with --package-dir DIR"
+            )
+        cands = [(h / unquote(rest), h.resolve()) for h in hits]
+        found = next(((p, r) for p, r in cands if p.exists()), None)
+        if found is None:
+            raise RobotLoadError(
+                f"{where}: no such file (looked in {', '.join(str(p) for p, _ in cands)}); "
+                f"give the folder that holds '{pkg}/' with --package-dir DIR"
+            )
+        path, pkg_root = found[0].resolve(), found[1]
+    elif "://" in uri and not uri.startswith("file://"):
+        raise RobotLoadError(f"{where}: only package://, file:// and plain paths are supported")
+    else:
+        raw = Path(unquote(uri[len("file://"):] if uri.startswith("file://") else uri))
+        path = (raw if raw.is_absolute() else urdf_path.parent / raw).resolve()
+        pkg_root = None
+        if not path.exists():
+            raise RobotLoadError(f"{where}: no such file '{path}'")
+    if not path.is_file():
+        raise RobotLoadError(f"{where}: '{path}' is not a file")
+    return path, pkg_root
+
+
+def mesh_file(uri: str, urdf_path: str | Path, *, package_dirs: Sequence[str | Path] = (), label: str = "") -> Path:
+    """The file a URDF mesh URI names (``package://``, ``file://`` or a plain path), found as
+    :func:`resolve_meshes` finds visual meshes (for reading a collision mesh's volume, say)."""
+    urdf_path = Path(urdf_path).resolve()
+    search = package_search_dirs(urdf_path, package_dirs)
+    return _locate(f"{label or urdf_path}: mesh '{uri}'", uri, urdf_path, search)[0]

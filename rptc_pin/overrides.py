@@ -33,15 +33,17 @@ def parse_lock_list(text: str | None) -> tuple[str, ...]:
     return tuple(x.strip() for x in (text or "").split(",") if x.strip())
 
 
-def automatic_locks(robot: str, srdf: str | None = None) -> tuple[str, ...]:
-    """The joints the loader locks by default for ``robot`` (a bundled name or a URDF path)."""
+def automatic_locks(robot: str, srdf: str | None = None, **load_kwargs: Any) -> tuple[str, ...]:
+    """The joints the loader locks by default for ``robot`` (a bundled name or a model path);
+    ``load_kwargs``: the loader's other options (:func:`rptc_pin.robot.load_robot`)."""
     from .robot import load_robot
 
-    return tuple(load_robot(robot, srdf=srdf).locked_joints)
+    return tuple(load_robot(robot, srdf=srdf, **load_kwargs).locked_joints)
 
 
 def lock_joints(
-    robot: str, given: Sequence[str] | None, extra: Sequence[str], *, auto: bool = True, srdf: str | None = None
+    robot: str, given: Sequence[str] | None, extra: Sequence[str], *, auto: bool = True, srdf: str | None = None,
+    load_kwargs: dict[str, Any] | None = None,
 ) -> tuple[str, ...] | None:
     """The lock list of one robot: ``given`` (the config's ``lock_joints``) or, when it is None,
     the automatic locks (unless ``auto`` is False), plus ``extra``, without duplicates.
@@ -50,7 +52,10 @@ def lock_joints(
     """
     if not extra and auto:
         return None if given is None else tuple(given)
-    base: tuple[str, ...] = tuple(given) if given is not None else (automatic_locks(robot, srdf) if auto else ())
+    kw = {k: v for k, v in (load_kwargs or {}).items() if k != "srdf"}
+    base: tuple[str, ...] = tuple(given) if given is not None else (
+        automatic_locks(robot, srdf, **kw) if auto else ()
+    )
     return tuple(dict.fromkeys((*base, *extra)))
 
 
@@ -61,7 +66,8 @@ def with_locks(cfg: Config, extra: Sequence[str] = (), *, auto: bool = True) -> 
         return cfg
 
     def spec(s: RobotSpec) -> RobotSpec:
-        return dataclasses.replace(s, lock_joints=lock_joints(s.name, s.lock_joints, extra, auto=auto, srdf=s.srdf))
+        locks = lock_joints(s.name, s.lock_joints, extra, auto=auto, srdf=s.srdf, load_kwargs=s.load_kwargs())
+        return dataclasses.replace(s, lock_joints=locks)
 
     robots = tuple(spec(s) for s in cfg.robots)
     runs = tuple(r if r.robot is None else dataclasses.replace(r, robot=spec(r.robot)) for r in cfg.runs)

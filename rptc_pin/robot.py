@@ -36,7 +36,7 @@ import re
 import signal
 import threading
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
@@ -45,8 +45,15 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import RobotLoadError
-from .inertia import SLIGHT, judge_inertia
-from .meshes import package_search_dirs
+from .link_inertias import (
+    GEOMETRY_HINT,
+    check_inertials,
+    doubtful_inertials,
+    fill_from_geometry,
+    inertia_scale,
+    links_without_inertial,
+)
+from .meshes import mesh_file, package_search_dirs
 from .urdf_grammar import (
     check_built_inertias,
     check_numbers,
@@ -66,6 +73,7 @@ from .urdf_text import (
     welded_links,
     with_said,
 )
+from .xacro_expand import expand_xacro, is_xacro
 
 __all__ = [
     "BUNDLED_ROBOTS",
@@ -140,6 +148,15 @@ BUNDLED_ROBOTS: dict[str, _Bundled] = {
 }
 
 
+def model_stem(path: str | Path) -> str:
+    """A model file's name without its extensions: ``arm`` for ``arm.urdf``, ``arm.urdf.xacro``,
+    ``arm.xml``."""
+    name = Path(path).name
+    for ext in (".xacro", ".urdf", ".xml", ".mjcf"):
+        name = name[: -len(ext)] if name.endswith(ext) and len(name) > len(ext) else name
+    return name
+
+
 def bundled_robot_names() -> list[str]:
     """The names :func:`load_robot` accepts besides URDF paths."""
     return sorted(BUNDLED_ROBOTS)
@@ -181,11 +198,12 @@ def resolve_robot_path(robot: str | Path) -> tuple[Path, Path | None, _Bundled |
         return base / b.urdf, srdf, b
     path = Path(key).expanduser()
     if not path.exists():
-        hint = "" if key.endswith(".urdf") else f" (bundled names: {', '.join(bundled_robot_names())})"
-        raise RobotLoadError(f"robot '{key}': no such URDF file{hint}")
+        model = key.endswith((".urdf", ".xml", ".xacro"))
+        hint = "" if model else f" (bundled names: {', '.join(bundled_robot_names())})"
+        raise RobotLoadError(f"robot '{key}': no such URDF file (nor a xacro or MJCF one){hint}")
     if path.is_dir():
-        raise RobotLoadError(f"robot '{key}' is a folder, not a URDF file")
-    srdf = path.with_suffix(".srdf")
+        raise RobotLoadError(f"robot '{key}' is a folder, not a model file")
+    srdf = path.parent / f"{model_stem(path)}.srdf"
     return path, (srdf if srdf.exists() else None), None
 
 
@@ -262,6 +280,12 @@ class Robot:
         return int(self.model.getFrameId(name, kinds[kind]))
 
     @property
+    def prismatic(self) -> np.ndarray:
+        """Which joints are prismatic (positions in m, efforts in N), (n,) bool; the others are
+        revolute (rad, N·m)."""
+        return np.array(["Prismatic" in self.model.joints[j].shortname() for j in range(1, self.model.njoints)])
+
+    @property
     def link_masses(self) -> np.ndarray:
         """Mass of the rigid body each movable joint carries, (n,) [kg]."""
         return np.array([self.model.inertias[j].mass for j in range(1, self.model.njoints)])
@@ -331,95 +355,6 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def _inertia_scale(model: pin.Model, xml_root: ET.Element) -> float:
-    """J_ref = (total mass) · (size)² [kg·m²]: the size is the farthest frame origin or centre of
-    mass from the root at the reference posture (0 clipped into the limits) [m]."""
-    q = np.clip(np.zeros(model.nq), model.lowerPositionLimit, model.upperPositionLimit)
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    pts = [data.oMf[i].translation for i in range(model.nframes)]
-    pts += [data.oMi[j].act(model.inertias[j].lever) for j in range(model.njoints)]
-    size = max(float(np.linalg.norm(p)) for p in pts)
-    total = 0.0
-    for m in xml_root.findall("link/inertial/mass"):
-        total += max(float(m.get("value", 0.0)), 0.0)
-    return total * size**2
-
-
-_INERTIA_KEYS = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
-
-
-def _link_inertia(link: ET.Element) -> tuple[float, np.ndarray] | None:
-    inertial = link.find("inertial")
-    if inertial is None:
-        return None
-    mass_el = inertial.find("mass")
-    mass = float(mass_el.get("value", 0.0)) if mass_el is not None else 0.0
-    el = inertial.find("inertia")
-    v = {k: float(el.get(k, 0.0)) if el is not None else 0.0 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-    inertia = np.array(
-        [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
-    )  # (3, 3) [kg·m²] about the COM, in the inertial frame
-    return mass, inertia
-
-
-def _check_inertials(
-    urdf_label: str, xml_root: ET.Element, welded: set[str], j_ref: float, strict: bool
-) -> list[str]:
-    """Judge every link's inertia (:mod:`rptc_pin.inertia`); repair or drop in the XML.
-
-    Links no joint moves cannot affect M(q): a non-physical one is ignored (its <inertial>
-    removed) with one warning for all of them. A moving link: rounding passes, a slight
-    violation is repaired to the nearest physical inertia with a warning (refused when
-    ``strict``), a gross one is refused.
-
-    Returns:
-        the notices (warning texts) issued.
-    """
-    notices: list[str] = []
-    ignored: list[str] = []
-    for link in xml_root.findall("link"):
-        name = link.get("name", "?")
-        got = _link_inertia(link)
-        if got is None:
-            continue
-        mass, inertia = got
-        verdict = judge_inertia(mass, inertia, j_ref)
-        if verdict.kind in ("physical", "rounding"):
-            continue
-        what = f"negative mass {mass:g} kg" if mass < 0 else verdict.describe(mass)
-        if name in welded:
-            ignored.append(f"'{name}' ({what})")
-            link.remove(link.find("inertial"))
-            continue
-        if verdict.kind == "gross":
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia: {what}; beyond what rptc-pin "
-                f"repairs ({100 * SLIGHT:g} % of the largest moment, see docs/urdf-loading.md): fix the URDF"
-            )
-        change = verdict.change(inertia)
-        if strict:
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia: {what} (refused: strict inertia; "
-                f"without it, it is repaired to the nearest physical inertia, a {change} change)"
-            )
-        R = verdict.repaired
-        el = link.find("inertial/inertia")
-        for key, (i, j) in _INERTIA_KEYS.items():
-            el.set(key, repr(float(R[i, j])))
-        notices.append(
-            f"{urdf_label}: link '{name}': {what}; repaired to the nearest physical inertia "
-            f"(a {change} change; strict_inertia / --strict-inertia refuses instead)"
-        )
-    if ignored:
-        notices.insert(
-            0,
-            f"{urdf_label}: ignored the non-physical inertia of link(s) welded to the base, which "
-            f"cannot affect M(q): {'; '.join(ignored)}",
-        )
-    return notices
-
-
 def _build_model(urdf_label: str, xml: str) -> pin.Model:
     with c_stderr_captured() as said:
         try:
@@ -440,11 +375,11 @@ def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
     )
 
 
-def _read_urdf(label: str, urdf_path: Path) -> tuple[ET.Element, list[str]]:
-    """The URDF's XML tree as urdfdom reads it (:mod:`rptc_pin.urdf_grammar`): a regular file, a
-    named <robot> with links forming a tree, every number by urdfdom's grammar and finite, vendor
-    extensions dropped. Returns the tree and the notices of what was dropped."""
-    xml_root = parse_xml_text(label, read_text_file(label, urdf_path, "URDF"), "URDF")
+def _read_urdf(label: str, text: str) -> tuple[ET.Element, list[str]]:
+    """The URDF's XML tree as urdfdom reads it (:mod:`rptc_pin.urdf_grammar`): a named <robot>
+    with links forming a tree, every number by urdfdom's grammar and finite, vendor extensions
+    dropped. Returns the tree and the notices of what was dropped."""
+    xml_root = parse_xml_text(label, text, "URDF")
     if xml_root.tag != "robot":
         raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
     if not xml_root.get("name"):
@@ -567,6 +502,10 @@ def load_robot(
     gravity: float | None = None,
     srdf: str | Path | None = None,
     strict_inertia: bool = False,
+    repair_inertia: bool = False,
+    inertia_from_geometry: float | None = None,
+    package_dirs: Sequence[str | Path] = (),
+    xacro_args: Mapping[str, str] | None = None,
 ) -> Robot:
     """Load a fixed-base robot from a bundled name or a URDF path.
 
@@ -581,6 +520,15 @@ def load_robot(
             bundled robot's, or ``<urdf stem>.srdf`` beside a URDF path when it exists.
         strict_inertia: refuse a moving link whose inertia is slightly non-physical instead of
             repairing it (see :mod:`rptc_pin.inertia`).
+        repair_inertia: repair any non-physical inertia of a moving link to the nearest physical
+            one (a massless link's inertia dropped), one notice per link, instead of refusing a
+            grossly non-physical one. Contradicts ``strict_inertia``.
+        inertia_from_geometry: a density [kg/m³]: every moving link without ``<inertial>`` gets
+            the inertia of its collision (else visual) geometry as a uniform solid
+            (:mod:`rptc_pin.geometry_inertia`), with a loud notice.
+        package_dirs: extra folders holding packages (``D/NAME`` for ``package://NAME`` and a
+            xacro's ``$(find NAME)``), for the meshes ``inertia_from_geometry`` reads.
+        xacro_args: ``$(arg NAME)`` values of a ``.xacro`` model (:mod:`rptc_pin.xacro_expand`).
 
     Returns:
         The loaded :class:`Robot`. What the loader changed or assumed (an inertia repaired, a
@@ -598,8 +546,12 @@ def load_robot(
         if not srdf_path.exists():
             raise RobotLoadError(f"SRDF '{srdf}' does not exist")
     label = str(robot) if bundled else str(urdf_path)
-    name = str(robot) if bundled else urdf_path.stem
-    xml_root, read_notices = _read_urdf(label, urdf_path)
+    name = str(robot) if bundled else model_stem(urdf_path)
+    if is_xacro(urdf_path):
+        text = expand_xacro(label, urdf_path, args=xacro_args, package_dirs=package_dirs)
+    else:
+        text = read_text_file(label, urdf_path, "URDF")
+    xml_root, read_notices = _read_urdf(label, text)
     parsed = _parse_structure(label, xml_root)
     joints = rewrite_joints(label, xml_root)
     if not joints.movable:
@@ -608,9 +560,24 @@ def load_robot(
     lock, values = _choose_locks(label, full, lock_joints, bundled, joints)
     lock_in_xml(xml_root, values)
 
-    notices = read_notices + _check_inertials(
-        label, xml_root, welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
+    welded = welded_links(xml_root)
+    notices = read_notices + check_inertials(
+        label, xml_root, welded, inertia_scale(full), strict=strict_inertia, repair=repair_inertia
     )
+
+    def mesh_path(uri: str) -> Path:
+        return mesh_file(uri, urdf_path, package_dirs=package_dirs, label=label)
+
+    missing = links_without_inertial(xml_root, welded)
+    if inertia_from_geometry is not None:
+        notices += fill_from_geometry(label, xml_root, welded, float(inertia_from_geometry), mesh_path)
+        missing = links_without_inertial(xml_root, welded)
+    elif missing and len(missing) == len([lk for lk in xml_root.findall("link") if lk.get("name") not in welded]):
+        raise RobotLoadError(
+            f"{label}: no moving link has an <inertial> ({', '.join(missing)}): a kinematics-only URDF gives no "
+            f"dynamics; {GEOMETRY_HINT}"
+        )
+    notices += doubtful_inertials(label, xml_root, welded)
     xml = ET.tostring(xml_root, encoding="unicode")
     model = _build_model(label, xml)
     check_built_inertias(label, model, xml_root)
@@ -663,6 +630,9 @@ def load_robot(
     }
     for a in arrays.values():
         a.setflags(write=False)
+    unlimited = [n for n, e in zip(kept, arrays["effort_limit"], strict=True) if not np.isfinite(e)]
+    if unlimited:
+        notices.append(no_effort_notice(label, unlimited))
 
     robot_obj = Robot(
         name=name,
@@ -679,7 +649,7 @@ def load_robot(
         notices=tuple(notices),
         **arrays,
     )
-    line = _check_moves_mass(label, robot_obj)
+    line = _check_moves_mass(label, robot_obj, missing)
     if line is not None:
         notices.append(line)
         robot_obj = replace(robot_obj, notices=tuple(notices))
@@ -688,11 +658,19 @@ def load_robot(
     return robot_obj
 
 
+def no_effort_notice(label: str, joints: Sequence[str]) -> str:
+    """The one line for joints whose model gives no effort limit (URDF ``effort="0"`` or none)."""
+    return (
+        f"{label}: no effort limit for joint(s) {', '.join(joints)} (effort=\"0\" or none in the model): their "
+        "torque is unbounded and no run saturates; give effort_limit = [...] [N·m or N] in the config to clip"
+    )
+
+
 #: λmin/λmax of M(q) at the home posture below which the load warns (real arms: 1e-4 and above)
 NEAR_SINGULAR_RATIO = 1e-9
 
 
-def _check_moves_mass(label: str, robot: Robot) -> str | None:
+def _check_moves_mass(label: str, robot: Robot, missing: Sequence[str] = ()) -> str | None:
     """M(q) must be positive definite at the home posture: every joint moves some inertia.
     Returns a notice when it is nearly singular (λmin/λmax < :data:`NEAR_SINGULAR_RATIO`): a
     joint whose links carry almost no inertia makes the closed loop diverge within a few steps."""
@@ -702,8 +680,10 @@ def _check_moves_mass(label: str, robot: Robot) -> str | None:
     diag = np.diag(M)
     for i, d in enumerate(diag):
         if d <= 1e-12 * max(1.0, float(diag.max())):
+            why = (f": link(s) {', '.join(missing)} have no <inertial>; {GEOMETRY_HINT}" if missing else
+                   "; lock it (lock_joints / --lock) or give what it moves a mass")
             raise RobotLoadError(
-                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular)"
+                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular){why}"
             )
     w, V = np.linalg.eigh(M)
     if w[0] <= 0:

@@ -436,7 +436,10 @@ DEFAULT_RUNS = (
 )
 
 
-def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None) -> Config:
+def default_config(
+    robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None,
+    robot_options: dict[str, Any] | None = None,
+) -> Config:
     """The "point at a URDF and run" config.
 
     Runs (:data:`DEFAULT_RUNS`): ``rptc_acc``, the acceleration-level RPTC of docs/any-arm.md
@@ -445,11 +448,13 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
     references. Scenario: a sinusoid inside the joint limits fitted into
     :data:`DEFAULT_EFFORT_FRACTION` of the effort and velocity limits on the nominal model,
     ±20 % per-link inertia perturbation of the true plant, saturation at the URDF effort limits.
-    ``lock_joints`` (None: the loader's automatic locks) is passed to the robot loader.
+    ``lock_joints`` (None: the loader's automatic locks) and ``robot_options`` (other keys of the
+    robot table, e.g. ``{"repair_inertia": True}``) are passed to the robot loader.
     """
     from .config import config_from_dict
+    from .robot import model_stem
 
-    name = Path(robot).stem if robot.endswith(".urdf") else robot
+    name = model_stem(robot) if Path(robot).suffix else robot
     if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
         robot = str(Path(robot).resolve())
     robot_entry: Any = robot if lock_joints is None else {"name": robot, "lock_joints": list(lock_joints)}
@@ -466,4 +471,4 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
         "saturation": "auto",
         "runs": [dict(r) for r in DEFAULT_RUNS],
     }
-    return config_from_dict(data, name=name, source=f"default for {robot}")
+    return config_from_dict(data, name=name, source=f"default for {robot}", robot_options=robot_options)

@@ -197,3 +197,73 @@ def test_info_on_a_fifo_is_refused_without_blocking(tmp_path, capsys):
     assert err.count("\n") == 1 and "not a regular file" in err
     assert main(["info", "/dev/null"]) == 2
     assert "not a regular file" in capsys.readouterr().err
+
+
+# --- xacro ---------------------------------------------------------------------------------------
+
+
+def _xacro_packages(tmp_path):
+    """my_arm/ (package.xml, urdf/arm.urdf.xacro including its own macros by $(find my_arm)) and,
+    elsewhere, vendor/other_pkg/ holding the link macro, found only through --package-dir."""
+    pkg = tmp_path / "ws" / "my_arm"
+    (pkg / "urdf").mkdir(parents=True)
+    (pkg / "package.xml").write_text("<package><name>my_arm</name></package>")
+    other = tmp_path / "vendor" / "other_pkg"
+    other.mkdir(parents=True)
+    (other / "link.xacro").write_text(
+        '<robot xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:macro name="arm_link" params="name">'
+        '<link name="${name}"><inertial><origin xyz="0.1 0 0"/><mass value="1.0"/>'
+        f"{INERTIA}</inertial></link></xacro:macro></robot>"
+    )
+    (pkg / "urdf" / "joints.xacro").write_text(
+        '<robot xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:macro name="arm_joint" params="k parent">'
+        '<joint name="j${k}" type="revolute"><parent link="${parent}"/><child link="l${k}"/>'
+        '<origin xyz="$(arg reach) 0 0.1"/><axis xyz="0 0 1"/>'
+        '<limit lower="-2" upper="2" effort="10" velocity="2"/></joint></xacro:macro></robot>'
+    )
+    (pkg / "urdf" / "arm.urdf.xacro").write_text(
+        '<?xml version="1.0"?><robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+        '<xacro:arg name="reach" default="0.5"/>'
+        '<xacro:include filename="$(find my_arm)/urdf/joints.xacro"/>'
+        '<xacro:include filename="$(find other_pkg)/link.xacro"/>'
+        '<link name="base"/><xacro:arm_link name="l1"/><xacro:arm_link name="l2"/>'
+        '<xacro:arm_joint k="1" parent="base"/><xacro:arm_joint k="2" parent="l1"/></robot>'
+    )
+    return pkg / "urdf" / "arm.urdf.xacro", tmp_path / "vendor"
+
+
+def test_a_xacro_with_find_and_args_expands_to_the_same_model(tmp_path, capsys):
+    path, vendor = _xacro_packages(tmp_path)
+    with pytest.raises(RobotLoadError, match=r"package 'other_pkg' not found.*--package-dir"):
+        load_robot(path)
+    assert main(["info", str(path)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    got = quiet(path, package_dirs=[vendor], xacro_args={"reach": "0.2"})
+    assert got.name == "arm" and got.joint_names == ("j1", "j2")
+    ref = quiet(write(tmp_path, chain(), "ref"))  # the same chain written out: joints 0.2 m apart
+    q = np.array([0.3, -1.1])
+    np.testing.assert_allclose(M(got, q), M(ref, q), rtol=0, atol=1e-15)
+    other = quiet(path, package_dirs=[vendor])  # the default reach, 0.5 m
+    assert not np.allclose(M(other, q), M(ref, q))
+    assert main(["info", str(path), "--package-dir", str(vendor), "--xacro-arg", "reach=0.2"]) == 0
+    assert "j2" in capsys.readouterr().out
+
+
+# --- mesh package names --------------------------------------------------------------------------
+
+
+def test_a_package_name_that_climbs_out_is_refused(tmp_path):
+    from rptc_pin.meshes import resolve_meshes
+
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "package.xml").write_text("<package><name>pkg</name></package>")
+    (tmp_path / "secret.stl").write_text("solid x\nendsolid x\n")
+    for uri in ("package://../secret.stl", "package://./../secret.stl", "package://%2E%2E/secret.stl"):
+        text = chain().replace(
+            '<link name="l1">', f'<link name="l1"><visual><geometry><mesh filename="{uri}"/></geometry></visual>'
+        )
+        urdf = pkg / "arm.urdf"
+        urdf.write_text(text)
+        with pytest.raises(RobotLoadError, match="is not a package name|outside the robot's package roots"):
+            resolve_meshes(text, urdf)

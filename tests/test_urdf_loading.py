@@ -231,7 +231,9 @@ def test_nearest_physical_against_closed_forms():
 def test_judge_inertia_kinds():
     j_ref = 10.0
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 1.5]), j_ref).kind == "physical"
-    assert judge_inertia(1.0, np.diag([0.0, 0.0, 1e-9]), j_ref).kind == "rounding"  # 1e-10 of j_ref
+    assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.0 + 1e-9]), j_ref).kind == "rounding"  # 1e-10 of j_ref
+    # as small, but the whole of the link's own inertia: repaired, whatever the robot's scale
+    assert judge_inertia(1.0, np.diag([0.0, 0.0, 1e-9]), j_ref).kind == "slight"
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.1]), j_ref).kind == "slight"  # 4.8 %
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.3]), j_ref).kind == "gross"  # 13 %
     assert judge_inertia(0.0, np.diag([1e-6, 1e-6, 1e-6]), j_ref).kind == "slight"  # 1e-7 of j_ref: zeroed
