@@ -23,8 +23,8 @@ Keys (units in brackets; the defaults are the specs' fields)::
     [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
     [plant]       engine = "pinocchio" | "mujoco", viscous [N·m·s/rad], coulomb [N·m] (one number,
-                  one per joint, "urdf": the URDF's <dynamics damping friction>, or "p%" of the
-                  effort limit), actuator_lag [s], torque_rate_limit [N·m/s], delay_samples,
+                  one per joint, "urdf" / "model": the model file's <dynamics> or MJCF damping and frictionloss, or "p%"
+                  of the effort limit), actuator_lag [s], torque_rate_limit [N·m/s], delay_samples,
                   random_friction, [plant.robots.<name>] viscous/coulomb    (PlantSpec)
     [sensor]      encoder_counts, position_noise [rad],
                   velocity = "true" | "difference" | { filter = <Hz> }, seed    (SensorSpec)
@@ -640,7 +640,7 @@ def _nonneg(x, key: str, *, integer: bool = False) -> Any:
 def _joint_values(v, key: str) -> JointValues:
     """A friction value: a number ≥ 0, a list of them, "urdf" or a percentage "p%" (p ≥ 0)."""
     unit = "[N·m·s/rad]" if key.endswith("viscous") else "[N·m]"
-    if v == "urdf":
+    if v in ("urdf", "model"):  # the model file's own values: URDF <dynamics>, MJCF damping / frictionloss
         return "urdf"
     if isinstance(v, str):
         try:

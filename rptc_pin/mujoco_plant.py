@@ -1,4 +1,8 @@
-"""MuJoCo as a second, independent true plant, built from the same URDF and true-plant parameters.
+"""MuJoCo as a second, independent true plant, built from the same URDF (or MJCF) and true-plant parameters.
+
+An MJCF robot (:mod:`rptc_pin.mjcf`) is compiled from its own file instead of steps 1–3
+(:func:`rptc_pin.mjcf.arm_spec`: the bodies that are not the arm and every actuator deleted,
+locked joints welded, static bodies fused); steps 4–7 are the same.
 
 How the MuJoCo model is built from a :class:`~rptc_pin.robot.Robot` and the Pinocchio true
 model of its :class:`~rptc_pin.model_pair.ModelPair` (``docs/engines.md`` has the conventions):
@@ -414,18 +418,35 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model, effects: Any = None)
     previous = mj.get_mju_user_warning()
     mj.set_mju_user_warning(notices.append)  # not printed on stdout nor written to ./MUJOCO_LOG.TXT
     try:
-        try:
-            model = mj.MjModel.from_xml_string(mujoco_urdf(robot))
-        except ValueError as exc:
-            if not any(why in str(exc) for why in ("mjMINVAL", "positive eigenvalues", "A + B >= C")):
-                raise
-            # a massless link moved by a joint, or a moment of -1e-22 (Pinocchio accepts both):
-            # compile with tiny bounds; every body's inertia is overwritten from Pinocchio below
-            model = mj.MjModel.from_xml_string(mujoco_urdf(robot, bound=_BOUND))
+        if robot.model_format == "mjcf":  # the same file Pinocchio read, the props and actuators left out
+            from .mjcf import arm_spec
+
+            model = arm_spec(robot.urdf_path, robot.left_out_bodies,
+                             dict(zip(robot.locked_joints, robot.locked_values, strict=True)))
+        else:
+            model = _compile_urdf(mj, robot)
     except ValueError as exc:
-        raise EngineError(f"{label}: MuJoCo cannot compile the URDF: {_one_line(exc)}") from None
+        what = "MJCF" if robot.model_format == "mjcf" else "URDF"
+        raise EngineError(f"{label}: MuJoCo cannot compile the {what}: {_one_line(exc)}") from None
     finally:
         mj.set_mju_user_warning(previous)
+    return _finish_plant(mj, model, robot, true_model, effects, label)
+
+
+def _compile_urdf(mj: Any, robot: Robot) -> Any:
+    """MuJoCo's model of the robot's URDF text (:func:`mujoco_urdf`)."""
+    try:
+        return mj.MjModel.from_xml_string(mujoco_urdf(robot))
+    except ValueError as exc:
+        if not any(why in str(exc) for why in ("mjMINVAL", "positive eigenvalues", "A + B >= C")):
+            raise
+        # a massless link moved by a joint, or a moment of -1e-22 (Pinocchio accepts both):
+        # compile with tiny bounds; every body's inertia is overwritten from Pinocchio below
+        return mj.MjModel.from_xml_string(mujoco_urdf(robot, bound=_BOUND))
+
+
+def _finish_plant(mj: Any, model: Any, robot: Robot, true_model: pin.Model, effects: Any, label: str) -> MujocoPlant:
+    """Check MuJoCo's tree against Pinocchio's, overwrite the inertias from the true model."""
     n = true_model.nv
     names = tuple(true_model.names[j] for j in range(1, true_model.njoints))
     mj_names = tuple(model.joint(i).name for i in range(model.njnt))

@@ -54,6 +54,7 @@ from .link_inertias import (
     links_without_inertial,
 )
 from .meshes import mesh_file, package_search_dirs
+from .mjcf import is_mjcf_text, read_mjcf_arm
 from .urdf_grammar import (
     check_built_inertias,
     check_numbers,
@@ -217,7 +218,7 @@ class Robot:
             read-only: :mod:`rptc_pin.model_pair` copies it before changing anything.
         urdf_path: the URDF file that was read.
         urdf_xml: the URDF text the model is built from (joints rewritten and locked, inertias
-            repaired or ignored as noted).
+            repaired or ignored as noted); for an MJCF model, the file's text as read.
         package_dirs: the folders D searched for ``package://NAME`` as ``D/NAME`` (see
             :mod:`rptc_pin.meshes`; ``build_visual_model`` takes more).
         joint_names: names of the n movable joints, in Pinocchio's order.
@@ -251,6 +252,8 @@ class Robot:
     srdf_path: Path | None = None
     limbs: tuple[tuple[str, ...], ...] = ()
     notices: tuple[str, ...] = ()
+    model_format: str = "urdf"  # "urdf" (also from a xacro) or "mjcf" (:mod:`rptc_pin.mjcf`)
+    left_out_bodies: tuple[str, ...] = ()  # MJCF: top bodies that are not the arm (props, goal markers)
 
     @property
     def n(self) -> int:
@@ -551,6 +554,8 @@ def load_robot(
         text = expand_xacro(label, urdf_path, args=xacro_args, package_dirs=package_dirs)
     else:
         text = read_text_file(label, urdf_path, "URDF")
+        if is_mjcf_text(text):
+            return _load_mjcf(label, name, urdf_path, text, lock_joints, gravity)
     xml_root, read_notices = _read_urdf(label, text)
     parsed = _parse_structure(label, xml_root)
     joints = rewrite_joints(label, xml_root)
@@ -654,6 +659,40 @@ def load_robot(
         notices.append(line)
         robot_obj = replace(robot_obj, notices=tuple(notices))
     for line in notices:  # the robot loads: say what was changed or assumed
+        warn_load(line)
+    return robot_obj
+
+
+def _load_mjcf(
+    label: str, name: str, path: Path, text: str, lock_joints: Sequence[str] | None, gravity: float | None
+) -> Robot:
+    """The :class:`Robot` of an MJCF file (:mod:`rptc_pin.mjcf`)."""
+    arm = read_mjcf_arm(label, path, lock=None if lock_joints is None else list(lock_joints),
+                        auto_lock=is_hand_joint, gravity=gravity)
+    if gravity is not None and (not np.isfinite(gravity) or gravity < 0):
+        raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {gravity}")
+    model = arm.model
+    kept = tuple(model.names[j] for j in range(1, model.njoints))
+    arrays = {
+        "lower": arm.lower, "upper": arm.upper, "effort_limit": arm.effort_limit,
+        "velocity_limit": arm.velocity_limit, "continuous": arm.continuous, "armature": model.armature.copy(),
+    }
+    for a in arrays.values():
+        a.setflags(write=False)
+    notices = list(arm.notices)
+    unlimited = [n for n, e in zip(kept, arm.effort_limit, strict=True) if not np.isfinite(e)]
+    if unlimited:
+        notices.append(no_effort_notice(label, unlimited))
+    robot_obj = Robot(
+        name=name, model=model, urdf_path=path, urdf_xml=text, package_dirs=(), joint_names=kept,
+        locked_joints=arm.locked, locked_values=arm.locked_values, gravity=arm.gravity, limbs=arm.limbs,
+        notices=(), model_format="mjcf", left_out_bodies=arm.left_out, **arrays,
+    )
+    line = _check_moves_mass(label, robot_obj)
+    if line is not None:
+        notices.append(line)
+    robot_obj = replace(robot_obj, notices=tuple(notices))
+    for line in notices:
         warn_load(line)
     return robot_obj
 
