@@ -270,15 +270,17 @@ def print_summary(result: dict) -> None:
 
 
 def _mesh_kwargs(args: argparse.Namespace) -> dict:
-    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
+    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes,
+            "no_meshes": args.no_meshes}
 
 
 def _check_meshes(cfg, args: argparse.Namespace) -> None:
     """Build every robot's visual geometry once: its meshes are found and readable."""
     from .config import load_robot_spec
+    from .playback.fallback import visual_model
 
     for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
-        load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
+        visual_model(load_robot_spec(spec), **_mesh_kwargs(args))
 
 
 def _compile_notice(cfg) -> None:
@@ -498,6 +500,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
         sp.add_argument("--allow-outside-meshes", action="store_true",
                         help="let playback read mesh files outside the robot's package roots")
+        sp.add_argument("--no-meshes", action="store_true",
+                        help="draw the robots from their kinematics (capsules between the joints), reading no mesh")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)

@@ -28,7 +28,13 @@ from urllib.parse import unquote
 
 from .errors import RobotLoadError
 
-__all__ = ["MeshPlan", "mesh_file", "package_search_dirs", "resolve_meshes"]
+__all__ = ["MeshMissingError", "MeshPlan", "mesh_file", "package_search_dirs", "resolve_meshes"]
+
+
+class MeshMissingError(RobotLoadError):
+    """A mesh file (or the package that should hold it) is not there; playback can draw the robot
+    from its kinematics instead (:mod:`rptc_pin.playback.fallback`). A mesh outside the package
+    roots is a plain :class:`RobotLoadError`: never drawn around."""
 
 
 @dataclass(frozen=True)
@@ -144,14 +150,14 @@ def _locate(where: str, uri: str, urdf_path: Path, search: Sequence[Path]) -> tu
         tried = [d / pkg for d in search]
         hits = [t for t in tried if t.is_dir()]
         if not hits:
-            raise RobotLoadError(
+            raise MeshMissingError(
                 f"{where}: package '{pkg}' not found (looked in {', '.join(map(str, search))}); "
                 f"give the folder that holds '{pkg}/' with --package-dir DIR"
             )
         cands = [(h / unquote(rest), h.resolve()) for h in hits]
         found = next(((p, r) for p, r in cands if p.exists()), None)
         if found is None:
-            raise RobotLoadError(
+            raise MeshMissingError(
                 f"{where}: no such file (looked in {', '.join(str(p) for p, _ in cands)}); "
                 f"give the folder that holds '{pkg}/' with --package-dir DIR"
             )
@@ -163,7 +169,7 @@ def _locate(where: str, uri: str, urdf_path: Path, search: Sequence[Path]) -> tu
         path = (raw if raw.is_absolute() else urdf_path.parent / raw).resolve()
         pkg_root = None
         if not path.exists():
-            raise RobotLoadError(f"{where}: no such file '{path}'")
+            raise MeshMissingError(f"{where}: no such file '{path}'")
     if not path.is_file():
         raise RobotLoadError(f"{where}: '{path}' is not a file")
     return path, pkg_root

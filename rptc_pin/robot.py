@@ -40,6 +40,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -253,6 +254,7 @@ class Robot:
     limbs: tuple[tuple[str, ...], ...] = ()
     notices: tuple[str, ...] = ()
     model_format: str = "urdf"  # "urdf" (also from a xacro) or "mjcf" (:mod:`rptc_pin.mjcf`)
+    load_options: tuple[tuple[str, Any], ...] = ()  # the load_robot options given (besides the locks), JSON values
     left_out_bodies: tuple[str, ...] = ()  # MJCF: top bodies that are not the arm (props, goal markers)
 
     @property
@@ -652,6 +654,9 @@ def load_robot(
         srdf_path=srdf_path,
         limbs=limbs,
         notices=tuple(notices),
+        load_options=_options(gravity=gravity, srdf=srdf, strict_inertia=strict_inertia, repair_inertia=repair_inertia,
+                              inertia_from_geometry=inertia_from_geometry, package_dirs=package_dirs,
+                              xacro_args=xacro_args),
         **arrays,
     )
     line = _check_moves_mass(label, robot_obj, missing)
@@ -686,7 +691,8 @@ def _load_mjcf(
     robot_obj = Robot(
         name=name, model=model, urdf_path=path, urdf_xml=text, package_dirs=(), joint_names=kept,
         locked_joints=arm.locked, locked_values=arm.locked_values, gravity=arm.gravity, limbs=arm.limbs,
-        notices=(), model_format="mjcf", left_out_bodies=arm.left_out, **arrays,
+        notices=(), model_format="mjcf", left_out_bodies=arm.left_out,
+        load_options=_options(gravity=gravity), **arrays,
     )
     line = _check_moves_mass(label, robot_obj)
     if line is not None:
@@ -695,6 +701,22 @@ def _load_mjcf(
     for line in notices:
         warn_load(line)
     return robot_obj
+
+
+def _options(**given: Any) -> tuple[tuple[str, Any], ...]:
+    """The load options that differ from the defaults, as JSON values (for a log's meta)."""
+    out = []
+    for k, v in given.items():
+        if v is None or v is False or (not isinstance(v, (int, float)) and not v):
+            continue
+        if k == "package_dirs":
+            v = [str(Path(d).expanduser().resolve()) for d in v]
+        elif k == "xacro_args":
+            v = {str(a): str(b) for a, b in dict(v).items()}
+        elif k == "srdf":
+            v = str(Path(v).resolve())
+        out.append((k, v))
+    return tuple(out)
 
 
 def no_effort_notice(label: str, joints: Sequence[str]) -> str:

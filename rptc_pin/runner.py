@@ -170,9 +170,10 @@ def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, 
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
+        "robot": _robot_key(sc.robot),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
+        "robot_options": dict(sc.robot.load_options),
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
@@ -305,6 +306,16 @@ def run_batch(
 
 #: Controller attributes copied into each run's meta and metrics (bounds and gains actually used).
 _REPORTED = ("gamma1", "gamma2", "M0", "sigma", "inertia_scale", "inertia_ref", "a0", "a1")
+
+
+def _robot_key(robot) -> str:
+    """How a log names its robot: the bundled name when it was loaded by it, else the model file's
+    path (a file named like a bundled robot, ``panda.urdf``, is that file)."""
+    from .robot import resolve_robot_path
+
+    if robot.name in _bundled() and resolve_robot_path(robot.name)[0] == Path(robot.urdf_path):
+        return robot.name
+    return str(Path(robot.urdf_path).resolve())
 
 
 def _bundled() -> set[str]:

@@ -394,11 +394,14 @@ def test_a_mesh_outside_the_package_roots_is_not_read_unless_allowed(tmp_path):
 
 
 def test_run_html_checks_meshes_before_simulating(tmp_path, capsys):
-    path, pkg, _ = _panda_package(tmp_path, "package://pkg/meshes/visual/missing.dae")
+    # a missing mesh is drawn from the kinematics (tests/test_models_playback.py); one outside the
+    # package roots is refused, before anything is simulated
+    shutil.copy(resolve_robot_path("panda")[0].parents[1] / "meshes" / "visual" / "link0.dae", tmp_path / "x.dae")
+    path, pkg, _ = _panda_package(tmp_path, "../x.dae")
     out = tmp_path / "out"
     rc, stdout, err = _cli(capsys, ["run", str(path), "--html", "--out", str(out), "--duration", "0.01"])
     assert rc == 2 and len(err.splitlines()) == 1, err
-    assert "missing.dae" in err and "--package-dir" in err
+    assert "x.dae" in err and "--allow-outside-meshes" in err
     assert not out.exists() or not any(out.iterdir())  # nothing simulated, nothing written
 
 

@@ -73,6 +73,7 @@ def export_html(
     *,
     package_dirs: Sequence[str | Path] = (),
     allow_outside_meshes: bool = False,
+    no_meshes: bool = False,
 ) -> Path:
     """Write the runs' playback as one self-contained HTML file (no server, no network).
 
@@ -88,6 +89,8 @@ def export_html(
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
         package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
+        no_meshes: draw every robot from its kinematics, reading no mesh
+            (:mod:`rptc_pin.playback.fallback`; a missing mesh is drawn so anyway, with a notice).
 
     Returns:
         The path written.
@@ -100,7 +103,7 @@ def export_html(
     """
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
-    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
+    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes, no_meshes)
     recorder = RecordingWindow(title=playback_title(result_dir))
     recorder.legend, recorder.notes = legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):

@@ -175,6 +175,7 @@ def play(
     keep_alive: bool | None = None,
     package_dirs: Sequence[str | Path] = (),
     allow_outside_meshes: bool = False,
+    no_meshes: bool = False,
 ) -> str | LivePlayback:
     """Play the runs of a result directory in a meshcat viewer, live.
 
@@ -208,6 +209,8 @@ def play(
             Ctrl-C; default True unless headless.
         package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
+        no_meshes: draw every robot from its kinematics, reading no mesh
+            (:mod:`rptc_pin.playback.fallback`; a missing mesh is drawn so anyway, with a notice).
 
     Returns:
         The viewer's URL; in a Jupyter kernel, the :class:`~.jupyter.LivePlayback` (its
@@ -227,7 +230,7 @@ def play(
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     headless = _headless()
-    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
+    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes, no_meshes)
     from .jupyter import LivePlayback, in_jupyter_kernel  # here: jupyter.py imports this module
 
     server = None

@@ -39,6 +39,7 @@ from ..errors import ResultError
 from ..html_export import LegendEntry
 from ..log import SimLog
 from ..robot import Robot, load_robot
+from .fallback import visual_model
 
 __all__ = [
     "DESIRED_COLOR",
@@ -78,6 +79,7 @@ class _Run:
     q: np.ndarray  # (T, n) [rad]
     q_d: np.ndarray  # (T_d, n) [rad], sampled like q
     note: str = ""  # shown in the legend, e.g. "diverged at t = 0.42 s"
+    robot_options: dict = field(default_factory=dict)  # the loader's other options (Robot.load_options)
 
     @property
     def duration(self) -> float:
@@ -177,6 +179,7 @@ def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[
                 node=f"rptc/{_slug(label, taken)}",
                 robot_key=str(robot_key),
                 lock_joints=None if lock is None else tuple(str(j) for j in lock),
+                robot_options=_robot_options(log.meta.get("robot_options")),
                 color=PALETTE[i % len(PALETTE)],
                 t=np.asarray(log.t[:k], dtype=float) - t0,
                 q=np.asarray(log.q[:k], dtype=float),
@@ -233,17 +236,34 @@ def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
     return fid, np.zeros(3)
 
 
+def _robot_options(x) -> dict:
+    """The loader options a log records (JSON), as :func:`rptc_pin.robot.load_robot` takes them."""
+    if not isinstance(x, dict):
+        return {}
+    keys = {"strict_inertia", "repair_inertia", "inertia_from_geometry", "package_dirs", "xacro_args", "gravity",
+            "srdf"}
+    out = {k: v for k, v in x.items() if k in keys}
+    if "package_dirs" in out:
+        out["package_dirs"] = tuple(str(d) for d in out["package_dirs"] or ())
+    if "xacro_args" in out:
+        out["xacro_args"] = {str(k): str(v) for k, v in (out["xacro_args"] or {}).items()}
+    return out
+
+
 def group_runs(
-    runs: list[_Run], package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False
+    runs: list[_Run], package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False,
+    no_meshes: bool = False,
 ) -> list[_Group]:
-    """Load each robot once and group the runs by robot, in order of first appearance."""
+    """Load each robot once and group the runs by robot, in order of first appearance; each
+    robot's visual model by :func:`rptc_pin.playback.fallback.visual_model`."""
     groups: dict[tuple, _Group] = {}
     for run in runs:
-        key = (run.robot_key, run.lock_joints)
+        key = (run.robot_key, run.lock_joints, json.dumps(run.robot_options, sort_keys=True, default=str))
         if key not in groups:
-            robot = load_robot(run.robot_key, lock_joints=run.lock_joints)
+            robot = load_robot(run.robot_key, lock_joints=run.lock_joints, **run.robot_options)
             fid, off = _tool_point(robot.model)
-            visual = robot.build_visual_model(package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes)
+            visual = visual_model(robot, package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes,
+                                  no_meshes=no_meshes)
             groups[key] = _Group(robot, visual, [], fid, off)
         group = groups[key]
         if run.q.shape[1] != group.robot.n:
