@@ -12,8 +12,8 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import ConfigError, RobotLoadError, RobotLoadWarning
-from rptc_pin.geometry_inertia import link_geometry_body
-from rptc_pin.robot import load_robot
+from rptc_pin.model.geometry_inertia import link_geometry_body
+from rptc_pin.model.robot import load_robot
 
 GOOD = '<inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.01"/>'
 
@@ -122,7 +122,7 @@ def test_a_far_away_empty_frame_does_not_switch_off_the_refusal(tmp_path):
 
 
 def test_repair_inertia_in_the_robot_table(tmp_path):
-    from rptc_pin.config import config_from_dict
+    from rptc_pin.scenario.config import config_from_dict
 
     p = write(tmp_path, arm([mass(1.0, izz=0.08), mass(1.0)]))
     runs = [{"label": "ctc", "controller": "ctc"}]

@@ -13,7 +13,7 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning
-from rptc_pin.robot import load_robot, resolve_robot_path
+from rptc_pin.model.robot import load_robot, resolve_robot_path
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -197,8 +197,8 @@ def test_an_mjcf_arm_with_a_free_prop_and_a_goal_marker(tmp_path, capsys):
 
 
 def test_the_mujoco_plant_compiles_the_same_mjcf_and_agrees(tmp_path):
-    from rptc_pin.model_pair import make_model_pair
-    from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences
+    from rptc_pin.model.model_pair import make_model_pair
+    from rptc_pin.plant.mujoco import build_mujoco_plant, model_differences
 
     p = tmp_path / "arm2.xml"
     p.write_text(ARM_WITH_PROP)
@@ -213,8 +213,8 @@ def test_the_mujoco_plant_compiles_the_same_mjcf_and_agrees(tmp_path):
 
 
 def test_locking_an_mjcf_joint_welds_it_in_both_readings(tmp_path):
-    from rptc_pin.model_pair import make_model_pair
-    from rptc_pin.mujoco_plant import build_mujoco_plant, model_differences
+    from rptc_pin.model.model_pair import make_model_pair
+    from rptc_pin.plant.mujoco import build_mujoco_plant, model_differences
 
     text = ARM_WITH_PROP.replace('range="-2 2" frictionloss', 'range="0.3 2" frictionloss')  # locked at 0.3
     p = tmp_path / "arm2.xml"

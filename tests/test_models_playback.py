@@ -13,10 +13,10 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning
-from rptc_pin.log import SimLog
+from rptc_pin.model.robot import load_robot, resolve_robot_path
 from rptc_pin.playback import export_html
 from rptc_pin.playback.fallback import kinematic_figure, visual_model
-from rptc_pin.robot import load_robot, resolve_robot_path
+from rptc_pin.sim.log import SimLog
 from tests.test_playback import embedded, write_result_dir
 
 

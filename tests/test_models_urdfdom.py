@@ -13,8 +13,8 @@ import pytest
 
 from rptc_pin.cli import main
 from rptc_pin.errors import RobotLoadError, RobotLoadWarning
-from rptc_pin.robot import load_robot
-from rptc_pin.urdf_grammar import check_built_inertias, urdf_number
+from rptc_pin.model.robot import load_robot
+from rptc_pin.model.urdf_grammar import check_built_inertias, urdf_number
 
 INERTIA = '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'
 
@@ -253,7 +253,7 @@ def test_a_xacro_with_find_and_args_expands_to_the_same_model(tmp_path, capsys):
 
 
 def test_a_package_name_that_climbs_out_is_refused(tmp_path):
-    from rptc_pin.meshes import resolve_meshes
+    from rptc_pin.model.meshes import resolve_meshes
 
     pkg = tmp_path / "pkg"
     pkg.mkdir()

@@ -1,7 +1,7 @@
 """The visual model playback draws: the robot's own meshes, or a figure made from its kinematics.
 
-:func:`visual_model` builds the robot's visual geometry (:meth:`rptc_pin.robot.Robot.build_visual_model`,
-every mesh found and checked). When a mesh is missing (:class:`~rptc_pin.meshes.MeshMissingError`),
+:func:`visual_model` builds the robot's visual geometry (:meth:`rptc_pin.model.robot.Robot.build_visual_model`,
+every mesh found and checked). When a mesh is missing (:class:`~rptc_pin.model.meshes.MeshMissingError`),
 when the model is MJCF (its geoms are not read for playback), or when ``no_meshes``
 (``--no-meshes``), it draws the robot from its kinematics instead: a capsule from each joint to
 the next (to the tool frame, or the last link's centre of mass, after the last joint) and a
@@ -19,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotLoadWarning
-from ..meshes import MeshMissingError
-from ..robot import Robot
+from ..model.meshes import MeshMissingError
+from ..model.robot import Robot
 
 __all__ = ["kinematic_figure", "visual_model"]
 

@@ -36,10 +36,10 @@ from pinocchio.visualize import MeshcatVisualizer
 from pinocchio.visualize import meshcat_visualizer as _pin_mv
 
 from ..errors import ResultError
-from ..html_export import LegendEntry
-from ..log import SimLog
-from ..robot import Robot, load_robot
+from ..model.robot import Robot, load_robot
+from ..sim.log import SimLog
 from .fallback import visual_model
+from .html_export import LegendEntry
 
 __all__ = [
     "DESIRED_COLOR",
@@ -237,7 +237,7 @@ def _tool_point(model: pin.Model) -> tuple[int, np.ndarray]:
 
 
 def _robot_options(x) -> dict:
-    """The loader options a log records (JSON), as :func:`rptc_pin.robot.load_robot` takes them."""
+    """The loader options a log records (JSON), as :func:`rptc_pin.model.robot.load_robot` takes them."""
     if not isinstance(x, dict):
         return {}
     keys = {"strict_inertia", "repair_inertia", "inertia_from_geometry", "package_dirs", "xacro_args", "gravity",
