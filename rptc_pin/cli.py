@@ -194,7 +194,13 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
 def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
     with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
-    cfg = _resolve_target(target, duration, robot_options(args) if args is not None else None)
+    relocked = args is not None and (getattr(args, "lock", None) or getattr(args, "no_auto_lock", False))
+    with warnings.catch_warnings():
+        if relocked:  # the robots as the config locks them, about to be locked otherwise: their notices are stale
+            from .errors import RobotLoadWarning
+
+            warnings.simplefilter("ignore", RobotLoadWarning)
+        cfg = _resolve_target(target, duration, robot_options(args) if args is not None else None)
     if args is None:
         return cfg
     from .scenario.overrides import parse_lock_list, with_locks, with_params
@@ -459,7 +465,8 @@ def _lock_arg(args: argparse.Namespace):
     """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
     from .scenario.overrides import lock_joints, parse_lock_list
 
-    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
+    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock,
+                       load_kwargs=load_kwargs(args))
 
 
 def add_override_options(sp: argparse.ArgumentParser) -> None:
@@ -477,7 +484,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
 
     from .scenario.starter import write_starter
 
-    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    path = write_starter(args.robot, Path(args.out) if args.out else None, lock_joints=_lock_arg(args))
     print(path)
     return 0
 
@@ -540,6 +547,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("robot", help="bundled name or URDF path")
     sp.add_argument("--out", default=None, metavar="FILE",
                     help="the file to write (default ./<robot>.toml; never overwritten)")
+    sp.add_argument("--lock", default=None, metavar="J1,J2",
+                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")

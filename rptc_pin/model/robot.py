@@ -288,7 +288,8 @@ class Robot:
     def prismatic(self) -> np.ndarray:
         """Which joints are prismatic (positions in m, efforts in N), (n,) bool; the others are
         revolute (rad, N·m)."""
-        return np.array(["Prismatic" in self.model.joints[j].shortname() for j in range(1, self.model.njoints)])
+        kinds = [self.model.joints[j].shortname() for j in range(1, self.model.njoints)]
+        return np.array([k.startswith("JointModelP") and "Planar" not in k for k in kinds])  # PX, PY, PZ, Prismatic*
 
     @property
     def link_masses(self) -> np.ndarray:

@@ -36,9 +36,14 @@ def parse_lock_list(text: str | None) -> tuple[str, ...]:
 def automatic_locks(robot: str, srdf: str | None = None, **load_kwargs: Any) -> tuple[str, ...]:
     """The joints the loader locks by default for ``robot`` (a bundled name or a model path);
     ``load_kwargs``: the loader's other options (:func:`rptc_pin.model.robot.load_robot`)."""
+    import warnings
+
+    from ..errors import RobotLoadWarning
     from ..model.robot import load_robot
 
-    return tuple(load_robot(robot, srdf=srdf, **load_kwargs).locked_joints)
+    with warnings.catch_warnings():  # a probe: the notices are the robot's as locked, issued when it loads
+        warnings.simplefilter("ignore", RobotLoadWarning)
+        return tuple(load_robot(robot, srdf=srdf, **load_kwargs).locked_joints)
 
 
 def lock_joints(

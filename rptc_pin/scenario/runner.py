@@ -31,7 +31,7 @@ from ..sim.log import SimLog
 from ..sim.simulate import simulate
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .outdir import check_writable, is_empty, locked, write_json
-from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, make_trajectory
+from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, joint_offsets, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -151,10 +151,17 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """q0 as given, or q_d(0) + q0_offset; v0 as given or 0."""
     n = sc.robot.n
+    lower, upper = np.asarray(sc.robot.lower), np.asarray(sc.robot.upper)
     if run.q0 is not None:
         q0 = np.array(run.q0)
     else:
-        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + np.broadcast_to(np.asarray(run.q0_offset, dtype=float), (n,))
+        if isinstance(run.q0_offset, float):  # one number: scaled to each joint's range
+            offset = joint_offsets(lower, upper, run.q0_offset)
+        else:
+            offset = np.asarray(run.q0_offset, dtype=float)
+            if offset.shape != (n,):
+                raise ConfigError(f"run '{run.label}': q0_offset needs 1 or {n} values, got {offset.size}")
+        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + offset
     v0 = np.zeros(n) if run.v0 is None else np.array(run.v0)
     return q0, v0
 

@@ -9,6 +9,7 @@ the runs of :func:`rptc_pin.scenario.runner.default_config` (``rptc-pin run FILE
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 from pathlib import Path
@@ -77,13 +78,14 @@ def _params_block(controller: str, given: dict[str, Any]) -> list[str]:
     return lines
 
 
-def starter_toml(robot: str) -> str:
-    """The starter config text for ``robot`` (a bundled name or a URDF path)."""
+def starter_toml(robot: str, lock_joints: tuple[str, ...] | None = None) -> str:
+    """The starter config text for ``robot`` (a bundled name or a model path); ``lock_joints``
+    (None: the automatic locks) is written into its robot table."""
     from ..model.robot import load_robot
     from .runner import DEFAULT_EFFORT_FRACTION, DEFAULT_RUNS, default_config
 
-    rob = load_robot(robot)
-    cfg = default_config(robot)
+    rob = load_robot(robot, lock_joints=lock_joints)
+    cfg = default_config(robot, lock_joints=lock_joints)
     rspec = cfg.robots[0].name
     traj = cfg.trajectory.to_dict()
     lim = lambda x: "none" if not math.isfinite(x) else f"{x:.4g}"  # noqa: E731
@@ -107,7 +109,9 @@ def starter_toml(robot: str) -> str:
     body = [
         _line("name", cfg.name, "names the result folder results/<name>/", active=True),
         _line("description", cfg.description, "free text for report.md", active=True),
-        _line("robot", rspec, "bundled name or URDF path (relative to this file)", active=True),
+        (_line("robot", rspec, "bundled name or URDF path (relative to this file)", active=True) if lock_joints is None
+         else f"robot = {{ name = {json.dumps(rspec)}, lock_joints = {json.dumps(list(lock_joints))} }}"
+              "   # bundled name or model path; the joints locked (held at 0)"),
         "# robot = { name = \"...\", lock_joints = [\"j1\"], gravity = 9.81, srdf = \"arm.srdf\" }"
         "   # the table form: lock_joints replaces the automatic locks [names], gravity [m/s²], SRDF with rotor_params",
         _line("duration", cfg.duration, "[s] simulated time. Default 10.0.", active=True),
@@ -166,15 +170,15 @@ def starter_toml(robot: str) -> str:
     return "\n".join(head + body) + "\n"
 
 
-def write_starter(robot: str, path: Path | None = None) -> Path:
+def write_starter(robot: str, path: Path | None = None, lock_joints: tuple[str, ...] | None = None) -> Path:
     """Write :func:`starter_toml` to ``path`` (default ``./<robot name>.toml``); never overwrite."""
     from ..model.robot import load_robot
 
     if path is None:
-        path = Path(f"{load_robot(robot).name}.toml")
+        path = Path(f"{load_robot(robot, lock_joints=lock_joints).name}.toml")
     if path.exists():
         raise ResultError(f"'{path}' exists; rptc-pin init never overwrites a file (choose --out)")
-    text = starter_toml(robot)
+    text = starter_toml(robot, lock_joints)
     try:
         with open(path, "x", encoding="utf-8") as fh:
             fh.write(text)

@@ -112,7 +112,8 @@ class Sinusoid(Trajectory):
         phase: float | np.ndarray | None = None,
         margin: float = 0.05,
     ) -> Sinusoid:
-        """A sinusoid kept inside [lower + margin, upper − margin].
+        """A sinusoid kept inside [lower + m_i, upper − m_i], m_i the joint's margin
+        (:func:`joint_margins`: ``margin``, at most a quarter of the joint's range).
 
         The home posture defaults to the middle of each joint's range (0 for joints whose range
         is one turn or more, i.e. contains 0 with room); each amplitude is clipped so that
@@ -122,9 +123,14 @@ class Sinusoid(Trajectory):
         lower = np.asarray(lower, dtype=float)
         upper = np.asarray(upper, dtype=float)
         n = len(lower)
-        lo, hi = lower + margin, upper - margin
+        m = joint_margins(lower, upper, margin)  # (n,) [rad or m]
+        lo, hi = lower + m, upper - m
         if np.any(lo >= hi):
-            raise ConfigError("trajectory: a joint range is narrower than twice the margin")
+            i = int(np.argmax(lo >= hi))
+            raise ConfigError(
+                f"trajectory: joint {i + 1}'s range [{lower[i]:g}, {upper[i]:g}] is empty: no sinusoid inside it "
+                "(lock the joint)"
+            )
         if home is None:
             home = np.where((lower < -1.0) & (upper > 1.0), 0.0, 0.5 * (lower + upper))
         home = np.clip(np.asarray(home, dtype=float), lo, hi)
@@ -163,6 +169,29 @@ class PointToPoint(Trajectory):
         dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / T**2
         delta = self.goal - self.start
         return self.start + s * delta, np.where(inside, ds * delta, 0.0), np.where(inside, dds * delta, 0.0)
+
+
+#: The largest share of a joint's range its trajectory margin takes (each side).
+MARGIN_SHARE = 0.25
+
+
+def joint_margins(lower: np.ndarray, upper: np.ndarray, margin: float) -> np.ndarray:
+    """Each joint's trajectory margin, (n,) [rad or m]: ``margin``, but at most
+    :data:`MARGIN_SHARE` of the joint's range, so that a narrow joint (a 0.13 m slide under a
+    0.15 margin) keeps half its range for the motion."""
+    width = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
+    return np.minimum(float(margin), MARGIN_SHARE * np.maximum(width, 0.0))
+
+
+#: The largest share of a joint's range a scalar ``q0_offset`` takes.
+OFFSET_SHARE = 0.125
+
+
+def joint_offsets(lower: np.ndarray, upper: np.ndarray, offset: float) -> np.ndarray:
+    """A scalar initial offset per joint, (n,) [rad or m]: ``offset``, its size at most
+    :data:`OFFSET_SHARE` of the joint's range (inside that joint's margin, :func:`joint_margins`)."""
+    width = np.maximum(np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float), 0.0)
+    return np.sign(offset) * np.minimum(abs(float(offset)), OFFSET_SHARE * width)
 
 
 def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) -> Trajectory:
@@ -338,7 +367,8 @@ def fit_to_limits(
         return (er is None or er <= fraction) and (vr is None or vr <= fraction)
 
     home_moved = False
-    lo, hi = lower + margin, upper - margin
+    m = joint_margins(lower, upper, margin)
+    lo, hi = lower + m, upper - m
     if has_tau.any():
         g_ratio = _gravity_ratio(model, data, traj.home, tau_max, has_tau)
         if g_ratio > 0.5 * fraction:
