@@ -41,7 +41,8 @@ __all__ = [
 
 #: How to go on with a URDF that gives no inertias (named in every such message).
 GEOMETRY_HINT = (
-    "identify them from measured motion (rptc-pin identify), or estimate them from each link's geometry "
+    "identify them from a log of the arm moving (rptc-pin identify LOG --robot URDF, docs/identification.md), "
+    "or estimate them from each link's geometry "
     "with --inertia-from-geometry DENSITY [kg/m³] (inertia_from_geometry = DENSITY in the robot table)"
 )
 #: How to go on with a non-physical inertia (named in every refusal).

@@ -743,7 +743,8 @@ def _check_moves_mass(label: str, robot: Robot, missing: Sequence[str] = ()) -> 
     for i, d in enumerate(diag):
         if d <= 1e-12 * max(1.0, float(diag.max())):
             why = (f": link(s) {', '.join(missing)} have no <inertial>; {GEOMETRY_HINT}" if missing else
-                   "; lock it (lock_joints / --lock) or give what it moves a mass")
+                   "; lock it (lock_joints / --lock), or identify the arm from a log of it moving "
+                   "(rptc-pin identify LOG --robot URDF, docs/identification.md)")
             raise RobotLoadError(
                 f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular){why}"
             )
