@@ -240,3 +240,27 @@ def test_an_mjcf_pinocchio_misreads_is_refused(tmp_path):
         pytest.skip("this Pinocchio reads such geoms as MuJoCo does")
     with pytest.raises(RobotLoadError, match="Pinocchio's and MuJoCo's readings of the MJCF differ"):
         load_robot(p)
+
+
+def test_playback_draws_the_mjcfs_own_geoms_without_the_floor(tmp_path):
+    import coal
+
+    from rptc_pin.playback import export_html
+    from rptc_pin.playback.fallback import visual_model
+    from tests.test_playback import write_result_dir
+
+    text = ARM_WITH_PROP.replace('<geom type="capsule"', '<geom name="upper_geom" type="capsule"')
+    p = tmp_path / "arm2.xml"
+    p.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotLoadWarning)
+        robot = load_robot(p)
+        geom = visual_model(robot)
+    names = [o.name for o in geom.geometryObjects]
+    assert "upper_geom" in names
+    assert not any(isinstance(o.geometry, (coal.Plane, coal.Halfspace)) for o in geom.geometryObjects)
+    assert any(o.parentJoint == robot.model.getJointId("elbow") for o in geom.geometryObjects)
+    d = write_result_dir(tmp_path / "res", [(robot, "ctc", 0.1)], T=0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotLoadWarning)
+        assert export_html(d).stat().st_size > 0

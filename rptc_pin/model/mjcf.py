@@ -36,7 +36,7 @@ import pinocchio as pin
 
 from ..errors import RobotLoadError
 
-__all__ = ["MjcfArm", "arm_spec", "is_mjcf_text", "read_mjcf_arm"]
+__all__ = ["MjcfArm", "arm_spec", "is_mjcf_text", "mjcf_visual_model", "read_mjcf_arm"]
 
 _PI = float(np.pi)
 #: Largest relative difference of M(q) and g(q) between Pinocchio's and MuJoCo's readings accepted.
@@ -360,3 +360,44 @@ def arm_spec(path: str | Path, left_out: Sequence[str], locked: dict[str, float]
         spec.delete(joint)
     spec.compiler.fusestatic = True
     return spec.compile()
+
+
+def mjcf_visual_model(
+    robot, *, package_dirs: Sequence[str | Path] = (), allow_outside: bool = False
+) -> pin.GeometryModel:
+    """The visual geometry of an MJCF robot from its own file (Pinocchio's ``buildGeomFromMJCF``):
+    the arm's geoms and the world's fixed ones, planes left out (an endless floor hides the
+    scene). Mesh files are checked as a URDF's are (:mod:`rptc_pin.model.meshes`): each must exist
+    (else :class:`~rptc_pin.model.meshes.MeshMissingError`) and lie in the file's folder or a
+    ``package_dirs`` folder unless ``allow_outside``."""
+    import coal
+
+    from .meshes import MeshMissingError
+    from .urdf_text import c_stderr_captured, with_said
+
+    label = f"robot '{robot.name}'"
+    with c_stderr_captured() as said:
+        try:
+            full = pin.buildGeomFromMJCF(robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL)
+            failure = None
+        except Exception as exc:
+            failure = exc
+    if failure is not None:
+        msg = with_said(f"{label}: cannot build the MJCF's visual geometry: {' '.join(str(failure).split())}", said)
+        raise (MeshMissingError if "exist" in msg or "not found" in msg else RobotLoadError)(msg) from None
+    roots = [Path(robot.urdf_path).resolve().parent, *(Path(d).expanduser().resolve() for d in package_dirs)]
+    geom = pin.GeometryModel()
+    for obj in full.geometryObjects:
+        if isinstance(obj.geometry, (coal.Plane, coal.Halfspace)):
+            continue
+        if obj.meshPath and obj.meshPath not in ("BOX", "SPHERE", "CYLINDER", "CAPSULE", "ELLIPSOID"):
+            path = Path(obj.meshPath).resolve()
+            if not path.is_file():
+                raise MeshMissingError(f"{label}: geom '{obj.name}' mesh '{obj.meshPath}': no such file")
+            if not allow_outside and not any(path.is_relative_to(r) for r in roots):
+                raise RobotLoadError(
+                    f"{label}: geom '{obj.name}' mesh resolves to '{path}', outside the model's folder and the "
+                    "package folders: playback reads no file there unless allowed (--allow-outside-meshes)"
+                )
+        geom.addGeometryObject(obj)
+    return geom

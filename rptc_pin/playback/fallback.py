@@ -1,8 +1,9 @@
 """The visual model playback draws: the robot's own meshes, or a figure made from its kinematics.
 
 :func:`visual_model` builds the robot's visual geometry (:meth:`rptc_pin.model.robot.Robot.build_visual_model`,
-every mesh found and checked). When a mesh is missing (:class:`~rptc_pin.model.meshes.MeshMissingError`),
-when the model is MJCF (its geoms are not read for playback), or when ``no_meshes``
+every mesh found and checked; an MJCF robot's geoms and meshes from its own file,
+:func:`rptc_pin.model.mjcf.mjcf_visual_model`). When a mesh is missing
+(:class:`~rptc_pin.model.meshes.MeshMissingError`), or when ``no_meshes``
 (``--no-meshes``), it draws the robot from its kinematics instead: a capsule from each joint to
 the next (to the tool frame, or the last link's centre of mass, after the last joint) and a
 sphere at every joint, sized from the robot's reach, with a one-line notice. A mesh outside the
@@ -92,17 +93,13 @@ def visual_model(
     no_meshes: bool = False,
 ) -> pin.GeometryModel:
     """The robot's visual model, or its kinematic figure with a notice (see the module docstring)."""
-    label = f"robot '{robot.name}'"
     if no_meshes:
         return kinematic_figure(robot)
-    if robot.model_format == "mjcf":
-        warnings.warn(
-            f"{label}: an MJCF model is drawn from its kinematics (capsules between the joints)",
-            RobotLoadWarning,
-            stacklevel=2,
-        )
-        return kinematic_figure(robot)
     try:
+        if robot.model_format == "mjcf":
+            from ..model.mjcf import mjcf_visual_model
+
+            return mjcf_visual_model(robot, package_dirs=package_dirs, allow_outside=allow_outside_meshes)
         return robot.build_visual_model(package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes)
     except MeshMissingError as exc:
         warnings.warn(
