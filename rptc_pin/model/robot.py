@@ -582,8 +582,8 @@ def load_robot(
         missing = links_without_inertial(xml_root, welded)
     elif missing and len(missing) == len([lk for lk in xml_root.findall("link") if lk.get("name") not in welded]):
         raise RobotLoadError(
-            f"{label}: no moving link has an <inertial> ({', '.join(missing)}): a kinematics-only URDF gives no "
-            f"dynamics; {GEOMETRY_HINT}"
+            f"{label}: no moving link has an <inertial> ({', '.join(missing)}), so every joint moves no mass or "
+            f"inertia: a kinematics-only URDF gives no dynamics; {GEOMETRY_HINT}"
         )
     notices += doubtful_inertials(label, xml_root, welded)
     xml = ET.tostring(xml_root, encoding="unicode")
