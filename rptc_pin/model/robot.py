@@ -36,21 +36,37 @@ import re
 import signal
 import threading
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotLoadError
-from .inertia import SLIGHT, judge_inertia
-from .meshes import package_search_dirs
+from .link_inertias import (
+    GEOMETRY_HINT,
+    check_inertials,
+    doubtful_inertials,
+    fill_from_geometry,
+    inertia_scale,
+    links_without_inertial,
+)
+from .meshes import mesh_file, package_search_dirs
+from .mjcf import is_mjcf_text, read_mjcf_arm
+from .urdf_grammar import (
+    check_built_inertias,
+    check_numbers,
+    check_tree,
+    drop_vendor_extensions,
+    parse_xml_text,
+    read_text_file,
+)
 from .urdf_text import (
     Joints,
     c_stderr_captured,
-    check_finite,
     lock_in_xml,
     locks_with_mimics,
     rewrite_joints,
@@ -59,6 +75,7 @@ from .urdf_text import (
     welded_links,
     with_said,
 )
+from .xacro_expand import expand_xacro, is_xacro
 
 __all__ = [
     "BUNDLED_ROBOTS",
@@ -133,6 +150,15 @@ BUNDLED_ROBOTS: dict[str, _Bundled] = {
 }
 
 
+def model_stem(path: str | Path) -> str:
+    """A model file's name without its extensions: ``arm`` for ``arm.urdf``, ``arm.urdf.xacro``,
+    ``arm.xml``."""
+    name = Path(path).name
+    for ext in (".xacro", ".urdf", ".xml", ".mjcf"):
+        name = name[: -len(ext)] if name.endswith(ext) and len(name) > len(ext) else name
+    return name
+
+
 def bundled_robot_names() -> list[str]:
     """The names :func:`load_robot` accepts besides URDF paths."""
     return sorted(BUNDLED_ROBOTS)
@@ -174,11 +200,12 @@ def resolve_robot_path(robot: str | Path) -> tuple[Path, Path | None, _Bundled |
         return base / b.urdf, srdf, b
     path = Path(key).expanduser()
     if not path.exists():
-        hint = "" if key.endswith(".urdf") else f" (bundled names: {', '.join(bundled_robot_names())})"
-        raise RobotLoadError(f"robot '{key}': no such URDF file{hint}")
+        model = key.endswith((".urdf", ".xml", ".xacro"))
+        hint = "" if model else f" (bundled names: {', '.join(bundled_robot_names())})"
+        raise RobotLoadError(f"robot '{key}': no such URDF file (nor a xacro or MJCF one){hint}")
     if path.is_dir():
-        raise RobotLoadError(f"robot '{key}' is a folder, not a URDF file")
-    srdf = path.with_suffix(".srdf")
+        raise RobotLoadError(f"robot '{key}' is a folder, not a model file")
+    srdf = path.parent / f"{model_stem(path)}.srdf"
     return path, (srdf if srdf.exists() else None), None
 
 
@@ -192,7 +219,7 @@ class Robot:
             read-only: :mod:`rptc_pin.model.model_pair` copies it before changing anything.
         urdf_path: the URDF file that was read.
         urdf_xml: the URDF text the model is built from (joints rewritten and locked, inertias
-            repaired or ignored as noted).
+            repaired or ignored as noted); for an MJCF model, the file's text as read.
         package_dirs: the folders D searched for ``package://NAME`` as ``D/NAME`` (see
             :mod:`rptc_pin.model.meshes`; ``build_visual_model`` takes more).
         joint_names: names of the n movable joints, in Pinocchio's order.
@@ -226,6 +253,9 @@ class Robot:
     srdf_path: Path | None = None
     limbs: tuple[tuple[str, ...], ...] = ()
     notices: tuple[str, ...] = ()
+    model_format: str = "urdf"  # "urdf" (also from a xacro) or "mjcf" (:mod:`rptc_pin.model.mjcf`)
+    load_options: tuple[tuple[str, Any], ...] = ()  # the load_robot options given (besides the locks), JSON values
+    left_out_bodies: tuple[str, ...] = ()  # MJCF: top bodies that are not the arm (props, goal markers)
 
     @property
     def n(self) -> int:
@@ -253,6 +283,13 @@ class Robot:
             have = [f.name for f in self.model.frames if f.type == kinds[kind]]
             raise RobotLoadError(f"robot '{self.name}' has no {kind} frame '{name}' ({kind} frames: {', '.join(have)})")
         return int(self.model.getFrameId(name, kinds[kind]))
+
+    @property
+    def prismatic(self) -> np.ndarray:
+        """Which joints are prismatic (positions in m, efforts in N), (n,) bool; the others are
+        revolute (rad, N·m)."""
+        kinds = [self.model.joints[j].shortname() for j in range(1, self.model.njoints)]
+        return np.array([k.startswith("JointModelP") and "Planar" not in k for k in kinds])  # PX, PY, PZ, Prismatic*
 
     @property
     def link_masses(self) -> np.ndarray:
@@ -324,95 +361,6 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def _inertia_scale(model: pin.Model, xml_root: ET.Element) -> float:
-    """J_ref = (total mass) · (size)² [kg·m²]: the size is the farthest frame origin or centre of
-    mass from the root at the reference posture (0 clipped into the limits) [m]."""
-    q = np.clip(np.zeros(model.nq), model.lowerPositionLimit, model.upperPositionLimit)
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    pts = [data.oMf[i].translation for i in range(model.nframes)]
-    pts += [data.oMi[j].act(model.inertias[j].lever) for j in range(model.njoints)]
-    size = max(float(np.linalg.norm(p)) for p in pts)
-    total = 0.0
-    for m in xml_root.findall("link/inertial/mass"):
-        total += max(float(m.get("value", 0.0)), 0.0)
-    return total * size**2
-
-
-_INERTIA_KEYS = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
-
-
-def _link_inertia(link: ET.Element) -> tuple[float, np.ndarray] | None:
-    inertial = link.find("inertial")
-    if inertial is None:
-        return None
-    mass_el = inertial.find("mass")
-    mass = float(mass_el.get("value", 0.0)) if mass_el is not None else 0.0
-    el = inertial.find("inertia")
-    v = {k: float(el.get(k, 0.0)) if el is not None else 0.0 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-    inertia = np.array(
-        [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
-    )  # (3, 3) [kg·m²] about the COM, in the inertial frame
-    return mass, inertia
-
-
-def _check_inertials(
-    urdf_label: str, xml_root: ET.Element, welded: set[str], j_ref: float, strict: bool
-) -> list[str]:
-    """Judge every link's inertia (:mod:`rptc_pin.model.inertia`); repair or drop in the XML.
-
-    Links no joint moves cannot affect M(q): a non-physical one is ignored (its <inertial>
-    removed) with one warning for all of them. A moving link: rounding passes, a slight
-    violation is repaired to the nearest physical inertia with a warning (refused when
-    ``strict``), a gross one is refused.
-
-    Returns:
-        the notices (warning texts) issued.
-    """
-    notices: list[str] = []
-    ignored: list[str] = []
-    for link in xml_root.findall("link"):
-        name = link.get("name", "?")
-        got = _link_inertia(link)
-        if got is None:
-            continue
-        mass, inertia = got
-        verdict = judge_inertia(mass, inertia, j_ref)
-        if verdict.kind in ("physical", "rounding"):
-            continue
-        what = f"negative mass {mass:g} kg" if mass < 0 else verdict.describe(mass)
-        if name in welded:
-            ignored.append(f"'{name}' ({what})")
-            link.remove(link.find("inertial"))
-            continue
-        if verdict.kind == "gross":
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia: {what}; beyond what rptc-pin "
-                f"repairs ({100 * SLIGHT:g} % of the largest moment, see docs/urdf-loading.md): fix the URDF"
-            )
-        change = verdict.change(inertia)
-        if strict:
-            raise RobotLoadError(
-                f"{urdf_label}: link '{name}' has a non-physical inertia: {what} (refused: strict inertia; "
-                f"without it, it is repaired to the nearest physical inertia, a {change} change)"
-            )
-        R = verdict.repaired
-        el = link.find("inertial/inertia")
-        for key, (i, j) in _INERTIA_KEYS.items():
-            el.set(key, repr(float(R[i, j])))
-        notices.append(
-            f"{urdf_label}: link '{name}': {what}; repaired to the nearest physical inertia "
-            f"(a {change} change; strict_inertia / --strict-inertia refuses instead)"
-        )
-    if ignored:
-        notices.insert(
-            0,
-            f"{urdf_label}: ignored the non-physical inertia of link(s) welded to the base, which "
-            f"cannot affect M(q): {'; '.join(ignored)}",
-        )
-    return notices
-
-
 def _build_model(urdf_label: str, xml: str) -> pin.Model:
     with c_stderr_captured() as said:
         try:
@@ -433,35 +381,35 @@ def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
     )
 
 
-def _read_urdf(label: str, urdf_path: Path) -> ET.Element:
-    """The URDF's XML tree: readable, a named <robot> with links, every number finite."""
-    try:
-        text = urdf_path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RobotLoadError(f"{label}: cannot read URDF: {_one_line(exc)}") from exc
-    try:
-        xml_root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotLoadError(f"{label}: malformed URDF XML: {_one_line(exc)}") from None
+def _read_urdf(label: str, text: str) -> tuple[ET.Element, list[str]]:
+    """The URDF's XML tree as urdfdom reads it (:mod:`rptc_pin.model.urdf_grammar`): a named <robot>
+    with links forming a tree, every number by urdfdom's grammar and finite, vendor extensions
+    dropped. Returns the tree and the notices of what was dropped."""
+    xml_root = parse_xml_text(label, text, "URDF")
     if xml_root.tag != "robot":
         raise RobotLoadError(f"{label}: not a URDF (root element is <{xml_root.tag}>, not <robot>)")
     if not xml_root.get("name"):
         raise RobotLoadError(f"{label}: the <robot> element has no name (an empty or unexpanded URDF?)")
     if xml_root.find("link") is None:
         raise RobotLoadError(f"{label}: the URDF has no <link>")
-    check_finite(label, xml_root)
-    return xml_root
+    notices = drop_vendor_extensions(label, xml_root)
+    check_numbers(label, xml_root)
+    check_tree(label, xml_root)
+    return xml_root, notices
 
 
-def _parse_structure(label: str, urdf_path: Path):
+def _parse_structure(label: str, xml_root: ET.Element):
     """yourdfpy's data model of the URDF: a structural check (links, joints, their parents)."""
+    import io
+
     with _ctrl_c_deferred():
         import yourdfpy
 
         with c_stderr_captured() as said:
             try:
                 parsed = yourdfpy.URDF.load(
-                    str(urdf_path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+                    io.BytesIO(ET.tostring(xml_root)), build_scene_graph=False, load_meshes=False,
+                    load_collision_meshes=False,
                 )
                 failure = None
             except Exception as exc:
@@ -560,6 +508,10 @@ def load_robot(
     gravity: float | None = None,
     srdf: str | Path | None = None,
     strict_inertia: bool = False,
+    repair_inertia: bool = False,
+    inertia_from_geometry: float | None = None,
+    package_dirs: Sequence[str | Path] = (),
+    xacro_args: Mapping[str, str] | None = None,
 ) -> Robot:
     """Load a fixed-base robot from a bundled name or a URDF path.
 
@@ -574,6 +526,15 @@ def load_robot(
             bundled robot's, or ``<urdf stem>.srdf`` beside a URDF path when it exists.
         strict_inertia: refuse a moving link whose inertia is slightly non-physical instead of
             repairing it (see :mod:`rptc_pin.model.inertia`).
+        repair_inertia: repair any non-physical inertia of a moving link to the nearest physical
+            one (a massless link's inertia dropped), one notice per link, instead of refusing a
+            grossly non-physical one. Contradicts ``strict_inertia``.
+        inertia_from_geometry: a density [kg/m³]: every moving link without ``<inertial>`` gets
+            the inertia of its collision (else visual) geometry as a uniform solid
+            (:mod:`rptc_pin.model.geometry_inertia`), with a loud notice.
+        package_dirs: extra folders holding packages (``D/NAME`` for ``package://NAME`` and a
+            xacro's ``$(find NAME)``), for the meshes ``inertia_from_geometry`` reads.
+        xacro_args: ``$(arg NAME)`` values of a ``.xacro`` model (:mod:`rptc_pin.model.xacro_expand`).
 
     Returns:
         The loaded :class:`Robot`. What the loader changed or assumed (an inertia repaired, a
@@ -591,9 +552,15 @@ def load_robot(
         if not srdf_path.exists():
             raise RobotLoadError(f"SRDF '{srdf}' does not exist")
     label = str(robot) if bundled else str(urdf_path)
-    name = str(robot) if bundled else urdf_path.stem
-    xml_root = _read_urdf(label, urdf_path)
-    parsed = _parse_structure(label, urdf_path)
+    name = str(robot) if bundled else model_stem(urdf_path)
+    if is_xacro(urdf_path):
+        text = expand_xacro(label, urdf_path, args=xacro_args, package_dirs=package_dirs)
+    else:
+        text = read_text_file(label, urdf_path, "URDF")
+        if is_mjcf_text(text):
+            return _load_mjcf(label, name, urdf_path, text, lock_joints, gravity)
+    xml_root, read_notices = _read_urdf(label, text)
+    parsed = _parse_structure(label, xml_root)
     joints = rewrite_joints(label, xml_root)
     if not joints.movable:
         raise RobotLoadError(f"{label}: the URDF has no movable joint")
@@ -601,11 +568,27 @@ def load_robot(
     lock, values = _choose_locks(label, full, lock_joints, bundled, joints)
     lock_in_xml(xml_root, values)
 
-    notices = _check_inertials(
-        label, xml_root, welded_links(xml_root), _inertia_scale(full, xml_root), strict_inertia
+    welded = welded_links(xml_root)
+    notices = read_notices + check_inertials(
+        label, xml_root, welded, inertia_scale(full), strict=strict_inertia, repair=repair_inertia
     )
+
+    def mesh_path(uri: str) -> Path:
+        return mesh_file(uri, urdf_path, package_dirs=package_dirs, label=label)
+
+    missing = links_without_inertial(xml_root, welded)
+    if inertia_from_geometry is not None:
+        notices += fill_from_geometry(label, xml_root, welded, float(inertia_from_geometry), mesh_path)
+        missing = links_without_inertial(xml_root, welded)
+    elif missing and len(missing) == len([lk for lk in xml_root.findall("link") if lk.get("name") not in welded]):
+        raise RobotLoadError(
+            f"{label}: no moving link has an <inertial> ({', '.join(missing)}), so every joint moves no mass or "
+            f"inertia: a kinematics-only URDF gives no dynamics; {GEOMETRY_HINT}"
+        )
+    notices += doubtful_inertials(label, xml_root, welded)
     xml = ET.tostring(xml_root, encoding="unicode")
     model = _build_model(label, xml)
+    check_built_inertias(label, model, xml_root)
     if model.nq != model.nv:
         raise RobotLoadError(f"{label}: unsupported joint kinds (nq={model.nq} ≠ nv={model.nv})")
     for j in range(1, model.njoints):
@@ -655,6 +638,9 @@ def load_robot(
     }
     for a in arrays.values():
         a.setflags(write=False)
+    unlimited = [n for n, e in zip(kept, arrays["effort_limit"], strict=True) if not np.isfinite(e)]
+    if unlimited:
+        notices.append(no_effort_notice(label, unlimited))
 
     robot_obj = Robot(
         name=name,
@@ -669,9 +655,12 @@ def load_robot(
         srdf_path=srdf_path,
         limbs=limbs,
         notices=tuple(notices),
+        load_options=_options(gravity=gravity, srdf=srdf, strict_inertia=strict_inertia, repair_inertia=repair_inertia,
+                              inertia_from_geometry=inertia_from_geometry, package_dirs=package_dirs,
+                              xacro_args=xacro_args),
         **arrays,
     )
-    line = _check_moves_mass(label, robot_obj)
+    line = _check_moves_mass(label, robot_obj, missing)
     if line is not None:
         notices.append(line)
         robot_obj = replace(robot_obj, notices=tuple(notices))
@@ -680,11 +669,70 @@ def load_robot(
     return robot_obj
 
 
+def _load_mjcf(
+    label: str, name: str, path: Path, text: str, lock_joints: Sequence[str] | None, gravity: float | None
+) -> Robot:
+    """The :class:`Robot` of an MJCF file (:mod:`rptc_pin.model.mjcf`)."""
+    arm = read_mjcf_arm(label, path, lock=None if lock_joints is None else list(lock_joints),
+                        auto_lock=is_hand_joint, gravity=gravity)
+    if gravity is not None and (not np.isfinite(gravity) or gravity < 0):
+        raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {gravity}")
+    model = arm.model
+    kept = tuple(model.names[j] for j in range(1, model.njoints))
+    arrays = {
+        "lower": arm.lower, "upper": arm.upper, "effort_limit": arm.effort_limit,
+        "velocity_limit": arm.velocity_limit, "continuous": arm.continuous, "armature": model.armature.copy(),
+    }
+    for a in arrays.values():
+        a.setflags(write=False)
+    notices = list(arm.notices)
+    unlimited = [n for n, e in zip(kept, arm.effort_limit, strict=True) if not np.isfinite(e)]
+    if unlimited:
+        notices.append(no_effort_notice(label, unlimited))
+    robot_obj = Robot(
+        name=name, model=model, urdf_path=path, urdf_xml=text, package_dirs=(), joint_names=kept,
+        locked_joints=arm.locked, locked_values=arm.locked_values, gravity=arm.gravity, limbs=arm.limbs,
+        notices=(), model_format="mjcf", left_out_bodies=arm.left_out,
+        load_options=_options(gravity=gravity), **arrays,
+    )
+    line = _check_moves_mass(label, robot_obj)
+    if line is not None:
+        notices.append(line)
+    robot_obj = replace(robot_obj, notices=tuple(notices))
+    for line in notices:
+        warn_load(line)
+    return robot_obj
+
+
+def _options(**given: Any) -> tuple[tuple[str, Any], ...]:
+    """The load options that differ from the defaults, as JSON values (for a log's meta)."""
+    out = []
+    for k, v in given.items():
+        if v is None or v is False or (not isinstance(v, (int, float)) and not v):
+            continue
+        if k == "package_dirs":
+            v = [str(Path(d).expanduser().resolve()) for d in v]
+        elif k == "xacro_args":
+            v = {str(a): str(b) for a, b in dict(v).items()}
+        elif k == "srdf":
+            v = str(Path(v).resolve())
+        out.append((k, v))
+    return tuple(out)
+
+
+def no_effort_notice(label: str, joints: Sequence[str]) -> str:
+    """The one line for joints whose model gives no effort limit (URDF ``effort="0"`` or none)."""
+    return (
+        f"{label}: no effort limit for joint(s) {', '.join(joints)} (effort=\"0\" or none in the model): their "
+        "torque is unbounded and no run saturates; give effort_limit = [...] [N·m or N] in the config to clip"
+    )
+
+
 #: λmin/λmax of M(q) at the home posture below which the load warns (real arms: 1e-4 and above)
 NEAR_SINGULAR_RATIO = 1e-9
 
 
-def _check_moves_mass(label: str, robot: Robot) -> str | None:
+def _check_moves_mass(label: str, robot: Robot, missing: Sequence[str] = ()) -> str | None:
     """M(q) must be positive definite at the home posture: every joint moves some inertia.
     Returns a notice when it is nearly singular (λmin/λmax < :data:`NEAR_SINGULAR_RATIO`): a
     joint whose links carry almost no inertia makes the closed loop diverge within a few steps."""
@@ -694,9 +742,11 @@ def _check_moves_mass(label: str, robot: Robot) -> str | None:
     diag = np.diag(M)
     for i, d in enumerate(diag):
         if d <= 1e-12 * max(1.0, float(diag.max())):
+            why = (f": link(s) {', '.join(missing)} have no <inertial>; {GEOMETRY_HINT}" if missing else
+                   "; lock it (lock_joints / --lock), or identify the arm from a log of it moving "
+                   "(rptc-pin identify LOG --robot URDF, docs/identification.md)")
             raise RobotLoadError(
-                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular); "
-                "identify the arm from a log of it moving (rptc-pin identify LOG --robot URDF, docs/identification.md)"
+                f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular){why}"
             )
     w, V = np.linalg.eigh(M)
     if w[0] <= 0:
