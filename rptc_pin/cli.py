@@ -209,47 +209,12 @@ def _resolve_target(target: str, duration: float | None):
     return cfg
 
 
-def _peak(v) -> str:
-    return "n/a" if not v else f"{max(v):.3g}"
-
-
-def _limits(r: dict) -> str:
-    """Limit violations of a run in a few characters: samples outside the position / velocity limits."""
-    lim = r.get("limits")
-    if not lim:
-        return "n/a"
-    q, v = (lim.get(k) or {} for k in ("position", "velocity"))
-    if not q.get("count") and not v.get("count"):
-        return "inside"
-    return f"q{q.get('count', 0)}/v{v.get('count', 0)}"
-
-
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.metrics.run_verdict`'s."""
-    from .metrics import run_verdict
+    """The metrics of every run as a table on stdout (:mod:`rptc_pin.table`: columns never run
+    together); every figure of merit is :mod:`rptc_pin.metrics`' rule, the status its run_verdict."""
+    from .run_table import summary_lines
 
-    rows = result["runs"]
-    hdr = (
-        f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
-        f"{'max|u|':>10}{'sat':>8}{'limits':>11}  status"
-    )
-    print(hdr)
-    print("-" * len(hdr))
-    for r in rows:
-        ts = r["settling_time"]
-        f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
-        g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
-        verdict = run_verdict(r)
-        status = verdict["status"]
-        if r["diverged"]:
-            status = f"diverged t={r['t_fail']:.3g}s"
-        print(
-            f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
-            f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>7.1f}%{_limits(r):>11}  {status}"
-        )
-    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m;")
-    print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
+    print("\n".join(summary_lines(result)))
 
 
 def _with_strict_inertia(cfg):

@@ -3,10 +3,22 @@
 All per-joint values are lists of n floats; times are in seconds; ``None`` means "never" or
 "not available" (e.g. a steady-state window the run did not reach).
 
-Two rules live here and nowhere else, for runs, reports, plots and sweeps alike:
-:func:`first_time_below` (when a signal has settled: the settling rule, times rounded to 1 ns)
-and :func:`settled_by` (whether a settling time is within the controller's predefined time Tc,
-which the run's log holds as ``meta["Tc"]``).
+Every figure of merit has one rule, stated here and nowhere else, and the CLI table, report.md,
+metrics.json, sweep.json and the figures all read it:
+
+* settling: :func:`first_time_below` (when a signal has settled, times rounded to 1 ns);
+  :func:`settled_by` (whether a settling time is within the controller's predefined time Tc,
+  the log's ``meta["Tc"]``); a run that failed (diverged or lost, :func:`run_verdict`) is not
+  settled, whatever its error did (:func:`counts_as_settled`), and fractions of settled runs
+  count over all of them;
+* saturation: :func:`saturation` -- the samples at which some joint's applied torque is at its
+  effort limit, whoever put it there: the plant's clip or the law's own scaling into the limit
+  (both named);
+* chattering: :func:`chatter` -- the RMS of the applied torque's part that a cubic fit over
+  1/:data:`CHATTER_CUTOFF_HZ` does not follow [N·m]: ~0 for a smooth law on a smooth reference,
+  about the switching amplitude for a hard switch; :func:`is_chattering` compares it with the
+  effort limit;
+* the verdict of a run: :func:`run_verdict`.
 """
 
 from __future__ import annotations
@@ -22,10 +34,15 @@ __all__ = [
     "LOST_TRACKING",
     "SETTLING_THRESHOLDS",
     "TARGET",
+    "at_limit",
     "batch_metrics",
     "by_joint",
     "CHATTER_CUTOFF_HZ",
+    "CHATTER_FRACTION",
+    "chatter",
     "chattering",
+    "counts_as_settled",
+    "is_chattering",
     "compute_metrics",
     "control_energy",
     "error_integrals",
@@ -37,6 +54,7 @@ __all__ = [
     "performance_metrics",
     "run_verdict",
     "max_abs_torque",
+    "saturation",
     "saturation_fraction",
     "settled_by",
     "settling_time",
@@ -158,11 +176,56 @@ def max_abs_torque(log: SimLog) -> list[float] | None:
     return np.max(np.abs(by_joint(log.u)), axis=1).tolist()
 
 
-def saturation_fraction(log: SimLog) -> float:
-    """Fraction of samples at which at least one joint's torque was clipped."""
+#: |u_i| within this relative distance of its effort limit counts as at the limit (the law's own
+#: scaling lands on the limit up to rounding).
+_AT_LIMIT_RTOL = 1e-9
+
+
+def _limit_vector(log: SimLog) -> np.ndarray | None:
+    """(n,) effort limits [N·m] the run was simulated with (``inf`` where none), or None."""
+    lim = log.meta.get("effort_limit")
+    if lim is None or len(lim) != log.n:
+        return None
+    return np.array([np.inf if x is None else float(x) for x in lim], dtype=float)
+
+
+def at_limit(log: SimLog) -> np.ndarray:
+    """(T,) bool: some joint's applied torque is at its effort limit (|u_i| ≥ (1 − 1e-9)·limit_i)
+    or was clipped there by the plant."""
+    clipped = by_joint(log.saturated).any(axis=0)  # (T,)
+    lim = _limit_vector(log)
+    if lim is None or not np.any(np.isfinite(lim)):
+        return clipped
+    on = np.abs(by_joint(log.u)) >= (1.0 - _AT_LIMIT_RTOL) * lim[:, None]  # (n, T)
+    return clipped | on.any(axis=0)
+
+
+def saturation(log: SimLog) -> dict[str, float]:
+    """THE saturation rule: the fraction of samples at which some joint's applied torque is at its
+    effort limit, whoever put it there (``fraction``), and the two causes it splits into:
+    ``plant_clip`` (the plant clipped the command at some joint) and ``law_scaling`` (no joint was
+    clipped, yet one is at its limit: the law scaled its own command into the limits, e.g.
+    rptc_acc's ``saturation = "scale"``). ``fraction = plant_clip + law_scaling``."""
     if len(log.t) == 0:
-        return 0.0
-    return float(np.mean(by_joint(log.saturated).any(axis=0)))
+        return {"fraction": 0.0, "plant_clip": 0.0, "law_scaling": 0.0}
+    clipped = by_joint(log.saturated).any(axis=0)  # (T,)
+    at = at_limit(log)
+    return {
+        "fraction": float(np.mean(at)),
+        "plant_clip": float(np.mean(clipped)),
+        "law_scaling": float(np.mean(at & ~clipped)),
+    }
+
+
+def saturation_fraction(log: SimLog) -> float:
+    """Fraction of samples at which some joint's applied torque is at its limit (:func:`saturation`)."""
+    return saturation(log)["fraction"]
+
+
+def counts_as_settled(ts: float | None, failed: bool) -> bool:
+    """THE "settled" rule of a run or a sample: it has a settling time and did not fail (a lost or
+    diverged run is not settled, even if its error passed below the threshold at the end)."""
+    return ts is not None and not failed
 
 
 def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
@@ -188,7 +251,8 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
     out.update(
         {
             "max_abs_torque": max_abs_torque(log),
-            "saturation_fraction": saturation_fraction(log),
+            **_saturation_keys(log),
+            "chatter_ss": chatter(log, t_ss),
             "diverged": bool(meta.get("diverged", False)),
             "t_fail": meta.get("t_fail"),
             "reason": meta.get("reason", ""),
@@ -200,7 +264,20 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
     out["final_abs_error"] = None if E is None or log.diverged else float(np.abs(E[:, -1]).max())  # [rad]
     out["limits"] = limit_violations(log)
     out["verdict"] = run_verdict(out)
+    _unsettle_failed(out)
     return out
+
+
+def _saturation_keys(log: SimLog) -> dict[str, Any]:
+    sat = saturation(log)
+    return {"saturation_fraction": sat["fraction"],
+            "saturation_by": {"plant_clip": sat["plant_clip"], "law_scaling": sat["law_scaling"]}}
+
+
+def _unsettle_failed(rec: dict[str, Any]) -> None:
+    """settled_by_Tc of a failed run (diverged or lost) is False where there is a Tc (:func:`counts_as_settled`)."""
+    if rec["verdict"]["failed"] and rec["Tc"] is not None:
+        rec["settled_by_Tc"] = dict.fromkeys(rec["settled_by_Tc"], False)
 
 
 # --- integral, energy and chattering metrics (on the true state) ---------------------------------
@@ -257,6 +334,52 @@ def chattering(log: SimLog, t_ss: float | None = None, cutoff_hz: float = CHATTE
     high = P[:, f > cutoff_hz].sum(axis=1)
     share = np.divide(high, total, out=np.zeros_like(total), where=total > 0)
     return {"torque_tv_rate": tv.tolist(), "hf_power_share": share.tolist(), "chatter_cutoff_hz": cutoff_hz}
+
+
+def _chatter_rows(u: np.ndarray, dt: float, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> np.ndarray | None:
+    """RMS over the last axis of u (..., T) minus its cubic Savitzky-Golay fit over a window of
+    1/cutoff_hz (odd, ≥ 5 samples); None when the window is longer than u."""
+    from scipy.signal import savgol_filter
+
+    w = max(5, int(round(1.0 / (cutoff_hz * dt))) | 1)  # samples, odd
+    if u.shape[-1] < w:
+        return None
+    smooth = savgol_filter(u, w, 3, axis=-1, mode="interp")
+    return np.sqrt(np.mean((u - smooth) ** 2, axis=-1))
+
+
+def chatter(log: SimLog, t_ss: float | None = None, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> list[float] | None:
+    """THE chattering measure, per joint [N·m]: the RMS over [t_ss, T] (the whole run for None)
+    of u_i − ū_i, where ū_i is the local cubic least-squares fit of the applied torque over a
+    window of 1/cutoff_hz (Savitzky-Golay). A smooth torque -- a smooth law tracking a smooth
+    reference, whatever its feed-forward -- is followed by the fit to its 4th derivative, so the
+    measure is ~0; a switch at the sample rate between ±A leaves ~A. None when the window has
+    fewer samples than the fit (or the run diverged)."""
+    w = _window(log, t_ss)
+    if w is None or log.diverged:
+        return None
+    t = log.t[w]
+    out = _chatter_rows(by_joint(log.u[w]), float(t[1] - t[0]), cutoff_hz)
+    return None if out is None else out.tolist()
+
+
+#: A run chatters when, on some joint, :func:`chatter` exceeds this fraction of the effort limit
+#: (or of its peak torque where the joint has no limit).
+CHATTER_FRACTION = 0.01
+
+
+def is_chattering(run: dict[str, Any]) -> bool:
+    """Whether a run's metrics (``chatter_ss``, ``effort_limit``, ``max_abs_torque``) say it chatters."""
+    ch = run.get("chatter_ss")
+    if not ch:
+        return False
+    lim = run.get("effort_limit") or [None] * len(ch)
+    peak = run.get("max_abs_torque") or [0.0] * len(ch)
+    for c, L, p in zip(ch, lim, peak, strict=False):
+        ref = L if _finite(L) else p
+        if _finite(c) and _finite(ref) and ref > 0 and c > CHATTER_FRACTION * ref:
+            return True
+    return False
 
 
 def performance_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
@@ -360,7 +483,6 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
              "hf_power_share_ss"), [None] * len(logs),
         )  # fmt: skip
     max_u = np.max(np.abs(U), axis=2).tolist()  # (B, n) [N·m]
-    sat = np.mean(over_joints(np.logical_or, np.stack([lg.saturated.T for lg in logs])), axis=1).tolist()  # (B,)
     final = absE[:, :, -1].max(axis=1).tolist()  # (B,) [rad]
     iae = np.trapezoid(absE, t, axis=2).tolist()  # (B, n) [rad·s]
     energy = (U[:, :, :-1] ** 2 * np.diff(t)).reshape(len(logs), -1).sum(axis=1).tolist()  # (B,)
@@ -383,7 +505,8 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
         rec.update(
             {
                 "max_abs_torque": max_u[b],
-                "saturation_fraction": float(sat[b]),
+                **_saturation_keys(lg),
+                "chatter_ss": chatter(lg, t_ss),
                 "diverged": bool(meta.get("diverged", False)),
                 "t_fail": meta.get("t_fail"),
                 "reason": meta.get("reason", ""),
@@ -395,6 +518,7 @@ def _batch_metrics(logs: list[SimLog], t_ss: float) -> list[dict[str, Any]]:
             }
         )
         rec["verdict"] = run_verdict(rec)
+        _unsettle_failed(rec)
         rec["iae"], rec["energy"] = iae[b], float(energy[b])
         rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = ss["torque_tv_rate_ss"][b], ss["hf_power_share_ss"][b]
         recs.append(rec)

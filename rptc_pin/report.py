@@ -14,8 +14,12 @@ Per robot it writes
 * a per-joint table of the steady-state RMS error;
 * the figures the runner wrote (``<robot>_position_errors.png`` … or unprefixed for a
   one-robot config);
-* a verdict line against :data:`TARGET`: every RPTC run (controller ``rptc*``) with
-  steady-state RMS ≤ 1e-3 rad on every joint, saturated less than 5 % of the time, not diverged.
+* a verdict line against :data:`TARGET` that names every RPTC run (controller ``rptc*``) that
+  meets it and every one that misses it, with why: steady-state RMS ≤ 1e-3 rad on every joint,
+  saturated less than 5 % of the time, not diverged.
+
+Text that comes from the user (config name and description, labels, joint names, reasons) is
+escaped (:func:`rptc_pin.table.escape_markdown`): it never becomes HTML or table syntax.
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .metrics import LOST_TRACKING, TARGET, run_verdict, settled_by
+from .metrics import LOST_TRACKING, TARGET, is_chattering, run_verdict, settled_by
+from .run_table import saturation_cell
+from .table import Column, escape_markdown, markdown_table
 
 __all__ = ["FIGURES", "LOST_TRACKING", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
 
@@ -89,7 +95,7 @@ def _g(x, digits: int = 4) -> str:
 def _joint(run: Mapping[str, Any], k: int) -> str:
     """Joint k (0-based) of a run by its robot's name (``joint_names``), else ``j<k+1>``."""
     names = run.get("joint_names") or ()
-    return str(names[k]) if k < len(names) else f"j{k + 1}"
+    return escape_markdown(names[k]) if k < len(names) else f"j{k + 1}"
 
 
 def _torque(run: Mapping[str, Any]) -> str:
@@ -125,7 +131,7 @@ def _status(run: Mapping[str, Any]) -> str:
     the failure's cause for a diverged run."""
     v = run_verdict(dict(run))
     if v["status"] == "diverged":
-        reason = " ".join(str(run.get("reason", "")).split())
+        reason = escape_markdown(run.get("reason", ""))
         t = run.get("t_fail")
         return f"**diverged** at {_g(t)} s: {reason}" if reason else f"**diverged** at {_g(t)} s"
     if v["status"] in ("lost", "saturated"):
@@ -143,7 +149,8 @@ def _limits_cell(run: Mapping[str, Any]) -> str:
         d = lim.get(key) or {}
         if d.get("count"):
             parts.append(
-                f"{sym}: {d['count']} samples, {_g(d['worst_excursion'], 3)} {unit} beyond ({d['worst_joint']}), "
+                f"{sym}: {d['count']} samples, {_g(d['worst_excursion'], 3)} {unit} beyond "
+                f"({escape_markdown(d['worst_joint'])}), "
                 f"from {_g(d['first_time'], 3)} s"
             )
     return "; ".join(parts) or "inside"
@@ -151,7 +158,7 @@ def _limits_cell(run: Mapping[str, Any]) -> str:
 
 def _short_label(run: Mapping[str, Any], robot: str) -> str:
     label = str(run.get("label", ""))
-    return label[len(robot) + 1 :] if label.startswith(robot + "-") else label
+    return escape_markdown(label[len(robot) + 1 :] if label.startswith(robot + "-") else label)
 
 
 def _robot_section(
@@ -160,7 +167,7 @@ def _robot_section(
     bounds: Mapping[str, Any] | None,
     figures: Sequence[str],
 ) -> list[str]:
-    out = [f"## {robot}", ""]
+    out = [f"## {escape_markdown(robot)}", ""]
     if bounds:
         line = (
             f"Bounds of M⁻¹ ({bounds.get('samples', '?')} samples"
@@ -176,68 +183,88 @@ def _robot_section(
                 "≤ σ (assumption holds)" if holds else "> σ (assumption **violated**)"
             )
         out += [line + ".", ""]
-    out += [
-        "| run | controller | ts(1e-2) [s] | ts(1e-3) [s] | Tc [s] | max RMS e_ss [rad]"
-        " | max \\|e\\|_ss [rad]"
-        " | peak \\|τ\\| / limit [N·m] | saturated | limits | σ | bounds used | status |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    rows = []
     for run in runs:
         tc = run.get("Tc")
         rms = run.get("rms_error_ss")
         worst = _max(rms)
         joint = f" ({_joint(run, _argmax(rms))})" if rms else ""
-        sat = run.get("saturation_fraction")
-        cells = [
+        rows.append([
             _short_label(run, robot),
-            str(run.get("controller", "")),
+            escape_markdown(run.get("controller", "")),
             _t(run, "0.01"),
             _t(run, "0.001"),
             _g(tc),
             _e(worst) + joint,
             _e(_max(run.get("max_abs_error_ss"))),
             _torque(run),
-            "—" if sat is None else f"{100 * sat:.1f} %",
+            saturation_cell(run),
             _limits_cell(run),
             _g(run.get("sigma")),
             _bounds_used(run),
             _status(run),
-        ]
-        out.append("| " + " | ".join(cells) + " |")
+        ])  # fmt: skip
+    out += markdown_table(_MAIN_COLUMNS, rows)
     n = max((len(r.get("rms_error_ss") or []) for r in runs), default=0)
     if n:
         named = max(runs, key=lambda r: len(r.get("joint_names") or ()))  # the robot's names, j1… without
         out += ["", "Steady-state RMS error per joint [rad]:", ""]
-        out.append("| run | " + " | ".join(_joint(named, i) for i in range(n)) + " |")
-        out.append("|---|" + "---|" * n)
+        cols = [_NAME, *(Column(header=_joint(named, i), align=">") for i in range(n))]
+        rows = []
         for run in runs:
             rms = run.get("rms_error_ss") or []
-            cells = [_e(x) for x in rms] + ["—"] * (n - len(rms))
-            out.append(f"| {_short_label(run, robot)} | " + " | ".join(cells) + " |")
+            rows.append([_short_label(run, robot), *[_e(x) for x in rms], *["—"] * (n - len(rms))])
+        out += markdown_table(cols, rows)
     if any("energy" in r for r in runs):
         out += _ranking(robot, runs)
     if figures:
         out += ["", "Figures: " + ", ".join(f"[{Path(f).stem}]({f})" for f in figures), ""]
         pos = [f for f in figures if Path(f).stem.endswith("position_errors")]
         if pos:
-            out += [f"![{robot} position errors]({pos[0]})", ""]
+            out += [f"![{escape_markdown(robot)} position errors]({pos[0]})", ""]
     rptc = [r for r in runs if str(r.get("controller", "")).startswith("rptc")]
     if rptc:
-        verdicts = []
-        for r in rptc:
-            ok, why = meets_target(r)
-            verdicts.append(f"{_short_label(r, robot)} {'meets' if ok else 'misses'} it ({why})")
-        all_ok = any(meets_target(r)[0] for r in rptc)
-        out += [
-            "",
-            f"**Verdict ({robot})**: {'target met' if all_ok else 'target NOT met'} "
-            f"(RMS ≤ {TARGET['rms_error_ss']:g} rad per joint, saturated < "
-            f"{100 * TARGET['saturation_fraction']:g} %, not diverged) — "
-            + "; ".join(verdicts)
-            + ".",
-        ]
+        out += ["", _verdict_line(robot, rptc)]
     out.append("")
     return out
+
+
+def _verdict_line(robot: str, rptc: list[Mapping[str, Any]]) -> str:
+    """The robot's verdict: how many RPTC runs meet the target, and by name which meet it and
+    which miss it, each with why (never "target met" while some run misses it)."""
+    meet, miss = [], []
+    for r in rptc:
+        ok, why = meets_target(r)
+        (meet if ok else miss).append(f"{_short_label(r, robot)} ({escape_markdown(why)})")
+    rule = (
+        f"RMS ≤ {TARGET['rms_error_ss']:g} rad per joint, saturated < "
+        f"{100 * TARGET['saturation_fraction']:g} %, not diverged"
+    )
+    head = (
+        "target met by every RPTC run" if not miss else
+        "target NOT met by any RPTC run" if not meet else
+        f"target met by {len(meet)} of {len(rptc)} RPTC runs"
+    )  # fmt: skip
+    parts = ([f"meet: {'; '.join(meet)}"] if meet else []) + ([f"miss: {'; '.join(miss)}"] if miss else [])
+    return f"**Verdict ({escape_markdown(robot)})**: {head} ({rule}) — " + " — ".join(parts) + "."
+
+
+_NAME = Column(header="run", max_width=40)
+_MAIN_COLUMNS = (
+    _NAME, Column(header="controller", max_width=40), Column(header="ts(1e-2) [s]", align=">"),
+    Column(header="ts(1e-3) [s]", align=">"), Column(header="Tc [s]", align=">"),
+    Column(header="max RMS e_ss [rad]", align=">"), Column(header="max \\|e\\|_ss [rad]", align=">"),
+    Column(header="peak \\|τ\\| / limit [N·m]", align=">"), Column(header="saturated (by)", align=">"),
+    Column(header="limits"), Column(header="σ", align=">"), Column(header="bounds used"), Column(header="status"),
+)  # fmt: skip
+_RANK_COLUMNS = (
+    _NAME, Column(header="max RMS e_ss [rad]", align=">"), Column(header="#", align=">"),
+    Column(header="ts(1e-2) [s]", align=">"), Column(header="#", align=">"), Column(header="IAE [rad·s]", align=">"),
+    Column(header="energy [N²m²s]", align=">"), Column(header="#", align=">"),
+    Column(header="chatter [N·m]", align=">"), Column(header="#", align=">"),
+    Column(header="TV/s [N·m/s]", align=">"), Column(header="HF share", align=">"),
+    Column(header="saturated (by)", align=">"),
+)  # fmt: skip
 
 
 def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
@@ -251,32 +278,33 @@ def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
         "e_ss": lambda r: key(_max(r.get("rms_error_ss"))),
         "ts": lambda r: key((r.get("settling_time") or {}).get("0.01")),
         "energy": lambda r: key(r.get("energy")),
-        "chatter": lambda r: key(_max(r.get("torque_tv_rate_ss"))),
+        "chatter": lambda r: key(_max(r.get("chatter_ss") or r.get("torque_tv_rate_ss"))),
     }
     # competition ranking: equal values (e.g. two runs that never settle) share the better rank
     rank = {c: {id(r): 1 + sum(f(o) < f(r) for o in runs) for r in runs} for c, f in crit.items()}
     out = [
         "",
-        f"Ranking ({robot}), by max RMS e_ss; # = rank by that column (1 = best). IAE: Σ_i over the run;"
-        " energy ∫‖u‖² dt; chattering: max_i torque variation per second in the steady state and the"
-        f" share of torque power above {_g(runs[0].get('chatter_cutoff_hz'))} Hz:",
+        f"Ranking ({escape_markdown(robot)}), by max RMS e_ss; # = rank by that column (1 = best). IAE: Σ_i over"
+        " the run; energy ∫‖u‖² dt; chatter: max_i RMS of the applied torque beyond its local cubic fit over"
+        f" 1/{_g(runs[0].get('chatter_cutoff_hz'))} Hz in the steady state (the chattering rule; ~0 for a smooth"
+        " torque); TV/s and HF share: the torque's variation per second and its power share above that"
+        " frequency, which include the reference's own torque:",
         "",
-        "| run | max RMS e_ss [rad] | # | ts(1e-2) [s] | # | IAE [rad·s] | energy [N²m²s] | #"
-        " | TV/s [N·m/s] | HF share | # | saturated |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    rows = []
     for r in sorted(runs, key=crit["e_ss"]):
         i = id(r)
         iae = r.get("iae")
-        sat = r.get("saturation_fraction")
-        cells = [
+        ch = r.get("chatter_ss")
+        rows.append([
             _short_label(r, robot), _e(_max(r.get("rms_error_ss"))), str(rank["e_ss"][i]),
             _t(r, "0.01"), str(rank["ts"][i]),
             _e(sum(iae)) if iae else "—", _e(r.get("energy")), str(rank["energy"][i]),
-            _e(_max(r.get("torque_tv_rate_ss"))), _g(_max(r.get("hf_power_share_ss")), 2), str(rank["chatter"][i]),
-            "—" if sat is None else f"{100 * sat:.1f} %",
-        ]
-        out.append("| " + " | ".join(cells) + " |")
+            (_g(_max(ch), 3) if ch else "—") + (" (chatters)" if is_chattering(r) else ""), str(rank["chatter"][i]),
+            _e(_max(r.get("torque_tv_rate_ss"))), _g(_max(r.get("hf_power_share_ss")), 2),
+            saturation_cell(r),
+        ])  # fmt: skip
+    out += markdown_table(_RANK_COLUMNS, rows)
     return out
 
 
@@ -302,9 +330,9 @@ def render_report(
         if k not in order:
             order.append(k)
     title = cfg.get("name") or "results"
-    lines = [f"# Report: {title}", ""]
+    lines = [f"# Report: {escape_markdown(title)}", ""]
     if cfg.get("description"):
-        lines += [str(cfg["description"]), ""]
+        lines += [escape_markdown(cfg["description"]), ""]
     facts = []
     if cfg.get("duration") is not None:
         facts.append(f"{_g(cfg['duration'])} s at dt = {_g(cfg.get('dt'))} s")
@@ -324,7 +352,7 @@ def render_report(
     if traj:
         facts.append("trajectory " + ", ".join(f"{k} = {v}" for k, v in traj.items()))
     if facts:
-        lines += ["; ".join(facts) + ".", ""]
+        lines += [escape_markdown("; ".join(facts)) + ".", ""]
     lines += [
         f"Target for the RPTC runs: steady-state RMS error ≤ {TARGET['rms_error_ss']:g} rad on "
         f"every joint, saturated < {100 * TARGET['saturation_fraction']:g} % of the samples, "
@@ -339,14 +367,15 @@ def render_report(
         rptc = [r for r in rr if str(r.get("controller", "")).startswith("rptc")]
         if rptc:
             met = [_short_label(r, robot) for r in rptc if meets_target(r)[0]]
-            summary.append(f"| {robot} | {', '.join(met) if met else '**none**'} |")
+            missed = [_short_label(r, robot) for r in rptc if not meets_target(r)[0]]
+            summary.append([escape_markdown(robot), ", ".join(met) if met else "**none**",
+                            ", ".join(missed) if missed else "none"])
     if summary:
         lines += [
             "## Summary",
             "",
-            "| robot | RPTC runs meeting the target |",
-            "|---|---|",
-            *summary,
+            *markdown_table((Column(header="robot"), Column(header="RPTC runs meeting the target"),
+                             Column(header="RPTC runs missing it")), summary),
             "",
         ]
     return "\n".join(lines)

@@ -101,7 +101,9 @@ def test_render_has_a_table_per_robot_and_verdicts():
     assert "σ = 0.9934" in arm and "1/(1 − σ) = 152" in arm
     assert "ā0 7" in arm
     assert "![arm position errors](arm_position_errors.png)" in arm
-    assert "**Verdict (arm)**: target met" in arm
+    # the verdict names which RPTC runs meet the target and which miss it, never "met" alone
+    assert "**Verdict (arm)**: target met by 1 of 2 RPTC runs" in arm
+    assert "meet: rptc_acc (" in arm and "miss: rptc (diverged at t = 0.42 s" in arm
     two = text[text.index("## twodof") : text.index("## Summary")]
     assert "**Verdict (twodof)**: target NOT met" in two
     assert "saturated 20.0 %" in two and "joint 2" in two

@@ -19,8 +19,8 @@ def test_ranking_orders_by_error_and_ties_share_a_rank():
     ranking = section.splitlines()[2:]
     assert [r.split("|")[1].strip() for r in ranking] == ["b", "a", "c"]
     cells = {r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]] for r in ranking}
-    # columns: rms, #, ts, #, IAE, energy, #, TV/s, HF, #, saturated
+    # columns: rms, #, ts, #, IAE, energy, #, chatter, #, TV/s, HF, saturated
     assert [cells[k][1] for k in "bac"] == ["1", "2", "3"]
     assert [cells[k][3] for k in "bac"] == ["1", "2", "2"]  # a and c never settle: both rank 2
     assert [cells[k][6] for k in "bac"] == ["3", "2", "1"]
-    assert [cells[k][9] for k in "bac"] == ["2", "1", "3"]  # no chattering value ranks last
+    assert [cells[k][8] for k in "bac"] == ["2", "1", "3"]  # no chattering value ranks last

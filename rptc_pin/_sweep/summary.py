@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..metrics import settled_by
+from ..metrics import counts_as_settled, settled_by
 from .worker import KEYS
 
 __all__ = ["N_WORST", "summarize", "tc_of", "vbox_text", "verdict_lines"]
@@ -109,10 +109,12 @@ def _worst_entry(rec: dict[str, Any]) -> dict[str, Any]:
 def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[str, Any]:
     """Sweep-wide statistics of per-sample records (sorted by index or not).
 
-    A sample that diverged or never settled counts as *not* settled by Tc. Settling-time
-    statistics are over the settled samples; correlations are over the settled samples too.
+    A sample that failed (diverged or lost) or never settled counts as *not* settled
+    (:func:`rptc_pin.metrics.counts_as_settled`), and every fraction is over all the samples.
+    Settling-time statistics are over the settled samples; correlations are over the settled
+    samples too.
     """
-    recs = sorted(records, key=lambda r: r["index"])
+    recs = [_settled_only(r) for r in sorted(records, key=lambda r: r["index"])]
     n = len(recs)
     e_norm = np.array([r["initial_error_norm"] for r in recs])
     s_norm = np.array([r["initial_state_error_norm"] for r in recs])
@@ -174,6 +176,22 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
     out["initial_error_norm_range"] = [float(e_norm.min()), float(e_norm.max())] if n else None
     out["worst_cases"] = [_worst_entry(r) for r in sorted(recs, key=_worst_key)[:N_WORST]]
     out["verdict"] = _verdict(out)
+    return out
+
+
+def _failed(rec: dict[str, Any]) -> bool:
+    return bool(rec["diverged"]) or _status(rec) == "lost"
+
+
+def _settled_only(rec: dict[str, Any]) -> dict[str, Any]:
+    """The record with the settling times of a failed sample as None (:func:`counts_as_settled`);
+    the record itself is not modified."""
+    if not _failed(rec):
+        return rec
+    out = dict(rec)
+    for key in ("settling_time", "chi_settling_time", "V_settling_time"):
+        if isinstance(rec.get(key), dict):
+            out[key] = {k: ts if counts_as_settled(ts, True) else None for k, ts in rec[key].items()}
     return out
 
 

@@ -39,7 +39,9 @@ _METRICS = (
     "rms_velocity_error_ss",
     "torque_tv_ss",
     "max_abs_torque",
-    "saturation_fraction",
+    "saturation_fraction",  # metrics.saturation: at the limit, whoever put it there
+    "saturation_by",  # ... split into the plant's clip and the law's own scaling
+    "chatter_ss",  # metrics.chatter
     "diverged",
     "t_fail",
     "reason",
