@@ -23,8 +23,7 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 
-from rptc_pin.controllers import Controller, ControllerContext, Params, Reference
-from rptc_pin.controllers.base import joint_vector, number, require
+from rptc_pin.controllers import Controller, ControllerContext, Params, Reference, joint_vector, number, require
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

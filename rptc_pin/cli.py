@@ -262,17 +262,23 @@ def _compile_notice(cfg) -> None:
 
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .outdir import locked
+    from .overrides import with_runs
     from .report import write_report
-    from .runner import prepare_out_dir, run_config
+    from .run_files import claim_out_dir, clear_previous_result, default_out_note, files_line
+    from .runner import run_config
 
-    cfg = _resolve_config(args.target, args.duration, args)
+    cfg = with_runs(_resolve_config(args.target, args.duration, args), args.run)
     if args.strict_inertia:
         cfg = _with_strict_inertia(cfg)
     if args.html:
         _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
-    out = prepare_out_dir(cfg.name, args.out, force=args.force)
-    with locked(out):  # one writer: a second run into the same folder fails at once
+    # one writer per folder: a second run into the same --out fails at once, a default one moves on
+    with claim_out_dir(cfg.name, args.out, force=args.force) as out:
+        note = default_out_note(cfg.name, args.out, out)
+        if note:
+            print(f"rptc-pin: {note}", file=sys.stderr)
+        if args.force:
+            clear_previous_result(out)  # no npz or figure of an older result beside the new metrics.json
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
         _compile_notice(cfg)
         result = run_config(cfg, out, plots=not args.no_plots)
@@ -280,11 +286,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.html:
             from .playback import export_html
 
-            path = export_html(out, **_mesh_kwargs(args))
+            path = export_html(out, force=True, **_mesh_kwargs(args))
             print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
-    print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
-          + ("" if args.no_plots else ", figures *.png") + ")")
+    print("\n" + files_line(out))
     return 1 if any(r["diverged"] for r in result["runs"]) and args.strict else 0
 
 
@@ -301,7 +306,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, force=args.force, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -431,6 +436,13 @@ def add_override_options(sp: argparse.ArgumentParser) -> None:
                     help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
 
 
+@_command("feasible")
+def _cmd_feasible(args: argparse.Namespace) -> int:
+    from .pttc_feasible import run_feasible
+
+    return run_feasible(args)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -494,6 +506,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
+    sp.add_argument("--run", action="append", default=None, metavar="LABEL",
+                    help="run only the run(s) labelled LABEL (repeatable; 'all': every run, the default)")
     strict_inertia_arg(sp)
     mesh_args(sp)
     add_override_options(sp)
@@ -517,9 +531,13 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    sp.add_argument("--force", action="store_true", help="replace an existing --out file")
     mesh_args(sp)
 
     add_sweep_parser(sub)
+    from .pttc_feasible import add_feasible_parser
+
+    add_feasible_parser(sub)
     return p
 
 

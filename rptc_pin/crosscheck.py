@@ -160,7 +160,7 @@ def _closed_loop_check(cfg: Config, run, sc, plant, label: str, tol: Tolerances)
     coulomb = effects is not None and effects.coulomb is not None and bool(np.any(effects.coulomb > 0))
 
     def on(true_plant, q0):  # the run's own controller, state and settings; whatever [plant] engine says
-        controller, meta = build_controller(run, sc)
+        controller, meta = build_controller(run, sc, cfg.dt)
         return simulate(true_plant, controller, sc.trajectory, q0=q0, v0=v0, meta={"label": label, **meta},
                         **simulation_settings(cfg, sc, run=run))  # fmt: skip
 

@@ -37,6 +37,10 @@ class ResultError(RptcError):
     """A result directory or file is missing, incomplete, or would be overwritten."""
 
 
+class FolderInUseError(ResultError):
+    """A result folder is locked by another rptc-pin process."""
+
+
 class DivergenceError(SimulationError):
     """Raised inside a run (e.g. exp(·) of eq. (23) overflows); the simulator catches it and
     flags the run ``diverged`` with ``t_fail`` and this reason instead of crashing."""

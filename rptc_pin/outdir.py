@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import json
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import ResultError
-from .jsonutil import json_default
+from .errors import FolderInUseError, ResultError
+from .jsonutil import dumps
 
 __all__ = ["LOCK_FILE", "atomic_write", "check_writable", "is_empty", "locked", "write_json"]
 
@@ -96,7 +95,7 @@ def locked(path: str | Path) -> Iterator[Path]:
         if exc.errno not in _NO_LOCKS:  # a file system without locks (some NFS): go on unlocked
             fh.close()
             if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                raise ResultError(
+                raise FolderInUseError(
                     f"'{path}' is in use by another rptc-pin process; wait for it to finish or choose another --out"
                 ) from None
             raise ResultError(f"cannot lock '{path}': {_one_line(exc)}") from None
@@ -149,4 +148,4 @@ def _umask() -> int:
 def write_json(path: str | Path, obj: Any) -> None:
     """Write ``obj`` as indented JSON, atomically (see :func:`atomic_write`)."""
     with atomic_write(path) as fh:
-        fh.write(json.dumps(obj, indent=2, default=json_default) + "\n")
+        fh.write(dumps(obj, indent=2) + "\n")

@@ -25,7 +25,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["automatic_locks", "lock_joints", "parse_lock_list", "parse_set", "with_locks", "with_params"]
+__all__ = [
+    "automatic_locks", "lock_joints", "parse_lock_list", "parse_set", "with_locks", "with_params", "with_runs",
+]  # fmt: skip
 
 
 def parse_lock_list(text: str | None) -> tuple[str, ...]:
@@ -103,3 +105,19 @@ def _revalidated(cfg: Config) -> Config:
 
     _check_against_robots(cfg)
     return cfg
+
+
+def with_runs(cfg: Config, labels: Sequence[str] | None) -> Config:
+    """The config with only the runs labelled ``labels`` (``run --run LABEL``, repeatable), in the
+    config's order; None, ``()`` or ``"all"`` among them: every run.
+
+    Raises:
+        ConfigError: a label names no run of the config (the message lists the runs).
+    """
+    if not labels or "all" in labels:
+        return cfg
+    known = [r.label for r in cfg.runs]
+    missing = [lab for lab in labels if lab not in known]
+    if missing:
+        raise ConfigError(f"config {cfg.name}: no run labelled {missing[0]!r} (runs: {', '.join(known)}, or all)")
+    return dataclasses.replace(cfg, runs=tuple(r for r in cfg.runs if r.label in labels))

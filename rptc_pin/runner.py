@@ -158,14 +158,15 @@ def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return q0, v0
 
 
-def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
-    """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller name, the plug-in spec it was imported from, parameters used, and the
-    bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
+def build_controller(run: RunSpec, sc: Scenario, dt: float | None = None) -> tuple[Controller, dict[str, Any]]:
+    """The run's controller on the scenario's nominal model (``dt`` [s]: the sampling period it
+    is called at, in its context), and the log meta describing it (robot, controller name, the
+    plug-in spec it was imported from, parameters used, and the bounds/gains the controller
+    derived; the simulator adds its predefined time as ``Tc``)."""
     # the limits the simulator applies (None: saturation off), which rptc_acc's scaling respects
     ctx = ControllerContext(
         nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.effort_limit,
-        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float),
+        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float), dt=dt,
     )  # fmt: skip
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
@@ -203,7 +204,7 @@ def run_one(
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps;
     ``draw``: a :class:`~rptc_pin.plant_draw.PlantDraw` replacing the true plant, its effects and
     the sensor's noise seed)."""
-    controller, meta = build_controller(run, sc)
+    controller, meta = build_controller(run, sc, cfg.dt)
     meta = {"label": label or run.label, **meta}
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
@@ -290,7 +291,7 @@ def run_batch(
     labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
     if len(labels) != B:
         raise SimulationError(f"{len(labels)} labels for {B} initial states")
-    first, base = build_controller(run, sc)  # exactly what run_one builds
+    first, base = build_controller(run, sc, cfg.dt)  # exactly what run_one builds
     if type(first).has_batched_law():
         controllers: Controller | list[Controller] = first
     else:
@@ -313,12 +314,15 @@ def _bundled() -> set[str]:
     return set(BUNDLED_ROBOTS)
 
 
-def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:
+def prepare_out_dir(
+    name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results"), skip=frozenset()
+) -> Path:
     """The result directory: ``--out`` as given, or ``results/<name>/`` (never silently overwritten).
 
     An explicit ``out`` that already holds results needs ``force``; the default location gets
-    a numbered suffix (``results/<name>-2/``) instead of overwriting. The folder is created and
-    checked for writability here, before any work (ResultError otherwise).
+    a numbered suffix (``results/<name>-2/``) instead of overwriting (and skips the folders in
+    ``skip``: in use by another process). The folder is created and checked for writability
+    here, before any work (ResultError otherwise).
     """
     if out is not None:
         path = Path(out)
@@ -329,7 +333,7 @@ def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, r
         return check_writable(path)
     path = root / name
     k = 2
-    while path.exists() and not (path.is_dir() and is_empty(path)):
+    while path in skip or path.exists() and not (path.is_dir() and is_empty(path)):
         path = root / f"{name}-{k}"
         k += 1
     return check_writable(path)
@@ -419,12 +423,7 @@ DEFAULT_EFFORT_FRACTION = 0.5
 #: with integral action; PD+g: ω = 20 rad/s, ζ = 1 per unit of each joint's smallest effective
 #: nominal inertia).
 DEFAULT_RUNS = (
-    {
-        "label": "rptc_acc",
-        "controller": "rptc_acc",
-        "q0_offset": 0.1,
-        "params": {"lam": 200.0, "surface_speed": "auto"},
-    },
+    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},  # the class's defaults, nothing else
     {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
     {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
     {

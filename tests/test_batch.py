@@ -298,7 +298,7 @@ def test_rptc_acc_batch_equals_single_runs(saturate):
                     "controller": "rptc_acc",
                     # "clip": the actuator clips u (with "scale" the law keeps u at the limits,
                     # and the plant's clip would act only by rounding)
-                    "params": {"lam": 60.0, "samples": 100, "r": 1.5, "saturation": "clip"},
+                    "params": {"lam": 60.0, "samples": 100, "r": 1.5, "saturation": "clip", "surface_speed": "none"},
                 }
             ],
         }

@@ -77,7 +77,8 @@ def test_default_config_leads_with_rptc_acc_and_its_fit_is_recorded():
 def _acc(robot, **params):
     ctx = ControllerContext(nominal=robot.model, effort_limit=np.asarray(robot.effort_limit),
                             velocity_limit=np.asarray(robot.velocity_limit))
-    return make_controller("rptc_acc", ctx, {"sigma": 0.2, "inertia_scale": 1.0, "a0": 1.0, "a1": 0.1, **params})
+    fixed = {"sigma": 0.2, "inertia_scale": 1.0, "a0": 1.0, "a1": 0.1, "surface_speed": "none"}  # the uncapped (21)
+    return make_controller("rptc_acc", ctx, {**fixed, **params})
 
 
 def test_rptc_acc_scales_its_feedback_into_the_effort_limits(ur5_robot):
@@ -222,7 +223,7 @@ def test_set_is_validated_like_a_config_value():
     out = with_params(cfg, ["rptc_acc.lam=80", "ctc.kp=[10, 20]", "rptc_acc.robust=sgn"])
     assert out.runs[0].params["lam"] == 80 and out.runs[0].params["robust"] == "sgn"
     assert out.runs[2].params_for("paper_2dof")["kp"] == [10, 20]
-    assert cfg.runs[0].params["lam"] == 200.0  # the input is unchanged
+    assert "lam" not in cfg.runs[0].params  # the input is unchanged (the class's defaults)
     with pytest.raises(ConfigError, match=r"rptc_acc: lam must be > 0"):
         with_params(cfg, ["rptc_acc.lam=-1"])
     with pytest.raises(ConfigError, match=r"unknown parameter\(s\) lamda"):

@@ -17,7 +17,8 @@ import pytest
 
 from rptc_pin.controllers import make_controller
 from rptc_pin.controllers.base import ControllerContext, Reference
-from rptc_pin.controllers.pttc import H0_DDOT_MAX, H1_DDOT_MAX, H1_MAX, feasible_box, torque_bound
+from rptc_pin.controllers.pttc import H0_DDOT_MAX, H1_DDOT_MAX, H1_MAX
+from rptc_pin.pttc_feasible import feasible_box, torque_bound
 from rptc_pin.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]

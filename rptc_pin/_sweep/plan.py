@@ -34,6 +34,7 @@ __all__ = [
     "chunk_size",
     "chunks",
     "config_digest",
+    "built_digest",
     "fingerprint",
     "has_batch_law",
     "make_tasks",
@@ -128,15 +129,69 @@ def config_digest(cfg: Config) -> str:
     return _digest(d)
 
 
+def _file_digest(path: Any) -> str | None:
+    """sha256 of a file's bytes (None: no file, or unreadable: then its absence is what is hashed)."""
+    if path is None:
+        return None
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _model_digest(model: Any) -> str:
+    """sha256 of what the dynamics depend on in a Pinocchio model: every body's mass, COM and
+    inertia, every joint's placement, the limits, armature, damping and friction."""
+    h = hashlib.sha256()
+    for inertia in model.inertias:
+        h.update(np.array([inertia.mass, *inertia.lever, *np.asarray(inertia.inertia).ravel()]).tobytes())
+    for placement in model.jointPlacements:
+        h.update(np.asarray(placement.homogeneous).tobytes())
+    for attr in ("lowerPositionLimit", "upperPositionLimit", "effortLimit", "velocityLimit", "armature",
+                 "damping", "friction"):  # fmt: skip
+        h.update(np.asarray(getattr(model, attr, ()), dtype=float).tobytes())
+    h.update(np.asarray(model.gravity.linear).tobytes())
+    return h.hexdigest()
+
+
+def _plugin_file(controller: str) -> str | None:
+    """The source file a plug-in controller spec names (``path.py:Class`` or ``module:Class``)."""
+    if ":" not in controller:
+        return None
+    where = controller.rsplit(":", 1)[0]
+    if where.endswith(".py"):
+        return where
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(where)
+    except (ImportError, ValueError):
+        return None
+    return None if found is None else found.origin
+
+
+def built_digest(robot: Any, run: RunSpec) -> str:
+    """What a sweep's samples were built from, by content (not by the config's text): the URDF,
+    SRDF and plug-in files' bytes and the loaded model. Editing a mass in the URDF between an
+    interrupted sweep and its rerun changes it, so the rerun does not resume on another robot."""
+    return _digest({
+        "urdf": _file_digest(getattr(robot, "urdf_path", None)),
+        "srdf": _file_digest(getattr(robot, "srdf_path", None)),
+        "plugin": _file_digest(_plugin_file(run.controller)),
+        "model": _model_digest(robot.model),
+    })  # fmt: skip
+
+
 def fingerprint(
     cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any, q_box: Any = None,
-    random_plants: bool = False,
+    random_plants: bool = False, built: str | None = None,
 ) -> str:
     """The identity of a sweep's samples: config digest, run, robot and seed (and the boxes the
-    initial states are drawn in, which move every q0 and v0). Written into sweep_meta.json and
-    every record; resuming keeps only the records with the same fingerprint."""
+    initial states are drawn in, which move every q0 and v0), and ``built``
+    (:func:`built_digest`: the files and the model they were built from). Written into
+    sweep_meta.json and every record; resuming keeps only the records with the same fingerprint."""
     data = {"config": config_digest(cfg), "run": run.label, "robot": spec.to_dict(), "seed": seed,
-            "velocity_box": velocity_box}  # fmt: skip
+            "velocity_box": velocity_box, "built": built}  # fmt: skip
     if q_box is not None:
         data["q_box"] = q_box
     if random_plants:  # every sample on its own true plant (rptc_pin.plant_draw)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from ..errors import ResultError
-from ..jsonutil import json_default
+from ..jsonutil import finite_json, json_default
 from ..outdir import atomic_write, is_empty, write_json
 
 __all__ = [
@@ -67,7 +67,7 @@ def check_header(out_dir: Path, header: dict[str, Any]) -> None:
     if not isinstance(old, dict):
         raise ResultError(f"'{meta_path}' is not a sweep header (a JSON {type(old).__name__}, not an object)")
     for key in _SAME:
-        if old.get(key) == header[key]:
+        if old.get(key) == finite_json(header[key]):  # as written: strict JSON, non-finite as null
             continue
         if key == "config_digest":
             raise ResultError(

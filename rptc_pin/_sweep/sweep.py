@@ -38,6 +38,7 @@ from .figures import save_sweep_figures
 from .plan import (
     DEFAULT_VELOCITY_BOX,
     VELOCITY_BOX_RULE,
+    built_digest,
     chunk_size,
     chunks,
     config_digest,
@@ -259,7 +260,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "config": cfg.name,
         "source": cfg.source,
         "config_digest": config_digest(cfg),
-        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb, random_plants),
+        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb, random_plants, built_digest(rob, run)),
         "run": run.label,
         "controller": run.controller,
         "robot": spec.name,
@@ -322,7 +323,7 @@ def _start(cfg, spec, run, todo: list[int], executor, workers, batch, *, n: int)
             from ..mismatch import export_cache
             from ..runner import build_controller
 
-            build_controller(run, scenario)
+            build_controller(run, scenario, cfg.dt)
             memo = export_cache()
         setup_s = time.perf_counter() - t_setup
         for f in ready:

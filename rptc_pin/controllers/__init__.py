@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .base import Controller, ControllerContext, Params, Reference, parse_params
+from ..errors import ConfigError
+from .base import Controller, ControllerContext, Params, Reference, joint_vector, number, parse_params, require
 from .ctc import ComputedTorque
 from .ftsmc import FTSMC
 from .pd_gravity import PDGravity
@@ -25,12 +26,16 @@ from .rptc_acc import RPTCAcc
 
 __all__ = [
     "CONTROLLERS",
+    "ConfigError",
     "Controller",
     "ControllerContext",
     "Params",
     "Reference",
     "controller_class",
+    "joint_vector",
     "make_controller",
+    "number",
+    "require",
 ]
 
 #: Registry: config name → controller class.

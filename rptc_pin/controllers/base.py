@@ -163,6 +163,8 @@ class ControllerContext:
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
         velocity_limit: (n,) [rad/s] of the URDF, ``inf`` where none, or None (for information).
+        dt: the sampling period [s] the controller is called at (zero-order hold), or None
+            when unknown (a controller built outside a run).
 
     Raises:
         TypeError: a field of another type (the context is what a plug-in controller sees).
@@ -172,6 +174,7 @@ class ControllerContext:
     bounds: InertiaBounds | None = None
     effort_limit: np.ndarray | None = None
     velocity_limit: np.ndarray | None = None
+    dt: float | None = None  # [s]
 
     def __post_init__(self) -> None:
         if not isinstance(self.nominal, pin.Model):
@@ -182,6 +185,9 @@ class ControllerContext:
             raise TypeError("ControllerContext.effort_limit must be an (n,) numpy array or None")
         if self.velocity_limit is not None and not isinstance(self.velocity_limit, np.ndarray):
             raise TypeError("ControllerContext.velocity_limit must be an (n,) numpy array or None")
+        dt = self.dt
+        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0):
+            raise TypeError(f"ControllerContext.dt must be a number > 0 [s] or None, got {self.dt!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -208,7 +214,12 @@ def parse_params(cls: type[Params], values: Mapping[str, Any] | None, where: str
 
 
 def joint_vector(value: float | list | tuple | np.ndarray, n: int, key: str, *, positive: bool = True) -> np.ndarray:
-    """A scalar or per-joint value as an (n,) float array (read-only), checked > 0 if asked."""
+    """A scalar or per-joint value as an (n,) float array (read-only), checked > 0 if asked;
+    a boolean is no number here (``true`` is not 1.0)."""
+    if isinstance(value, (bool, np.bool_)) or (
+        isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in value)
+    ) or (isinstance(value, np.ndarray) and value.dtype == bool):
+        raise ConfigError(f"{key} must be a number or a list of {n} numbers, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -32,8 +32,9 @@ all t ≥ t0 (P7), hence ε ≡ 0 and e = e*: e = 0 at every t ≥ t0 + t_s, wha
 the boundary layer (finite β, needed at 1 ms ZOH) the loop inside the layer is linear with
 poles −λ, −λ, −β and ε stays small instead of zero (P9).
 
-The torque the arm must supply grows with |e0|/t_s² (:func:`torque_bound`); the largest
-initial-error box the effort limits allow at a given Tc is :func:`feasible_box`.
+The torque the arm must supply grows with |e0|/t_s²; the largest initial-error box the effort
+limits allow at a given Tc is an analysis of its own (:mod:`rptc_pin.pttc_feasible`,
+``rptc-pin feasible ROBOT --tc T``).
 
 The law's arithmetic is compiled (numba; :func:`_law` between the CRBA and the RNEA of (P1),
 :func:`_finish` adding τ̂_f after it), called by :meth:`PTTC.compute_torque` and by the
@@ -41,17 +42,13 @@ simulator's fast path (:meth:`PTTC.compiled_law`). A batch needs no per-state CR
 enters the W-norms, and M x = rnea(q, 0, x) of the model without gravity, so ‖ν_a‖_W and ‖s‖_W
 of all states come from one ``rneaInParallel`` (2B columns), the torque from a second
 (batched and single runs then agree to rounding, not to the bit).
-
-The module is longer than ≈ 600 lines because it holds the law, its compiled kernels and the
-torque bound (:func:`torque_bound`) that sizes the law's feasible initial errors: one concept,
-read together.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -81,14 +78,13 @@ from .base import (
 
 __all__ = [
     "H0_DDOT_MAX",
+    "H0_DOT_MAX",
     "H1_DDOT_MAX",
+    "H1_DOT_MAX",
+    "H1_MAX",
     "PTTC",
     "PTTCParams",
-    "TorqueBound",
-    "feasible_box",
     "nominal_error",
-    "print_feasible_boxes",
-    "torque_bound",
 ]
 
 #: max_τ |h0''(τ)| on [0, 1] = 10/√3, at τ = (3 ± √3)/6.
@@ -146,7 +142,7 @@ class PTTCParams(Params):
         samples, seed: posture samples and seed of the automatic estimates.
         friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
             (:mod:`rptc_pin.controllers._friction`); its τ̂_f = b̂q̇ + F̂_c tanh(q̇/v_b) is added to
-            the torque of (P1). None: none. :func:`torque_bound` does not count it.
+            the torque of (P1). None: none. :func:`rptc_pin.pttc_feasible.torque_bound` does not count it.
     """
 
     Tc: float = 1.0
@@ -522,189 +518,3 @@ def _finish_batch(V, U, P) -> None:
 
 
 # --- the torque the law asks for ----------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class TorqueBound:
-    """Per-joint torque demand of PTTC from an initial-error box, against the effort limit.
-
-    Attributes:
-        Tc, t_s: predefined time and end of the nominal error trajectory [s].
-        q_box, v_box: half-widths of the box of e(0) [rad] and ė(0) [rad/s], (n,) each.
-        accel: the acceleration the law may ask per joint, max|q̈_d| + max|ë*| [rad/s²], (n,).
-        demand: the torque bound per joint [N·m], (n,).
-        limit: effort limit per joint [N·m], (n,).
-    """
-
-    Tc: float
-    t_s: float
-    q_box: np.ndarray
-    v_box: np.ndarray
-    accel: np.ndarray
-    demand: np.ndarray
-    limit: np.ndarray
-
-    @property
-    def feasible(self) -> bool:
-        """Whether the demand is within the limit on every joint."""
-        return bool(np.all(self.demand <= self.limit))
-
-    def describe(self) -> str:
-        """One line per joint: demand / limit."""
-        rows = [
-            f"  joint {i + 1}: {d:8.2f} / {lim:8.2f} N·m ({100 * d / lim:5.1f} %), accel ≤ {a:.3g} rad/s²"
-            for i, (d, lim, a) in enumerate(zip(self.demand, self.limit, self.accel, strict=True))
-        ]
-        head = (
-            f"PTTC torque demand, Tc = {self.Tc:g} s (t_s = {self.t_s:g} s), |e_i(0)| ≤ "
-            f"{_fmt(self.q_box)} rad, |ė_i(0)| ≤ {_fmt(self.v_box)} rad/s: "
-            + ("feasible" if self.feasible else "NOT feasible")
-        )
-        return "\n".join([head, *rows])
-
-
-def _fmt(x: np.ndarray) -> str:
-    return f"{x[0]:.4g}" if np.all(x == x[0]) else "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
-
-
-def _rows(model: pin.Model, lo: np.ndarray, hi: np.ndarray, samples: int, seed: int, uncertainty: float):
-    """At sampled postures q_k in [lo, hi], of the heaviest corner (every body × (1 + p),
-    armature fixed): |M_ij(q_k)| (S, n, n), |g_i(q_k)| (S, n) and the Coriolis coefficient
-    max_u |(C(q_k, u)u)_i| over unit velocity directions u (S, n)."""
-    from ..model_pair import scale_model
-
-    heavy = scale_model(model, 1.0 + uncertainty) if uncertainty else model
-    data = heavy.createData()
-    rng = np.random.default_rng(seed)
-    n = model.nv
-    Q = rng.uniform(lo, hi, size=(samples, n))
-    Mabs = np.zeros((samples, n, n))
-    grav = np.zeros((samples, n))
-    cor = np.zeros((samples, n))
-    dirs = np.vstack([np.eye(n), rng.normal(size=(4 * n, n))])
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    zero = np.zeros(n)
-    for k, q in enumerate(Q):
-        M = pin.crba(heavy, data, q)
-        Mabs[k] = np.abs(np.triu(M) + np.triu(M, 1).T)
-        g = pin.computeGeneralizedGravity(heavy, data, q)
-        grav[k] = np.abs(g)
-        for u in dirs:
-            cor[k] = np.maximum(cor[k], np.abs(pin.rnea(heavy, data, q, u, zero) - g))
-    return Mabs, grav, cor
-
-
-_ROWS_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
-def torque_bound(
-    model: pin.Model,
-    *,
-    Tc: float,
-    q_box: float | Sequence[float],
-    v_box: float | Sequence[float] = 0.0,
-    margin: float | None = None,
-    ref_lower: Sequence[float] | None = None,
-    ref_upper: Sequence[float] | None = None,
-    ref_v: float | Sequence[float] = 0.0,
-    ref_a: float | Sequence[float] = 0.0,
-    d_bar: float | Sequence[float] = 0.0,
-    uncertainty: float = 0.2,
-    effort_limit: Sequence[float] | None = None,
-    reserve: float = 0.1,
-    samples: int = 500,
-    seed: int = 0,
-) -> TorqueBound:
-    """The torque PTTC asks for from |e_i(0)| ≤ q_box_i, |ė_i(0)| ≤ v_box_i (P10).
-
-    The law's acceleration is at most A_j = max|q̈_d,j| + q_box_j·H0''/t_s² + v_box_j·H1''/t_s
-    (the feedback terms are small when ε is) and its velocity at most
-    V_j = max|q̇_d,j| + q_box_j·H0'/t_s + v_box_j·H1'. The torque of the heaviest plant of the
-    ±p set (which the loop ends up supplying) is then bounded per joint by
-
-        |τ_i| ≤ (1 + reserve)·max_q (Σ_j |M_ij(q)| A_j + |g_i(q)| + κ_i(q) ‖V‖²) + d̄_i
-
-    with the maxima sampled over ``samples`` postures of the region the motion visits (the range
-    of q_d widened by |e*| ≤ q_box + H1·t_s·v_box, inside the joint limits) and κ_i the Coriolis
-    coefficient over unit directions (sampled, not proven); ``reserve`` covers the feedback.
-
-    Args:
-        model: the nominal model.
-        Tc, margin: as :class:`PTTCParams` (margin None: 0.2·Tc).
-        q_box, v_box: half-widths of the initial-error box [rad], [rad/s], scalar or (n,).
-        ref_lower, ref_upper: range of q_d over the run, (n,) [rad]; None: the joint limits
-            (the whole range is then sampled).
-        ref_v, ref_a: bounds of |q̇_d|, |q̈_d| of the trajectory [rad/s], [rad/s²].
-        d_bar: disturbance bound [N·m]; uncertainty: p of the inertia set.
-        effort_limit: (n,) [N·m]; default the model's ``effortLimit``.
-    """
-    n = model.nv
-    t_s = PTTCParams(Tc=Tc, margin=margin).t_s
-    vec = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()  # noqa: E731
-    qb, vb, rv, ra, db = vec(q_box), vec(v_box), vec(ref_v), vec(ref_a), vec(d_bar)
-    from ..mismatch import _model_key, joint_box
-
-    lo, hi = joint_box(model)
-    reach = qb + H1_MAX * t_s * vb  # (n,) [rad]: |e*(t)| ≤ |e0| + t_s|ė0|·max|h1|
-    if ref_lower is not None:
-        lo = np.maximum(lo, np.asarray(ref_lower, dtype=float) - reach)
-    if ref_upper is not None:
-        hi = np.minimum(hi, np.asarray(ref_upper, dtype=float) + reach)
-    key = (_model_key(model), tuple(lo), tuple(hi), samples, seed, float(uncertainty))
-    if key not in _ROWS_CACHE:
-        if len(_ROWS_CACHE) > 256:
-            _ROWS_CACHE.clear()
-        _ROWS_CACHE[key] = _rows(model, lo, hi, samples, seed, uncertainty)
-    Mabs, grav, cor = _ROWS_CACHE[key]
-    A = ra + qb * H0_DDOT_MAX / t_s**2 + vb * H1_DDOT_MAX / t_s  # (n,) [rad/s²]
-    V = rv + qb * H0_DOT_MAX / t_s + vb * H1_DOT_MAX  # (n,) [rad/s]
-    per_q = Mabs @ A + grav + cor * float(V @ V)  # (S, n) [N·m]
-    demand = (1.0 + reserve) * per_q.max(axis=0) + db  # (n,) [N·m]
-    lim = vec(model.effortLimit if effort_limit is None else effort_limit)
-    return TorqueBound(float(Tc), t_s, qb, vb, A, demand, lim)
-
-
-def feasible_box(model: pin.Model, *, Tc: float, v_box: float = 0.0, **kw) -> float:
-    """The largest half-width b [rad] of the box |e_i(0)| ≤ b (all joints) for which
-    :func:`torque_bound` is within the effort limits at this Tc (bisection; 0 if none)."""
-    lo, hi = 0.0, 2.0 * math.pi
-    if not torque_bound(model, Tc=Tc, q_box=0.0, v_box=v_box, **kw).feasible:
-        return 0.0
-    if torque_bound(model, Tc=Tc, q_box=hi, v_box=v_box, **kw).feasible:
-        return hi
-    for _ in range(24):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if torque_bound(model, Tc=Tc, q_box=mid, v_box=v_box, **kw).feasible else (lo, mid)
-    return lo
-
-
-def print_feasible_boxes(
-    robot: str,
-    trajectory: str = "sinusoid",
-    *,
-    Tcs: Sequence[float] = (0.5, 1.0, 2.0),
-    v_box: float = 0.1,
-    d_bar: float = 2.5,
-    uncertainty: float = 0.2,
-    samples: int = 300,
-) -> dict[float, float]:
-    """Print, and return by Tc, the largest box |e_i(0)| ≤ b [rad] (with |ė_i(0)| ≤ v_box) that
-    :func:`feasible_box` allows for ``robot`` (a bundled name or URDF) on the trajectory of kind
-    ``trajectory`` (its range, speed and acceleration over its first 10 s), and the demand per
-    joint at that box."""
-    from ..robot import load_robot
-    from ..trajectories import make_trajectory
-
-    rob = load_robot(robot)
-    q, v, a = make_trajectory({"kind": trajectory}, rob.lower, rob.upper).evaluate(np.arange(0.0, 10.0, 1e-3))
-    kw = dict(
-        ref_lower=q.min(0), ref_upper=q.max(0), ref_v=np.abs(v).max(0), ref_a=np.abs(a).max(0),
-        d_bar=d_bar, uncertainty=uncertainty, effort_limit=rob.effort_limit, samples=samples,
-    )  # fmt: skip
-    out = {}
-    for tc in Tcs:
-        b = feasible_box(rob.model, Tc=tc, v_box=v_box, **kw)
-        out[float(tc)] = b
-        print(f"{rob.name}: largest feasible box at Tc = {tc:g} s: |e_i(0)| ≤ {b:.3f} rad")
-        print(torque_bound(rob.model, Tc=tc, q_box=b, v_box=v_box, **kw).describe())
-    return out

@@ -100,8 +100,8 @@ class RPTCAccParams(Params):
             per joint: beyond e_max,i = (cap_i/λ_i)^(1/α) the surface (21) and the ½‖e‖² of S
             in (23) use ẽ_i = e_max,i sgn(e_i) (a saturated sliding surface, docs/paper-notes.md),
             so that a far initial state is approached at a speed the joints have. ``"auto"``: half
-            of each joint's velocity limit (the context's; none where the URDF gives none); None:
-            no cap, (21) as printed.
+            of each joint's velocity limit (the context's; none where the URDF gives none);
+            ``"none"`` (or None): no cap, (21) as printed.
         saturation: ``"scale"``: when u would exceed the effort limits the context gives (the
             simulator's), the feedback part M̂ν is scaled down, one factor for every joint, so
             that u = n̂ + s·M̂ν stays inside them and keeps its direction; ``"clip"``: u as the
@@ -111,7 +111,7 @@ class RPTCAccParams(Params):
             nominal terms n̂ = Ĉq̇ + ĝ + τ̂_f (kept whole by ``saturation = "scale"``). None: none.
     """
 
-    lam: float | tuple[float, ...] | list[float] = 50.0
+    lam: float | tuple[float, ...] | list[float] = 200.0
     alpha: float = 1.1
     r: float = 1.2
     Tc: float = 1.8
@@ -128,16 +128,17 @@ class RPTCAccParams(Params):
     d_bar: float | tuple[float, ...] | list[float] = 0.0
     samples: int = 1000
     seed: int = 0
-    surface_speed: str | float | tuple[float, ...] | list[float] | None = None
+    surface_speed: str | float | tuple[float, ...] | list[float] | None = "auto"
     saturation: str = "scale"
     friction_estimate: Mapping[str, Any] | None = None
 
     def validate(self, n: int) -> None:
         joint_vector(self.lam, n, "rptc_acc: lam")
-        if self.surface_speed is not None and self.surface_speed != "auto":
+        if self.surface_speed is not None and self.surface_speed not in ("auto", "none"):
             require(
                 not isinstance(self.surface_speed, str),
-                f"rptc_acc: surface_speed must be 'auto', a number or {n} numbers > 0, got {self.surface_speed!r}",
+                f"rptc_acc: surface_speed must be 'auto', 'none', a number or {n} numbers > 0, "
+                f"got {self.surface_speed!r}",
             )
             joint_vector(self.surface_speed, n, "rptc_acc: surface_speed")
         require(
@@ -375,7 +376,7 @@ class RPTCAcc(Controller):
 
 def _surface_speed(spec, velocity_limit, n: int) -> np.ndarray:
     """The surface's speed cap per joint [rad/s] (inf: none) from the ``surface_speed`` parameter."""
-    if spec is None:
+    if spec is None or spec == "none":
         return np.full(n, np.inf)
     if spec == "auto":
         if velocity_limit is None:

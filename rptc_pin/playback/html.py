@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ResultError
 from ..html_export import RecordingWindow
 from ..outdir import atomic_write
 from .scene import Scene, build_scene, group_runs, legend, load_runs, playback_title
@@ -65,6 +65,16 @@ def _record_animation(vis: meshcat.Visualizer, scene: Scene, fps: float) -> Anim
     return anim
 
 
+def _check_target(path: Path, *, replace: bool) -> None:
+    """Refuse to write over anything but a regular file, and over a file unless ``replace``."""
+    if not (path.exists() or path.is_symlink()):
+        return
+    if path.is_symlink() or not path.is_file():
+        raise ResultError(f"'{path}' exists and is not a regular file: choose another --out")
+    if not replace:
+        raise ResultError(f"'{path}' exists; pass --force to replace it, or choose another --out")
+
+
 def export_html(
     result_dir: str | Path,
     runs: Sequence[str] | None = None,
@@ -73,6 +83,7 @@ def export_html(
     *,
     package_dirs: Sequence[str | Path] = (),
     allow_outside_meshes: bool = False,
+    force: bool = False,
 ) -> Path:
     """Write the runs' playback as one self-contained HTML file (no server, no network).
 
@@ -88,6 +99,8 @@ def export_html(
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
         package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
+        force: replace an existing ``out`` (the default ``playback.html`` of the result is
+            always replaced); something that is not a regular file is never replaced.
 
     Returns:
         The path written.
@@ -97,9 +110,12 @@ def export_html(
             run label is unknown.
         RobotLoadError: a run's robot cannot be loaded.
         ConfigError: ``fps`` is out of range.
+        ResultError: ``out`` exists and ``force`` is not given, or it is not a regular file.
     """
     if not (np.isfinite(fps) and 1 <= fps <= 120):
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
+    path = Path(out) if out is not None else Path(result_dir) / "playback.html"
+    _check_target(path, replace=force or out is None)
     groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
     recorder = RecordingWindow(title=playback_title(result_dir))
     recorder.legend, recorder.notes = legend(groups)
@@ -107,7 +123,6 @@ def export_html(
         vis = meshcat.Visualizer(window=recorder)
     scene = build_scene(vis, groups, recorder)
     vis.set_animation(_record_animation(vis, scene, float(fps)), play=True, repetitions=1)
-    path = Path(out) if out is not None else Path(result_dir) / "playback.html"
     with atomic_write(path) as fh:
         fh.write(vis.static_html())
     return path
