@@ -26,7 +26,7 @@ import pinocchio as pin
 from ._integrate import STATE_LIMIT, PinocchioPlant, Plant, default_threads, integrate, load_kernels
 from .controllers.base import CompiledLaw, Controller, Reference, SampledReference, StateViews
 from .disturbances import Disturbance, NoDisturbance
-from .errors import DivergenceError, SimulationError
+from .errors import DivergenceError, RptcError, SimulationError
 from .log import SimLog, batch_buffer
 from .sensors import Sensor
 from .trajectories import Trajectory
@@ -272,6 +272,12 @@ def _python_law(
                 errors[i] = exc
                 failed += 1
                 continue
+            except RptcError:
+                raise
+            except Exception as exc:  # a plug-in's own bug: one line naming it, the exception and t
+                raise SimulationError(
+                    f"controller {c.name!r} raised {type(exc).__name__} at t = {tk:g} s: {' '.join(str(exc).split())}"
+                ) from exc
             U[i] = _as_torque(u, n, c.name)
             if log_internals:
                 for name, val in c.internals().items():
@@ -286,7 +292,11 @@ def _python_law(
 
 def _as_torque(u: Any, n: int, who: str) -> np.ndarray:
     """A plain controller's torque as (n,) floats (a scalar broadcasts)."""
-    u = np.asarray(u, dtype=np.float64)
+    try:
+        u = np.asarray(u, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SimulationError(f"controller {who!r} returned {type(u).__name__} {u!r:.60}, not a torque of numbers") \
+            from None
     if u.shape != (n,):
         try:
             u = np.broadcast_to(u, (n,))

@@ -382,8 +382,12 @@ def compute_bounds(
         BoundsError: M(q) is not positive definite at some sample.
         TypeError: ``source`` is a :class:`ModelPair` (pass ``pair.nominal``).
     """
-    if int(samples) < 1:
-        raise ConfigError(f"samples must be ≥ 1, got {samples}")
+    from .budget import MAX_POSTURES, check_count, check_seed
+
+    check_count(samples, "samples", most=MAX_POSTURES)
+    if seed is not None:
+        check_seed(seed, "seed")
+    check_count(refine, "refine", least=0, most=1000)
     if not (0.0 <= uncertainty < 1.0):
         raise ConfigError(f"uncertainty must be in [0, 1), got {uncertainty}")
     if not (0.0 <= margin < 1.0):

@@ -15,7 +15,10 @@ import os
 
 from .errors import ConfigError
 
-__all__ = ["LOG_ARRAYS", "MAX_RK4_STEPS", "RECORD_BYTES", "available_memory", "check_run_size", "check_samples"]
+__all__ = [
+    "LOG_ARRAYS", "MAX_COUNT", "MAX_POSTURES", "MAX_RK4_STEPS", "MAX_SEED", "RECORD_BYTES", "available_memory",
+    "check_count", "check_run_size", "check_samples", "check_seed",
+]  # fmt: skip
 
 #: (T, n) float64 arrays a run holds while it runs and is logged (state, desired q/v/a,
 #: errors, torques commanded and applied, controller internals, copies made for the log).
@@ -87,3 +90,28 @@ def check_samples(samples: int) -> None:
             f"{samples} samples need about {_gb(need)} for their records, {_gb(have)} are available; "
             "sweep fewer samples (several sweeps with other seeds add up)"
         )
+
+
+#: The most posture samples any estimate draws (bounds of M⁻¹, automatic controller estimates):
+#: beyond it the memory of the samples and hours of CPU, not a better bound.
+MAX_POSTURES = 10**7
+
+#: The largest count a config may ask for elsewhere (disturbance components, delay samples, …).
+MAX_COUNT = 10**7
+
+#: Seeds are what numpy's generators take: integers in [0, 2**63).
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(x, key: str) -> int:
+    """``x`` as a seed: an integer in [0, 2**63) (not a bool, not a float), or a one-line ConfigError."""
+    if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= MAX_SEED:
+        raise ConfigError(f"{key} must be an integer ≥ 0, got {x!r}")
+    return x
+
+
+def check_count(x, key: str, *, least: int = 1, most: int = MAX_COUNT) -> int:
+    """``x`` as a count: an integer in [least, most] (not a bool, not a float), or a one-line ConfigError."""
+    if isinstance(x, bool) or not isinstance(x, int) or not least <= x <= most:
+        raise ConfigError(f"{key} must be an integer in [{least}, {most:g}], got {x!r}")
+    return x

@@ -143,6 +143,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     else:
         nominal = robot.model
     given = {} if args.samples is None else {"samples": args.samples}
+    if args.refine is not None:
+        given["refine"] = args.refine
     b = compute_bounds(
         nominal,
         lower=robot.lower,
@@ -161,7 +163,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
           + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "") + ")")
-    print(f"  samples        {b.samples} (+ local refinement), {elapsed:.2f} s")
+    refined = "no refinement" if args.refine == 0 else "+ local refinement"
+    print(f"  samples        {b.samples} ({refined}), {elapsed:.2f} s")
     print(f"  gamma1         {b.gamma1:.6g}   = min_q λmin(M⁻¹)   at q = {_fmt_vec(b.q_gamma1)}")
     print(f"  gamma2         {b.gamma2:.6g}   = max_q λmax(M⁻¹)   at q = {_fmt_vec(b.q_gamma2)}")
     if b.margin:
@@ -459,6 +462,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="rptc-pin",
         description="Robust predefined-time tracking control on any URDF arm (Pinocchio dynamics).",
     )
+    p.add_argument("--debug", action="store_true", help="print the traceback of an error too (anywhere on the line)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def robot_args(sp):
@@ -492,6 +496,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--uncertainty", type=float, default=0.0, metavar="P",
                     help="bound over all models with links scaled within ±P")
     sp.add_argument("--margin", type=float, default=0.0, help="relative safety margin on the bounds")
+    sp.add_argument("--refine", type=int, default=None, metavar="K",
+                    help="refine each extreme from its K worst samples (default 6; 0: no refinement, much faster "
+                    "on long chains)")
     sp.add_argument("--true-uncertainty", type=float, default=None, metavar="P",
                     help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
@@ -602,6 +609,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
     """
     warnings.showwarning = _show_warning
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # anywhere on the line: before or after the command
+    argv = [a for a in argv if a != "--debug"]
     previous = _install_signal_handlers()
     try:
         # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)
@@ -611,6 +621,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         matplotlib.use("Agg")  # the CLI only writes figures to files
         return _COMMANDS[args.command](args)
     except RptcError as exc:
+        if debug:
+            import traceback
+
+            traceback.print_exc()
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from .bounds import DEFAULT_SAMPLES
+from .budget import MAX_POSTURES, check_count, check_seed
 from .errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -205,16 +206,20 @@ class BoundsSpec:
         seed: seed of the postures.
         margin: relative widening of γ1, γ2, in [0, 1).
         uncertainty: p ∈ [0, 1) of the per-link box the bounds cover.
+        refine: how many worst samples each extreme is refined from (0: none, the sampled
+            extremes as they are: for a long chain the refinement dominates); None: the
+            default of :func:`~rptc_pin.bounds.compute_bounds`.
     """
 
     samples: int = DEFAULT_SAMPLES
     seed: int = 0
     margin: float = 0.0
     uncertainty: float = 0.0
+    refine: int | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.bounds.compute_bounds`."""
-        return dataclasses.asdict(self)
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
     def to_dict(self) -> dict[str, Any]:
         return self.kwargs()
@@ -289,7 +294,12 @@ class PlantSpec:
         for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
             x = over.get(key, getattr(self, key))
             if x == "urdf":
-                out.append(np.array(urdf, dtype=float))
+                vals = np.array(urdf, dtype=float)
+                if not np.all(np.isfinite(vals) & (vals >= 0)):
+                    tag = "damping" if key == "viscous" else "friction"
+                    raise ConfigError(f"[plant] {key} = \"urdf\": {robot.name}'s URDF gives <dynamics {tag}> "
+                                      f"{vals.tolist()}, which must be ≥ 0 on every joint")
+                out.append(vals)
             elif isinstance(x, str):  # "p%" of the effort limit
                 limit = np.asarray(robot.effort_limit, dtype=float)
                 if not np.all(np.isfinite(limit)):
@@ -557,8 +567,7 @@ def _model_spec(x) -> ModelSpec:
     _unknown("[model]", m, _keys(ModelSpec))
     d = ModelSpec()
     seed = m.get("seed", d.seed)
-    if not _is_int(seed):
-        raise ConfigError(f"[model] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[model] seed")
     return ModelSpec(
         nominal_scale=_scale(m.get("nominal_scale", d.nominal_scale), "[model] nominal_scale"),
         true_scale=_scale(m.get("true_scale", d.true_scale), "[model] true_scale"),
@@ -572,15 +581,14 @@ def _bounds_spec(x) -> BoundsSpec:
     _unknown("[bounds]", b, _keys(BoundsSpec))
     d = BoundsSpec()
     samples, seed = b.get("samples", d.samples), b.get("seed", d.seed)
-    if not _is_int(samples) or samples < 1:
-        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {samples!r}")
-    if not _is_int(seed):
-        raise ConfigError(f"[bounds] seed must be an integer, got {seed!r}")
+    check_count(samples, "[bounds] samples", most=MAX_POSTURES)
+    check_seed(seed, "[bounds] seed")
     return BoundsSpec(
         samples=samples,
         seed=seed,
         margin=_fraction(b.get("margin", d.margin), "[bounds] margin"),
         uncertainty=_fraction(b.get("uncertainty", d.uncertainty), "[bounds] uncertainty"),
+        refine=None if b.get("refine") is None else check_count(b["refine"], "[bounds] refine", least=0, most=1000),
     )
 
 
@@ -638,7 +646,8 @@ def _plant_spec(x) -> PlantSpec:
         raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
     return PlantSpec(
         engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
-        torque_rate_limit=rate, delay_samples=_nonneg(p.get("delay_samples", 0), "[plant] delay_samples", integer=True),
+        torque_rate_limit=rate,
+        delay_samples=check_count(p.get("delay_samples", 0), "[plant] delay_samples", least=0, most=10**6),
         random_friction=rf, robots=FrozenTable(robots),
     )
 
@@ -656,13 +665,32 @@ def _sensor_spec(x) -> SensorSpec:
     elif vel not in ("true", "difference"):
         raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
     seed = s.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"[sensor] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[sensor] seed")
     return SensorSpec(
         encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
         position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
         velocity=vel, filter_hz=hz, seed=seed,
     )
+
+
+#: The longest config name or run label [characters] (each names files and folders).
+MAX_NAME = 100
+
+
+def safe_name(x, key: str) -> str:
+    """The rule for a config ``name`` and a run ``label``, which name a folder (results/NAME)
+    and files (LABEL.npz): a non-empty string of at most :data:`MAX_NAME` printable characters,
+    none of ``/ \\ : * ? " < > |``, not starting with ``.`` (so never ``..`` or an absolute path).
+
+    Raises:
+        ConfigError: ``<key> must be a plain file name …, got …``.
+    """
+    ok = (isinstance(x, str) and 0 < len(x) <= MAX_NAME and x.isprintable() and not x.startswith(".")
+          and x.strip() == x and not any(c in x for c in "/\\:*?\"<>|"))  # fmt: skip
+    if not ok:
+        raise ConfigError(f"{key} must be a plain file name (≤ {MAX_NAME} printable characters, no / \\ : * ? \" "
+                          f"< > |, not starting with '.'), got {x!r}")
+    return x
 
 
 def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
@@ -681,9 +709,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
         cls = controller_class(ctrl)  # imported and checked now: a bad plug-in fails the load
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    label = r.get("label", cls.name)
-    if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
-        raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
+    label = safe_name(r.get("label", cls.name), f"{where}: label")
     if label in labels:
         raise ConfigError(f"{where}: duplicate label {label!r}")
     labels.add(label)
@@ -764,7 +790,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         if key in data and not isinstance(data[key], str):
             raise ConfigError(f"{key} must be a string, got {data[key]!r}")
     cfg = Config(
-        name=data.get("name", name),
+        name=safe_name(data.get("name", name), "name"),
         description=data.get("description", d["description"]),
         robots=robots,
         runs=runs,
@@ -798,6 +824,7 @@ def _check_against_robots(cfg: Config) -> None:
 
     specs = list(dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]))
     dof: dict[RobotSpec, int] = {}
+    plant_keys: set[str] = set()  # the names [plant.robots.<name>] may use
     for spec in specs:
         robot = load_robot_spec(spec)
         try:
@@ -809,6 +836,7 @@ def _check_against_robots(cfg: Config) -> None:
         effort_limit_for(cfg, robot)
         cfg.plant.friction(robot)  # lengths, percentages of effort limits
         dof[spec] = robot.n
+        plant_keys.add(robot_key_of(robot))
 
     for i, run in enumerate(cfg.runs):
         where = f"runs[{i}] ({run.label})"
@@ -826,9 +854,20 @@ def _check_against_robots(cfg: Config) -> None:
                 p.validate(n)
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+            except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
+                raise ConfigError(f"{where}: {run.controller}: validate raised {type(exc).__name__}: "
+                                  f"{' '.join(str(exc).split())}") from exc
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
+            if isinstance(run.q0_offset, tuple) and len(run.q0_offset) not in (1, n):
+                raise ConfigError(f"{where}: q0_offset needs 1 or {n} values for {spec.name}, "
+                                  f"got {len(run.q0_offset)}")
+    names = plant_keys | {robot_key(s) for s in specs}
+    ghosts = sorted(set(cfg.plant.robots) - names)
+    if ghosts:
+        raise ConfigError(f"[plant.robots.{ghosts[0]}]: no such robot in the config "
+                          f"(robots: {', '.join(sorted(names))})")
 
 
 def effort_limit_for(cfg: Config, robot) -> np.ndarray | None:

@@ -102,6 +102,10 @@ class BandLimitedNoise(Disturbance):
         return amp * np.sum(np.sin(2 * np.pi * f[None] * t[:, None, None] + ph[None]), axis=1)
 
 
+#: The most sinusoids a band-limited noise sums (each costs one sine per joint and sample).
+MAX_COMPONENTS = 4096
+
+
 def make_disturbance(spec: dict[str, Any] | None) -> Disturbance:
     """Build a disturbance from a config table: ``kind`` = none | paper | sinusoids | noise."""
     spec = dict(spec or {"kind": "none"})
@@ -118,22 +122,26 @@ def make_disturbance(spec: dict[str, Any] | None) -> Disturbance:
     if kind == "paper":
         _check(set())
         return PaperDisturbance()
+    from .budget import check_count, check_seed
+    from .values import finite_number, finite_numbers
+
     if kind == "sinusoids":
         _check({"amplitude", "frequency", "phase"})
-        freq = np.atleast_1d(np.asarray(spec.get("frequency", [1.0]), dtype=float))
-        amp = np.asarray(spec.get("amplitude", 1.0), dtype=float)
+        freq = np.atleast_1d(finite_numbers(spec.get("frequency", [1.0]), "disturbance 'sinusoids': frequency"))
+        amp = finite_numbers(spec.get("amplitude", 1.0), "disturbance 'sinusoids': amplitude")
         amp = np.broadcast_to(amp, (len(freq),)).copy() if amp.ndim == 0 else amp
-        phase = np.asarray(spec.get("phase", 0.0), dtype=float)
+        phase = finite_numbers(spec.get("phase", 0.0), "disturbance 'sinusoids': phase")
         phase = np.broadcast_to(phase, (len(freq),)).copy() if phase.ndim == 0 else phase
         if amp.shape[0] != len(freq) or phase.shape[0] != len(freq):
             raise ConfigError("disturbance 'sinusoids': amplitude/phase need one row per frequency")
         return Sinusoids(amplitude=amp, frequency=freq, phase=phase)
     if kind == "noise":
         _check({"std", "cutoff", "seed", "components"})
-        std = float(spec.get("std", 1.0))
-        cutoff = float(spec.get("cutoff", 20.0))
+        std = finite_number(spec.get("std", 1.0), "disturbance 'noise': std")
+        cutoff = finite_number(spec.get("cutoff", 20.0), "disturbance 'noise': cutoff")
         if std < 0 or cutoff <= 0:
             raise ConfigError(f"disturbance 'noise': need std ≥ 0 and cutoff > 0, got {std}, {cutoff}")
-        return BandLimitedNoise(std=std, cutoff=cutoff, seed=int(spec.get("seed", 0)),
-                                components=int(spec.get("components", 64)))
+        seed = check_seed(spec.get("seed", 0), "disturbance 'noise': seed")
+        components = check_count(spec.get("components", 64), "disturbance 'noise': components", most=MAX_COMPONENTS)
+        return BandLimitedNoise(std=std, cutoff=cutoff, seed=seed, components=components)
     raise ConfigError(f"unknown disturbance kind '{kind}' (none, paper, sinusoids, noise)")

@@ -203,7 +203,9 @@ def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) 
         for k in ("start", "goal"):
             if k not in spec:
                 raise ConfigError(f"trajectory 'quintic' needs '{k}'")
-        dur = float(spec.get("duration", 2.0))
+        from .values import finite_number
+
+        dur = finite_number(spec.get("duration", 2.0), "trajectory 'quintic': duration")
         if not dur > 0:
             raise ConfigError(f"trajectory 'quintic': duration must be > 0, got {dur}")
         return PointToPoint(start=_vec(spec["start"], n, "start"), goal=_vec(spec["goal"], n, "goal"), duration=dur)
@@ -211,9 +213,11 @@ def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray) 
 
 
 def _vec(value, n: int, key: str):
+    from .values import finite_number, finite_numbers
+
     if key == "margin":
-        return float(value)
-    arr = np.asarray(value, dtype=float)
+        return finite_number(value, f"trajectory key '{key}'")
+    arr = finite_numbers(value, f"trajectory key '{key}'")
     if arr.ndim == 0:
         return float(arr)
     if arr.shape != (n,):

@@ -9,6 +9,7 @@ sweep, or a file that is not one of ours, is refused in one line.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -114,9 +115,10 @@ def load_records(path: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ResultError(f"cannot read '{path}': {' '.join(str(exc).split())}") from None
-    lines = text.splitlines(keepends=True)
+    stripped = text.rstrip("\x00")  # a crash can leave the file's tail as NUL bytes: torn, like a half line
+    rewrite = stripped != text
+    lines = stripped.splitlines(keepends=True)
     records: dict[int, dict[str, Any]] = {}
-    rewrite = False
     for k, line in enumerate(lines):
         last = k == len(lines) - 1
         try:
@@ -125,8 +127,11 @@ def load_records(path: Path, fingerprint: str) -> dict[int, dict[str, Any]]:
             if last and not line.endswith("\n"):  # torn by a crash while it was written
                 rewrite = True
                 continue
-            raise ResultError(f"'{path}' line {k + 1} is not JSON; the file is corrupt (remove it to restart)") \
-                from None
+            raise ResultError(
+                f"'{path}' line {k + 1} is not JSON; the {k} record line(s) before it are intact: delete line "
+                f"{k + 1} (and any line after it that is not a record) to keep them and resume, or remove the "
+                "file to restart"
+            ) from None
         i = _check_record(rec, path, k + 1, fingerprint)
         if not line.endswith("\n"):  # complete JSON but no newline: keep it, fix the file
             rewrite = True
@@ -145,10 +150,30 @@ def append_record(fh: IO[str], rec: dict[str, Any]) -> None:
 
 def append_records(fh: IO[str], recs: list[dict[str, Any]]) -> None:
     """Append records, one line each, and make them durable before returning (one ``fsync`` for
-    all: a sweep writes a chunk's records together, and an fsync costs ≈ 0.3 ms here)."""
-    fh.write("".join(json.dumps(rec, default=json_default, allow_nan=True) + "\n" for rec in recs))
+    all: a sweep writes a chunk's records together, and an fsync costs ≈ 0.3 ms here).
+
+    The bytes go straight to the file descriptor (nothing stays in a buffer to fail again at
+    close); a write that fails (a full disk, a file-size limit) is cut back to the records
+    before it, which stay on disk for a resume.
+
+    Raises:
+        ResultError: the records could not be written (the file keeps the earlier ones).
+    """
+    data = memoryview("".join(json.dumps(rec, default=json_default, allow_nan=True) + "\n" for rec in recs).encode())
     fh.flush()
-    os.fsync(fh.fileno())
+    fd = fh.fileno()
+    start = os.lseek(fd, 0, os.SEEK_END)
+    try:
+        while data:
+            data = data[os.write(fd, data) :]
+        os.fsync(fd)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, start)
+        raise ResultError(
+            f"cannot append to '{fh.name}': {exc.strerror or exc}; the records written before are kept there: "
+            "free space (or raise the file-size limit) and run the same command again to resume"
+        ) from None
 
 
 def count_records(path: Path) -> int:

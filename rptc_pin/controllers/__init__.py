@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ..errors import ConfigError
+from ..errors import ConfigError, RptcError
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, number, parse_params, require
 from .ctc import ComputedTorque
 from .ftsmc import FTSMC
@@ -76,4 +76,11 @@ def make_controller(name: str, context: ControllerContext, params: Mapping[str, 
     """Build the controller ``name`` names (registry name or plug-in spec) from a parameter
     mapping, validated by its ``Params``."""
     cls = controller_class(name)
-    return cls(context, parse_params(cls.Params, params, name))
+    p = parse_params(cls.Params, params, name)
+    try:
+        return cls(context, p)
+    except RptcError:
+        raise
+    except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
+        raise ConfigError(f"controller {name!r}: __init__ raised {type(exc).__name__}: {' '.join(str(exc).split())}") \
+            from exc

@@ -278,10 +278,10 @@ def check_mismatch_params(law: str, p: Params, n: int) -> None:
         require_optional(law, getattr(p, key), lambda x: x >= 0, key, "≥ 0")
     d = joint_vector(p.d_bar, n, f"{law}: d_bar", positive=False)  # type: ignore[attr-defined]
     require(bool(np.all(d >= 0)), f"{law}: d_bar must be ≥ 0, got {p.d_bar!r}")  # type: ignore[attr-defined]
-    for key in ("samples", "seed"):
-        x = getattr(p, key)
-        ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
-        require(ok, f"{law}: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
+    from ..budget import MAX_POSTURES, check_count, check_seed
+
+    check_count(p.samples, f"{law}: samples", most=MAX_POSTURES)  # type: ignore[attr-defined]
+    check_seed(p.seed, f"{law}: seed")  # type: ignore[attr-defined]
 
 
 def require(cond: bool, message: str) -> None:

@@ -34,6 +34,7 @@ import pinocchio as pin
 from numba import njit
 
 from .._jit import BufferTable, entry_point, f64_view, table_int
+from ..budget import MAX_POSTURES, check_count, check_seed
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -81,12 +82,8 @@ class PDGravityParams(Params):
             isinstance(self.per_inertia, bool),
             f"pd_gravity: per_inertia must be true or false, got {self.per_inertia!r}",
         )
-        require(
-            isinstance(self.samples, int) and not isinstance(self.samples, bool) and self.samples >= 1,
-            f"pd_gravity: samples must be an integer ≥ 1, got {self.samples!r}",
-        )
-        require(isinstance(self.seed, int) and not isinstance(self.seed, bool),
-                f"pd_gravity: seed must be an integer, got {self.seed!r}")
+        check_count(self.samples, "pd_gravity: samples", most=MAX_POSTURES)
+        check_seed(self.seed, "pd_gravity: seed")
         friction_estimate(self.friction_estimate, n, "pd_gravity")
 
 
