@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rptc_pin.config import config_from_dict
 from rptc_pin.errors import ConfigError, ResultError, SimulationError
+from rptc_pin.scenario.config import config_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = (ROOT / "urdf" / "paper_2dof.urdf").read_text()
@@ -71,7 +71,8 @@ def test_a_label_is_a_plain_file_name(label):
         ({"disturbance": {"kind": "noise", "cutoff": float("inf")}}, "cutoff"),
         ({"disturbance": {"kind": "noise", "seed": 1.7}}, "seed"),
         ({"disturbance": {"kind": "noise", "seed": -1}}, "seed"),
-        ({"disturbance": {"kind": "sinusoids", "frequency": [1.0], "amplitude": [[1.0]]}}, "flat list"),
+        ({"disturbance": {"kind": "sinusoids", "frequency": [1.0], "amplitude": [[[1.0]]]}}, "up to 2 levels"),
+        ({"disturbance": {"kind": "sinusoids", "frequency": [[1.0]]}}, "flat list"),
         ({"model": {"uncertainty": 0.1, "seed": -3}}, r"\[model\] seed"),
         ({"bounds": {"seed": -1}}, r"\[bounds\] seed"),
         ({"sensor": {"seed": -1}}, r"\[sensor\] seed"),
@@ -88,8 +89,8 @@ def test_bad_values_are_one_line_config_errors(over, match):
 
 
 def test_set_true_is_no_number():
-    from rptc_pin.overrides import with_params
-    from rptc_pin.runner import default_config
+    from rptc_pin.scenario.overrides import with_params
+    from rptc_pin.scenario.runner import default_config
 
     with pytest.raises(ConfigError, match="lam must be a number"):
         with_params(default_config("paper_2dof", duration=1.0), ["rptc_acc.lam=true"])
@@ -134,7 +135,7 @@ def test_bounds_cli_refuses_absurd_samples_and_negative_seeds(capsys):
 
 
 def test_bounds_refinement_can_be_skipped(paper_robot):
-    from rptc_pin.bounds import compute_bounds
+    from rptc_pin.design.bounds import compute_bounds
 
     plain = compute_bounds(paper_robot.model, lower=paper_robot.lower, upper=paper_robot.upper, samples=200,
                            refine=0)  # fmt: skip
@@ -151,7 +152,7 @@ def test_a_full_file_system_is_one_line_and_keeps_the_records(tmp_path):
     code = f"""
 import resource, sys
 sys.path.insert(0, {str(ROOT)!r})
-from rptc_pin._sweep import store
+from rptc_pin.sweeps import store
 from rptc_pin.errors import ResultError
 path = {str(tmp_path / "s.jsonl")!r}
 rec = {{"index": 0, "pad": "x" * 300}}
@@ -174,7 +175,7 @@ def _record(i, fp="f"):
 
 
 def test_a_record_file_ending_in_nul_bytes_keeps_its_records(tmp_path):
-    from rptc_pin._sweep import store
+    from rptc_pin.sweeps import store
 
     path = tmp_path / "s.jsonl"
     path.write_text("".join(json.dumps(_record(i)) + "\n" for i in range(3)) + '{"index": 3, "fi' + "\x00" * 4096)
@@ -225,7 +226,7 @@ class Bad(Controller):
     ],
 )
 def test_a_plugin_that_raises_is_one_line_naming_it(tmp_path, where, err, match):
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     (tmp_path / "bad.py").write_text(PLUGIN)
     with pytest.raises(err, match=match):
@@ -254,7 +255,7 @@ def test_debug_prints_the_traceback(tmp_path, capsys):
 
 
 def test_report_escapes_user_text():
-    from rptc_pin.report import render_report
+    from rptc_pin.analysis.report import render_report
 
     run = {"label": "r|x", "robot": "arm", "controller": "c<b>", "joint_names": ["j<img src=x onerror=alert(1)>",
            "a|b\nc"], "rms_error_ss": [1e-4, 2e-4], "settling_time": {"0.01": 0.1, "0.001": 0.2}}  # fmt: skip

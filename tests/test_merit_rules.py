@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin._sweep.summary import summarize
-from rptc_pin.config import config_from_dict
-from rptc_pin.log import SimLog
-from rptc_pin.metrics import batch_metrics, chatter, compute_metrics, is_chattering, saturation
-from rptc_pin.run_table import summary_lines
-from rptc_pin.runner import build_scenario, run_one
+from rptc_pin.analysis.metrics import batch_metrics, chatter, compute_metrics, is_chattering, saturation
+from rptc_pin.analysis.run_table import summary_lines
+from rptc_pin.scenario.config import config_from_dict
+from rptc_pin.scenario.runner import build_scenario, run_one
+from rptc_pin.sim.log import SimLog
+from rptc_pin.sweeps.summary import summarize
 
 DT = 1e-3  # [s]
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rptc_pin.config import config_from_dict
 from rptc_pin.controllers.base import joint_vector
 from rptc_pin.errors import ConfigError
-from rptc_pin.runner import DEFAULT_RUNS, build_controller, build_scenario, default_config
+from rptc_pin.scenario.config import config_from_dict
+from rptc_pin.scenario.runner import DEFAULT_RUNS, build_controller, build_scenario, default_config
 
 
 @pytest.mark.parametrize("law", ["rptc_acc", "rptc"])

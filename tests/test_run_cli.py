@@ -49,11 +49,11 @@ def test_two_default_runs_at_once_do_not_collide(tmp_path, monkeypatch):
     import subprocess
     import sys
 
-    from rptc_pin.run_files import claim_out_dir
+    from rptc_pin.scenario.run_files import claim_out_dir
 
     monkeypatch.chdir(tmp_path)
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from rptc_pin.outdir import locked\n"
+        [sys.executable, "-c", "import sys; from rptc_pin.scenario.outdir import locked\n"
          "with locked('results/arm'):\n    print('ready', flush=True); sys.stdin.read()"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -131,8 +131,8 @@ class Zero(Controller):
 
 def test_plugin_helpers_and_dt_come_from_rptc_pin_controllers(tmp_path):
     import rptc_pin.controllers as c
-    from rptc_pin.config import config_from_dict
-    from rptc_pin.runner import build_scenario, run_one
+    from rptc_pin.scenario.config import config_from_dict
+    from rptc_pin.scenario.runner import build_scenario, run_one
 
     assert c.ConfigError is ConfigError and {"joint_vector", "number", "require", "ConfigError"} <= set(c.__all__)
     (tmp_path / "zero.py").write_text(PLUGIN)
@@ -144,8 +144,8 @@ def test_plugin_helpers_and_dt_come_from_rptc_pin_controllers(tmp_path):
 
 
 def test_json_outputs_are_strict(tmp_path):
-    from rptc_pin.jsonutil import dumps
-    from rptc_pin.outdir import write_json
+    from rptc_pin.scenario.outdir import write_json
+    from rptc_pin.util.jsonutil import dumps
 
     obj = {"a": float("nan"), "b": [1.0, float("inf")], "c": np.array([np.nan, 2.0]), "d": np.float64("-inf")}
     text = dumps(obj)

@@ -43,7 +43,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..bounds import InertiaBounds
+from ..design.bounds import InertiaBounds
 from ..errors import ConfigError, DivergenceError
 
 __all__ = [
@@ -158,7 +158,7 @@ class ControllerContext:
 
     Attributes:
         nominal: the nominal Pinocchio model (never the true plant).
-        bounds: the :class:`~rptc_pin.bounds.InertiaBounds` of the nominal model (and the
+        bounds: the :class:`~rptc_pin.design.bounds.InertiaBounds` of the nominal model (and the
             uncertainty box it covers), or None; it holds nothing about the true plant.
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
@@ -264,7 +264,7 @@ def require_optional(law: str, x: object, rule: Callable[[float], bool], key: st
 def check_mismatch_params(law: str, p: Params, n: int) -> None:
     """The checks of the mismatch-bound parameters that the acceleration-level laws share
     (``uncertainty``, ``sigma``, ``inertia_scale``, ``inertia_ref``, ``a0``, ``a1``, ``d_bar``,
-    ``samples``, ``seed``; :func:`rptc_pin.mismatch.mismatch_bounds` computes those left None).
+    ``samples``, ``seed``; :func:`rptc_pin.design.mismatch.mismatch_bounds` computes those left None).
 
     Raises:
         ConfigError: ``"<law>: <key> must be …, got …"``.
@@ -278,7 +278,7 @@ def check_mismatch_params(law: str, p: Params, n: int) -> None:
         require_optional(law, getattr(p, key), lambda x: x >= 0, key, "≥ 0")
     d = joint_vector(p.d_bar, n, f"{law}: d_bar", positive=False)  # type: ignore[attr-defined]
     require(bool(np.all(d >= 0)), f"{law}: d_bar must be ≥ 0, got {p.d_bar!r}")  # type: ignore[attr-defined]
-    from ..budget import MAX_POSTURES, check_count, check_seed
+    from ..util.budget import MAX_POSTURES, check_count, check_seed
 
     check_count(p.samples, f"{law}: samples", most=MAX_POSTURES)  # type: ignore[attr-defined]
     check_seed(p.seed, f"{law}: seed")  # type: ignore[attr-defined]

@@ -7,7 +7,7 @@ Host: the acceleration-level form of ``docs/any-arm.md``. With M̂ = c·M_nom, n
     u = M̂(q) ν + n̂(q, q̇)  =  rnea_nom(q, q̇, c·ν)                                   (P1)
 
 leaves ë = ν − q̈_d + ρ, ρ = −Eν + M⁻¹δ, with ‖Eν‖_W ≤ σ‖ν‖_W and ‖M⁻¹δ‖_W ≤ ā0 + ā1‖q̇‖²
-(W = M̂/m_ref; σ, c, m_ref, ā0, ā1 from :mod:`rptc_pin.mismatch`).
+(W = M̂/m_ref; σ, c, m_ref, ā0, ā1 from :mod:`rptc_pin.design.mismatch`).
 
 The law. At the first sample t0 after :meth:`PTTC.reset` the controller latches e0 = e(t0),
 ė0 = ė(t0) (e = q − q_d, (5)) and fixes the nominal error trajectory, a time-base generator
@@ -33,7 +33,7 @@ the boundary layer (finite β, needed at 1 ms ZOH) the loop inside the layer is 
 poles −λ, −λ, −β and ε stays small instead of zero (P9).
 
 The torque the arm must supply grows with |e0|/t_s²; the largest initial-error box the effort
-limits allow at a given Tc is an analysis of its own (:mod:`rptc_pin.pttc_feasible`,
+limits allow at a given Tc is an analysis of its own (:mod:`rptc_pin.analysis.pttc_feasible`,
 ``rptc-pin feasible ROBOT --tc T``).
 
 The law's arithmetic is compiled (numba; :func:`_law` between the CRBA and the RNEA of (P1),
@@ -55,9 +55,9 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .._jit import BufferTable, entry_point, f64_view, table_int
 from ..errors import ConfigError
-from ..log import batch_buffer
+from ..sim.log import batch_buffer
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
 from ._kernels import friction_compensation
 from .base import (
@@ -137,12 +137,12 @@ class PTTCParams(Params):
         uncertainty: p ∈ [0, 1) of the per-link set the automatic σ, c, ā0, ā1 cover.
         sigma, inertia_scale, inertia_ref, a0, a1: σ ∈ [0, 1), c > 0, m_ref > 0 [kg·m²],
             ā0 ≥ 0 [rad/s²], ā1 ≥ 0 [1/rad] as in ``rptc_acc``; None: automatic
-            (:func:`rptc_pin.mismatch.cached_mismatch_bounds`).
+            (:func:`rptc_pin.design.mismatch.cached_mismatch_bounds`).
         d_bar: disturbance bound |d_i| ≤ d̄_i [N·m] used by the automatic ā0, ≥ 0.
         samples, seed: posture samples and seed of the automatic estimates.
         friction_estimate: the law's own friction belief { viscous, coulomb, velocity_band }
             (:mod:`rptc_pin.controllers._friction`); its τ̂_f = b̂q̇ + F̂_c tanh(q̇/v_b) is added to
-            the torque of (P1). None: none. :func:`rptc_pin.pttc_feasible.torque_bound` does not count it.
+            the torque of (P1). None: none. :func:`rptc_pin.analysis.pttc_feasible.torque_bound` does not count it.
     """
 
     Tc: float = 1.0
@@ -198,7 +198,7 @@ class PTTC(Controller):
         self._model = context.nominal
         self._data = context.nominal.createData()
         if any(x is None for x in (p.sigma, p.inertia_scale, p.inertia_ref, p.a0, p.a1)):
-            from ..mismatch import cached_mismatch_bounds
+            from ..design.mismatch import cached_mismatch_bounds
 
             mb = cached_mismatch_bounds(
                 context.nominal,
@@ -451,7 +451,7 @@ def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
 @njit(cache=True)
 def _law_row(k, tab) -> None:
     """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), on the
-    buffers of a :class:`~rptc_pin._jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
+    buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
     with work = [X | c·ν (n) | scratch (2n)] and Mᵀ the C-ordered transpose of CRBA(q)'s
     column-major M; logs into L[k]."""
     n, T = table_int(tab, 9), table_int(tab, 10)
@@ -504,7 +504,7 @@ def _finish(v, tau, P, u) -> None:
 
 @njit(cache=True)
 def _finish_row(tab) -> None:
-    """_finish of the :class:`~rptc_pin._jit.BufferTable` of :func:`_law_row`: its τ (rnea's
+    """_finish of the :class:`~rptc_pin.util.jit.BufferTable` of :func:`_law_row`: its τ (rnea's
     output) into its u."""
     n = table_int(tab, 9)
     _finish(f64_view(tab, 1, n), f64_view(tab, 7, n), f64_view(tab, 4, _JOINT + 5 * n), f64_view(tab, 8, n))
