@@ -45,11 +45,13 @@ _EXPORTS = {
     "Sinusoids": "plant.disturbances",
     "StateViews": "controllers.base",
     "Trajectory": "scenario.trajectories",
+    "build_scenario": "scenario.runner",
     "bundled_robot_names": "model.robot",
     "check_assumption": "design.bounds",
     "compute_bounds": "design.bounds",
     "compute_metrics": "analysis.metrics",
     "config_from_dict": "scenario.config",
+    "default_config": "scenario.runner",
     "export_html": "playback",
     "load_config": "scenario.config",
     "load_robot": "model.robot",
@@ -63,6 +65,7 @@ _EXPORTS = {
     "scale_model": "model.model_pair",
     "simulate": "sim.simulate",
     "sweep": "sweeps.sweep",
+    "with_params": "scenario.overrides",
 }
 
 __all__ = sorted([*_EXPORTS, "__version__"])

@@ -205,7 +205,12 @@ def _resolve_target(target: str, duration: float | None):
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
         cfg = load_config(bundled) if bundled.exists() else default_config(target)
-    cfg = cfg.with_duration(duration) if duration is not None else cfg
+    if duration is not None:
+        before, cfg = cfg, cfg.with_duration(duration)
+        if cfg.t_ss != before.t_ss:
+            print(f"rptc-pin: note: --duration {duration:g} moves the steady-state window from t_ss = "
+                  f"{before.t_ss:g} s to {cfg.t_ss:g} s (0.3 × the duration), maybe before the controllers' Tc",
+                  file=sys.stderr)  # fmt: skip
     # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
                    disturbance=cfg.disturbance.kind != "none")  # fmt: skip

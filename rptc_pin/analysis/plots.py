@@ -1,13 +1,18 @@
 """Figures in the style of the paper's Figs. 2–11. Functions return figures; nothing is shown.
 
-Each error/torque figure has one panel pair per joint: the whole run, and a zoom on the
-steady-state window [t_ss, T]. Up to :data:`MAX_ROWS` joints are stacked; more joints fill
-further columns, and the figure size is capped (:data:`MAX_SIZE`), so a 15-DOF arm stays
-readable. Panels carry the joint names of the log (``meta["joint_names"]``). Dashed vertical
-lines mark the predefined times Tc the runs' controllers declare (``log.meta["Tc"]``): black for a
-Tc several runs share, in the run's colour for one that only that run has. A run that diverged is drawn up to
+Each error/torque figure has one panel pair per joint: the whole run, and beside it, for the
+errors, |e| on a log scale over the whole run (a 3e-6 rad and a 5e-2 rad run both visible, the
+steady-state window t ≥ t_ss shaded), for the torques a zoom on [t_ss, T]. Torque panels are
+clipped to :data:`TORQUE_RANGE` × the joint's effort limit, the limit drawn, samples beyond
+the clip marked at the edge. A run that chatters (:func:`rptc_pin.analysis.metrics.is_chattering`)
+is drawn thin and behind the others, so its band does not hide them. Up to :data:`MAX_ROWS`
+joints are stacked; more joints fill further columns, and the figure size is capped
+(:data:`MAX_SIZE`), so a 15-DOF arm stays readable. Panels carry the joint names of the log
+(``meta["joint_names"]``). Vertical lines mark the predefined times Tc the runs' controllers
+declare (``log.meta["Tc"]``), one line style per distinct Tc. A run that diverged is drawn up to
 its failure, marked with a cross there and "(diverged at t = … s)" in the legend; one with no
-sample at all is still listed in the legend.
+sample at all is still listed in the legend. Beyond :data:`MAX_OVERLAID` runs, a figure of small
+multiples (one panel per run, the others grey behind it) is written too.
 """
 
 from __future__ import annotations
@@ -21,26 +26,59 @@ import numpy as np
 from ..scenario.outdir import atomic_write
 from ..sim.log import SimLog
 
-__all__ = ["MAX_ROWS", "MAX_SIZE", "joint_name", "plot_errors", "plot_torques", "plot_tracking", "save_figures"]
+__all__ = [
+    "MAX_OVERLAID", "MAX_ROWS", "MAX_SIZE", "TORQUE_RANGE", "joint_name", "plot_error_multiples", "plot_errors",
+    "plot_torques", "plot_tracking", "save_figures",
+]  # fmt: skip
 
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def _tc_lines(logs: Sequence[SimLog]) -> list[tuple[float, str, str]]:
-    """(Tc [s], colour, legend label) per distinct Tc of the runs (``meta["Tc"]``)."""
+#: Line styles of the Tc markers, one per distinct Tc (then repeated).
+_TC_STYLES = ("--", ":", "-.", (0, (6, 2, 1, 2, 1, 2)))
+
+
+def _tc_lines(logs: Sequence[SimLog]) -> list[tuple[float, str, object, str]]:
+    """(Tc [s], colour, line style, legend label) per distinct Tc of the runs (``meta["Tc"]``):
+    a style of its own for each Tc; black for one several runs share, the run's colour for one
+    only that run has."""
     by_tc: dict[float, list[int]] = {}
     for c, log in enumerate(logs):
         tc = log.meta.get("Tc")
         if tc is not None:
             by_tc.setdefault(float(tc), []).append(c)
     lines = []
-    for tc, runs in by_tc.items():
+    for j, (tc, runs) in enumerate(sorted(by_tc.items())):
+        ls = _TC_STYLES[j % len(_TC_STYLES)]
         if len(runs) == 1 and len(logs) > 1:
             c = runs[0]
-            lines.append((tc, _COLORS[c % len(_COLORS)], f"Tc = {tc:g} s ({logs[c].label})"))
+            lines.append((tc, _COLORS[c % len(_COLORS)], ls, f"Tc = {tc:g} s ({logs[c].label})"))
         else:
-            lines.append((tc, "k", f"Tc = {tc:g} s"))
+            lines.append((tc, "k", ls, f"Tc = {tc:g} s"))
     return lines
+
+
+#: Torque panels show at most this multiple of the joint's effort limit (samples beyond are marked).
+TORQUE_RANGE = 1.2
+
+#: More runs than this are also drawn as small multiples (:func:`plot_error_multiples`).
+MAX_OVERLAID = 6
+
+
+def _chatters(log: SimLog, t_ss: float) -> bool:
+    """Whether a run chatters by the metrics' rule (drawn thin and behind)."""
+    from .metrics import chatter, is_chattering, max_abs_torque
+
+    if log.diverged or len(log.t) < 2:
+        return False
+    return is_chattering({"chatter_ss": chatter(log, t_ss), "effort_limit": log.meta.get("effort_limit"),
+                          "max_abs_torque": max_abs_torque(log)})  # fmt: skip
+
+
+def _effort_limit(log: SimLog, i: int) -> float | None:
+    lim = log.meta.get("effort_limit") or ()
+    x = lim[i] if i < len(lim) else None
+    return float(x) if isinstance(x, (int, float)) and np.isfinite(x) and x > 0 else None
 
 
 #: At most this many joints are stacked in one column of panels.
@@ -85,6 +123,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                              gridspec_kw={"width_ratios": [1.2, 1.0] * jcols})
     tc_lines = _tc_lines(logs)
     small = jcols > 1
+    log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
+    thin = [_chatters(log, t_ss) for log in logs]
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
         ax_full, ax_zoom = axes[r, 2 * c], axes[r, 2 * c + 1]
@@ -96,15 +136,23 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             if i >= log.n or len(log.t) == 0:
                 continue
             y = getattr(log, series)[:, i]
-            style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1, label=_failure_label(log))
+            style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
+                         alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
             ax_full.plot(log.t, y, **style)
             if log.diverged and np.isfinite(y[-1]):
                 ax_full.plot(log.t[-1], y[-1], "x", color=style["color"], ms=8, mew=2)
-            m = log.t >= t_ss
-            if m.any():
-                ax_zoom.plot(log.t[m], y[m], **style)
-        for tc, color, _ in tc_lines:
-            ax_full.axvline(tc, color=color, ls="--", lw=0.8)
+            if log_scale:
+                ax_zoom.semilogy(log.t, np.maximum(np.abs(y), _LOG_FLOOR), **style)
+            else:
+                m = log.t >= t_ss
+                if m.any():
+                    ax_zoom.plot(log.t[m], y[m], **style)
+        if not log_scale:
+            _clip_torque_panels(logs, i, (ax_full, ax_zoom), t_ss)
+        for tc, color, ls, _ in tc_lines:
+            ax_full.axvline(tc, color=color, ls=ls, lw=0.8)
+            if log_scale:
+                ax_zoom.axvline(tc, color=color, ls=ls, lw=0.8)
         name = joint_name(logs[0], i)
         ax_full.set_title(name, fontsize=8 if small else 9, loc="left")
         if c == 0:
@@ -115,18 +163,31 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                 ax.tick_params(labelsize=7)
             if r == rows - 1 or i == n - 1:
                 ax.set_xlabel("t [s]", fontsize=8 if small else None)
-        ax_zoom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
-        if r == 0:
-            ax_zoom.set_title(f"zoom: t ≥ {t_ss:g} s", fontsize=8 if small else 9, loc="right")
+        if log_scale:
+            ax_zoom.axvspan(t_ss, max(float(log.t[-1]) for log in logs if len(log.t)), color="0.9", zorder=0)
+            ax_zoom.set_ylim(bottom=max(_LOG_FLOOR, ax_zoom.get_ylim()[0]))
+            if r == 0:
+                ax_zoom.set_title(f"$|{symbol}|$ (log); shaded: t ≥ {t_ss:g} s", fontsize=8 if small else 9,
+                                  loc="right")
+        else:
+            ax_zoom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+            if r == 0:
+                ax_zoom.set_title(f"zoom: t ≥ {t_ss:g} s", fontsize=8 if small else 9, loc="right")
     fig.suptitle(title, y=0.995, fontsize=11)
     handles, labels = [], []
     for k, log in enumerate(logs):  # every run, also one without samples
         handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1,
                                   marker="x" if log.diverged else None))
         labels.append(_failure_label(log))
-    for _, color, text in tc_lines:
-        handles.append(plt.Line2D([], [], color=color, ls="--", lw=0.8))
+    for _, color, ls, text in tc_lines:
+        handles.append(plt.Line2D([], [], color=color, ls=ls, lw=0.8))
         labels.append(text)
+    if any(thin):
+        handles.append(plt.Line2D([], [], color="0.4", lw=0.5))
+        labels.append("thin: chattering (behind)")
+    if series == "u" and any(_effort_limit(log, i) for log in logs for i in range(log.n)):
+        handles.append(plt.Line2D([], [], color="0.35", ls=(0, (1, 1)), lw=0.8))
+        labels.append("effort limit")
     # as many columns as fit the figure's width (≈ 5 pt per character of the longest label at 9 pt,
     # plus the handle and spacing), and room above the axes for as many rows as that makes
     width_in, height_in = fig.get_size_inches()
@@ -137,6 +198,47 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
     return fig
+
+
+#: The smallest |e| drawn on a log scale [rad, rad/s] (an exact zero would have no place there).
+_LOG_FLOOR = 1e-12
+
+
+def _clip_torque_panels(logs: Sequence[SimLog], i: int, axes, t_ss: float) -> None:
+    """Joint i's torque panels within ±TORQUE_RANGE × the effort limit (the largest of the runs'),
+    samples beyond marked on the edge: the whole run shows the limit (drawn), the zoom only the
+    window's own range (the limit drawn where it falls inside)."""
+    lims = [x for x in (_effort_limit(log, i) for log in logs if i < log.n) if x is not None]
+    if not lims:
+        return
+    lim = max(lims)
+    edge = TORQUE_RANGE * lim
+    for ax, zoom in zip(axes, (False, True), strict=True):
+        lo, hi, outside = (np.inf, -np.inf, False) if zoom else (-lim, lim, False)
+        for k, log in enumerate(logs):
+            if i >= log.n or len(log.t) == 0:
+                continue
+            y = log.u[:, i]
+            w = log.t >= t_ss if zoom else np.ones(len(y), dtype=bool)
+            yw = y[w & np.isfinite(y)]
+            if yw.size:
+                lo, hi = min(lo, float(yw.min())), max(hi, float(yw.max()))
+            m = w & (np.abs(y) > edge)
+            if m.any():
+                outside = True
+                ax.plot(log.t[m], np.sign(y[m]) * edge * 0.985, ls="none", marker="^", ms=3,
+                        color=_COLORS[k % len(_COLORS)], zorder=4)  # fmt: skip
+        if not np.isfinite(lo):
+            continue
+        pad = 0.05 * max(hi - lo, 1e-9 * lim)
+        bottom, top = max(lo - pad, -edge), min(hi + pad, edge)
+        for sign in (1.0, -1.0):
+            if bottom <= sign * lim <= top:
+                ax.axhline(sign * lim, color="0.35", ls=(0, (1, 1)), lw=0.8, zorder=2)
+        ax.set_ylim(bottom, top)
+        if outside:
+            ax.text(0.99, 0.02, f"clipped at ±{TORQUE_RANGE:g}× limit; ▲: beyond", transform=ax.transAxes,
+                    ha="right", va="bottom", fontsize=6, color="0.3")
 
 
 def plot_errors(logs: Sequence[SimLog], *, t_ss: float = 3.0, velocity: bool = False, title: str | None = None):
@@ -151,6 +253,46 @@ def plot_errors(logs: Sequence[SimLog], *, t_ss: float = 3.0, velocity: bool = F
 def plot_torques(logs: Sequence[SimLog], *, t_ss: float = 3.0, title: str | None = None):
     """Applied torques of several runs (Figs. 5, 8, 10)."""
     return _two_column(logs, "u", "u", "N·m", t_ss, f"{title}: input torques" if title else "input torques")
+
+
+def plot_error_multiples(logs: Sequence[SimLog], *, t_ss: float = 3.0, title: str | None = None):
+    """Small multiples: one panel per run of max_i |e_i| [rad] on a log scale, every other run
+    in light grey behind it (for more runs than one overlaid figure can tell apart)."""
+    logs = [log for log in logs if len(log.t) > 1]
+    k = len(logs)
+    cols = min(4, k)
+    rows = -(-k // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(min(MAX_SIZE[0], 4.2 * cols), min(MAX_SIZE[1], 2.2 * rows + 0.9)),
+                             squeeze=False, sharex=True, sharey=True)  # fmt: skip
+    err = [np.maximum(np.abs(log.e).max(axis=1), _LOG_FLOOR) for log in logs]
+    tc_lines = _tc_lines(logs)
+    for j in range(rows * cols):
+        ax = axes[j // cols, j % cols]
+        if j >= k:
+            ax.set_visible(False)
+            continue
+        for o in range(k):
+            if o != j:
+                ax.semilogy(logs[o].t, err[o], color="0.82", lw=0.6, zorder=1)
+        ax.semilogy(logs[j].t, err[j], color=_COLORS[j % len(_COLORS)], lw=1.1, zorder=3)
+        if logs[j].diverged:
+            ax.plot(logs[j].t[-1], err[j][-1], "x", color=_COLORS[j % len(_COLORS)], ms=8, mew=2)
+        tc = logs[j].meta.get("Tc")
+        for value, _, ls, _ in tc_lines:
+            if tc is not None and float(tc) == value:
+                ax.axvline(value, color="k", ls=ls, lw=0.8)
+        ax.axvspan(t_ss, float(logs[j].t[-1]), color="0.93", zorder=0)
+        ax.set_title(_failure_label(logs[j]), fontsize=8, loc="left")
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+        if j % cols == 0:
+            ax.set_ylabel("max$_i$ |e$_i$| [rad]", fontsize=8)
+        if j // cols == rows - 1 or j + cols >= k:
+            ax.set_xlabel("t [s]", fontsize=8)
+    head = "max_i |e_i| per run (others grey; dashes: its Tc; shaded: t ≥ t_ss)"
+    fig.suptitle(f"{title}: {head}" if title else head, fontsize=10)
+    fig.tight_layout()
+    return fig
 
 
 def plot_tracking(log: SimLog, *, title: str | None = None):
@@ -205,6 +347,8 @@ def save_figures(
     _save(plot_errors(logs, t_ss=t_ss, title=title), "position_errors")
     _save(plot_errors(logs, t_ss=t_ss, velocity=True, title=title), "velocity_errors")
     _save(plot_torques(logs, t_ss=t_ss, title=title), "torques")
+    if len(drawable) > MAX_OVERLAID:
+        _save(plot_error_multiples(drawable, t_ss=t_ss, title=title), "errors_by_run")
     return written
 
 

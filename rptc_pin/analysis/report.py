@@ -36,7 +36,7 @@ from .table import Column, escape_markdown, markdown_table
 __all__ = ["FIGURES", "LOST_TRACKING", "TARGET", "meets_target", "render_report", "robot_key", "write_report"]
 
 #: Figure stems the runner writes per robot (prefixed ``<robot>_`` in multi-robot configs).
-FIGURES = ("tracking", "position_errors", "velocity_errors", "torques")
+FIGURES = ("tracking", "position_errors", "velocity_errors", "torques", "errors_by_run")
 
 
 def robot_key(run: Mapping[str, Any]) -> str:
