@@ -158,6 +158,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     else:
         nominal = robot.model
     given = {} if args.samples is None else {"samples": args.samples}
+    if args.refine is not None:
+        given["refine"] = args.refine
     b = compute_bounds(
         nominal,
         lower=robot.lower,
@@ -176,7 +178,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
           + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "") + ")")
-    print(f"  samples        {b.samples} (+ local refinement), {elapsed:.2f} s")
+    refined = "no refinement" if args.refine == 0 else "+ local refinement"
+    print(f"  samples        {b.samples} ({refined}), {elapsed:.2f} s")
     print(f"  gamma1         {b.gamma1:.6g}   = min_q λmin(M⁻¹)   at q = {_fmt_vec(b.q_gamma1)}")
     print(f"  gamma2         {b.gamma2:.6g}   = max_q λmax(M⁻¹)   at q = {_fmt_vec(b.q_gamma2)}")
     if b.margin:
@@ -225,54 +228,24 @@ def _resolve_target(target: str, duration: float | None, options: dict | None = 
         bundled = bundled_config_dir() / f"{target}.toml"
         cfg = (load_config(bundled, robot_options=options) if bundled.exists()
                else default_config(target, robot_options=options))
-    cfg = cfg.with_duration(duration) if duration is not None else cfg
+    if duration is not None:
+        before, cfg = cfg, cfg.with_duration(duration)
+        if cfg.t_ss != before.t_ss:
+            print(f"rptc-pin: note: --duration {duration:g} moves the steady-state window from t_ss = "
+                  f"{before.t_ss:g} s to {cfg.t_ss:g} s (0.3 × the duration), maybe before the controllers' Tc",
+                  file=sys.stderr)  # fmt: skip
     # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
                    disturbance=cfg.disturbance.kind != "none")  # fmt: skip
     return cfg
 
 
-def _peak(v) -> str:
-    return "n/a" if not v else f"{max(v):.3g}"
-
-
-def _limits(r: dict) -> str:
-    """Limit violations of a run in a few characters: samples outside the position / velocity limits."""
-    lim = r.get("limits")
-    if not lim:
-        return "n/a"
-    q, v = (lim.get(k) or {} for k in ("position", "velocity"))
-    if not q.get("count") and not v.get("count"):
-        return "inside"
-    return f"q{q.get('count', 0)}/v{v.get('count', 0)}"
-
-
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.analysis.metrics.run_verdict`'s."""
-    from .analysis.metrics import run_verdict
+    """The metrics of every run as a table on stdout (:mod:`rptc_pin.analysis.table`: columns never run
+    together); every figure of merit is :mod:`rptc_pin.analysis.metrics`' rule, the status its run_verdict."""
+    from .analysis.run_table import summary_lines
 
-    rows = result["runs"]
-    hdr = (
-        f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
-        f"{'max|u|':>10}{'sat':>8}{'limits':>11}  status"
-    )
-    print(hdr)
-    print("-" * len(hdr))
-    for r in rows:
-        ts = r["settling_time"]
-        f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
-        g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
-        verdict = run_verdict(r)
-        status = verdict["status"]
-        if r["diverged"]:
-            status = f"diverged t={r['t_fail']:.3g}s"
-        print(
-            f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
-            f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>7.1f}%{_limits(r):>11}  {status}"
-        )
-    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m;")
-    print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
+    print("\n".join(summary_lines(result)))
 
 
 def _mesh_kwargs(args: argparse.Namespace) -> dict:
@@ -310,14 +283,20 @@ def _compile_notice(cfg) -> None:
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .analysis.report import write_report
-    from .scenario.outdir import locked
-    from .scenario.runner import prepare_out_dir, run_config
+    from .scenario.overrides import with_runs
+    from .scenario.run_files import claim_out_dir, clear_previous_result, default_out_note, files_line
+    from .scenario.runner import run_config
 
-    cfg = _resolve_config(args.target, args.duration, args)
+    cfg = with_runs(_resolve_config(args.target, args.duration, args), args.run)
     if args.html:
         _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
-    out = prepare_out_dir(cfg.name, args.out, force=args.force)
-    with locked(out):  # one writer: a second run into the same folder fails at once
+    # one writer per folder: a second run into the same --out fails at once, a default one moves on
+    with claim_out_dir(cfg.name, args.out, force=args.force) as out:
+        note = default_out_note(cfg.name, args.out, out)
+        if note:
+            print(f"rptc-pin: {note}", file=sys.stderr)
+        if args.force:
+            clear_previous_result(out)  # no npz or figure of an older result beside the new metrics.json
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
         _compile_notice(cfg)
         result = run_config(cfg, out, plots=not args.no_plots)
@@ -325,11 +304,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.html:
             from .playback import export_html
 
-            path = export_html(out, **_mesh_kwargs(args))
+            path = export_html(out, force=True, **_mesh_kwargs(args))
             print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
-    print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
-          + ("" if args.no_plots else ", figures *.png") + ")")
+    print("\n" + files_line(out))
     return 1 if any(r["diverged"] for r in result["runs"]) and args.strict else 0
 
 
@@ -346,7 +324,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, force=args.force, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -506,6 +484,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return run_tune(args, _resolve_config)
 
 
+@_command("feasible")
+def _cmd_feasible(args: argparse.Namespace) -> int:
+    from .analysis.pttc_feasible import run_feasible
+
+    return run_feasible(args)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -522,6 +507,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="rptc-pin",
         description="Robust predefined-time tracking control on any URDF arm (Pinocchio dynamics).",
     )
+    p.add_argument("--debug", action="store_true", help="print the traceback of an error too (anywhere on the line)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def robot_args(sp):
@@ -553,6 +539,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--uncertainty", type=float, default=0.0, metavar="P",
                     help="bound over all models with links scaled within ±P")
     sp.add_argument("--margin", type=float, default=0.0, help="relative safety margin on the bounds")
+    sp.add_argument("--refine", type=int, default=None, metavar="K",
+                    help="refine each extreme from its K worst samples (default 6; 0: no refinement, much faster "
+                    "on long chains)")
     sp.add_argument("--true-uncertainty", type=float, default=None, metavar="P",
                     help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
@@ -568,6 +557,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
     add_load_flags(sp, package_dir=False)
+    sp.add_argument("--run", action="append", default=None, metavar="LABEL",
+                    help="run only the run(s) labelled LABEL (repeatable; 'all': every run, the default)")
     mesh_args(sp)
     add_override_options(sp)
 
@@ -593,6 +584,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    sp.add_argument("--force", action="store_true", help="replace an existing --out file")
     mesh_args(sp)
 
     add_sweep_parser(sub)
@@ -602,6 +594,9 @@ def _parser() -> argparse.ArgumentParser:
     from .tune.commands import add_tune_parser
 
     add_tune_parser(sub)
+    from .analysis.pttc_feasible import add_feasible_parser
+
+    add_feasible_parser(sub)
     return p
 
 
@@ -666,6 +661,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
     """
     warnings.showwarning = _show_warning
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # anywhere on the line: before or after the command
+    argv = [a for a in argv if a != "--debug"]
     previous = _install_signal_handlers()
     try:
         # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)
@@ -675,6 +673,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         matplotlib.use("Agg")  # the CLI only writes figures to files
         return _COMMANDS[args.command](args)
     except RptcError as exc:
+        if debug:
+            import traceback
+
+            traceback.print_exc()
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
