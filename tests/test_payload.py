@@ -84,3 +84,27 @@ def test_an_unknown_link_lists_the_links(tmp_path):
     f.write_text(_urdf(False))
     with pytest.raises(ConfigError, match=r"no link 'flange' .*links: .*link2"):
         add_payload(load_robot(f).model, Payload(**{**PAYLOAD, "link": "flange"}))
+
+
+def test_a_config_payload_loads_the_true_plant_only(tmp_path):
+    from rptc_pin.scenario.config import config_from_dict
+    from rptc_pin.scenario.runner import build_scenario
+
+    f = tmp_path / "bare.urdf"
+    f.write_text(_urdf(False))
+    cfg = config_from_dict(
+        {"robot": str(f), "model": {"payload": PAYLOAD}, "runs": [{"label": "c", "controller": "ctc"}]}
+    )
+    assert cfg.to_dict()["model"]["payload"]["mass"] == 0.8
+    sc = build_scenario(cfg, cfg.robots[0])
+    true_mass = sum(sc.pair.true.inertias[j].mass for j in range(1, 3))
+    nominal_mass = sum(sc.pair.nominal.inertias[j].mass for j in range(1, 3))
+    assert true_mass - nominal_mass == pytest.approx(0.8, rel=1e-12)
+    with pytest.raises(ConfigError, match="no link 'flange'"):
+        config_from_dict(
+            {
+                "robot": str(f),
+                "model": {"payload": {**PAYLOAD, "link": "flange"}},
+                "runs": [{"label": "c", "controller": "ctc"}],
+            }
+        )

@@ -58,6 +58,7 @@ import numpy as np
 
 from ..design.bounds import DEFAULT_SAMPLES
 from ..errors import ConfigError
+from ..model.payload import Payload
 from ..util.budget import MAX_POSTURES, check_count, check_seed
 
 if sys.version_info >= (3, 11):
@@ -194,12 +195,16 @@ class ModelSpec:
         uncertainty: p ∈ [0, 1): the true plant's bodies are further scaled by seeded random
             factors in [1 − p, 1 + p].
         seed: seed of those factors.
+        payload: an unmodelled tool fixed to a link of the true plant only
+            (:class:`~rptc_pin.model.payload.Payload`: ``{ link, mass [kg], com [m], inertia
+            [kg·m²] }``), or None.
     """
 
     nominal_scale: Scale = 1.0
     true_scale: Scale = 1.0
     uncertainty: float = 0.0
     seed: int = 0
+    payload: Payload | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.model.model_pair.make_model_pair`."""
@@ -208,10 +213,16 @@ class ModelSpec:
             "true_scale": _plain(self.true_scale),
             "uncertainty": self.uncertainty,
             "seed": self.seed,
+            "payload": self.payload,
         }
 
     def to_dict(self) -> dict[str, Any]:
-        return self.kwargs()
+        out = self.kwargs()
+        if self.payload is None:  # left out, so that digests of configs without one stay
+            del out["payload"]
+        else:
+            out["payload"] = self.payload.to_dict()
+        return out
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -614,6 +625,7 @@ def _model_spec(x) -> ModelSpec:
         true_scale=_scale(m.get("true_scale", d.true_scale), "[model] true_scale"),
         uncertainty=_fraction(m.get("uncertainty", d.uncertainty), "[model] uncertainty"),
         seed=seed,
+        payload=None if m.get("payload") is None else Payload.from_table(m["payload"]),
     )
 
 
