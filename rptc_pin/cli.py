@@ -12,6 +12,7 @@ import warnings
 from collections.abc import Callable, Sequence
 
 from .errors import ConfigError, RptcError, RptcWarning
+from .model.load_flags import add_load_flags, load_kwargs, robot_options
 
 __all__ = ["main"]
 
@@ -34,7 +35,7 @@ def _fmt_vec(v, digits: int = 4) -> str:
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from .scenario.crosscheck import Tolerances, crosscheck, format_table
 
-    cfg = _resolve_config(args.target, args.duration)
+    cfg = _resolve_config(args.target, args.duration, args)
     tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
     result = crosscheck(cfg, states=args.states, tolerances=tol,
                         echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
@@ -56,6 +57,7 @@ def _add_crosscheck_parser(sub) -> None:
     sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
                     help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
+    add_load_flags(sp)
 
 
 @_command("info")
@@ -66,11 +68,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .scenario.overrides import automatic_locks
 
     locks = _lock_arg(args)
-    robot = load_robot(args.robot, lock_joints=locks, strict_inertia=args.strict_inertia)
+    robot = load_robot(args.robot, lock_joints=locks, **load_kwargs(args))
     if locks is None:  # the loader's default: every lock is automatic
         auto = robot.locked_joints
     else:
-        auto = () if args.no_auto_lock else automatic_locks(args.robot)
+        auto = () if args.no_auto_lock else automatic_locks(args.robot, **load_kwargs(args))
     auto_locked = [j for j in robot.locked_joints if j in auto]
     given = [j for j in robot.locked_joints if j not in auto]
     if args.json:
@@ -109,17 +111,30 @@ def _cmd_info(args: argparse.Namespace) -> int:
         for k, limb in enumerate(robot.limbs, start=1):
             print(f"limb {k:<4} {','.join(limb)}")
     print()
-    hdr = f"{'joint':<24}{'lower':>9}{'upper':>9}{'effort':>9}{'vel':>8}{'mass[kg]':>10}{'armature':>10}"
+    _print_joint_table(robot)
+    return 0
+
+
+def _print_joint_table(robot) -> None:
+    """One row per joint: range, effort and velocity limits in the joint's own units."""
+    import numpy as np
+
+    w = max(24, max(len(n) for n in robot.joint_names) + 2)
+    hdr = (f"{'joint':<{w}}{'unit':<5}{'lower':>9}{'upper':>9}{'effort':>10}{'vel':>9}"
+           f"{'mass[kg]':>10}{'armature':>10}")
     print(hdr)
     print("-" * len(hdr))
     for i, name in enumerate(robot.joint_names):
+        unit = "m" if robot.prismatic[i] else "rad"
         cont = " (continuous)" if robot.continuous[i] else ""
+        eff = f"{robot.effort_limit[i]:.4g}" if np.isfinite(robot.effort_limit[i]) else "no limit"
+        vel = f"{robot.velocity_limit[i]:.3g}" if np.isfinite(robot.velocity_limit[i]) else "none"
         print(
-            f"{name:<24}{robot.lower[i]:>9.4g}{robot.upper[i]:>9.4g}{robot.effort_limit[i]:>9.4g}"
-            f"{robot.velocity_limit[i]:>8.3g}{robot.link_masses[i]:>10.4g}{robot.armature[i]:>10.4g}{cont}"
+            f"{name:<{w}}{unit:<5}{robot.lower[i]:>9.4g}{robot.upper[i]:>9.4g}{eff:>10}{vel:>9}"
+            f"{robot.link_masses[i]:>10.4g}{robot.armature[i]:>10.4g}{cont}"
         )
-    print("\nlimits in rad (m for prismatic), effort in N·m (N), velocity in rad/s, mass of the body each joint moves")
-    return 0
+    print("\nlower/upper in the unit shown; effort in N·m (N for a joint in m), velocity in rad/s (m/s); mass of "
+          "the body each joint moves; 'no limit': the model gives no effort limit (effort_limit in a config clips)")
 
 
 @_command("bounds")
@@ -130,7 +145,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from .model.model_pair import make_model_pair, scale_model
     from .model.robot import load_robot
 
-    robot = load_robot(args.robot, lock_joints=_lock_arg(args), strict_inertia=args.strict_inertia)
+    robot = load_robot(args.robot, lock_joints=_lock_arg(args), **load_kwargs(args))
     t0 = time.perf_counter()
     true_model = None
     if args.true_uncertainty is not None:
@@ -143,6 +158,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     else:
         nominal = robot.model
     given = {} if args.samples is None else {"samples": args.samples}
+    if args.refine is not None:
+        given["refine"] = args.refine
     b = compute_bounds(
         nominal,
         lower=robot.lower,
@@ -161,7 +178,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
           + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "") + ")")
-    print(f"  samples        {b.samples} (+ local refinement), {elapsed:.2f} s")
+    refined = "no refinement" if args.refine == 0 else "+ local refinement"
+    print(f"  samples        {b.samples} ({refined}), {elapsed:.2f} s")
     print(f"  gamma1         {b.gamma1:.6g}   = min_q λmin(M⁻¹)   at q = {_fmt_vec(b.q_gamma1)}")
     print(f"  gamma2         {b.gamma2:.6g}   = max_q λmax(M⁻¹)   at q = {_fmt_vec(b.q_gamma2)}")
     if b.margin:
@@ -179,7 +197,13 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
 def _resolve_config(target: str, duration: float | None, args: argparse.Namespace | None = None):
     """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
     with the ``--lock``/``--no-auto-lock``/``--set`` overrides of ``args`` applied."""
-    cfg = _resolve_target(target, duration)
+    relocked = args is not None and (getattr(args, "lock", None) or getattr(args, "no_auto_lock", False))
+    with warnings.catch_warnings():
+        if relocked:  # the robots as the config locks them, about to be locked otherwise: their notices are stale
+            from .errors import RobotLoadWarning
+
+            warnings.simplefilter("ignore", RobotLoadWarning)
+        cfg = _resolve_target(target, duration, robot_options(args) if args is not None else None)
     if args is None:
         return cfg
     from .scenario.overrides import parse_lock_list, with_locks, with_params
@@ -188,8 +212,9 @@ def _resolve_config(target: str, duration: float | None, args: argparse.Namespac
     return with_params(cfg, getattr(args, "set", None) or ())
 
 
-def _resolve_target(target: str, duration: float | None):
-    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run."""
+def _resolve_target(target: str, duration: float | None, options: dict | None = None):
+    """A TOML path, a bundled config name (configs/NAME.toml), or a robot for the default run;
+    ``options``: the loader flags' keys, set in every robot table (:mod:`rptc_pin.model.load_flags`)."""
     from pathlib import Path
 
     from .scenario.config import bundled_config_dir, load_config
@@ -198,84 +223,43 @@ def _resolve_target(target: str, duration: float | None):
 
     path = Path(target)
     if target.endswith(".toml") or path.is_file() and path.suffix == ".toml":
-        cfg = load_config(path)
+        cfg = load_config(path, robot_options=options)
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
-        cfg = load_config(bundled) if bundled.exists() else default_config(target)
-    cfg = cfg.with_duration(duration) if duration is not None else cfg
+        cfg = (load_config(bundled, robot_options=options) if bundled.exists()
+               else default_config(target, robot_options=options))
+    if duration is not None:
+        before, cfg = cfg, cfg.with_duration(duration)
+        if cfg.t_ss != before.t_ss:
+            print(f"rptc-pin: note: --duration {duration:g} moves the steady-state window from t_ss = "
+                  f"{before.t_ss:g} s to {cfg.t_ss:g} s (0.3 × the duration), maybe before the controllers' Tc",
+                  file=sys.stderr)  # fmt: skip
     # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
                    disturbance=cfg.disturbance.kind != "none")  # fmt: skip
     return cfg
 
 
-def _peak(v) -> str:
-    return "n/a" if not v else f"{max(v):.3g}"
-
-
-def _limits(r: dict) -> str:
-    """Limit violations of a run in a few characters: samples outside the position / velocity limits."""
-    lim = r.get("limits")
-    if not lim:
-        return "n/a"
-    q, v = (lim.get(k) or {} for k in ("position", "velocity"))
-    if not q.get("count") and not v.get("count"):
-        return "inside"
-    return f"q{q.get('count', 0)}/v{v.get('count', 0)}"
-
-
 def print_summary(result: dict) -> None:
-    """The metrics of every run as a table on stdout; the status is :func:`rptc_pin.analysis.metrics.run_verdict`'s."""
-    from .analysis.metrics import run_verdict
+    """The metrics of every run as a table on stdout (:mod:`rptc_pin.analysis.table`: columns never run
+    together); every figure of merit is :mod:`rptc_pin.analysis.metrics`' rule, the status its run_verdict."""
+    from .analysis.run_table import summary_lines
 
-    rows = result["runs"]
-    hdr = (
-        f"{'run':<22}{'ctrl':<11}{'ts(1e-2)':>9}{'ts(1e-3)':>9}{'rms e_ss':>11}{'max e_ss':>11}"
-        f"{'max|u|':>10}{'sat':>8}{'limits':>11}  status"
-    )
-    print(hdr)
-    print("-" * len(hdr))
-    for r in rows:
-        ts = r["settling_time"]
-        f = lambda x: "never" if x is None else f"{x:.3f}"  # noqa: E731
-        g = lambda v: "n/a" if v is None else f"{max(v):.2e}"  # noqa: E731
-        verdict = run_verdict(r)
-        status = verdict["status"]
-        if r["diverged"]:
-            status = f"diverged t={r['t_fail']:.3g}s"
-        print(
-            f"{r['label']:<22}{r['controller']:<11}{f(ts['0.01']):>9}{f(ts['0.001']):>9}"
-            f"{g(r['rms_error_ss']):>11}{g(r['max_abs_error_ss']):>11}{_peak(r['max_abs_torque']):>10}"
-            f"{100 * r['saturation_fraction']:>7.1f}%{_limits(r):>11}  {status}"
-        )
-    print("settling times in s (max_i |e_i| below the threshold until the end), errors in rad, torque in N·m;")
-    print("limits: samples outside the joint (q) / velocity (v) limits; status: the verdict of report.md")
-
-
-def _with_strict_inertia(cfg):
-    """The config with ``strict_inertia = true`` on every robot it names."""
-    import dataclasses
-
-    def strict(spec):
-        return None if spec is None else dataclasses.replace(spec, strict_inertia=True)
-
-    return dataclasses.replace(
-        cfg,
-        robots=tuple(strict(r) for r in cfg.robots),
-        runs=tuple(dataclasses.replace(r, robot=strict(r.robot)) for r in cfg.runs),
-    )
+    print("\n".join(summary_lines(result)))
 
 
 def _mesh_kwargs(args: argparse.Namespace) -> dict:
-    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes}
+    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes,
+            "no_meshes": args.no_meshes}
 
 
 def _check_meshes(cfg, args: argparse.Namespace) -> None:
     """Build every robot's visual geometry once: its meshes are found and readable."""
+    from .playback.fallback import visual_model
     from .scenario.config import load_robot_spec
 
     for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
-        load_robot_spec(spec).build_visual_model(**_mesh_kwargs(args))
+        visual_model(load_robot_spec(spec), **_mesh_kwargs(args))
 
 
 def _compile_notice(cfg) -> None:
@@ -299,16 +283,20 @@ def _compile_notice(cfg) -> None:
 @_command("run")
 def _cmd_run(args: argparse.Namespace) -> int:
     from .analysis.report import write_report
-    from .scenario.outdir import locked
-    from .scenario.runner import prepare_out_dir, run_config
+    from .scenario.overrides import with_runs
+    from .scenario.run_files import claim_out_dir, clear_previous_result, default_out_note, files_line
+    from .scenario.runner import run_config
 
-    cfg = _resolve_config(args.target, args.duration, args)
-    if args.strict_inertia:
-        cfg = _with_strict_inertia(cfg)
+    cfg = with_runs(_resolve_config(args.target, args.duration, args), args.run)
     if args.html:
         _check_meshes(cfg, args)  # before any simulation: a missing mesh costs nothing
-    out = prepare_out_dir(cfg.name, args.out, force=args.force)
-    with locked(out):  # one writer: a second run into the same folder fails at once
+    # one writer per folder: a second run into the same --out fails at once, a default one moves on
+    with claim_out_dir(cfg.name, args.out, force=args.force) as out:
+        note = default_out_note(cfg.name, args.out, out)
+        if note:
+            print(f"rptc-pin: {note}", file=sys.stderr)
+        if args.force:
+            clear_previous_result(out)  # no npz or figure of an older result beside the new metrics.json
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
         _compile_notice(cfg)
         result = run_config(cfg, out, plots=not args.no_plots)
@@ -316,11 +304,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.html:
             from .playback import export_html
 
-            path = export_html(out, **_mesh_kwargs(args))
+            path = export_html(out, force=True, **_mesh_kwargs(args))
             print(f"rptc-pin: playback written to {path}", file=sys.stderr)
     print_summary(result)
-    print(f"\nresults in {out}/ (metrics.json, report.md, one .npz log per run"
-          + ("" if args.no_plots else ", figures *.png") + ")")
+    print("\n" + files_line(out))
     return 1 if any(r["diverged"] for r in result["runs"]) and args.strict else 0
 
 
@@ -337,7 +324,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_export_html(args: argparse.Namespace) -> int:
     from .playback import export_html
 
-    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, **_mesh_kwargs(args))
+    path = export_html(args.dir, runs=args.run, out=args.out, fps=args.fps, force=args.force, **_mesh_kwargs(args))
     print(path)
     return 0
 
@@ -397,6 +384,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                     "([plant] random_friction) and sensor-noise seed, recorded in its record")
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     add_override_options(sp)  # --lock, --no-auto-lock, --set
+    add_load_flags(sp)
     return sp
 
 
@@ -455,7 +443,8 @@ def _lock_arg(args: argparse.Namespace):
     """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
     from .scenario.overrides import lock_joints, parse_lock_list
 
-    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock)
+    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock,
+                       load_kwargs=load_kwargs(args))
 
 
 def add_override_options(sp: argparse.ArgumentParser) -> None:
@@ -495,13 +484,20 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return run_tune(args, _resolve_config)
 
 
+@_command("feasible")
+def _cmd_feasible(args: argparse.Namespace) -> int:
+    from .analysis.pttc_feasible import run_feasible
+
+    return run_feasible(args)
+
+
 @_command("init")
 def _cmd_init(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .scenario.starter import write_starter
 
-    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    path = write_starter(args.robot, Path(args.out) if args.out else None, lock_joints=_lock_arg(args))
     print(path)
     return 0
 
@@ -511,6 +507,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="rptc-pin",
         description="Robust predefined-time tracking control on any URDF arm (Pinocchio dynamics).",
     )
+    p.add_argument("--debug", action="store_true", help="print the traceback of an error too (anywhere on the line)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def robot_args(sp):
@@ -518,17 +515,15 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--lock", default=None, metavar="J1,J2",
                         help="joints to lock at 0, in addition to the automatic (gripper) locks")
         sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
-        strict_inertia_arg(sp)
+        add_load_flags(sp)
 
     def mesh_args(sp):
         sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
                         help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
         sp.add_argument("--allow-outside-meshes", action="store_true",
                         help="let playback read mesh files outside the robot's package roots")
-
-    def strict_inertia_arg(sp):
-        sp.add_argument("--strict-inertia", action="store_true",
-                        help="refuse a slightly non-physical link inertia instead of repairing it")
+        sp.add_argument("--no-meshes", action="store_true",
+                        help="draw the robots from their kinematics (capsules between the joints), reading no mesh")
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -544,6 +539,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--uncertainty", type=float, default=0.0, metavar="P",
                     help="bound over all models with links scaled within ±P")
     sp.add_argument("--margin", type=float, default=0.0, help="relative safety margin on the bounds")
+    sp.add_argument("--refine", type=int, default=None, metavar="K",
+                    help="refine each extreme from its K worst samples (default 6; 0: no refinement, much faster "
+                    "on long chains)")
     sp.add_argument("--true-uncertainty", type=float, default=None, metavar="P",
                     help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
@@ -558,7 +556,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
-    strict_inertia_arg(sp)
+    add_load_flags(sp, package_dir=False)
+    sp.add_argument("--run", action="append", default=None, metavar="LABEL",
+                    help="run only the run(s) labelled LABEL (repeatable; 'all': every run, the default)")
     mesh_args(sp)
     add_override_options(sp)
 
@@ -566,6 +566,9 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("robot", help="bundled name or URDF path")
     sp.add_argument("--out", default=None, metavar="FILE",
                     help="the file to write (default ./<robot>.toml; never overwritten)")
+    sp.add_argument("--lock", default=None, metavar="J1,J2",
+                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")
     sp.add_argument("dir", help="result directory")
@@ -581,6 +584,7 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--run", action="append", default=None, metavar="LABEL", help="run(s) to include")
     sp.add_argument("--out", default=None, help="output file (default DIR/playback.html)")
     sp.add_argument("--fps", type=int, default=30, help="animation frames per second")
+    sp.add_argument("--force", action="store_true", help="replace an existing --out file")
     mesh_args(sp)
 
     add_sweep_parser(sub)
@@ -590,6 +594,9 @@ def _parser() -> argparse.ArgumentParser:
     from .tune.commands import add_tune_parser
 
     add_tune_parser(sub)
+    from .analysis.pttc_feasible import add_feasible_parser
+
+    add_feasible_parser(sub)
     return p
 
 
@@ -654,6 +661,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     stderr), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP.
     """
     warnings.showwarning = _show_warning
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # anywhere on the line: before or after the command
+    argv = [a for a in argv if a != "--debug"]
     previous = _install_signal_handlers()
     try:
         # inside the handlers: the heavy modules (numba, Pinocchio) load there (a Ctrl-C there too)
@@ -663,6 +673,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         matplotlib.use("Agg")  # the CLI only writes figures to files
         return _COMMANDS[args.command](args)
     except RptcError as exc:
+        if debug:
+            import traceback
+
+            traceback.print_exc()
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:

@@ -163,6 +163,8 @@ class ControllerContext:
         effort_limit: (n,) [N·m], ``inf`` where unknown (for information; saturation is the
             simulator's job).
         velocity_limit: (n,) [rad/s] of the URDF, ``inf`` where none, or None (for information).
+        dt: the sampling period [s] the controller is called at (zero-order hold), or None
+            when unknown (a controller built outside a run).
 
     Raises:
         TypeError: a field of another type (the context is what a plug-in controller sees).
@@ -172,6 +174,7 @@ class ControllerContext:
     bounds: InertiaBounds | None = None
     effort_limit: np.ndarray | None = None
     velocity_limit: np.ndarray | None = None
+    dt: float | None = None  # [s]
 
     def __post_init__(self) -> None:
         if not isinstance(self.nominal, pin.Model):
@@ -182,6 +185,9 @@ class ControllerContext:
             raise TypeError("ControllerContext.effort_limit must be an (n,) numpy array or None")
         if self.velocity_limit is not None and not isinstance(self.velocity_limit, np.ndarray):
             raise TypeError("ControllerContext.velocity_limit must be an (n,) numpy array or None")
+        dt = self.dt
+        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0):
+            raise TypeError(f"ControllerContext.dt must be a number > 0 [s] or None, got {self.dt!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -217,7 +223,12 @@ def parse_params(cls: type[Params], values: Mapping[str, Any] | None, where: str
 
 
 def joint_vector(value: float | list | tuple | np.ndarray, n: int, key: str, *, positive: bool = True) -> np.ndarray:
-    """A scalar or per-joint value as an (n,) float array (read-only), checked > 0 if asked."""
+    """A scalar or per-joint value as an (n,) float array (read-only), checked > 0 if asked;
+    a boolean is no number here (``true`` is not 1.0)."""
+    if isinstance(value, (bool, np.bool_)) or (
+        isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in value)
+    ) or (isinstance(value, np.ndarray) and value.dtype == bool):
+        raise ConfigError(f"{key} must be a number or a list of {n} numbers, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -276,10 +287,10 @@ def check_mismatch_params(law: str, p: Params, n: int) -> None:
         require_optional(law, getattr(p, key), lambda x: x >= 0, key, "≥ 0")
     d = joint_vector(p.d_bar, n, f"{law}: d_bar", positive=False)  # type: ignore[attr-defined]
     require(bool(np.all(d >= 0)), f"{law}: d_bar must be ≥ 0, got {p.d_bar!r}")  # type: ignore[attr-defined]
-    for key in ("samples", "seed"):
-        x = getattr(p, key)
-        ok = isinstance(x, int) and not isinstance(x, bool) and (x >= 1 or key == "seed")
-        require(ok, f"{law}: {key} must be an integer{' ≥ 1' if key == 'samples' else ''}, got {x!r}")
+    from ..util.budget import MAX_POSTURES, check_count, check_seed
+
+    check_count(p.samples, f"{law}: samples", most=MAX_POSTURES)  # type: ignore[attr-defined]
+    check_seed(p.seed, f"{law}: seed")  # type: ignore[attr-defined]
 
 
 def require(cond: bool, message: str) -> None:

@@ -31,7 +31,7 @@ from ..sim.log import SimLog
 from ..sim.simulate import simulate
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .outdir import check_writable, is_empty, locked, write_json
-from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, make_trajectory
+from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, joint_offsets, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -151,29 +151,38 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """q0 as given, or q_d(0) + q0_offset; v0 as given or 0."""
     n = sc.robot.n
+    lower, upper = np.asarray(sc.robot.lower), np.asarray(sc.robot.upper)
     if run.q0 is not None:
         q0 = np.array(run.q0)
     else:
-        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + np.broadcast_to(np.asarray(run.q0_offset, dtype=float), (n,))
+        if isinstance(run.q0_offset, float):  # one number: scaled to each joint's range
+            offset = joint_offsets(lower, upper, run.q0_offset)
+        else:
+            offset = np.asarray(run.q0_offset, dtype=float)
+            if offset.shape != (n,):
+                raise ConfigError(f"run '{run.label}': q0_offset needs 1 or {n} values, got {offset.size}")
+        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + offset
     v0 = np.zeros(n) if run.v0 is None else np.array(run.v0)
     return q0, v0
 
 
-def build_controller(run: RunSpec, sc: Scenario) -> tuple[Controller, dict[str, Any]]:
-    """The run's controller on the scenario's nominal model, and the log meta describing it
-    (robot, controller name, the plug-in spec it was imported from, parameters used, and the
-    bounds/gains the controller derived; the simulator adds its predefined time as ``Tc``)."""
+def build_controller(run: RunSpec, sc: Scenario, dt: float | None = None) -> tuple[Controller, dict[str, Any]]:
+    """The run's controller on the scenario's nominal model (``dt`` [s]: the sampling period it
+    is called at, in its context), and the log meta describing it (robot, controller name, the
+    plug-in spec it was imported from, parameters used, and the bounds/gains the controller
+    derived; the simulator adds its predefined time as ``Tc``)."""
     # the limits the simulator applies (None: saturation off), which rptc_acc's scaling respects
     ctx = ControllerContext(
         nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.effort_limit,
-        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float),
+        velocity_limit=np.asarray(sc.robot.velocity_limit, dtype=float), dt=dt,
     )  # fmt: skip
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
+        "robot": _robot_key(sc.robot),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
+        "robot_options": dict(sc.robot.load_options),
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
@@ -204,7 +213,7 @@ def run_one(
     """One closed-loop run of ``run`` in scenario ``sc`` (initial state overridable for sweeps;
     ``draw``: a :class:`~rptc_pin.plant.draw.PlantDraw` replacing the true plant, its effects and
     the sensor's noise seed)."""
-    controller, meta = build_controller(run, sc)
+    controller, meta = build_controller(run, sc, cfg.dt)
     meta = {"label": label or run.label, **meta}
     q0_, v0_ = initial_state(run, sc)
     q0 = q0_ if q0 is None else q0
@@ -291,7 +300,7 @@ def run_batch(
     labels = list(labels) if labels is not None else [f"{run.label}-{b}" for b in range(B)]
     if len(labels) != B:
         raise SimulationError(f"{len(labels)} labels for {B} initial states")
-    first, base = build_controller(run, sc)  # exactly what run_one builds
+    first, base = build_controller(run, sc, cfg.dt)  # exactly what run_one builds
     if type(first).has_batched_law():
         controllers: Controller | list[Controller] = first
     else:
@@ -308,18 +317,31 @@ def run_batch(
 _REPORTED = ("gamma1", "gamma2", "M0", "sigma", "inertia_scale", "inertia_ref", "a0", "a1")
 
 
+def _robot_key(robot) -> str:
+    """How a log names its robot: the bundled name when it was loaded by it, else the model file's
+    path (a file named like a bundled robot, ``panda.urdf``, is that file)."""
+    from ..model.robot import resolve_robot_path
+
+    if robot.name in _bundled() and resolve_robot_path(robot.name)[0] == Path(robot.urdf_path):
+        return robot.name
+    return str(Path(robot.urdf_path).resolve())
+
+
 def _bundled() -> set[str]:
     from ..model.robot import BUNDLED_ROBOTS
 
     return set(BUNDLED_ROBOTS)
 
 
-def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results")) -> Path:
+def prepare_out_dir(
+    name: str, out: str | Path | None, *, force: bool = False, root: Path = Path("results"), skip=frozenset()
+) -> Path:
     """The result directory: ``--out`` as given, or ``results/<name>/`` (never silently overwritten).
 
     An explicit ``out`` that already holds results needs ``force``; the default location gets
-    a numbered suffix (``results/<name>-2/``) instead of overwriting. The folder is created and
-    checked for writability here, before any work (ResultError otherwise).
+    a numbered suffix (``results/<name>-2/``) instead of overwriting (and skips the folders in
+    ``skip``: in use by another process). The folder is created and checked for writability
+    here, before any work (ResultError otherwise).
     """
     if out is not None:
         path = Path(out)
@@ -330,7 +352,7 @@ def prepare_out_dir(name: str, out: str | Path | None, *, force: bool = False, r
         return check_writable(path)
     path = root / name
     k = 2
-    while path.exists() and not (path.is_dir() and is_empty(path)):
+    while path in skip or path.exists() and not (path.is_dir() and is_empty(path)):
         path = root / f"{name}-{k}"
         k += 1
     return check_writable(path)
@@ -420,12 +442,7 @@ DEFAULT_EFFORT_FRACTION = 0.5
 #: with integral action; PD+g: ω = 20 rad/s, ζ = 1 per unit of each joint's smallest effective
 #: nominal inertia).
 DEFAULT_RUNS = (
-    {
-        "label": "rptc_acc",
-        "controller": "rptc_acc",
-        "q0_offset": 0.1,
-        "params": {"lam": 200.0, "surface_speed": "auto"},
-    },
+    {"label": "rptc_acc", "controller": "rptc_acc", "q0_offset": 0.1},  # the class's defaults, nothing else
     {"label": "rptc_paper", "controller": "rptc", "q0_offset": 0.1},
     {"label": "ctc", "controller": "ctc", "q0_offset": 0.1, "params": {"kp": 300.0, "kd": 30.0, "ki": 1000.0}},
     {
@@ -437,7 +454,10 @@ DEFAULT_RUNS = (
 )
 
 
-def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None) -> Config:
+def default_config(
+    robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None,
+    robot_options: dict[str, Any] | None = None,
+) -> Config:
     """The "point at a URDF and run" config.
 
     Runs (:data:`DEFAULT_RUNS`): ``rptc_acc``, the acceleration-level RPTC of docs/any-arm.md
@@ -446,11 +466,13 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
     references. Scenario: a sinusoid inside the joint limits fitted into
     :data:`DEFAULT_EFFORT_FRACTION` of the effort and velocity limits on the nominal model,
     ±20 % per-link inertia perturbation of the true plant, saturation at the URDF effort limits.
-    ``lock_joints`` (None: the loader's automatic locks) is passed to the robot loader.
+    ``lock_joints`` (None: the loader's automatic locks) and ``robot_options`` (other keys of the
+    robot table, e.g. ``{"repair_inertia": True}``) are passed to the robot loader.
     """
+    from ..model.robot import model_stem
     from .config import config_from_dict
 
-    name = Path(robot).stem if robot.endswith(".urdf") else robot
+    name = model_stem(robot) if Path(robot).suffix else robot
     if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
         robot = str(Path(robot).resolve())
     robot_entry: Any = robot if lock_joints is None else {"name": robot, "lock_joints": list(lock_joints)}
@@ -467,4 +489,4 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
         "saturation": "auto",
         "runs": [dict(r) for r in DEFAULT_RUNS],
     }
-    return config_from_dict(data, name=name, source=f"default for {robot}")
+    return config_from_dict(data, name=name, source=f"default for {robot}", robot_options=robot_options)
