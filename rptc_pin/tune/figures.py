@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..scenario.outdir import atomic_write
+from .trials import best_trials, feasible
 
 __all__ = ["save_figures"]
 
@@ -33,9 +34,7 @@ def _save(fig, path: Path) -> None:
 
 
 def _feasible(t) -> bool:
-    from .study import constraints_of
-
-    return all(c <= 0 for c in constraints_of(t))
+    return feasible(t)
 
 
 def plot_history(study, optuna, objectives):
@@ -176,7 +175,6 @@ def plot_tracking(evaluator, best_params: dict[str, Any], index: int):
 def save_figures(out_dir: Path, *, study, optuna, objectives, evaluator, best, heldout_index: int,
                  names: dict[str, str]) -> dict[str, str]:  # fmt: skip
     """Write the figures that apply; returns figure label → file name."""
-    from .study import best_trials
 
     out: dict[str, str] = {}
     figs = {

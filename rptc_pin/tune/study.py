@@ -38,7 +38,7 @@ import threading
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,7 +47,6 @@ from ..errors import BoundsError, ConfigError, DivergenceError, ResultError
 from ..scenario.config import Config, FrozenTable
 from ..scenario.outdir import locked
 from ..sweeps.plan import config_digest, pick_robot, pick_run
-from .evaluate import Evaluator
 from .objective import (
     CONSTRAINTS,
     Objective,
@@ -56,6 +55,10 @@ from .objective import (
     parse_objective,
 )
 from .space import Space, run_space
+from .trials import best_trials, constraints_of, counts
+
+if TYPE_CHECKING:
+    from .evaluate import Evaluator
 
 __all__ = ["GRACE_S", "HEARTBEAT_S", "SAMPLERS", "STUDY_FILE", "heldout_indices", "tune"]
 
@@ -88,8 +91,8 @@ def _digest(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _check_counts(**counts) -> None:
-    for name, (value, least) in counts.items():
+def _check_counts(**checks) -> None:
+    for name, (value, least) in checks.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise ConfigError(f"{name} must be an integer ≥ {least}, got {value!r}")
 
@@ -110,11 +113,6 @@ def _record(trial, summary: dict[str, Any]) -> None:
     ``"constraints"``: two writes (one per ``Trial.set_constraint`` would cost four reads more)."""
     trial.storage.set_trial_system_attr(trial._trial_id, "constraints", [float(c) for c in summary["constraint"]])
     trial.set_user_attr("summary", summary)
-
-
-def constraints_of(t) -> list[float]:
-    """The constraint values of a finished trial (a trial without a summary: infeasible)."""
-    return (t.user_attrs.get("summary") or {}).get("constraint") or invalid_constraints()
 
 
 def _make_sampler(optuna, kind: str, seed: int, k: int, running: int, trials: int):
@@ -291,45 +289,6 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
     return study.tell(trial, values)
 
 
-def _feasible(t) -> bool:
-    return all(c <= 0 for c in constraints_of(t))
-
-
-def best_trials(optuna, study, objectives: list[Objective]) -> tuple[Any, list[Any]]:
-    """The best feasible complete trial and the feasible Pareto front (one trial for one
-    objective); with several objectives the best is the front's best on the first. (None, [])
-    when no trial is feasible."""
-    trials = [t for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-              if _feasible(t) and all(math.isfinite(v) for v in t.values)]  # fmt: skip
-    if not trials:
-        return None, []
-    sign = np.array([1.0 if o.direction == "minimize" else -1.0 for o in objectives])
-    if len(objectives) == 1:
-        best = min(trials, key=lambda t: (sign[0] * t.values[0], t.number))
-        return best, [best]
-    key = {t.number: sign * np.asarray(t.values, dtype=float) for t in trials}
-    front = [t for t in trials
-             if not any(np.all(key[u.number] <= key[t.number]) and np.any(key[u.number] < key[t.number])
-                        for u in trials)]  # fmt: skip
-    best = min(front, key=lambda t: (key[t.number][0], t.number))
-    return best, sorted(front, key=lambda t: key[t.number][0])
-
-
-def counts(optuna, study) -> dict[str, int]:
-    """Trials by outcome: complete (feasible), pruned, infeasible, failed (interrupted, retried)."""
-    TS = optuna.trial.TrialState
-    out = {"complete": 0, "pruned": 0, "infeasible": 0, "failed": 0}
-    for t in study.get_trials(deepcopy=False):
-        if t.state == TS.FAIL:
-            out["failed"] += 1
-        elif t.state in (TS.COMPLETE, TS.PRUNED):
-            if not _feasible(t):
-                out["infeasible"] += 1
-            else:
-                out["complete" if t.state == TS.COMPLETE else "pruned"] += 1
-    return out
-
-
 def _show_progress(progress: bool) -> bool:
     if not progress or os.environ.get("RPTC_HEADLESS", "") not in ("", "0"):
         return False
@@ -461,6 +420,7 @@ def tune(
         settings["velocity_box"] = velocity_box
     name = f"{cfg.name}.{run.label}.{_digest(settings)}"
     train = range(samples)
+    from .evaluate import Evaluator
     from .outputs import write_outputs
 
     with locked(out_dir):
