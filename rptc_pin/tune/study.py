@@ -22,7 +22,8 @@ other process can be using it), on a shared database Optuna's heartbeat does aft
 Samplers: TPE (default with one objective), CMA-ES (``cmaes``) or, with several objectives,
 NSGA-II. TPE and NSGA-II receive the constraints; CMA-ES cannot, so an infeasible trial is told
 as pruned there (it ignores those) and counted as infeasible all the same. Pruning (one
-objective): the median rule on the objective of the samples done so far, after every chunk.
+objective): the median rule on the objective of the samples done so far, after every chunk,
+against the feasible complete trials only (:func:`_worse_than_median`).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from .objective import (
     parse_objective,
 )
 from .space import Space, run_space
-from .trials import best_trials, constraints_of, counts
+from .trials import best_trials, constraints_of, counts, feasible
 
 if TYPE_CHECKING:
     from .evaluate import Evaluator
@@ -146,9 +147,8 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
         ) from None
     if url.startswith("sqlite"):
         _fast_sqlite(storage)
-    single = len(objectives) == 1
-    pruner = optuna.pruners.MedianPruner(n_startup_trials=5) if prune and single else optuna.pruners.NopPruner()
-    study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True, pruner=pruner,
+    study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
+                                pruner=optuna.pruners.NopPruner(),  # the rule is ours: _worse_than_median
                                 directions=[o.direction for o in objectives])  # fmt: skip
     stored = study.user_attrs.get("settings")
     if stored is None:
@@ -240,6 +240,24 @@ def _summary(objectives: list[Objective], records: list[dict[str, Any]]) -> dict
     }
 
 
+#: Feasible complete trials needed before any trial is pruned.
+PRUNE_STARTUP = 5
+
+
+def _worse_than_median(optuna, study, objective: Objective, step: int, value: float) -> bool:
+    """The median rule against the *feasible* complete trials only: a trial is pruned when the
+    objective of its first ``step`` samples is worse than the median, at that step, of the
+    feasible complete trials (at least :data:`PRUNE_STARTUP` of them). Optuna's MedianPruner
+    would also count the infeasible trials, whose small errors (high gains that saturate or
+    leave the limits) would prune the feasible ones."""
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    ref = [t.intermediate_values[step] for t in done if step in t.intermediate_values and feasible(t)]
+    if len(ref) < PRUNE_STARTUP:
+        return False
+    med = float(np.median(ref))
+    return value > med if objective.direction == "minimize" else value < med
+
+
 def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: range, kind: str, prune: bool):
     """Evaluate one asked trial and tell the study; returns the frozen trial."""
     TS = optuna.trial.TrialState
@@ -261,7 +279,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
             v = objectives[0].value(recs)
             if v is not None:
                 trial.report(v, len(recs))
-                if trial.should_prune():
+                if _worse_than_median(optuna, study, objectives[0], len(recs), v):
                     raise optuna.TrialPruned
 
     stop = threading.Event()
@@ -498,7 +516,7 @@ def _least_infeasible(optuna, study) -> dict[str, Any] | None:
     parts summed), with what it violates, so that a report can say why."""
     TS = optuna.trial.TrialState
     cands = [t for t in study.get_trials(deepcopy=False, states=(TS.COMPLETE, TS.PRUNED))
-             if (t.user_attrs.get("summary") or {}).get("samples")]  # fmt: skip
+             if (t.user_attrs.get("summary") or {}).get("samples") and not feasible(t)]  # fmt: skip
     if not cands:
         return None
     t = min(cands, key=lambda t: (sum(max(c, 0.0) for c in constraints_of(t)), t.number))
