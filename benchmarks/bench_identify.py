@@ -61,7 +61,7 @@ def make_log(path: Path, duration: float, rate: float) -> Path:
 
 def run(log: Path, out: Path, models: int) -> dict:
     from rptc_pin.ident import fit as fit_mod
-    from rptc_pin.ident.export import uncertainty_of
+    from rptc_pin.ident.design import set_bounds
     from rptc_pin.ident.filtering import states_of
     from rptc_pin.ident.identify import Identified, write_identified
     from rptc_pin.ident.logs import read_log
@@ -82,10 +82,10 @@ def run(log: Path, out: Path, models: int) -> dict:
     result = fit_mod.fit(space, states, models=models)
     times["fit"] = time.perf_counter() - t
     t = time.perf_counter()
-    p = uncertainty_of(result, robot)
+    bounds = set_bounds(result, robot.lower, robot.upper)
     times["uncertainty"] = time.perf_counter() - t
     t = time.perf_counter()
-    ident = Identified(robot=robot, fit=result, states=states, uncertainty=p, sources=(str(log),))
+    ident = Identified(robot=robot, fit=result, states=states, bounds=bounds, sources=(str(log),))
     write_identified(ident, out, force=True)
     times["write"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0

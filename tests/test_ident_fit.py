@@ -200,3 +200,34 @@ def test_excitation_starts_and_ends_at_rest_inside_the_limits(ur5_robot):
     qm, vm, _ = ex.evaluate(t[1:-1] - h)
     np.testing.assert_allclose((qp - qm) / (2 * h), v[1:-1], atol=1e-6)
     np.testing.assert_allclose((vp - vm) / (2 * h), a[1:-1], atol=1e-5)
+
+
+def test_set_bounds_of_a_scaled_set(ur5_robot):
+    # a set of the model and the model with every inertial parameter and armature × 1.1 (M × 1.1
+    # exactly) and × 0.95: μ ∈ [0.95, 1.1], p = 0.1, and γ1, γ2 from those scalings of M's eigenvalues
+    import dataclasses
+
+    from rptc_pin.ident.design import check_on, set_bounds
+    from rptc_pin.ident.fit import Fit
+
+    robot = ur5_robot
+    space = parameter_space(robot.model, robot.lower, robot.upper)
+    pi = urdf_parameters(robot.model).copy()
+    pi[10 * robot.n: 11 * robot.n] = 0.05  # armature
+    n10 = 11 * robot.n  # inertial + armature
+    hi, lo = pi.copy(), pi.copy()
+    hi[:n10] *= 1.1
+    lo[:n10] *= 0.95
+    f = Fit(space=space, beta=np.zeros(space.r), cov=np.eye(space.r), sigma=np.ones(robot.n), pi=pi,
+            models=np.array([hi, lo]), condition=1.0, samples=1, correlation=1.0)
+    b = set_bounds(f, robot.lower, robot.upper, postures=200)
+    assert b.mu_lo == pytest.approx(0.95, rel=1e-9) and b.mu_hi == pytest.approx(1.1, rel=1e-9)
+    assert b.p == pytest.approx(0.1, rel=1e-9)
+    base = set_bounds(dataclasses.replace(f, models=np.zeros((0, space.p))), robot.lower, robot.upper, postures=200)
+    assert b.gamma1 == pytest.approx(base.gamma1 / 1.1, rel=1e-9)
+    assert b.gamma2 == pytest.approx(base.gamma2 / 0.95, rel=1e-9)
+    # a plant inside the set satisfies ‖I − M0 M⁻¹‖ ≤ σ; one 30 % heavier does not
+    assert check_on(b, model_of(space, pi), robot.lower, robot.upper, postures=200)[1]
+    heavy = pi.copy()
+    heavy[:n10] *= 1.3
+    assert not check_on(b, model_of(space, heavy), robot.lower, robot.upper, postures=200)[1]

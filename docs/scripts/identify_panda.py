@@ -155,21 +155,23 @@ def main(argv=None) -> int:
 
 
 def bounds_cover(directory: Path) -> None:
-    """γ1, γ2 of M⁻¹ from the identified model over its ±p set against the real arm (‖E‖ ≤ σ)
-    and against the URDF's ±20 % guess; and each nominal's distance to the real M(q)."""
+    """The bounds of M⁻¹ over the identified set (fit.json) against the real arm, ‖I − M0·M_true⁻¹‖ ≤ σ
+    of eq. (16) at fresh postures; and the URDF's guessed ±20 % box (compute_bounds, check_assumption)."""
     import json
 
     from rptc_pin.design.bounds import check_assumption, compute_bounds
+    from rptc_pin.ident.design import SetBounds, check_on
 
     robot = load_robot("panda")
     arm = true_arm(robot)
-    ident = load_robot(directory / "identified.urdf", strict_inertia=True)
-    p = json.loads((directory / "fit.json").read_text())["uncertainty"]
-    for label, model, unc in (("identified", ident.model, p), ("URDF", robot.model, 0.2)):
-        b = compute_bounds(model, lower=robot.lower, upper=robot.upper, uncertainty=unc)
-        c = check_assumption(b, arm)
-        print(f"{label:>10} ±{unc:.3g}: σ = {b.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {c.E_max_true:.4g} "
-              f"({'holds' if c.holds else 'VIOLATED'})")
+    sb = json.loads((directory / "fit.json").read_text())["set_bounds"]
+    sb = SetBounds(**{k: sb[k] for k in ("gamma1", "gamma2", "mu_lo", "mu_hi", "postures", "models")})
+    E, holds = check_on(sb, arm, robot.lower, robot.upper)
+    print(f"identified set: σ = {sb.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {E:.4g} ({'holds' if holds else 'VIOLATED'})")
+    b = compute_bounds(robot.model, lower=robot.lower, upper=robot.upper, uncertainty=0.2)
+    c = check_assumption(b, arm)
+    print(f"URDF ±0.2 box: σ = {b.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {c.E_max_true:.4g} "
+          f"({'holds' if c.holds else 'VIOLATED'})")
 
 
 if __name__ == "__main__":

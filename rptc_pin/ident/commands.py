@@ -152,7 +152,9 @@ def run_identify(args: argparse.Namespace) -> int:
             f"  held out ({args.validate}): identified {100 * h['relative_rms']:.3g} %, "
             f"URDF {100 * h['urdf_relative_rms']:.3g} %"
         )
-    print(f"  uncertainty: M(q) of {len(f.models)} consistent models within ±{ident.uncertainty:.3g}")
+    b = ident.bounds
+    print(f"  uncertainty: M(q) of {len(f.models)} consistent models within ±{ident.uncertainty:.3g}; over the set "
+          f"γ1 = {b.gamma1:.4g}, γ2 = {b.gamma2:.4g} (σ = {b.sigma:.4g}), rptc_acc σ = {b.mismatch_sigma:.4g}")
     print(f"  wrote {out}/identified.urdf, identified.srdf, identified.toml, fit.json, report.md")
     return 0
 

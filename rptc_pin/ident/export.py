@@ -9,10 +9,10 @@
 * ``identified.toml``: a config that runs as is (:func:`config_text`);
 * ``fit.json``: every number of the fit; ``report.md`` and its figures.
 
-The uncertainty the config carries is one number p, the smallest ±p of
-:func:`uncertainty_of`: over the identified set of models and sampled postures, the largest
-relative deviation of M(q) from the identified model's, |λ(M̂^{-1/2} M_s M̂^{-1/2}) − 1|. It is
-what the ±p per-link box of ``[bounds]``, ``[model]`` and rptc_acc's mismatch bounds stands for.
+The uncertainty the config carries comes from the identified set (:mod:`rptc_pin.ident.design`):
+the paper's RPTC gets γ1, γ2 over the set, rptc_acc its σ and c over the set, and ``[model]``,
+``[bounds]`` and rptc_acc's automatic ā0, ā1 the set's ±p (the largest relative deviation of M(q)
+of a model of the set from the identified one).
 """
 
 from __future__ import annotations
@@ -25,12 +25,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.robot import Robot
-from .fit import Fit, model_of
+from .design import SetBounds
+from .fit import Fit
 
-__all__ = ["config_text", "relative_rms", "uncertainty_of", "write_srdf", "write_urdf"]
-
-#: Postures on which :func:`uncertainty_of` compares M(q).
-POSTURES = 64
+__all__ = ["config_text", "relative_rms", "write_srdf", "write_urdf"]
 
 
 def relative_rms(pred: np.ndarray, meas: np.ndarray) -> tuple[float, np.ndarray]:
@@ -39,30 +37,6 @@ def relative_rms(pred: np.ndarray, meas: np.ndarray) -> tuple[float, np.ndarray]
     total = float(np.sqrt((err**2).sum() / max((ref**2).sum(), 1e-300)))
     per = np.sqrt((err**2).sum(axis=0) / np.maximum((ref**2).sum(axis=0), 1e-300))
     return total, per
-
-
-def uncertainty_of(fit: Fit, robot: Robot, *, seed: int = 0) -> float:
-    """The smallest p with every model of the set inside M̂(q)·[1 − p, 1 + p] at
-    :data:`POSTURES` uniform postures (module docstring); 0 without a set."""
-    if len(fit.models) == 0:
-        return 0.0
-    rng = np.random.default_rng(seed)
-    Q = robot.lower + (robot.upper - robot.lower) * rng.random((POSTURES, robot.n))
-    nominal = model_of(fit.space, fit.pi)
-    dn = nominal.createData()
-    others = [(m, m.createData()) for m in (model_of(fit.space, x) for x in fit.models)]
-    p = 0.0
-    for q in Q:
-        Mh = pin.crba(nominal, dn, q)
-        Mh = np.triu(Mh) + np.triu(Mh, 1).T
-        w, V = np.linalg.eigh(Mh)
-        S = V / np.sqrt(w)  # M̂^{-1/2} up to a rotation
-        for m, d in others:
-            M = pin.crba(m, d, q)
-            M = np.triu(M) + np.triu(M, 1).T
-            lam = np.linalg.eigvalsh(S.T @ M @ S)
-            p = max(p, float(np.abs(lam - 1.0).max()))
-    return p
 
 
 def _welded_below(root: ET.Element, link: str) -> list[str]:
@@ -161,22 +135,24 @@ def _toml(x) -> str:
     return f"{float(x):.6g}" if isinstance(x, float) else str(x)
 
 
-def config_text(robot: Robot, fit: Fit, p: float, sources: list[str]) -> str:
+def config_text(robot: Robot, fit: Fit, bounds: SetBounds, sources: list[str]) -> str:
     """identified.toml: the identified robot (identified.urdf beside it, loaded strictly), its
-    friction as the true plant's ``[plant]`` and as rptc_acc's and CTC's ``friction_estimate``, and
-    the identified ±p in place of the guessed ±20 % (``[model]``, ``[bounds]``, rptc_acc)."""
+    friction as the true plant's ``[plant]`` and as the laws' ``friction_estimate``, and the
+    identified set's bounds in place of the guessed ±20 % (module docstring)."""
     from ..scenario.runner import DEFAULT_EFFORT_FRACTION, DEFAULT_RUNS
 
     n = fit.space.n
     b = [round(float(x), 6) for x in fit.pi[11 * n : 12 * n]]  # [N·m·s/rad]
     fc = [round(float(x), 6) for x in fit.pi[12 * n : 13 * n]]  # [N·m]
-    p = float(f"{max(p, 1e-4):.3g}")
+    p = float(f"{max(bounds.p, 1e-4):.3g}")
     estimate = {"viscous": b, "coulomb": fc}
     runs = {r["label"]: r for r in DEFAULT_RUNS}
     lines = [
         f"# written by rptc-pin identify from {', '.join(sources)}",
         "# the identified robot (identified.urdf + identified.srdf for the armature), its friction and its",
-        f"# uncertainty: every model of the identified set has M(q) within ±{p:g} of the identified one",
+        f"# uncertainty: every model of the identified set has M(q) within ±{p:g} of the identified one;",
+        f"# over the set (and {bounds.postures} postures): γ1 = {bounds.gamma1:.6g}, γ2 = {bounds.gamma2:.6g} (RPTC),",
+        f"# σ = {bounds.mismatch_sigma:.4g} at c = {bounds.inertia_scale:.4g} (rptc_acc)",
         'name = "identified"',
         f"description = {_toml(f'{robot.name} as identified: rptc_acc and CTC with the identified friction, ±{p:g}')}",
         'robot = { name = "identified.urdf", strict_inertia = true }',
@@ -199,7 +175,10 @@ def config_text(robot: Robot, fit: Fit, p: float, sources: list[str]) -> str:
         f"coulomb = {_toml(fc)}   # [N·m]",
         "",
     ]
-    for label, extra in (("rptc_acc", {"uncertainty": p}), ("ctc", {})):
+    set_acc = {"uncertainty": p, "sigma": round(bounds.mismatch_sigma, 6),
+               "inertia_scale": round(bounds.inertia_scale, 6)}  # fmt: skip
+    set_rptc = {"gamma1": round(bounds.gamma1, 6), "gamma2": round(bounds.gamma2, 6)}
+    for label, extra in (("rptc_acc", set_acc), ("rptc_paper", set_rptc), ("ctc", {})):
         params = {**runs[label].get("params", {}), **extra, "friction_estimate": estimate}
         lines += [
             "[[runs]]",

@@ -19,7 +19,8 @@ import pinocchio as pin
 from ..errors import DataError, ResultError
 from ..model.robot import Robot, load_robot
 from . import DEFAULT_TOPIC
-from .export import config_text, relative_rms, uncertainty_of, write_srdf, write_urdf
+from .design import SetBounds, set_bounds
+from .export import config_text, relative_rms, write_srdf, write_urdf
 from .filtering import DEFAULT_CUTOFF, States, states_of
 from .fit import Fit, fit
 from .logs import read_log
@@ -36,7 +37,7 @@ class Identified:
         robot: the robot as loaded from the URDF.
         fit: the fit (:class:`~rptc_pin.ident.fit.Fit`).
         states: the filtered data of the fit.
-        uncertainty: the ±p of :func:`~rptc_pin.ident.export.uncertainty_of`.
+        bounds: the bounds over the identified set (:func:`~rptc_pin.ident.design.set_bounds`).
         sources: the logs read.
         notes: what the readers dropped, per log.
         validation: the held-out log's filtered data, or None.
@@ -45,10 +46,15 @@ class Identified:
     robot: Robot
     fit: Fit
     states: States
-    uncertainty: float
+    bounds: SetBounds
     sources: tuple[str, ...]
     notes: tuple[str, ...] = ()
     validation: States | None = None
+
+    @property
+    def uncertainty(self) -> float:
+        """The set's ±p (:attr:`SetBounds.p`)."""
+        return self.bounds.p
 
     def errors(self, states: States) -> dict:
         """Relative RMS error of the identified model and of the URDF on ``states``."""
@@ -118,7 +124,7 @@ def identify(
         robot=robot,
         fit=result,
         states=states,
-        uncertainty=uncertainty_of(result, robot, seed=seed),
+        bounds=set_bounds(result, robot.lower, robot.upper, seed=seed),
         sources=tuple(str(p) for p in logs),
         notes=notes,
         validation=held,
@@ -145,6 +151,7 @@ def fit_json(ident: Identified) -> dict:
         "condition_number": f.condition,
         "covariance_inflation": f.correlation,
         "uncertainty": ident.uncertainty,
+        "set_bounds": ident.bounds.to_dict(),
         "models": len(f.models),
         "base_parameters": [
             {"name": nm, "value": float(b), "std": float(s)}
@@ -181,7 +188,7 @@ def write_identified(ident: Identified, out: str | Path, *, force: bool = False,
     write_urdf(out / "identified.urdf", ident.robot, ident.fit)
     write_srdf(out / "identified.srdf", ident.robot, ident.fit)
     with atomic_write(out / "identified.toml") as fh:
-        fh.write(config_text(ident.robot, ident.fit, ident.uncertainty, list(ident.sources)))
+        fh.write(config_text(ident.robot, ident.fit, ident.bounds, list(ident.sources)))
     data = fit_json(ident)
     with atomic_write(out / "fit.json") as fh:
         json.dump(data, fh, indent=2)
