@@ -179,7 +179,8 @@ def config_text(robot: Robot, fit: Fit, bounds: SetBounds, sources: list[str]) -
                "inertia_scale": round(bounds.inertia_scale, 6)}  # fmt: skip
     set_rptc = {"gamma1": round(bounds.gamma1, 6), "gamma2": round(bounds.gamma2, 6)}
     for label, extra in (("rptc_acc", set_acc), ("rptc_paper", set_rptc), ("ctc", {})):
-        params = {**runs[label].get("params", {}), **extra, "friction_estimate": estimate}
+        fric = {} if label == "rptc_paper" else {"friction_estimate": estimate}  # the paper's law takes none
+        params = {**runs[label].get("params", {}), **extra, **fric}
         lines += [
             "[[runs]]",
             f'label = "{label}"',
