@@ -203,3 +203,25 @@ def test_demonstration_panda_from_csv_and_bag(tmp_path, capsys):
         assert h["relative_rms"] <= 0.03 and h["urdf_relative_rms"] >= 0.1
     code, _, err = _cli(capsys, "info", tmp_path / "id" / "identified.urdf", "--strict-inertia")
     assert code == 0 and "warning" not in err
+
+
+def test_a_urdf_without_inertials_is_identifiable(tmp_path, ur5_robot):
+    # the loader refuses it for simulation and names identify; identification loads it with
+    # placeholder inertials (a notice), the fit's prior only
+    import re
+    import warnings
+
+    from rptc_pin.errors import RobotLoadError, RobotLoadWarning
+    from rptc_pin.ident.robots import PLACEHOLDER_MASS, for_identification
+    from rptc_pin.model.robot import load_robot
+
+    bare = re.sub(r"<inertial>.*?</inertial>", "", ur5_robot.urdf_path.read_text(), flags=re.S)
+    (tmp_path / "bare.urdf").write_text(bare)
+    with pytest.raises(RobotLoadError, match="moves no mass or inertia.*rptc-pin identify"):
+        load_robot(tmp_path / "bare.urdf")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = for_identification(str(tmp_path / "bare.urdf"))
+    assert robot.joint_names == ur5_robot.joint_names
+    assert np.all(robot.link_masses >= PLACEHOLDER_MASS)  # a body with welded links holds one per link
+    assert any(issubclass(w.category, RobotLoadWarning) and "placeholder" in str(w.message) for w in caught)
