@@ -32,7 +32,13 @@ def add_parsers(sub) -> None:
         help="|q̈| bound [rad/s²] (URDFs give none; default rptc_pin.ident.excitation.DEFAULT_ACCELERATION)",
     )
     sp.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="samples per second (default 1000)")
-    sp.add_argument("--evaluations", type=int, default=600, metavar="N", help="candidates tried (default 600)")
+    sp.add_argument(
+        "--evaluations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="candidates tried (default rptc_pin.ident.excitation.DEFAULT_EVALUATIONS)",
+    )
     sp.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
 
     sp = sub.add_parser(
@@ -93,7 +99,7 @@ def run_excite(args: argparse.Namespace) -> int:
         **({} if args.acceleration_limit is None else {"acceleration_limit": args.acceleration_limit}),
         harmonics=args.harmonics,
         base_frequency=args.base_frequency,
-        evaluations=args.evaluations,
+        **({} if args.evaluations is None else {"evaluations": args.evaluations}),
         seed=args.seed,
     )
     t = np.arange(int(round(args.duration * args.rate)) + 1) / args.rate
@@ -153,8 +159,10 @@ def run_identify(args: argparse.Namespace) -> int:
             f"URDF {100 * h['urdf_relative_rms']:.3g} %"
         )
     b = ident.bounds
-    print(f"  uncertainty: M(q) of {len(f.models)} consistent models within ±{ident.uncertainty:.3g}; over the set "
-          f"γ1 = {b.gamma1:.4g}, γ2 = {b.gamma2:.4g} (σ = {b.sigma:.4g}), rptc_acc σ = {b.mismatch_sigma:.4g}")
+    print(
+        f"  uncertainty: M(q) of {len(f.models)} consistent models within ±{ident.uncertainty:.3g}; over the set "
+        f"γ1 = {b.gamma1:.4g}, γ2 = {b.gamma2:.4g} (σ = {b.sigma:.4g}), rptc_acc σ = {b.mismatch_sigma:.4g}"
+    )
     print(f"  wrote {out}/identified.urdf, identified.srdf, identified.toml, fit.json, report.md")
     return 0
 

@@ -39,6 +39,7 @@ VELOCITY_FRACTION = 0.8  #: of the URDF velocity limit
 EFFORT_FRACTION = 0.8  #: of the URDF effort limit, on the nominal model
 DEFAULT_ACCELERATION = 8.0  #: [rad/s²] acceleration limit when none is given
 DEFAULT_VELOCITY = 2.0  #: [rad/s] velocity limit of a joint whose URDF gives none
+DEFAULT_EVALUATIONS = 600  #: candidates the search tries
 GRID = 240  #: samples of one period for the search
 FINE = 50  #: the final limits are checked on GRID·FINE samples of a period
 SAFETY = 0.999  #: the final trajectory's peak as a fraction of the binding limit (peaks between samples)
@@ -101,7 +102,7 @@ def design_excitation(
     acceleration_limit: float = DEFAULT_ACCELERATION,
     harmonics: int = 5,
     base_frequency: float = 0.1,
-    evaluations: int = 1500,
+    evaluations: int = DEFAULT_EVALUATIONS,
     seed: int = 0,
 ) -> Excitation:
     """The excitation of ``harmonics`` harmonics of ``base_frequency`` with the smallest condition
