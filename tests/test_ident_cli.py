@@ -118,9 +118,13 @@ def test_excite_identify_predict_on_paper_2dof(tmp_path, capsys, paper_robot):
         "fig_fit.png",
         "fig_residuals.png",
         "fig_held_out.png",
+        "identified_set.npz",
     ):
         assert (out_dir / f).is_file(), f
     fit = json.loads((out_dir / "fit.json").read_text())
+    with np.load(out_dir / "identified_set.npz") as z:
+        assert z["models"].shape == (4, len(fit["parameters"])) and list(z["names"]) == [
+            p["name"] for p in fit["parameters"]]  # fmt: skip
     assert fit["base_parameter_count"] == len(fit["base_parameters"])
     assert fit["held_out"]["relative_rms"] < 0.03 < fit["held_out"]["urdf_relative_rms"]
     assert {p["name"] for p in fit["parameters"]} >= {"coulomb/joint1", "armature/joint2"}

@@ -170,7 +170,9 @@ def fit_json(ident: Identified) -> dict:
 
 
 def write_identified(ident: Identified, out: str | Path, *, force: bool = False, figures: bool = True) -> Path:
-    """Write DIR: identified.urdf/.srdf/.toml, fit.json, report.md and its figures.
+    """Write DIR: identified.urdf/.srdf/.toml, fit.json, identified_set.npz (``names`` (p,), ``pi``
+    (p,) and ``models`` (N, p): the parameters of the identified model and of its set), report.md
+    and its figures.
 
     Raises:
         ResultError: DIR exists and is not empty (without ``force``), or cannot be written.
@@ -192,6 +194,8 @@ def write_identified(ident: Identified, out: str | Path, *, force: bool = False,
     data = fit_json(ident)
     with atomic_write(out / "fit.json") as fh:
         json.dump(data, fh, indent=2)
+    with atomic_write(out / "identified_set.npz", "wb") as fh:  # the set's models, for tools of one's own
+        np.savez_compressed(fh, names=np.array(ident.fit.space.names), pi=ident.fit.pi, models=ident.fit.models)
     write_report(out, ident, data, figures=figures)
     return out
 
