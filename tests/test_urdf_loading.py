@@ -231,7 +231,9 @@ def test_nearest_physical_against_closed_forms():
 def test_judge_inertia_kinds():
     j_ref = 10.0
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 1.5]), j_ref).kind == "physical"
-    assert judge_inertia(1.0, np.diag([0.0, 0.0, 1e-9]), j_ref).kind == "rounding"  # 1e-10 of j_ref
+    assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.0 + 1e-9]), j_ref).kind == "rounding"  # 1e-10 of j_ref
+    # as small, but the whole of the link's own inertia: repaired, whatever the robot's scale
+    assert judge_inertia(1.0, np.diag([0.0, 0.0, 1e-9]), j_ref).kind == "slight"
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.1]), j_ref).kind == "slight"  # 4.8 %
     assert judge_inertia(1.0, np.diag([1.0, 1.0, 2.3]), j_ref).kind == "gross"  # 13 %
     assert judge_inertia(0.0, np.diag([1e-6, 1e-6, 1e-6]), j_ref).kind == "slight"  # 1e-7 of j_ref: zeroed
@@ -392,11 +394,14 @@ def test_a_mesh_outside_the_package_roots_is_not_read_unless_allowed(tmp_path):
 
 
 def test_run_html_checks_meshes_before_simulating(tmp_path, capsys):
-    path, pkg, _ = _panda_package(tmp_path, "package://pkg/meshes/visual/missing.dae")
+    # a missing mesh is drawn from the kinematics (tests/test_models_playback.py); one outside the
+    # package roots is refused, before anything is simulated
+    shutil.copy(resolve_robot_path("panda")[0].parents[1] / "meshes" / "visual" / "link0.dae", tmp_path / "x.dae")
+    path, pkg, _ = _panda_package(tmp_path, "../x.dae")
     out = tmp_path / "out"
     rc, stdout, err = _cli(capsys, ["run", str(path), "--html", "--out", str(out), "--duration", "0.01"])
     assert rc == 2 and len(err.splitlines()) == 1, err
-    assert "missing.dae" in err and "--package-dir" in err
+    assert "x.dae" in err and "--allow-outside-meshes" in err
     assert not out.exists() or not any(out.iterdir())  # nothing simulated, nothing written
 
 
