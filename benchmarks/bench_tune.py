@@ -30,8 +30,16 @@ from rptc_pin.tune import evaluate as tune_evaluate  # noqa: E402
 from rptc_pin.tune import study as tune_study  # noqa: E402
 
 
-def bench(robot: str, run: str, trials: int, samples: int, duration: float, workers: int, sampler: str,
-          q_box: float | None = None) -> dict:
+def bench(
+    robot: str,
+    run: str,
+    trials: int,
+    samples: int,
+    duration: float,
+    workers: int,
+    sampler: str,
+    q_box: float | None = None,
+) -> dict:
     cfg = default_config(robot, duration=duration)
     eval_s = [0.0]
     loop_s = [0.0]
