@@ -88,6 +88,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
                     "effort_limit": [None if not np.isfinite(x) else x for x in robot.effort_limit],
                     "velocity_limit": [None if not np.isfinite(x) else x for x in robot.velocity_limit],
                     "continuous": robot.continuous.tolist(),
+                    "units": ["m" if p else "rad" for p in robot.prismatic],  # of lower/upper; effort N or N·m
+                    "format": robot.model_format,
                     "masses": robot.link_masses.tolist(),
                     "armature": robot.armature.tolist(),
                     "locked_joints": list(robot.locked_joints),

@@ -109,3 +109,13 @@ def test_the_telescoping_arm_runs_its_default(tmp_path, capsys):
     p.write_text(telescope())
     assert main(["run", str(p), "--duration", "0.3", "--no-plots", "--out", str(tmp_path / "res")]) == 0
     assert "narrower than twice the margin" not in capsys.readouterr().err
+
+
+def test_info_json_names_each_joints_unit(tmp_path, capsys):
+    import json
+
+    p = tmp_path / "telescope.urdf"
+    p.write_text(telescope())
+    assert main(["info", str(p), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["units"] == ["rad", "m", "m"] and data["format"] == "urdf"
