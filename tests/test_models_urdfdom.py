@@ -267,3 +267,17 @@ def test_a_package_name_that_climbs_out_is_refused(tmp_path):
         urdf.write_text(text)
         with pytest.raises(RobotLoadError, match="is not a package name|outside the robot's package roots"):
             resolve_meshes(text, urdf)
+
+
+def test_a_xacro_in_a_config_robot_table(tmp_path):
+    from rptc_pin.scenario.config import config_from_dict, load_robot_spec
+
+    path, vendor = _xacro_packages(tmp_path)
+    table = {"name": str(path), "package_dirs": [str(vendor)], "xacro_args": {"reach": 0.2}}
+    cfg = config_from_dict({"robot": table, "runs": [{"label": "ctc", "controller": "ctc"}]})
+    spec = cfg.robots[0]
+    assert spec.xacro_args == (("reach", "0.2"),) and spec.package_dirs == (str(vendor),)
+    robot = load_robot_spec(spec)
+    ref = quiet(write(tmp_path, chain(), "ref"))
+    q = np.array([0.3, -1.1])
+    np.testing.assert_allclose(M(robot, q), M(ref, q), rtol=0, atol=1e-15)
