@@ -264,3 +264,24 @@ def test_playback_draws_the_mjcfs_own_geoms_without_the_floor(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotLoadWarning)
         assert export_html(d).stat().st_size > 0
+
+
+def test_a_free_joint_at_the_arms_root_is_fixed_with_a_notice(tmp_path):
+    from rptc_pin.model.model_pair import make_model_pair
+    from rptc_pin.plant.mujoco import build_mujoco_plant, model_differences
+
+    text = ARM_WITH_PROP.replace(
+        '<body name="upper" pos="0 0 0.5">',
+        '<body name="torso" pos="0 0 0.5"><freejoint/>'
+        '<geom type="box" size="0.1 0.1 0.1"/><body name="upper" pos="0 0 0.2">',
+    )
+    text = text.replace('<body name="ball"', '</body><body name="ball"')
+    p = tmp_path / "floating.xml"
+    p.write_text(text)
+    with pytest.warns(RobotLoadWarning, match="free joint\\(s\\) at the root made fixed: base body 'torso'"):
+        robot = load_robot(p)
+    assert robot.joint_names == ("shoulder", "elbow")
+    pair = make_model_pair(robot)
+    plant = build_mujoco_plant(robot, pair.true)
+    diffs = model_differences(plant, pair.true, robot.lower, robot.upper, states=10)
+    assert diffs["mass_matrix_rel_diff"] <= 1e-9 and diffs["bias_rel_diff"] <= 1e-9

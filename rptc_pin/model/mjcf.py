@@ -78,6 +78,7 @@ class MjcfArm:
     locked: tuple[str, ...]  # the arm's locked joints
     locked_values: tuple[float, ...]
     left_out: tuple[str, ...]  # top bodies of the subtrees that are not the arm
+    fixed_base: tuple[str, ...]  # free joints at the arm's root, welded (an unnamed one as "#<MuJoCo id>")
     limbs: tuple[tuple[str, ...], ...]
     notices: tuple[str, ...]
 
@@ -191,9 +192,9 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
         ) from None
 
     names = [mj.joint(j).name for j in range(mj.njnt)]
-    if any(not n for n in names):
-        raise RobotLoadError(f"{label}: every joint of the MJCF needs a name (Pinocchio and MuJoCo are matched by it)")
     free, ball = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)
+    if any(not n and int(mj.jnt_type[j]) != free for j, n in enumerate(names)):
+        raise RobotLoadError(f"{label}: every joint of the MJCF needs a name (Pinocchio and MuJoCo are matched by it)")
     limbs = _limbs(mj, mujoco)
     actuated = {
         int(mj.actuator_trnid[a, 0])
@@ -203,11 +204,14 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
     if actuated:
         arm_tops = [t for t, js in limbs.items() if actuated & set(js)]
     else:
-        arm_tops = [t for t, js in limbs.items() if not any(int(mj.jnt_type[j]) == free for j in js)]
+        arm_tops = [t for t, js in limbs.items() if any(int(mj.jnt_type[j]) != free for j in js)]
     if not arm_tops:
         raise RobotLoadError(f"{label}: the MJCF has no movable arm (only free bodies)")
     arm_joints = [j for t in arm_tops for j in limbs[t]]
     out_tops = [t for t in limbs if t not in arm_tops]
+    # a free joint at the root of the arm: the base fixed to the world where the file puts it
+    root_free = [j for j in arm_joints if int(mj.jnt_type[j]) == free and int(mj.body_parentid[mj.jnt_bodyid[j]]) == 0]
+    arm_joints = [j for j in arm_joints if j not in root_free]
     for j in arm_joints:
         if int(mj.jnt_type[j]) in (free, ball):
             kind = "free" if int(mj.jnt_type[j]) == free else "ball"
@@ -233,6 +237,13 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
     if len(set(lock)) == len(arm_names):
         raise RobotLoadError(f"{label}: locking {', '.join(lock)} leaves no movable joint")
     q_lock = pin.neutral(full)
+    # free joints (props, the arm's base) held where the file puts them: MuJoCo's qpos0 (w, x, y, z)
+    # in Pinocchio's order (x, y, z, w); Pinocchio names an unnamed one "<body>_free"
+    for j in (j for j in range(mj.njnt) if int(mj.jnt_type[j]) == free):
+        pname = names[j] or f"{mj.body(int(mj.jnt_bodyid[j])).name}_free"
+        if full.existJointName(pname) and full.joints[full.getJointId(pname)].nq == 7:
+            a, i = int(mj.jnt_qposadr[j]), full.joints[full.getJointId(pname)].idx_q
+            q_lock[i:i + 7] = np.concatenate([mj.qpos0[a:a + 3], mj.qpos0[a + 4:a + 7], mj.qpos0[a + 3:a + 4]])
     values: dict[str, float] = {}
     for n in lock:
         jid = full.getJointId(n)
@@ -240,7 +251,10 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
         v = float(np.clip(0.0, full.lowerPositionLimit[idx], full.upperPositionLimit[idx]))
         q_lock[idx] = v
         values[n] = v
-    drop = [k for k in range(1, full.njoints) if full.names[k] not in arm_names or full.names[k] in values]
+    drop = [
+        k for k in range(1, full.njoints)
+        if full.names[k] not in arm_names or full.names[k] in values or full.joints[k].nq == 7  # free: props, base
+    ]
     model = pin.buildReducedModel(full, drop, q_lock) if drop else full
     for k in range(1, model.njoints):
         if model.joints[k].nv != 1 or model.joints[k].nq != 1:
@@ -287,6 +301,12 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
     _compare(label, model, mj, mujoco, dof, lower, upper, held)
 
     notices: list[str] = []
+    if root_free:
+        bases = ", ".join(f"'{mj.body(int(mj.jnt_bodyid[j])).name}'" for j in root_free)
+        notices.append(
+            f"{label}: free joint(s) at the root made fixed: base body {bases} fixed to the world where the file puts "
+            "it (rptc-pin simulates fixed-base robots)"
+        )
     if out_tops:
         what = []
         for t in out_tops:
@@ -318,6 +338,7 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
         gravity=float(gravity),
         locked=tuple(lock),
         locked_values=tuple(values[n] for n in lock),
+        fixed_base=tuple(names[j] or f"#{j}" for j in root_free),
         left_out=tuple(mj.body(t).name for t in out_tops),
         limbs=tuple(
             tuple(model.names[k] for k in model.subtrees[j]) for j in range(1, model.njoints) if model.parents[j] == 0
@@ -329,8 +350,9 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
 
 def arm_spec(path: str | Path, left_out: Sequence[str], locked: dict[str, float]):
     """MuJoCo's model of the arm of the MJCF file ``path``: the bodies ``left_out`` deleted, every
-    actuator deleted (the plant applies joint torques), each ``locked`` joint deleted with its body
-    welded at the joint's value, static bodies fused (as Pinocchio merges them). Returns the
+    actuator deleted (the plant applies joint torques), the free joint at the arm's root deleted (the
+    base welded where the file puts it), each ``locked`` joint deleted with its body welded at the
+    joint's value, static bodies fused (as Pinocchio merges them). Returns the
     compiled ``MjModel``."""
     import mujoco
 
@@ -339,6 +361,8 @@ def arm_spec(path: str | Path, left_out: Sequence[str], locked: dict[str, float]
         spec.delete(spec.body(name))
     for act in list(spec.actuators):
         spec.delete(act)
+    for joint in [j for j in spec.joints if int(j.type) == int(mujoco.mjtJoint.mjJNT_FREE)]:
+        spec.delete(joint)  # the arm's root free joints (the props' went with their bodies): the base welded
     for name, value in locked.items():
         joint = spec.joint(name)
         body = joint.parent

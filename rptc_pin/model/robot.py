@@ -256,6 +256,7 @@ class Robot:
     model_format: str = "urdf"  # "urdf" (also from a xacro) or "mjcf" (:mod:`rptc_pin.model.mjcf`)
     load_options: tuple[tuple[str, Any], ...] = ()  # the load_robot options given (besides the locks), JSON values
     left_out_bodies: tuple[str, ...] = ()  # MJCF: top bodies that are not the arm (props, goal markers)
+    fixed_base_joints: tuple[str, ...] = ()  # MJCF: free joints at the arm's root, welded where the file puts them
 
     @property
     def n(self) -> int:
@@ -692,7 +693,7 @@ def _load_mjcf(
     robot_obj = Robot(
         name=name, model=model, urdf_path=path, urdf_xml=text, package_dirs=(), joint_names=kept,
         locked_joints=arm.locked, locked_values=arm.locked_values, gravity=arm.gravity, limbs=arm.limbs,
-        notices=(), model_format="mjcf", left_out_bodies=arm.left_out,
+        notices=(), model_format="mjcf", left_out_bodies=arm.left_out, fixed_base_joints=arm.fixed_base,
         load_options=_options(gravity=gravity), **arrays,
     )
     line = _check_moves_mass(label, robot_obj)
