@@ -34,6 +34,8 @@ Keys (units in brackets; the defaults are the specs' fields)::
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params),
                   ideal = false (true: this run ignores [plant] effects and [sensor])
+    [tune.<label>] <key> = [lo, hi] or [lo, hi, "log"]   (search space of `rptc-pin tune`,
+                  read by :mod:`rptc_pin.tune.space`; ignored by every other command)
 
 The module is longer than most (about 700 lines) on purpose: each spec's fields (types,
 defaults) and the parsing rules of its table sit side by side, so one key reads in one place.
@@ -56,6 +58,8 @@ import numpy as np
 
 from ..design.bounds import DEFAULT_SAMPLES
 from ..errors import ConfigError
+from ..model.payload import Payload
+from ..util.budget import MAX_POSTURES, check_count, check_seed
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -191,12 +195,16 @@ class ModelSpec:
         uncertainty: p ∈ [0, 1): the true plant's bodies are further scaled by seeded random
             factors in [1 − p, 1 + p].
         seed: seed of those factors.
+        payload: an unmodelled tool fixed to a link of the true plant only
+            (:class:`~rptc_pin.model.payload.Payload`: ``{ link, mass [kg], com [m], inertia
+            [kg·m²] }``), or None.
     """
 
     nominal_scale: Scale = 1.0
     true_scale: Scale = 1.0
     uncertainty: float = 0.0
     seed: int = 0
+    payload: Payload | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.model.model_pair.make_model_pair`."""
@@ -205,10 +213,16 @@ class ModelSpec:
             "true_scale": _plain(self.true_scale),
             "uncertainty": self.uncertainty,
             "seed": self.seed,
+            "payload": self.payload,
         }
 
     def to_dict(self) -> dict[str, Any]:
-        return self.kwargs()
+        out = self.kwargs()
+        if self.payload is None:  # left out, so that digests of configs without one stay
+            del out["payload"]
+        else:
+            out["payload"] = self.payload.to_dict()
+        return out
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -221,16 +235,20 @@ class BoundsSpec:
         seed: seed of the postures.
         margin: relative widening of γ1, γ2, in [0, 1).
         uncertainty: p ∈ [0, 1) of the per-link box the bounds cover.
+        refine: how many worst samples each extreme is refined from (0: none, the sampled
+            extremes as they are: for a long chain the refinement dominates); None: the
+            default of :func:`~rptc_pin.bounds.compute_bounds`.
     """
 
     samples: int = DEFAULT_SAMPLES
     seed: int = 0
     margin: float = 0.0
     uncertainty: float = 0.0
+    refine: int | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.design.bounds.compute_bounds`."""
-        return dataclasses.asdict(self)
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
     def to_dict(self) -> dict[str, Any]:
         return self.kwargs()
@@ -305,7 +323,12 @@ class PlantSpec:
         for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
             x = over.get(key, getattr(self, key))
             if x == "urdf":
-                out.append(np.array(urdf, dtype=float))
+                vals = np.array(urdf, dtype=float)
+                if not np.all(np.isfinite(vals) & (vals >= 0)):
+                    tag = "damping" if key == "viscous" else "friction"
+                    raise ConfigError(f"[plant] {key} = \"urdf\": {robot.name}'s URDF gives <dynamics {tag}> "
+                                      f"{vals.tolist()}, which must be ≥ 0 on every joint")
+                out.append(vals)
             elif isinstance(x, str):  # "p%" of the effort limit
                 limit = np.asarray(robot.effort_limit, dtype=float)
                 if not np.all(np.isfinite(limit)):
@@ -440,6 +463,7 @@ class Config:
     sensor: SensorSpec = SensorSpec()
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
+    tune: FrozenTable = dataclasses.field(default_factory=FrozenTable)  # [tune]: rptc_pin.tune.space reads it
     source: str | None = None
 
     def with_duration(self, duration: float) -> Config:
@@ -466,6 +490,7 @@ class Config:
             "sensor": None if self.sensor == SensorSpec() else self.sensor.to_dict(),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
+            "tune": _plain(self.tune) or None,
             "runs": [r.to_dict() for r in self.runs],
         }
 
@@ -476,7 +501,7 @@ def _keys(cls) -> set[str]:
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs",
+    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs", "tune",
 }  # fmt: skip
 _ROBOT = _keys(RobotSpec)
 _RUN = _keys(RunSpec)
@@ -594,13 +619,13 @@ def _model_spec(x) -> ModelSpec:
     _unknown("[model]", m, _keys(ModelSpec))
     d = ModelSpec()
     seed = m.get("seed", d.seed)
-    if not _is_int(seed):
-        raise ConfigError(f"[model] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[model] seed")
     return ModelSpec(
         nominal_scale=_scale(m.get("nominal_scale", d.nominal_scale), "[model] nominal_scale"),
         true_scale=_scale(m.get("true_scale", d.true_scale), "[model] true_scale"),
         uncertainty=_fraction(m.get("uncertainty", d.uncertainty), "[model] uncertainty"),
         seed=seed,
+        payload=None if m.get("payload") is None else Payload.from_table(m["payload"]),
     )
 
 
@@ -609,15 +634,14 @@ def _bounds_spec(x) -> BoundsSpec:
     _unknown("[bounds]", b, _keys(BoundsSpec))
     d = BoundsSpec()
     samples, seed = b.get("samples", d.samples), b.get("seed", d.seed)
-    if not _is_int(samples) or samples < 1:
-        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {samples!r}")
-    if not _is_int(seed):
-        raise ConfigError(f"[bounds] seed must be an integer, got {seed!r}")
+    check_count(samples, "[bounds] samples", most=MAX_POSTURES)
+    check_seed(seed, "[bounds] seed")
     return BoundsSpec(
         samples=samples,
         seed=seed,
         margin=_fraction(b.get("margin", d.margin), "[bounds] margin"),
         uncertainty=_fraction(b.get("uncertainty", d.uncertainty), "[bounds] uncertainty"),
+        refine=None if b.get("refine") is None else check_count(b["refine"], "[bounds] refine", least=0, most=1000),
     )
 
 
@@ -683,7 +707,8 @@ def _plant_spec(x) -> PlantSpec:
         raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
     return PlantSpec(
         engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
-        torque_rate_limit=rate, delay_samples=_nonneg(p.get("delay_samples", 0), "[plant] delay_samples", integer=True),
+        torque_rate_limit=rate,
+        delay_samples=check_count(p.get("delay_samples", 0), "[plant] delay_samples", least=0, most=10**6),
         random_friction=rf, robots=FrozenTable(robots),
     )
 
@@ -701,13 +726,32 @@ def _sensor_spec(x) -> SensorSpec:
     elif vel not in ("true", "difference"):
         raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
     seed = s.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"[sensor] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[sensor] seed")
     return SensorSpec(
         encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
         position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
         velocity=vel, filter_hz=hz, seed=seed,
     )
+
+
+#: The longest config name or run label [characters] (each names files and folders).
+MAX_NAME = 100
+
+
+def safe_name(x, key: str) -> str:
+    """The rule for a config ``name`` and a run ``label``, which name a folder (results/NAME)
+    and files (LABEL.npz): a non-empty string of at most :data:`MAX_NAME` printable characters,
+    none of ``/ \\ : * ? " < > |``, not starting with ``.`` (so never ``..`` or an absolute path).
+
+    Raises:
+        ConfigError: ``<key> must be a plain file name …, got …``.
+    """
+    ok = (isinstance(x, str) and 0 < len(x) <= MAX_NAME and x.isprintable() and not x.startswith(".")
+          and x.strip() == x and not any(c in x for c in "/\\:*?\"<>|"))  # fmt: skip
+    if not ok:
+        raise ConfigError(f"{key} must be a plain file name (≤ {MAX_NAME} printable characters, no / \\ : * ? \" "
+                          f"< > |, not starting with '.'), got {x!r}")
+    return x
 
 
 def _run_spec(i: int, r, labels: set[str], base: Path | None, options: Mapping[str, Any] | None = None) -> RunSpec:
@@ -726,9 +770,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None, options: Mapping[s
         cls = controller_class(ctrl)  # imported and checked now: a bad plug-in fails the load
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    label = r.get("label", cls.name)
-    if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
-        raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
+    label = safe_name(r.get("label", cls.name), f"{where}: label")
     if label in labels:
         raise ConfigError(f"{where}: duplicate label {label!r}")
     labels.add(label)
@@ -809,7 +851,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         if key in data and not isinstance(data[key], str):
             raise ConfigError(f"{key} must be a string, got {data[key]!r}")
     cfg = Config(
-        name=data.get("name", name),
+        name=safe_name(data.get("name", name), "name"),
         description=data.get("description", d["description"]),
         robots=robots,
         runs=runs,
@@ -825,6 +867,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         sensor=_sensor_spec(data.get("sensor", {})),
         saturation=saturation,
         effort_limit=effort_limit,
+        tune=FrozenTable(_table(data.get("tune", {}), "tune")),
         source=source,
     )
     check_against_robots(cfg)
@@ -843,6 +886,7 @@ def check_against_robots(cfg: Config) -> None:
 
     specs = list(dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]))
     dof: dict[RobotSpec, int] = {}
+    plant_keys: set[str] = set()  # the names [plant.robots.<name>] may use
     for spec in specs:
         robot = load_robot_spec(spec)
         try:
@@ -854,6 +898,7 @@ def check_against_robots(cfg: Config) -> None:
         effort_limit_for(cfg, robot)
         cfg.plant.friction(robot)  # lengths, percentages of effort limits
         dof[spec] = robot.n
+        plant_keys.add(robot_key_of(robot))
 
     for i, run in enumerate(cfg.runs):
         where = f"runs[{i}] ({run.label})"
@@ -871,9 +916,20 @@ def check_against_robots(cfg: Config) -> None:
                 p.validate(n)
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+            except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
+                raise ConfigError(f"{where}: {run.controller}: validate raised {type(exc).__name__}: "
+                                  f"{' '.join(str(exc).split())}") from exc
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
+            if isinstance(run.q0_offset, tuple) and len(run.q0_offset) not in (1, n):
+                raise ConfigError(f"{where}: q0_offset needs 1 or {n} values for {spec.name}, "
+                                  f"got {len(run.q0_offset)}")
+    names = plant_keys | {robot_key(s) for s in specs}
+    ghosts = sorted(set(cfg.plant.robots) - names)
+    if ghosts:
+        raise ConfigError(f"[plant.robots.{ghosts[0]}]: no such robot in the config "
+                          f"(robots: {', '.join(sorted(names))})")
 
 
 def effort_limit_for(cfg: Config, robot) -> np.ndarray | None:

@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..controllers.base import CompiledLaw, Controller, Reference, SampledReference, StateViews
-from ..errors import DivergenceError, SimulationError
+from ..errors import DivergenceError, RptcError, SimulationError
 from ..plant.base import STATE_LIMIT, Plant
 from ..plant.disturbances import Disturbance, NoDisturbance
 from ..plant.pinocchio import PinocchioPlant, load_kernels
@@ -274,6 +274,12 @@ def _python_law(
                 errors[i] = exc
                 failed += 1
                 continue
+            except RptcError:
+                raise
+            except Exception as exc:  # a plug-in's own bug: one line naming it, the exception and t
+                raise SimulationError(
+                    f"controller {c.name!r} raised {type(exc).__name__} at t = {tk:g} s: {' '.join(str(exc).split())}"
+                ) from exc
             U[i] = _as_torque(u, n, c.name)
             if log_internals:
                 for name, val in c.internals().items():
@@ -288,7 +294,11 @@ def _python_law(
 
 def _as_torque(u: Any, n: int, who: str) -> np.ndarray:
     """A plain controller's torque as (n,) floats (a scalar broadcasts)."""
-    u = np.asarray(u, dtype=np.float64)
+    try:
+        u = np.asarray(u, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SimulationError(f"controller {who!r} returned {type(u).__name__} {u!r:.60}, not a torque of numbers") \
+            from None
     if u.shape != (n,):
         try:
             u = np.broadcast_to(u, (n,))
