@@ -483,7 +483,14 @@ def _cmd_predict_torque(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from .tune.commands import run_tune
 
-    return run_tune(args, _resolve_config)
+    return run_tune(args, lambda target, duration: _resolve_config(target, duration, _load_flags_only(args)))
+
+
+def _load_flags_only(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` reduced to the loader's flags (:mod:`rptc_pin.model.load_flags`), for a resolver
+    that applies no --lock/--set."""
+    keep = ("strict_inertia", "repair_inertia", "inertia_from_geometry", "package_dir", "xacro_arg")
+    return argparse.Namespace(**{k: getattr(args, k) for k in keep if hasattr(args, k)})
 
 
 @_command("feasible")
@@ -595,7 +602,7 @@ def _parser() -> argparse.ArgumentParser:
     add_identification_parsers(sub)  # excite, identify, predict-torque (rptc_pin/ident/commands.py)
     from .tune.commands import add_tune_parser
 
-    add_tune_parser(sub)
+    add_load_flags(add_tune_parser(sub))
     from .analysis.pttc_feasible import add_feasible_parser
 
     add_feasible_parser(sub)
