@@ -400,8 +400,9 @@ def test_run_html_checks_meshes_before_simulating(tmp_path, capsys):
     path, pkg, _ = _panda_package(tmp_path, "../x.dae")
     out = tmp_path / "out"
     rc, stdout, err = _cli(capsys, ["run", str(path), "--html", "--out", str(out), "--duration", "0.01"])
-    assert rc == 2 and len(err.splitlines()) == 1, err
-    assert "x.dae" in err and "--allow-outside-meshes" in err
+    errors = [line for line in err.splitlines() if "error:" in line]  # (a note on --duration may precede it)
+    assert rc == 2 and len(errors) == 1, err
+    assert "x.dae" in errors[0] and "--allow-outside-meshes" in errors[0]
     assert not out.exists() or not any(out.iterdir())  # nothing simulated, nothing written
 
 
