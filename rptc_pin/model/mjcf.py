@@ -243,7 +243,7 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
         pname = names[j] or f"{mj.body(int(mj.jnt_bodyid[j])).name}_free"
         if full.existJointName(pname) and full.joints[full.getJointId(pname)].nq == 7:
             a, i = int(mj.jnt_qposadr[j]), full.joints[full.getJointId(pname)].idx_q
-            q_lock[i:i + 7] = np.concatenate([mj.qpos0[a:a + 3], mj.qpos0[a + 4:a + 7], mj.qpos0[a + 3:a + 4]])
+            q_lock[i : i + 7] = np.concatenate([mj.qpos0[a : a + 3], mj.qpos0[a + 4 : a + 7], mj.qpos0[a + 3 : a + 4]])
     values: dict[str, float] = {}
     for n in lock:
         jid = full.getJointId(n)
@@ -252,7 +252,8 @@ def read_mjcf_arm(label: str, path: Path, *, lock: Sequence[str] | None, auto_lo
         q_lock[idx] = v
         values[n] = v
     drop = [
-        k for k in range(1, full.njoints)
+        k
+        for k in range(1, full.njoints)
         if full.names[k] not in arm_names or full.names[k] in values or full.joints[k].nq == 7  # free: props, base
     ]
     model = pin.buildReducedModel(full, drop, q_lock) if drop else full
