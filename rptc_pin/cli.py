@@ -233,9 +233,8 @@ def _resolve_target(target: str, duration: float | None, options: dict | None = 
     if duration is not None:
         before, cfg = cfg, cfg.with_duration(duration)
         if cfg.t_ss != before.t_ss:
-            print(f"rptc-pin: note: --duration {duration:g} moves the steady-state window from t_ss = "
-                  f"{before.t_ss:g} s to {cfg.t_ss:g} s (0.3 × the duration), maybe before the controllers' Tc",
-                  file=sys.stderr)  # fmt: skip
+            _note(f"--duration {duration:g} moves the steady-state window from t_ss = {before.t_ss:g} s to "
+                  f"{cfg.t_ss:g} s (0.3 × the duration), maybe before the controllers' Tc")  # fmt: skip
     # the least any run needs (one joint): absurd sizes fail here, before any robot or folder
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=1,
                    disturbance=cfg.disturbance.kind != "none")  # fmt: skip
@@ -262,6 +261,21 @@ def _check_meshes(cfg, args: argparse.Namespace) -> None:
 
     for spec in dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]):
         visual_model(load_robot_spec(spec), **_mesh_kwargs(args))
+
+
+_PENDING_NOTES: list[str] = []
+
+
+def _note(message: str) -> None:
+    """A note about what a command will do, printed once its work starts (:func:`_flush_notes`)
+    or when it ends, never before an error: an error stays one line."""
+    _PENDING_NOTES.append(message)
+
+
+def _flush_notes() -> None:
+    for message in _PENDING_NOTES:
+        print(f"rptc-pin: note: {message}", file=sys.stderr)
+    _PENDING_NOTES.clear()
 
 
 def _compile_notice(cfg) -> None:
@@ -300,6 +314,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.force:
             clear_previous_result(out)  # no npz or figure of an older result beside the new metrics.json
         print(f"rptc-pin: {cfg.name}: {len(cfg.runs)} run(s) → {out}", file=sys.stderr)
+        _flush_notes()
         _compile_notice(cfg)
         result = run_config(cfg, out, plots=not args.no_plots)
         write_report(result, out)
@@ -680,8 +695,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         import matplotlib
 
         matplotlib.use("Agg")  # the CLI only writes figures to files
-        return _COMMANDS[args.command](args)
+        rc = _COMMANDS[args.command](args)
+        if rc in (0, 1):  # a command that stopped on a signal ends with its own line
+            _flush_notes()
+        return rc
     except RptcError as exc:
+        _PENDING_NOTES.clear()
         if debug:
             import traceback
 
@@ -689,11 +708,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rptc-pin: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
+        _PENDING_NOTES.clear()
         print(f"rptc-pin: {_interruption(exc)}", file=sys.stderr)
         return _exit_code(exc)
     except BrokenPipeError:
         return 0
     finally:
+        _PENDING_NOTES.clear()  # a note is about this command only
         import signal
 
         for sig, handler in previous.items():
