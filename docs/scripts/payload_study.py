@@ -47,8 +47,10 @@ def main() -> None:
     print(f"{'arm':6} {'law':9} {'payload':>8} {'rms e_ss [rad]':>15} {'peak |u|/limit':>15}  verdict")
     for ax, (arm, link) in zip(axes[0], ARMS.items(), strict=True):
         base = rp.default_config(arm, duration=args.duration)  # what `rptc-pin run ARM` runs
-        pttc = rp.config_from_dict({"robot": arm, "runs": [{"label": "pttc", "controller": "pttc"}]}).runs
-        base = dataclasses.replace(base, runs=tuple(r for r in base.runs if r.controller in LAWS) + pttc)
+        ref = next(r for r in base.runs if r.controller == "rptc_acc")
+        pttc = rp.config_from_dict({"robot": arm, "runs": [{"label": "pttc", "controller": "pttc"}]}).runs[0]
+        pttc = dataclasses.replace(pttc, q0=ref.q0, v0=ref.v0, q0_offset=ref.q0_offset)  # the same start
+        base = dataclasses.replace(base, runs=(*(r for r in base.runs if r.controller in LAWS), pttc))
         robot = rp.load_robot(arm)
         tool = payload_for(robot, link)
         for with_tool, style in ((False, "-"), (True, "--")):
