@@ -138,7 +138,10 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             y = getattr(log, series)[:, i]
             style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
                          alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
-            ax_full.plot(log.t, y, **style)
+            if thin[k]:  # its local mean, thin, over a faint band of its range: the others stay visible
+                _band(ax_full, log.t, y, style)
+            else:
+                ax_full.plot(log.t, y, **style)
             if log.diverged and np.isfinite(y[-1]):
                 ax_full.plot(log.t[-1], y[-1], "x", color=style["color"], ms=8, mew=2)
             if log_scale:
@@ -146,7 +149,10 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             else:
                 m = log.t >= t_ss
                 if m.any():
-                    ax_zoom.plot(log.t[m], y[m], **style)
+                    if thin[k]:
+                        _band(ax_zoom, log.t[m], y[m], style)
+                    else:
+                        ax_zoom.plot(log.t[m], y[m], **style)
         if not log_scale:
             _clip_torque_panels(logs, i, (ax_full, ax_zoom), t_ss)
         for tc, color, ls, _ in tc_lines:
@@ -184,7 +190,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
         labels.append(text)
     if any(thin):
         handles.append(plt.Line2D([], [], color="0.4", lw=0.5))
-        labels.append("thin: chattering (behind)")
+        labels.append("chattering: mean, band = range")
     if series == "u" and any(_effort_limit(log, i) for log in logs for i in range(log.n)):
         handles.append(plt.Line2D([], [], color="0.35", ls=(0, (1, 1)), lw=0.8))
         labels.append("effort limit")
@@ -198,6 +204,23 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
     return fig
+
+
+def _band(ax, t: np.ndarray, y: np.ndarray, style: dict) -> None:
+    """A chattering signal as its running mean over the chattering window (1/CHATTER_CUTOFF_HZ),
+    thin, over a faint band between its running min and max."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from .metrics import CHATTER_CUTOFF_HZ
+
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    w = max(3, int(round(1.0 / (CHATTER_CUTOFF_HZ * dt))) | 1)
+    if len(y) < w or not np.all(np.isfinite(y)):
+        ax.plot(t, y, **style)
+        return
+    win = sliding_window_view(np.pad(y, w // 2, mode="edge"), w)  # (T, w)
+    ax.fill_between(t, win.min(axis=1), win.max(axis=1), color=style["color"], alpha=0.12, lw=0, zorder=0.5)
+    ax.plot(t, win.mean(axis=1), **style)
 
 
 #: The smallest |e| drawn on a log scale [rad, rad/s] (an exact zero would have no place there).

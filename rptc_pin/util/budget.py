@@ -113,5 +113,5 @@ def check_seed(x, key: str) -> int:
 def check_count(x, key: str, *, least: int = 1, most: int = MAX_COUNT) -> int:
     """``x`` as a count: an integer in [least, most] (not a bool, not a float), or a one-line ConfigError."""
     if isinstance(x, bool) or not isinstance(x, int) or not least <= x <= most:
-        raise ConfigError(f"{key} must be an integer in [{least}, {most:g}], got {x!r}")
+        raise ConfigError(f"{key} must be an integer ≥ {least} and ≤ {most:g}, got {x!r}")
     return x
