@@ -38,7 +38,9 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
     result = crosscheck(cfg, states=args.states, tolerances=tol,
                         echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
-    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    from .util.jsonutil import dumps
+
+    print(dumps(result, indent=2) if args.json else format_table(result))  # strict JSON: non-finite → null
     return 0 if result["ok"] else 1
 
 
@@ -159,7 +161,9 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     if args.json:
         d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(),
              **({} if check is None else check.to_dict()), "wall_s": elapsed}
-        print(json.dumps(d, indent=2))
+        from .util.jsonutil import dumps
+
+        print(dumps(d, indent=2))
         return 0
     print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
           + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "") + ")")

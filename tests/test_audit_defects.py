@@ -210,6 +210,10 @@ class Bad(Controller):
     def compute_torque(self, t, q, v, ref):
         if self.params.where == "string":
             return "torque"
+        if self.params.where == "exit":
+            import sys
+
+            sys.exit(7)
         if t >= 0.01:
             raise RuntimeError("oops at run time")
         return np.zeros(self.n)
@@ -223,6 +227,7 @@ class Bad(Controller):
         ("init", ConfigError, r"__init__ raised ZeroDivisionError: oops in init"),
         ("torque", SimulationError, r"controller 'bad' raised RuntimeError at t = 0.01 s: oops at run time"),
         ("string", SimulationError, r"controller 'bad' returned str 'torque'"),
+        ("exit", SimulationError, r"controller 'bad' raised SystemExit at t = 0 s: 7"),
     ],
 )
 def test_a_plugin_that_raises_is_one_line_naming_it(tmp_path, where, err, match):

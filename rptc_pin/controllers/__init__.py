@@ -81,6 +81,6 @@ def make_controller(name: str, context: ControllerContext, params: Mapping[str, 
         return cls(context, p)
     except RptcError:
         raise
-    except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
+    except (Exception, SystemExit) as exc:  # a plug-in's own bug (or sys.exit): one line (--debug: traceback)
         raise ConfigError(f"controller {name!r}: __init__ raised {type(exc).__name__}: {' '.join(str(exc).split())}") \
             from exc

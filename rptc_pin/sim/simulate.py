@@ -276,7 +276,7 @@ def _python_law(
                 continue
             except RptcError:
                 raise
-            except Exception as exc:  # a plug-in's own bug: one line naming it, the exception and t
+            except (Exception, SystemExit) as exc:  # a plug-in's own bug (or sys.exit): one line, the exception, t
                 raise SimulationError(
                     f"controller {c.name!r} raised {type(exc).__name__} at t = {tk:g} s: {' '.join(str(exc).split())}"
                 ) from exc
