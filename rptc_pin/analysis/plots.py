@@ -125,6 +125,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     small = jcols > 1
     log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
     thin = [_chatters(log, t_ss) for log in logs]
+    bands = sum(thin) <= _MAX_BANDS  # more bands than that would cover the panels again
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
         ax_full, ax_zoom = axes[r, 2 * c], axes[r, 2 * c + 1]
@@ -139,7 +140,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
                          alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
             if thin[k]:  # its local mean, thin, over a faint band of its range: the others stay visible
-                _band(ax_full, log.t, y, style)
+                _band(ax_full, log.t, y, style, bands)
             else:
                 ax_full.plot(log.t, y, **style)
             if log.diverged and np.isfinite(y[-1]):
@@ -150,7 +151,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                 m = log.t >= t_ss
                 if m.any():
                     if thin[k]:
-                        _band(ax_zoom, log.t[m], y[m], style)
+                        _band(ax_zoom, log.t[m], y[m], style, bands)
                     else:
                         ax_zoom.plot(log.t[m], y[m], **style)
         if not log_scale:
@@ -190,7 +191,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
         labels.append(text)
     if any(thin):
         handles.append(plt.Line2D([], [], color="0.4", lw=0.5))
-        labels.append("chattering: mean, band = range")
+        labels.append("chattering: mean, band = range" if bands else "chattering: running mean")
     if series == "u" and any(_effort_limit(log, i) for log in logs for i in range(log.n)):
         handles.append(plt.Line2D([], [], color="0.35", ls=(0, (1, 1)), lw=0.8))
         labels.append("effort limit")
@@ -206,9 +207,13 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     return fig
 
 
-def _band(ax, t: np.ndarray, y: np.ndarray, style: dict) -> None:
+#: At most this many chattering runs get the band of their range (more would cover the panels).
+_MAX_BANDS = 2
+
+
+def _band(ax, t: np.ndarray, y: np.ndarray, style: dict, band: bool = True) -> None:
     """A chattering signal as its running mean over the chattering window (1/CHATTER_CUTOFF_HZ),
-    thin, over a faint band between its running min and max."""
+    thin, over a faint band between its running min and max (``band``)."""
     from numpy.lib.stride_tricks import sliding_window_view
 
     from .metrics import CHATTER_CUTOFF_HZ
@@ -219,7 +224,8 @@ def _band(ax, t: np.ndarray, y: np.ndarray, style: dict) -> None:
         ax.plot(t, y, **style)
         return
     win = sliding_window_view(np.pad(y, w // 2, mode="edge"), w)  # (T, w)
-    ax.fill_between(t, win.min(axis=1), win.max(axis=1), color=style["color"], alpha=0.12, lw=0, zorder=0.5)
+    if band:
+        ax.fill_between(t, win.min(axis=1), win.max(axis=1), color=style["color"], alpha=0.12, lw=0, zorder=0.5)
     ax.plot(t, win.mean(axis=1), **style)
 
 
