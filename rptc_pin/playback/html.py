@@ -83,6 +83,7 @@ def export_html(
     *,
     package_dirs: Sequence[str | Path] = (),
     allow_outside_meshes: bool = False,
+    no_meshes: bool = False,
     force: bool = False,
 ) -> Path:
     """Write the runs' playback as one self-contained HTML file (no server, no network).
@@ -99,6 +100,8 @@ def export_html(
         fps: animation frames per second, in [1, 120] (30 to 60 is smooth).
         package_dirs: extra folders holding the robots' packages (see :mod:`rptc_pin.model.meshes`).
         allow_outside_meshes: read meshes outside the robots' package roots too.
+        no_meshes: draw every robot from its kinematics, reading no mesh
+            (:mod:`rptc_pin.playback.fallback`; a missing mesh is drawn so anyway, with a notice).
         force: replace an existing ``out`` (the default ``playback.html`` of the result is
             always replaced); something that is not a regular file is never replaced.
 
@@ -116,7 +119,7 @@ def export_html(
         raise ConfigError(f"fps must be in [1, 120], got {fps}")
     path = Path(out) if out is not None else Path(result_dir) / "playback.html"
     _check_target(path, replace=force or out is None)
-    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes)
+    groups = group_runs(load_runs(result_dir, runs), package_dirs, allow_outside_meshes, no_meshes)
     recorder = RecordingWindow(title=playback_title(result_dir))
     recorder.legend, recorder.notes = legend(groups)
     with contextlib.redirect_stdout(io.StringIO()):

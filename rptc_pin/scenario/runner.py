@@ -31,7 +31,7 @@ from ..sim.log import SimLog
 from ..sim.simulate import simulate
 from .config import Config, RobotSpec, RunSpec, effort_limit_for, load_robot_spec
 from .outdir import check_writable, is_empty, locked, write_json
-from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, make_trajectory
+from .trajectories import LimitFit, Sinusoid, Trajectory, fit_to_limits, joint_offsets, make_trajectory
 
 __all__ = [
     "Scenario",
@@ -137,7 +137,7 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
     fraction of the effort and velocity limits on the nominal model (:func:`fit_to_limits`)."""
     spec = cfg.trajectory.to_dict()
     fraction = spec.pop("effort_fraction", None)
-    trajectory = make_trajectory(spec, robot.lower, robot.upper)
+    trajectory = make_trajectory(spec, robot.lower, robot.upper, joint_names=robot.joint_names)
     if fraction is None:
         return trajectory, None
     if not isinstance(trajectory, Sinusoid):
@@ -151,10 +151,17 @@ def _fitted_trajectory(cfg: Config, robot: Robot, pair: ModelPair):
 def initial_state(run: RunSpec, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """q0 as given, or q_d(0) + q0_offset; v0 as given or 0."""
     n = sc.robot.n
+    lower, upper = np.asarray(sc.robot.lower), np.asarray(sc.robot.upper)
     if run.q0 is not None:
         q0 = np.array(run.q0)
     else:
-        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + np.broadcast_to(np.asarray(run.q0_offset, dtype=float), (n,))
+        if isinstance(run.q0_offset, float):  # one number: scaled to each joint's range
+            offset = joint_offsets(lower, upper, run.q0_offset)
+        else:
+            offset = np.asarray(run.q0_offset, dtype=float)
+            if offset.shape != (n,):
+                raise ConfigError(f"run '{run.label}': q0_offset needs 1 or {n} values, got {offset.size}")
+        q0 = sc.trajectory.evaluate(np.zeros(1))[0][0] + offset
     v0 = np.zeros(n) if run.v0 is None else np.array(run.v0)
     return q0, v0
 
@@ -172,9 +179,10 @@ def build_controller(run: RunSpec, sc: Scenario, dt: float | None = None) -> tup
     params = run.params_for(sc.robot.name)
     controller = make_controller(run.controller, ctx, params)
     meta: dict[str, Any] = {
-        "robot": sc.robot.name if sc.robot.name in _bundled() else str(Path(sc.robot.urdf_path).resolve()),
+        "robot": _robot_key(sc.robot),
         "robot_name": sc.robot.name,
         "lock_joints": list(sc.robot.locked_joints),
+        "robot_options": dict(sc.robot.load_options),
         "controller": controller.name,
         **({} if run.controller == controller.name else {"controller_spec": run.controller}),
         "params": params,
@@ -309,6 +317,16 @@ def run_batch(
 _REPORTED = ("gamma1", "gamma2", "M0", "sigma", "inertia_scale", "inertia_ref", "a0", "a1")
 
 
+def _robot_key(robot) -> str:
+    """How a log names its robot: the bundled name when it was loaded by it, else the model file's
+    path (a file named like a bundled robot, ``panda.urdf``, is that file)."""
+    from ..model.robot import resolve_robot_path
+
+    if robot.name in _bundled() and resolve_robot_path(robot.name)[0] == Path(robot.urdf_path):
+        return robot.name
+    return str(Path(robot.urdf_path).resolve())
+
+
 def _bundled() -> set[str]:
     from ..model.robot import BUNDLED_ROBOTS
 
@@ -436,7 +454,10 @@ DEFAULT_RUNS = (
 )
 
 
-def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None) -> Config:
+def default_config(
+    robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None,
+    robot_options: dict[str, Any] | None = None,
+) -> Config:
     """The "point at a URDF and run" config.
 
     Runs (:data:`DEFAULT_RUNS`): ``rptc_acc``, the acceleration-level RPTC of docs/any-arm.md
@@ -445,11 +466,13 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
     references. Scenario: a sinusoid inside the joint limits fitted into
     :data:`DEFAULT_EFFORT_FRACTION` of the effort and velocity limits on the nominal model,
     ±20 % per-link inertia perturbation of the true plant, saturation at the URDF effort limits.
-    ``lock_joints`` (None: the loader's automatic locks) is passed to the robot loader.
+    ``lock_joints`` (None: the loader's automatic locks) and ``robot_options`` (other keys of the
+    robot table, e.g. ``{"repair_inertia": True}``) are passed to the robot loader.
     """
+    from ..model.robot import model_stem
     from .config import config_from_dict
 
-    name = Path(robot).stem if robot.endswith(".urdf") else robot
+    name = model_stem(robot) if Path(robot).suffix else robot
     if Path(robot).is_file():  # an absolute path, so that logs and remote workers find it anywhere
         robot = str(Path(robot).resolve())
     robot_entry: Any = robot if lock_joints is None else {"name": robot, "lock_joints": list(lock_joints)}
@@ -466,4 +489,4 @@ def default_config(robot: str, *, duration: float = 10.0, lock_joints: tuple[str
         "saturation": "auto",
         "runs": [dict(r) for r in DEFAULT_RUNS],
     }
-    return config_from_dict(data, name=name, source=f"default for {robot}")
+    return config_from_dict(data, name=name, source=f"default for {robot}", robot_options=robot_options)

@@ -150,7 +150,7 @@ def append_record(fh: IO[str], rec: dict[str, Any]) -> None:
 
 def append_records(fh: IO[str], recs: list[dict[str, Any]]) -> None:
     """Append records, one line each, and make them durable before returning (one ``fsync`` for
-    all: a sweep writes a chunk's records together, and an fsync costs ≈ 0.3 ms here).
+    all: a sweep writes a chunk's records together, and each fsync is a disk round trip).
 
     The bytes go straight to the file descriptor (nothing stays in a buffer to fail again at
     close); a write that fails (a full disk, a file-size limit) is cut back to the records
