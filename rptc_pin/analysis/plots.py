@@ -5,7 +5,8 @@ errors, |e| on a log scale over the whole run (a 3e-6 rad and a 5e-2 rad run bot
 steady-state window t ≥ t_ss shaded), for the torques a zoom on [t_ss, T]. Torque panels are
 clipped to :data:`TORQUE_RANGE` × the joint's effort limit, the limit drawn, samples beyond
 the clip marked at the edge. A run that chatters (:func:`rptc_pin.analysis.metrics.is_chattering`)
-is drawn thin and behind the others, so its band does not hide them. Up to :data:`MAX_ROWS`
+is drawn thin and behind the others (its torque as its running mean over a faint band of its
+range), so it does not hide them; when every run chatters, none is. Up to :data:`MAX_ROWS`
 joints are stacked; more joints fill further columns, and the figure size is capped
 (:data:`MAX_SIZE`), so a 15-DOF arm stays readable. Panels carry the joint names of the log
 (``meta["joint_names"]``). Vertical lines mark the predefined times Tc the runs' controllers
@@ -125,6 +126,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     small = jcols > 1
     log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
     thin = [_chatters(log, t_ss) for log in logs]
+    if all(thin):  # thin and behind helps only in front of runs that do not chatter
+        thin = [False] * len(logs)
     bands = sum(thin) <= _MAX_BANDS  # more bands than that would cover the panels again
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
@@ -139,7 +142,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             y = getattr(log, series)[:, i]
             style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
                          alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
-            if thin[k]:  # its local mean, thin, over a faint band of its range: the others stay visible
+            if thin[k] and not log_scale:  # torque: its local mean over a faint band of its range
                 _band(ax_full, log.t, y, style, bands)
             else:
                 ax_full.plot(log.t, y, **style)
@@ -191,7 +194,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
         labels.append(text)
     if any(thin):
         handles.append(plt.Line2D([], [], color="0.4", lw=0.5))
-        labels.append("chattering: mean, band = range" if bands else "chattering: running mean")
+        mean = "chattering (thin): torque's mean" + (", band = range" if bands else "")
+        labels.append(mean if series == "u" else "thin: chattering run")
     if series == "u" and any(_effort_limit(log, i) for log in logs for i in range(log.n)):
         handles.append(plt.Line2D([], [], color="0.35", ls=(0, (1, 1)), lw=0.8))
         labels.append("effort limit")
