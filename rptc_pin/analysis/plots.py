@@ -6,7 +6,8 @@ steady-state window t ≥ t_ss shaded), for the torques a zoom on [t_ss, T]. Tor
 clipped to :data:`TORQUE_RANGE` × the joint's effort limit, the limit drawn, samples beyond
 the clip marked at the edge. A run that chatters (:func:`rptc_pin.analysis.metrics.is_chattering`)
 is drawn thin and behind the others (its torque as its running mean over a faint band of its
-range), so it does not hide them; when every run chatters, none is. Up to :data:`MAX_ROWS`
+range), so it does not hide them, when it chatters at least ten times more than the run that
+chatters least (runs that chatter alike are drawn alike). Up to :data:`MAX_ROWS`
 joints are stacked; more joints fill further columns, and the figure size is capped
 (:data:`MAX_SIZE`), so a 15-DOF arm stays readable. Panels carry the joint names of the log
 (``meta["joint_names"]``). Vertical lines mark the predefined times Tc the runs' controllers
@@ -66,14 +67,35 @@ TORQUE_RANGE = 1.2
 MAX_OVERLAID = 6
 
 
-def _chatters(log: SimLog, t_ss: float) -> bool:
-    """Whether a run chatters by the metrics' rule (drawn thin and behind)."""
-    from .metrics import chatter, is_chattering, max_abs_torque
+def _chatter_severity(log: SimLog, t_ss: float) -> float:
+    """max_i chatter_i / limit_i of a run (the peak torque where a joint has no limit): the
+    metrics' chattering measure against the scale :func:`~rptc_pin.analysis.metrics.is_chattering`
+    compares it with; 0 for a run too short to tell."""
+    from .metrics import chatter, max_abs_torque
 
     if log.diverged or len(log.t) < 2:
-        return False
-    return is_chattering({"chatter_ss": chatter(log, t_ss), "effort_limit": log.meta.get("effort_limit"),
-                          "max_abs_torque": max_abs_torque(log)})  # fmt: skip
+        return 0.0
+    ch, peak = chatter(log, t_ss), max_abs_torque(log) or []
+    if not ch:
+        return 0.0
+    lim = log.meta.get("effort_limit") or [None] * len(ch)
+    out = 0.0
+    for c, L, p in zip(ch, lim, peak, strict=False):
+        ref = L if isinstance(L, (int, float)) and np.isfinite(L) and L > 0 else p
+        if ref and np.isfinite(c):
+            out = max(out, float(c) / float(ref))
+    return out
+
+
+def _thin_runs(logs: Sequence[SimLog], t_ss: float) -> list[bool]:
+    """Which runs to draw thin and behind: those that chatter (the metrics' CHATTER_FRACTION of
+    the limit) at least 10× more than the run that chatters least, so that the worst never hide
+    the rest, and runs that chatter alike are drawn alike."""
+    from .metrics import CHATTER_FRACTION
+
+    sev = [_chatter_severity(log, t_ss) for log in logs]
+    least = min(sev, default=0.0)
+    return [x > CHATTER_FRACTION and x >= 10.0 * least for x in sev]
 
 
 def _effort_limit(log: SimLog, i: int) -> float | None:
@@ -125,9 +147,7 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     tc_lines = _tc_lines(logs)
     small = jcols > 1
     log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
-    thin = [_chatters(log, t_ss) for log in logs]
-    if all(thin):  # thin and behind helps only in front of runs that do not chatter
-        thin = [False] * len(logs)
+    thin = _thin_runs(logs, t_ss)
     bands = sum(thin) <= _MAX_BANDS  # more bands than that would cover the panels again
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
