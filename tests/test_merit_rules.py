@@ -131,3 +131,24 @@ def test_chatter_of_a_smooth_law_and_of_a_hard_switching_law_in_closed_loop():
     smooth, hard = (compute_metrics(run_one(cfg, run, sc), cfg.t_ss) for run in cfg.runs)
     assert max(smooth["chatter_ss"]) < 1e-2  # [N·m]
     assert max(hard["chatter_ss"]) > 100 * max(smooth["chatter_ss"])
+
+
+def test_the_run_table_never_runs_columns_together_and_elides_long_names_with_a_legend():
+    long_label = "paper_2dof-rptc_acc-ideal-with-a-very-long-profile-name"
+    run = {
+        "label": long_label, "controller": "my_package.controllers:AVeryLongControllerClassName",
+        "settling_time": {"0.01": 0.5, "0.001": None}, "rms_error_ss": [1e-4], "max_abs_error_ss": [2e-4],
+        "max_abs_torque": [150.0], "effort_limit": [150.0], "saturation_fraction": 1.0,
+        "saturation_by": {"plant_clip": 1.0, "law_scaling": 0.0}, "chatter_ss": [0.1],
+        "limits": {k: {"count": c, "worst_excursion": 0.1, "worst_joint": "j1", "first_time": 0.2}
+                   for k, c in (("position", 1808), ("velocity", 4932))}, "diverged": False,
+        "final_abs_error": 1e-4,
+    }  # fmt: skip
+    lines = summary_lines({"runs": [run, {**run, "label": "short"}]})
+    header, row = lines[0], lines[2]
+    starts = [header.index(h) for h in ("run", "ctrl", "ts(1e-2)", "sat", "limits", "status")]
+    assert starts == sorted(starts)
+    assert "100.0% clip  " in row and "  q1808/v4932  " in row  # at least two spaces between cells
+    assert "…[1]" in row and "…[2]" in row and long_label not in row
+    assert f"[1] {long_label}" in lines and "[2] my_package.controllers:AVeryLongControllerClassName" in lines
+    assert "short  " in lines[3]

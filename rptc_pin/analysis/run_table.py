@@ -13,7 +13,7 @@ from .table import Column, text_table
 __all__ = ["saturation_cell", "summary_lines"]
 
 #: The longest label or controller name shown whole [characters]; longer ones are elided with a legend.
-NAME_WIDTH = 24
+NAME_WIDTH = 30
 
 
 def _finite(x) -> bool:
