@@ -22,7 +22,8 @@ other process can be using it), on a shared database Optuna's heartbeat does aft
 Samplers: TPE (default with one objective), CMA-ES (``cmaes``) or, with several objectives,
 NSGA-II. TPE and NSGA-II receive the constraints; CMA-ES cannot, so an infeasible trial is told
 as pruned there (it ignores those) and counted as infeasible all the same. Pruning (one
-objective): the median rule on the objective of the samples done so far, after every chunk.
+objective): the median rule on the objective of the samples done so far, after every chunk,
+against the feasible complete trials only (:func:`_worse_than_median`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ import threading
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,7 +48,6 @@ from ..errors import BoundsError, ConfigError, DivergenceError, ResultError
 from ..scenario.config import Config, FrozenTable
 from ..scenario.outdir import locked
 from ..sweeps.plan import config_digest, pick_robot, pick_run
-from .evaluate import Evaluator
 from .objective import (
     CONSTRAINTS,
     Objective,
@@ -56,6 +56,10 @@ from .objective import (
     parse_objective,
 )
 from .space import Space, run_space
+from .trials import best_trials, constraints_of, counts, feasible
+
+if TYPE_CHECKING:
+    from .evaluate import Evaluator
 
 __all__ = ["GRACE_S", "HEARTBEAT_S", "SAMPLERS", "STUDY_FILE", "heldout_indices", "tune"]
 
@@ -88,8 +92,8 @@ def _digest(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _check_counts(**counts) -> None:
-    for name, (value, least) in counts.items():
+def _check_counts(**checks) -> None:
+    for name, (value, least) in checks.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise ConfigError(f"{name} must be an integer ≥ {least}, got {value!r}")
 
@@ -110,11 +114,6 @@ def _record(trial, summary: dict[str, Any]) -> None:
     ``"constraints"``: two writes (one per ``Trial.set_constraint`` would cost four reads more)."""
     trial.storage.set_trial_system_attr(trial._trial_id, "constraints", [float(c) for c in summary["constraint"]])
     trial.set_user_attr("summary", summary)
-
-
-def constraints_of(t) -> list[float]:
-    """The constraint values of a finished trial (a trial without a summary: infeasible)."""
-    return (t.user_attrs.get("summary") or {}).get("constraint") or invalid_constraints()
 
 
 def _make_sampler(optuna, kind: str, seed: int, k: int, running: int, trials: int):
@@ -148,9 +147,8 @@ def _open_study(optuna, url: str, name: str, objectives: list[Objective], settin
         ) from None
     if url.startswith("sqlite"):
         _fast_sqlite(storage)
-    single = len(objectives) == 1
-    pruner = optuna.pruners.MedianPruner(n_startup_trials=5) if prune and single else optuna.pruners.NopPruner()
-    study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True, pruner=pruner,
+    study = optuna.create_study(storage=storage, study_name=name, load_if_exists=True,
+                                pruner=optuna.pruners.NopPruner(),  # the rule is ours: _worse_than_median
                                 directions=[o.direction for o in objectives])  # fmt: skip
     stored = study.user_attrs.get("settings")
     if stored is None:
@@ -221,6 +219,11 @@ def _summary(objectives: list[Objective], records: list[dict[str, Any]]) -> dict
     rms = [METRICS["rms_ss"].of(r) for r in records]
     meets = [bool((r.get("verdict") or {}).get("meets_target")) for r in records]
     cons = constraints(records)
+
+    def excursion(kind: str) -> float:  # the worst, over the samples, beyond a limit [rad] / [rad/s]
+        return max((float(((r.get("limits") or {}).get(kind) or {}).get("worst_excursion") or 0.0)
+                    for r in records), default=0.0)  # fmt: skip
+
     return {
         "samples": len(records),
         "values": [o.value(records) for o in objectives],
@@ -232,7 +235,27 @@ def _summary(objectives: list[Objective], records: list[dict[str, Any]]) -> dict
         "rms_ss_q90": Objective("rms_ss:q90", "rms_ss", "q90", 90.0).value(records),
         "rms_ss_max": max((x for x in rms if x is not None), default=None),
         "meets_target": float(np.mean(meets)) if meets else None,
+        "position_excursion": excursion("position"),
+        "velocity_excursion": excursion("velocity"),
     }
+
+
+#: Feasible complete trials needed before any trial is pruned.
+PRUNE_STARTUP = 5
+
+
+def _worse_than_median(optuna, study, objective: Objective, step: int, value: float) -> bool:
+    """The median rule against the *feasible* complete trials only: a trial is pruned when the
+    objective of its first ``step`` samples is worse than the median, at that step, of the
+    feasible complete trials (at least :data:`PRUNE_STARTUP` of them). Optuna's MedianPruner
+    would also count the infeasible trials, whose small errors (high gains that saturate or
+    leave the limits) would prune the feasible ones."""
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    ref = [t.intermediate_values[step] for t in done if step in t.intermediate_values and feasible(t)]
+    if len(ref) < PRUNE_STARTUP:
+        return False
+    med = float(np.median(ref))
+    return value > med if objective.direction == "minimize" else value < med
 
 
 def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: range, kind: str, prune: bool):
@@ -256,7 +279,7 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
             v = objectives[0].value(recs)
             if v is not None:
                 trial.report(v, len(recs))
-                if trial.should_prune():
+                if _worse_than_median(optuna, study, objectives[0], len(recs), v):
                     raise optuna.TrialPruned
 
     stop = threading.Event()
@@ -282,45 +305,6 @@ def _run_trial(optuna, study, storage, trial, ev: Evaluator, objectives, train: 
     if not summ["feasible"]:
         values = [math.inf if o.direction == "minimize" else -math.inf for o in objectives]
     return study.tell(trial, values)
-
-
-def _feasible(t) -> bool:
-    return all(c <= 0 for c in constraints_of(t))
-
-
-def best_trials(optuna, study, objectives: list[Objective]) -> tuple[Any, list[Any]]:
-    """The best feasible complete trial and the feasible Pareto front (one trial for one
-    objective); with several objectives the best is the front's best on the first. (None, [])
-    when no trial is feasible."""
-    trials = [t for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
-              if _feasible(t) and all(math.isfinite(v) for v in t.values)]  # fmt: skip
-    if not trials:
-        return None, []
-    sign = np.array([1.0 if o.direction == "minimize" else -1.0 for o in objectives])
-    if len(objectives) == 1:
-        best = min(trials, key=lambda t: (sign[0] * t.values[0], t.number))
-        return best, [best]
-    key = {t.number: sign * np.asarray(t.values, dtype=float) for t in trials}
-    front = [t for t in trials
-             if not any(np.all(key[u.number] <= key[t.number]) and np.any(key[u.number] < key[t.number])
-                        for u in trials)]  # fmt: skip
-    best = min(front, key=lambda t: (key[t.number][0], t.number))
-    return best, sorted(front, key=lambda t: key[t.number][0])
-
-
-def counts(optuna, study) -> dict[str, int]:
-    """Trials by outcome: complete (feasible), pruned, infeasible, failed (interrupted, retried)."""
-    TS = optuna.trial.TrialState
-    out = {"complete": 0, "pruned": 0, "infeasible": 0, "failed": 0}
-    for t in study.get_trials(deepcopy=False):
-        if t.state == TS.FAIL:
-            out["failed"] += 1
-        elif t.state in (TS.COMPLETE, TS.PRUNED):
-            if not _feasible(t):
-                out["infeasible"] += 1
-            else:
-                out["complete" if t.state == TS.COMPLETE else "pruned"] += 1
-    return out
 
 
 def _show_progress(progress: bool) -> bool:
@@ -351,7 +335,9 @@ def _optimize(optuna, study, storage, ev, objectives, space: Space, trials: int,
                 study.sampler = _make_sampler(optuna, kind, seed, done, running, trials)
                 trial = study.ask(dists)
             try:
-                _run_trial(optuna, study, storage, trial, ev, objectives, train, kind, prune)
+                with warnings.catch_warnings():  # CMA-ES ignores constraints by design (module docstring)
+                    warnings.filterwarnings("ignore", "Constraints have been set, but CmaEsSampler", UserWarning)
+                    _run_trial(optuna, study, storage, trial, ev, objectives, train, kind, prune)
             except BaseException:  # Ctrl-C, SIGTERM, a worker lost: this trial runs again next time
                 frozen = storage.get_trial(trial._trial_id)
                 if frozen.state == optuna.trial.TrialState.RUNNING:
@@ -452,6 +438,7 @@ def tune(
         settings["velocity_box"] = velocity_box
     name = f"{cfg.name}.{run.label}.{_digest(settings)}"
     train = range(samples)
+    from .evaluate import Evaluator
     from .outputs import write_outputs
 
     with locked(out_dir):
@@ -466,56 +453,77 @@ def tune(
             f"rptc-pin: tune {cfg.name}/{run.label} on {spec.name}: {trials} trials × {samples} samples, "
             f"{', '.join(o.name for o in objs)}, {kind} → {out_dir}" + (f" (resuming: {done} done)" if done else "")
         )
-        if True:
-            with Evaluator(cfg, run, spec, seed=seed, random_plants=random_plants, executor=executor,
-                           workers=workers, q_box=q_box, velocity_box=velocity_box) as ev:  # fmt: skip
-                _optimize(optuna, study, store, ev, objs, sp, trials, kind, seed, prune, train, progress)
-                best, front = best_trials(optuna, study, objs)
-                held = heldout_indices(samples)
-                heldout = {"default": _summary(objs, ev.evaluate(ev.prepare({}), held))}
-                if best is not None:
-                    heldout["tuned"] = _summary(objs, ev.evaluate(ev.prepare(dict(best.params)), held))
-                result = {
-                    "format": "rptc-pin tune 1",
-                    "rptc_pin_version": __version__,
-                    "config": cfg.name,
-                    "source": cfg.source,
-                    "run": run.label,
-                    "controller": run.controller,
-                    "robot": spec.name,
-                    "objective": [o.name for o in objs] if len(objs) > 1 else objs[0].name,
-                    "direction": [o.direction for o in objs] if len(objs) > 1 else objs[0].direction,
-                    "constraints": list(CONSTRAINTS),
-                    "space": settings["space"],
-                    "sampler": kind,
-                    "trials": counts(optuna, study),
-                    "trials_requested": trials,
-                    "samples": samples,
-                    "heldout_samples": len(held),
-                    "seed": seed,
-                    "random_plants": bool(random_plants),
-                    "q_box": q_box,
-                    "velocity_box": ev.velocity_box,
-                    "duration": cfg.duration,
-                    "storage": _masked(url) if storage is not None else STUDY_FILE,
-                    "study_name": name,
-                    "executor": executor_name or ("serial" if ev.executor is None else type(ev.executor).__name__),
-                    "best_trial": None if best is None else best.number,
-                    "best_params": None if best is None else dict(best.params),
-                    "default_params": _shipped(run, ev.robot_name, sp),
-                    "train_value": None if best is None else _one(best.values),
-                    "heldout_value": None if best is None else _one(heldout["tuned"]["values"]),
-                    "default_heldout_value": _one(heldout["default"]["values"]),
-                    "heldout": heldout,
-                    "pareto_front": [
-                        {"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in front
-                    ]
-                    if len(objs) > 1
-                    else None,  # fmt: skip
-                }
-                write_outputs(out_dir, result, study=study, optuna=optuna, objectives=objs, evaluator=ev,
-                              best=best, heldout_index=held[0], plots=plots)  # fmt: skip
+        with Evaluator(cfg, run, spec, seed=seed, random_plants=random_plants, executor=executor,
+                       workers=workers, q_box=q_box, velocity_box=velocity_box) as ev:  # fmt: skip
+            _optimize(optuna, study, store, ev, objs, sp, trials, kind, seed, prune, train, progress)
+            best, front = best_trials(optuna, study, objs)
+            held = heldout_indices(samples)
+            heldout = {"default": _summary(objs, ev.evaluate(ev.prepare({}), held))}
+            if best is not None:
+                heldout["tuned"] = _summary(objs, ev.evaluate(ev.prepare(dict(best.params)), held))
+            result = {
+                **_describe(cfg, run, spec, settings, objs, trials),
+                "least_infeasible": _least_infeasible(optuna, study) if best is None else None,
+                "trials": counts(optuna, study),
+                "heldout_samples": len(held),
+                "velocity_box": ev.velocity_box,
+                "storage": _masked(url) if storage is not None else STUDY_FILE,
+                "study_name": name,
+                "executor": executor_name or ("serial" if ev.executor is None else type(ev.executor).__name__),
+                "best_trial": None if best is None else best.number,
+                "best_params": None if best is None else dict(best.params),
+                "default_params": _shipped(run, ev.robot_name, sp),
+                "train_value": None if best is None else _one(best.values),
+                "heldout_value": None if best is None else _one(heldout["tuned"]["values"]),
+                "default_heldout_value": _one(heldout["default"]["values"]),
+                "heldout": heldout,
+                "pareto_front": None if len(objs) == 1 else [
+                    {"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in front
+                ],
+            }  # fmt: skip
+            write_outputs(out_dir, result, study=study, optuna=optuna, objectives=objs, evaluator=ev,
+                          best=best, heldout_index=held[0], plots=plots)  # fmt: skip
     return result
+
+
+def _describe(cfg: Config, run, spec, settings: dict[str, Any], objs: list[Objective], trials: int) -> dict[str, Any]:
+    """The head of tune.json: what was tuned, how, against what."""
+    one = len(objs) == 1
+    return {
+        "format": "rptc-pin tune 1",
+        "rptc_pin_version": __version__,
+        "config": cfg.name,
+        "source": cfg.source,
+        "run": run.label,
+        "controller": run.controller,
+        "robot": spec.name,
+        "objective": objs[0].name if one else [o.name for o in objs],
+        "direction": objs[0].direction if one else [o.direction for o in objs],
+        "constraints": list(CONSTRAINTS),
+        "space": settings["space"],
+        "sampler": settings["sampler"],
+        "trials_requested": trials,
+        "samples": settings["samples"],
+        "seed": settings["seed"],
+        "random_plants": settings["random_plants"],
+        "q_box": settings.get("q_box"),
+        "duration": cfg.duration,
+    }
+
+
+def _least_infeasible(optuna, study) -> dict[str, Any] | None:
+    """Without a feasible trial: the one that violates its constraints least (their positive
+    parts summed), with what it violates, so that a report can say why."""
+    TS = optuna.trial.TrialState
+    cands = [t for t in study.get_trials(deepcopy=False, states=(TS.COMPLETE, TS.PRUNED))
+             if (t.user_attrs.get("summary") or {}).get("samples") and not feasible(t)]  # fmt: skip
+    if not cands:
+        return None
+    t = min(cands, key=lambda t: (sum(max(c, 0.0) for c in constraints_of(t)), t.number))
+    summ = t.user_attrs["summary"]
+    keys = ("samples", "failed", "saturation_mean", "position_excursion", "velocity_excursion", "rms_ss_q90")
+    return {"trial": t.number, "params": dict(t.params), "constraints": dict(zip(CONSTRAINTS, constraints_of(t),
+            strict=True)), **{k: summ.get(k) for k in keys}}  # fmt: skip
 
 
 def _shipped(run, robot_name: str, space: Space) -> dict[str, Any]:
