@@ -5,7 +5,9 @@ errors, |e| on a log scale over the whole run (a 3e-6 rad and a 5e-2 rad run bot
 steady-state window t ≥ t_ss shaded), for the torques a zoom on [t_ss, T]. Torque panels are
 clipped to :data:`TORQUE_RANGE` × the joint's effort limit, the limit drawn, samples beyond
 the clip marked at the edge. A run that chatters (:func:`rptc_pin.analysis.metrics.is_chattering`)
-is drawn thin and behind the others, so its band does not hide them. Up to :data:`MAX_ROWS`
+is drawn thin and behind the others (its torque as its running mean over a faint band of its
+range), so it does not hide them, when it chatters at least ten times more than the run that
+chatters least (runs that chatter alike are drawn alike). Up to :data:`MAX_ROWS`
 joints are stacked; more joints fill further columns, and the figure size is capped
 (:data:`MAX_SIZE`), so a 15-DOF arm stays readable. Panels carry the joint names of the log
 (``meta["joint_names"]``). Vertical lines mark the predefined times Tc the runs' controllers
@@ -65,14 +67,35 @@ TORQUE_RANGE = 1.2
 MAX_OVERLAID = 6
 
 
-def _chatters(log: SimLog, t_ss: float) -> bool:
-    """Whether a run chatters by the metrics' rule (drawn thin and behind)."""
-    from .metrics import chatter, is_chattering, max_abs_torque
+def _chatter_severity(log: SimLog, t_ss: float) -> float:
+    """max_i chatter_i / limit_i of a run (the peak torque where a joint has no limit): the
+    metrics' chattering measure against the scale :func:`~rptc_pin.analysis.metrics.is_chattering`
+    compares it with; 0 for a run too short to tell."""
+    from .metrics import chatter, max_abs_torque
 
     if log.diverged or len(log.t) < 2:
-        return False
-    return is_chattering({"chatter_ss": chatter(log, t_ss), "effort_limit": log.meta.get("effort_limit"),
-                          "max_abs_torque": max_abs_torque(log)})  # fmt: skip
+        return 0.0
+    ch, peak = chatter(log, t_ss), max_abs_torque(log) or []
+    if not ch:
+        return 0.0
+    lim = log.meta.get("effort_limit") or [None] * len(ch)
+    out = 0.0
+    for c, L, p in zip(ch, lim, peak, strict=False):
+        ref = L if isinstance(L, (int, float)) and np.isfinite(L) and L > 0 else p
+        if ref and np.isfinite(c):
+            out = max(out, float(c) / float(ref))
+    return out
+
+
+def _thin_runs(logs: Sequence[SimLog], t_ss: float) -> list[bool]:
+    """Which runs to draw thin and behind: those that chatter (the metrics' CHATTER_FRACTION of
+    the limit) at least 10× more than the run that chatters least, so that the worst never hide
+    the rest, and runs that chatter alike are drawn alike."""
+    from .metrics import CHATTER_FRACTION
+
+    sev = [_chatter_severity(log, t_ss) for log in logs]
+    least = min(sev, default=0.0)
+    return [x > CHATTER_FRACTION and x >= 10.0 * least for x in sev]
 
 
 def _effort_limit(log: SimLog, i: int) -> float | None:
@@ -124,7 +147,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     tc_lines = _tc_lines(logs)
     small = jcols > 1
     log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
-    thin = [_chatters(log, t_ss) for log in logs]
+    thin = _thin_runs(logs, t_ss)
+    bands = sum(thin) <= _MAX_BANDS  # more bands than that would cover the panels again
     for i in range(rows * jcols):
         r, c = i % rows, i // rows
         ax_full, ax_zoom = axes[r, 2 * c], axes[r, 2 * c + 1]
@@ -138,7 +162,10 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             y = getattr(log, series)[:, i]
             style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
                          alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
-            ax_full.plot(log.t, y, **style)
+            if thin[k] and not log_scale:  # torque: its local mean over a faint band of its range
+                _band(ax_full, log.t, y, style, bands)
+            else:
+                ax_full.plot(log.t, y, **style)
             if log.diverged and np.isfinite(y[-1]):
                 ax_full.plot(log.t[-1], y[-1], "x", color=style["color"], ms=8, mew=2)
             if log_scale:
@@ -146,7 +173,10 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             else:
                 m = log.t >= t_ss
                 if m.any():
-                    ax_zoom.plot(log.t[m], y[m], **style)
+                    if thin[k]:
+                        _band(ax_zoom, log.t[m], y[m], style, bands)
+                    else:
+                        ax_zoom.plot(log.t[m], y[m], **style)
         if not log_scale:
             _clip_torque_panels(logs, i, (ax_full, ax_zoom), t_ss)
         for tc, color, ls, _ in tc_lines:
@@ -184,7 +214,8 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
         labels.append(text)
     if any(thin):
         handles.append(plt.Line2D([], [], color="0.4", lw=0.5))
-        labels.append("thin: chattering (behind)")
+        mean = "chattering (thin): torque's mean" + (", band = range" if bands else "")
+        labels.append(mean if series == "u" else "thin: chattering run")
     if series == "u" and any(_effort_limit(log, i) for log in logs for i in range(log.n)):
         handles.append(plt.Line2D([], [], color="0.35", ls=(0, (1, 1)), lw=0.8))
         labels.append("effort limit")
@@ -198,6 +229,28 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
                bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
     return fig
+
+
+#: At most this many chattering runs get the band of their range (more would cover the panels).
+_MAX_BANDS = 2
+
+
+def _band(ax, t: np.ndarray, y: np.ndarray, style: dict, band: bool = True) -> None:
+    """A chattering signal as its running mean over the chattering window (1/CHATTER_CUTOFF_HZ),
+    thin, over a faint band between its running min and max (``band``)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from .metrics import CHATTER_CUTOFF_HZ
+
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    w = max(3, int(round(1.0 / (CHATTER_CUTOFF_HZ * dt))) | 1)
+    if len(y) < w or not np.all(np.isfinite(y)):
+        ax.plot(t, y, **style)
+        return
+    win = sliding_window_view(np.pad(y, w // 2, mode="edge"), w)  # (T, w)
+    if band:
+        ax.fill_between(t, win.min(axis=1), win.max(axis=1), color=style["color"], alpha=0.12, lw=0, zorder=0.5)
+    ax.plot(t, win.mean(axis=1), **style)
 
 
 #: The smallest |e| drawn on a log scale [rad, rad/s] (an exact zero would have no place there).
