@@ -47,7 +47,7 @@ SAMPLE_TIMES = (0.5, 2.0, 5.0, 10.0)  # [s] raw log samples stored per run
 SAMPLED = ("q", "v", "u", "u_cmd")  # log arrays sampled, plus every extra (χ, w, …)
 IGNORED = ("sim_wall_s",)  # metrics that are measurements, not results
 # metrics added after the reference was written: not in it (their values: tests/test_metrics.py)
-ADDED = ("final_abs_error", "joint_names", "limits", "plant", "verdict")
+ADDED = ("chatter_ss", "final_abs_error", "joint_names", "limits", "plant", "saturation_by", "verdict")
 TOL = 1e-9
 TOL_REACHING = 1e-3  # samples before every run has settled (t = 0.5 s), see the module docstring
 REACHING_SAMPLES = ("0.5",)
