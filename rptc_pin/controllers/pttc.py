@@ -35,12 +35,9 @@ poles −λ, −λ, −β and ε stays small instead of zero (P9).
 The torque the arm must supply grows with |e0|/t_s² (:func:`torque_bound`); the largest
 initial-error box the effort limits allow at a given Tc is :func:`feasible_box`.
 
-The law's arithmetic is compiled (numba; :func:`_law` between the CRBA and the RNEA of (P1),
-:func:`_finish` adding τ̂_f after it), called by :meth:`PTTC.compute_torque` and by the
-simulator's fast path (:meth:`PTTC.compiled_law`). A batch needs no per-state CRBA: M only
-enters the W-norms, and M x = rnea(q, 0, x) of the model without gravity, so ‖ν_a‖_W and ‖s‖_W
-of all states come from one ``rneaInParallel`` (2B columns), the torque from a second
-(batched and single runs then agree to rounding, not to the bit).
+The law is one compiled row kernel (:func:`_kernel`, a :class:`~.kernel.KernelLaw`): it is given
+M_nom(q) (the W-norms of (P5), (P6)) and returns c·ν; the base computes the RNEA of (P1) after
+it and adds τ̂_f.
 
 The module is longer than ≈ 600 lines because it holds the law, its compiled kernels and the
 torque bound (:func:`torque_bound`) that sizes the law's feasible initial errors: one concept,
@@ -59,25 +56,17 @@ import pinocchio as pin
 from numba import njit
 
 from ..errors import ConfigError
-from ..sim.log import batch_buffer
-from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._friction import friction_estimate
-from ._kernels import friction_compensation
 from .base import (
-    CompiledLaw,
-    Controller,
     ControllerContext,
     Params,
-    Reference,
-    SampledReference,
-    StateViews,
     check_mismatch_params,
-    check_state_buffers,
     is_number,
     joint_vector,
     require,
     require_optional,
 )
+from .kernel import KernelLaw, record
 
 __all__ = [
     "H0_DDOT_MAX",
@@ -184,7 +173,7 @@ class PTTCParams(Params):
         return float(self.Tc) - (0.2 * float(self.Tc) if self.margin is None else float(self.margin))
 
 
-class PTTC(Controller):
+class PTTC(KernelLaw):
     """Predefined-time tracking control (module docstring, ``docs/predefined-time.md``).
 
     Attributes (after construction):
@@ -194,13 +183,14 @@ class PTTC(Controller):
 
     name = "pttc"
     Params = PTTCParams
+    logged = (("s", "n"), ("e_star", "n"), ("w", 1))  # s of (P3), e* of (P2), w of (P5)
+    nominal = "mass"  # M_nom(q), for the W-norms
+    torque_by_rnea = True  # (P1): u = rnea_nom(q, q̇, c·ν)
 
     def __init__(self, context: ControllerContext, params: PTTCParams) -> None:
         super().__init__(context, params)
         p = params
         n = self.n
-        self._model = context.nominal
-        self._data = context.nominal.createData()
         if any(x is None for x in (p.sigma, p.inertia_scale, p.inertia_ref, p.a0, p.a1)):
             from ..design.mismatch import cached_mismatch_bounds
 
@@ -227,9 +217,7 @@ class PTTC(Controller):
         self.k0 = self.lam * self.lam  # (n,) [1/s²]
         self.beta = float(p.bandwidth)  # [1/s]
         self.eta = float(p.eta)  # [rad/s²]
-        self._last: dict[str, np.ndarray] = {}
         self.friction = friction_estimate(p.friction_estimate, n, "pttc")  # None: none
-        self._P = self._pack()
         self.reset()
 
     @property
@@ -238,191 +226,72 @@ class PTTC(Controller):
         saturation, bounds valid); sweeps measure the sampled loop against it."""
         return self.Tc
 
-    def reset(self) -> None:
-        """Forget the latched initial error and the integral: the next call is a new t0."""
-        self._X = _fresh_state(1, self.n)[0]  # [t0 | t_prev | e0 | ė0 | ∫ε | ε_prev], t0 NaN: none yet
+    def kernel_params(self) -> np.ndarray:
+        """t_s [s], t_s², σ, ā0 [rad/s²], ā1 [1/rad], η [rad/s²], β [1/s], c, c/m_ref; k1 = 2λ [1/s],
+        k0 = λ² [1/s²] (n,) each."""
+        return record(
+            ts=self.t_s, ts2=self.t_s**2, sigma=self.sigma, a0=self.a0, a1=self.a1, eta=self.eta, beta=self.beta,
+            c=self.inertia_scale, ws=self.inertia_scale / self.inertia_ref, k1=self.k1, k0=self.k0,
+        )  # fmt: skip
 
-    def _pack(self) -> np.ndarray:
-        """The kernels' parameters (layout _TS … _JOINT)."""
-        n, fr = self.n, self.friction
-        f = (np.zeros(n), np.zeros(n), np.ones(n)) if fr is None else (fr.viscous, fr.coulomb, fr.velocity_band)
-        scalars = [
-            self.t_s, self.t_s**2, self.sigma, self.a0, self.a1, self.eta, self.beta,
-            self.inertia_scale, self.inertia_scale / self.inertia_ref, 0.0 if fr is None else 1.0,
-        ]  # fmt: skip
-        return np.concatenate([scalars, self.k1, self.k0, *f]).astype(np.float64)
-
-    def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
-        """u of (P1)–(P6), (n,) [N·m]."""
-        q = np.ascontiguousarray(q, dtype=np.float64)
-        v = np.ascontiguousarray(v, dtype=np.float64)
-        ref_q, ref_v, ref_a = (np.ascontiguousarray(x, dtype=np.float64) for x in ref)
-        n = self.n
-        a, u, L, Wk = np.empty(n), np.empty(n), np.empty(2 * n + 1), np.empty((2, n))
-        M = pin.crba(self._model, self._data, q)  # upper triangle of M_nom
-        _law(float(t), q, v, M, ref_q, ref_v, ref_a, self._P, self._X, a, L, Wk)  # a = c·ν
-        self._last = {"s": L[:n], "e_star": L[n : 2 * n], "w": L[2 * n :]}
-        _finish(v, pin.rnea(self._model, self._data, q, v, a), self._P, u)  # (P1) + τ̂_f [N·m]
-        return u
-
-    @classmethod
-    def has_batched_law(cls) -> bool:
-        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
-        :meth:`compute_torque`)."""
-        return cls.compute_torque is PTTC.compute_torque
-
-    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
-        """The law bound to a sampled reference and to the simulator's state buffers (the
-        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`). One state: ``crba``,
-        the kernel of :meth:`compute_torque`, ``rnea`` (the same bits; on a Data of its own,
-        whose ``tau`` buffer is the law's torque when there is no τ̂_f to add); B states: two
-        ``rneaInParallel`` (module docstring). The latched e0, ė0 and ∫ε are kept per run.
-
-        Returns None for a subclass that overrides :meth:`compute_torque`.
-
-        Raises:
-            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
-                C-contiguous float64 array.
-        """
-        if type(self).compute_torque is not PTTC.compute_torque:
-            return None
-        n = self.n
-        Q, V, rows = state.q, state.v, state.rows
-        B = Q.shape[0]
-        t = np.ascontiguousarray(reference.t, dtype=np.float64)  # (T,) [s]
-        R = reference.stacked()  # (T, 3n)
-        L = batch_buffer(B, R.shape[0], 2 * n + 1)  # logged [s | e* | w] per run and sample
-        U, A = np.empty((B, n)), np.empty((B, n))  # torque [N·m], c·ν [rad/s²]
-        X = _fresh_state(B, n)  # per log row
-        P, model, data = self._P, self._model, self._data
-        if B == 1:
-            q, v, L0 = Q[0], V[0], L[0]
-            check_state_buffers("pttc", n, q, v)
-            # t as the last column of R, one work vector [the run's state X | c·ν (n) | scratch (2n)],
-            # and the kernel's buffers as one integer (BufferTable): M read where crba writes it,
-            # the data's own M (column-major: its transpose is the C-ordered buffer)
-            Rt = np.ascontiguousarray(np.hstack([R, t[:, None]]))  # (T, 3n + 1)
-            work = np.concatenate([X[0], np.zeros(3 * n)])
-            a = work[X.shape[1] : X.shape[1] + n]  # c·ν, what rnea reads
-            crba, rnea, data = pin.crba, pin.rnea, model.createData()
-            table = BufferTable([q, v, data.M.T, Rt, P, work, L0, data.tau, U[0]], (n, Rt.shape[0]), owner=data)
-            tab = table.address
-            law = entry_point(_law_row, 0, tab)
-            if self.friction is None:  # the torque is rnea's own output buffer, data.tau
-                U = data.tau[np.newaxis, :]
-
-                def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
-                    crba(model, data, q)
-                    law(k, tab)
-                    rnea(model, data, q, v, a)
-                    return 0
-
-            else:  # τ̂_f added to rnea's output buffer, into U
-                finish = entry_point(_finish_row, tab)
-
-                def step(k: int, m: int, _keep=table) -> int:
-                    crba(model, data, q)
-                    law(k, tab)
-                    rnea(model, data, q, v, a)
-                    finish(tab)
-                    return 0
-
-        else:
-            threads = max(int(state.num_threads), 1)
-            free = pin.Model(model)
-            free.gravity = pin.Motion.Zero()  # rnea(q, 0, x) = M x
-            pool, pool0 = pin.ModelPool(model, threads), pin.ModelPool(free, threads)
-            Q2, X2, MX = np.empty((2 * B, n)), np.empty((2 * B, n)), np.empty((2 * B, n))  # [q | q], [ν_a | s], M·
-            Z = np.zeros((2 * B, n))
-            rnea_par = pin.rneaInParallel
-            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
-            pre = entry_point(_error_batch, 0, t, strided, strided, R, P, X, rows, Q2, X2, L)
-            post = entry_point(_robust_batch, 0, 0, strided, X2, MX, P, A, rows, L)
-            finish = entry_point(_finish_batch, strided, U, P)
-            friction = self.friction is not None
-
-            def step(k: int, m: int) -> int:
-                q, v = Q[:m], V[:m]
-                pre(k, t, q, v, R, P, X, rows, Q2, X2, L)  # ε, s, ν_a; Q2 = [q | q], X2 = [ν_a | s]
-                rnea_par(threads, pool0, Q2[: 2 * m].T, Z[: 2 * m].T, X2[: 2 * m].T, MX[: 2 * m].T)
-                post(k, m, v, X2, MX, P, A, rows, L)  # w, sat(s), c·ν
-                rnea_par(threads, pool, q.T, v.T, A[:m].T, U[:m].T)  # (P1)
-                if friction:
-                    finish(v, U, P)
-                return 0
-
-        internals = {"s": L[..., :n], "e_star": L[..., n : 2 * n], "w": L[..., 2 * n :]}
-        return CompiledLaw(step=step, torque=U, failure=lambda i: None, internals=internals)
-
-    def internals(self) -> dict[str, np.ndarray]:
-        """s of (P3), (n,); e* of (P2), (n,); w of (P5), (1,)."""
-        return self._last
+    def initial_state(self) -> np.ndarray:
+        """t0 (NaN: no sample yet: the next is t0), the previous sample's time [s], e0 [rad],
+        ė0 [rad/s], ∫ε [rad·s], the previous ε [rad], then scratch (ν_a, one row), (n,) each."""
+        z = np.zeros(self.n)
+        return record(t0=math.nan, t_prev=0.0, e0=z, ed0=z, ie=z, eps_prev=z, nu_a=z, work=z)
 
 
 # --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
 
-# P: t_s, t_s², σ, ā0, ā1, η, β, c, c/m_ref, friction flag; then per joint k1 = 2λ, k0 = λ², b̂, F̂_c, v_b
-_TS, _TS2, _SIGMA, _A0, _A1, _ETA, _BETA, _C, _WS, _FRICTION, _JOINT = range(11)
-# X per run: t0 (NaN before the first sample), t_prev, then e0, ė0, ∫ε, ε_prev (n each)
-_T0, _TPREV, _XJ = 0, 1, 2
-
-
-def _fresh_state(B: int, n: int) -> np.ndarray:
-    X = np.zeros((B, _XJ + 4 * n))
-    X[:, _T0] = np.nan
-    return X
-
 
 @njit(cache=True)
-def _error(t, q, v, qd, vd, ad, P, X, s, nu_a, e_star) -> None:
+def _error(t, q, v, ref, p, x, s, nu_a, e_star) -> None:
     """(P2)–(P4) at time t [s]: latches e0, ė0 at the first sample, advances ∫ε (rectangle
-    rule) in X; s (P3) [rad/s], ν_a (P4) [rad/s²] and e* (P2) [rad] into their (n,) rows."""
+    rule) in the state x; s (P3) [rad/s], ν_a (P4) [rad/s²] and e* (P2) [rad] into their (n,) rows."""
     n = q.shape[0]
-    e0, ed0, ie, eps_prev = _XJ, _XJ + n, _XJ + 2 * n, _XJ + 3 * n
-    if X[_T0] != X[_T0]:  # the first sample: latch e0, ė0 (P2)
-        X[_T0], X[_TPREV] = t, t
+    if x.t0 != x.t0:  # the first sample: latch e0, ė0 (P2)
+        x.t0, x.t_prev = t, t
         for i in range(n):
-            X[e0 + i], X[ed0 + i] = q[i] - qd[i], v[i] - vd[i]
-    ts = P[_TS]
-    h0, h0d, h0dd, h1, h1d, h1dd = _nominal_error((t - X[_T0]) / ts)
-    c_ed, c_edd0, c_edd1 = h0d / ts, h0dd / P[_TS2], h1dd / ts  # of ė* and ë*
-    dt = t - X[_TPREV]
-    X[_TPREV] = t
-    k1, k0 = _JOINT, _JOINT + n
+            x.e0[i], x.ed0[i] = q[i] - ref[0, i], v[i] - ref[1, i]
+    ts = p.ts
+    h0, h0d, h0dd, h1, h1d, h1dd = _nominal_error((t - x.t0) / ts)
+    c_ed, c_edd0, c_edd1 = h0d / ts, h0dd / p.ts2, h1dd / ts  # of ė* and ë*
+    dt = t - x.t_prev
+    x.t_prev = t
     for i in range(n):
-        e = q[i] - qd[i]  # [rad], (5)
-        ed = v[i] - vd[i]  # [rad/s]
-        es = h0 * X[e0 + i] + (ts * h1) * X[ed0 + i]  # e*, (P2)
-        eds = c_ed * X[e0 + i] + h1d * X[ed0 + i]  # ė*
-        edds = c_edd0 * X[e0 + i] + c_edd1 * X[ed0 + i]  # ë*
+        e = q[i] - ref[0, i]  # [rad], (5)
+        ed = v[i] - ref[1, i]  # [rad/s]
+        es = h0 * x.e0[i] + (ts * h1) * x.ed0[i]  # e*, (P2)
+        eds = c_ed * x.e0[i] + h1d * x.ed0[i]  # ė*
+        edds = c_edd0 * x.e0[i] + c_edd1 * x.ed0[i]  # ë*
         eps = e - es
         epsd = ed - eds
-        X[ie + i] = X[ie + i] + dt * X[eps_prev + i]  # ∫ε up to t
-        X[eps_prev + i] = eps
-        s[i] = epsd + P[k1 + i] * eps + P[k0 + i] * X[ie + i]  # (P3)
-        nu_a[i] = ad[i] + edds - P[k1 + i] * epsd - P[k0 + i] * eps  # (P4)
+        x.ie[i] = x.ie[i] + dt * x.eps_prev[i]  # ∫ε up to t
+        x.eps_prev[i] = eps
+        s[i] = epsd + p.k1[i] * eps + p.k0[i] * x.ie[i]  # (P3)
+        nu_a[i] = ref[2, i] + edds - p.k1[i] * epsd - p.k0[i] * eps  # (P4)
         e_star[i] = es
 
 
 @njit(cache=True)
-def _robust(v, s, nu_a, qa, qs, P, a, w_out) -> None:
+def _robust(v, s, nu_a, qa, qs, p, a) -> float:
     """(P5), (P6) from the quadratic forms qa = ν_aᵀ M ν_a, qs = sᵀ M s of M_nom: a = c·ν
-    (n,) [rad/s²] (what the RNEA of (P1) takes) and w into w_out[0]."""
+    (n,) [rad/s²] (what the RNEA of (P1) takes); returns w."""
     n = v.shape[0]
-    ws = P[_WS]
+    ws = p.ws
     norm_a = math.sqrt(max(ws * qa, 0.0))  # ‖ν_a‖_W [rad/s²]
     norm_s = math.sqrt(max(ws * qs, 0.0))  # ‖s‖_W [rad/s]
     vv = 0.0
     for i in range(n):
         vv += v[i] * v[i]
-    sigma = P[_SIGMA]
-    w = (P[_A0] + P[_A1] * vv + sigma * norm_a) / (1.0 - sigma) + P[_ETA]  # (P5)
-    beta = P[_BETA]
+    sigma = p.sigma
+    w = (p.a0 + p.a1 * vv + sigma * norm_a) / (1.0 - sigma) + p.eta  # (P5)
+    beta = p.beta
     f = beta if norm_s * beta <= w else w / norm_s  # w·sat(s) = f·s, (P6) [1/s]
-    c = P[_C]
+    c = p.c
     for i in range(n):
         a[i] = c * (nu_a[i] - f * s[i])
-    w_out[0] = w
+    return w
 
 
 @njit(cache=True)
@@ -441,84 +310,20 @@ def _quadratic(x, M, Wk) -> float:
 
 
 @njit(cache=True)
-def _law(t, q, v, M, qd, vd, ad, P, X, a, L, Wk) -> None:
-    """c·ν of (P1)–(P6) into a (n,) from M = CRBA(q) (upper triangle); L = [s | e* | w]
-    (2n + 1,); Wk (2, n) scratch (ν_a, then one row for the quadratic forms)."""
+def _kernel(t, q, v, ref, nominal, p, x, out, log) -> float:
+    """c·ν of (P1)–(P6) into out (n,) [rad/s²] from ``nominal`` = M_nom(q) (upper triangle);
+    log = [s | e* | w] (2n + 1,)."""
     n = q.shape[0]
-    s, e_star, nu_a = L[:n], L[n : 2 * n], Wk[0]
-    _error(t, q, v, qd, vd, ad, P, X, s, nu_a, e_star)
-    qa = _quadratic(nu_a, M, Wk[1])
-    qs = _quadratic(s, M, Wk[1])
-    _robust(v, s, nu_a, qa, qs, P, a, L[2 * n :])
+    s, e_star = log[:n], log[n : 2 * n]
+    _error(t, q, v, ref, p, x, s, x.nu_a, e_star)
+    qa = _quadratic(x.nu_a, nominal, x.work)
+    qs = _quadratic(s, nominal, x.work)
+    log[2 * n] = _robust(v, s, x.nu_a, qa, qs, p, out)
+    return 0.0
 
 
-@njit(cache=True)
-def _law_row(k, tab) -> None:
-    """_law at sample k of the bound reference R = [q_d | q̇_d | q̈_d | t], (T, 3n + 1), on the
-    buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, Mᵀ (n, n), R, P, work, L, τ, u | n, T]
-    with work = [X | c·ν (n) | scratch (2n)] and Mᵀ the C-ordered transpose of CRBA(q)'s
-    column-major M; logs into L[k]."""
-    n, T = table_int(tab, 9), table_int(tab, 10)
-    x = _XJ + 4 * n  # the length of X
-    q, v, M = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (n, n)).T
-    R, P = f64_view(tab, 3, (T, 3 * n + 1)), f64_view(tab, 4, _JOINT + 5 * n)
-    work, L = f64_view(tab, 5, x + 3 * n), f64_view(tab, 6, (T, 2 * n + 1))
-    Wk = work[x + n :].reshape((2, n))
-    _law(R[k, 3 * n], q, v, M, R[k, :n], R[k, n : 2 * n], R[k, 2 * n : 3 * n], P, work[:x], work[x : x + n], L[k], Wk)
+PTTC.kernel = _kernel
 
-
-@njit(cache=True)
-def _error_batch(k, t, Q, V, R, P, X, rows, Q2, X2, L) -> None:
-    """_error at sample k for every running row b (state X[rows[b]]): s, e* into
-    L[rows[b], k]; Q2[b] = Q2[m + b] = q, X2[b] = ν_a, X2[m + b] = s (for M· of both)."""
-    m, n = Q.shape[0], Q.shape[1]
-    for b in range(m):
-        Lb = L[rows[b], k]
-        _error(t[k], Q[b], V[b], R[k, :n], R[k, n : 2 * n], R[k, 2 * n :], P, X[rows[b]], Lb[:n], X2[b], Lb[n : 2 * n])
-        for i in range(n):
-            Q2[b, i] = Q2[m + b, i] = Q[b, i]
-            X2[m + b, i] = Lb[i]
-
-
-@njit(cache=True)
-def _robust_batch(k, m, V, X2, MX, P, A, rows, L) -> None:
-    """_robust for every running row b from MX[b] = M ν_a, MX[m + b] = M s: c·ν into A[b],
-    w into L[rows[b], k]."""
-    n = V.shape[1]
-    for b in range(m):
-        qa, qs = 0.0, 0.0
-        for i in range(n):
-            qa += X2[b, i] * MX[b, i]
-            qs += X2[m + b, i] * MX[m + b, i]
-        _robust(V[b], X2[m + b], X2[b], qa, qs, P, A[b], L[rows[b], k, 2 * n :])
-
-
-@njit(cache=True)
-def _finish(v, tau, P, u) -> None:
-    """u = τ (+ b̂q̇ + F̂_c tanh(q̇/v_b) with a friction estimate), (n,) [N·m]."""
-    n = v.shape[0]
-    fr = P[_FRICTION] != 0.0
-    j = _JOINT + 2 * n
-    for i in range(n):
-        x = tau[i]
-        if fr:
-            x = x + friction_compensation(v[i], P[j + i], P[j + n + i], P[j + 2 * n + i])
-        u[i] = x
-
-
-@njit(cache=True)
-def _finish_row(tab) -> None:
-    """_finish of the :class:`~rptc_pin.util.jit.BufferTable` of :func:`_law_row`: its τ (rnea's
-    output) into its u."""
-    n = table_int(tab, 9)
-    _finish(f64_view(tab, 1, n), f64_view(tab, 7, n), f64_view(tab, 4, _JOINT + 5 * n), f64_view(tab, 8, n))
-
-
-@njit(cache=True)
-def _finish_batch(V, U, P) -> None:
-    """_finish in place for every row b of V (m, n): U[b] += τ̂_f."""
-    for b in range(V.shape[0]):
-        _finish(V[b], U[b], P, U[b])
 
 
 # --- the torque the law asks for ----------------------------------------------------------

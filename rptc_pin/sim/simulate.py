@@ -128,10 +128,10 @@ def simulate(
     bound = None if sensor is None or sensor.ideal else sensor.bind(run.q, run.v, rows, dt=dt, T=T, seeds=seeds)
     measure, loop_delay = run.take_io(bound, int(delay_samples))  # what the plant leaves to the loop
     io_extras = dict(run.extras)
-    if bound is None:  # the law reads the plant's own state buffers
-        state = StateViews(run.q, run.v, rows, threads)
+    if bound is None:  # the law reads the plant's own state buffers, through read-only views
+        state = StateViews(_read_only(run.q), _read_only(run.v), rows, threads)
     else:
-        state = StateViews(bound.q, bound.v, rows, threads)
+        state = StateViews(_read_only(bound.q), _read_only(bound.v), rows, threads)
         io_extras.update(bound.extras)
 
     for c in ctrls:
@@ -247,6 +247,13 @@ def _copy(controller: Controller) -> Controller:
             f"controller {controller.name!r} has no compiled law and cannot be copied for a batch "
             f"({type(exc).__name__}: {exc}): give one controller per initial state"
         ) from None
+
+
+def _read_only(x: np.ndarray) -> np.ndarray:
+    """A read-only view of ``x`` (the same memory: the owner's writes show through)."""
+    view = x.view()
+    view.setflags(write=False)
+    return view
 
 
 def _python_law(
