@@ -15,6 +15,7 @@ from typing import Any
 from .base import Controller, ControllerContext, Params, Reference, parse_params
 from .ctc import ComputedTorque
 from .ftsmc import FTSMC
+from .kernel import KernelLaw, record
 from .pd_gravity import PDGravity
 from .plugin import is_plugin_spec, load_plugin
 from .prsc import PRSC
@@ -27,10 +28,12 @@ __all__ = [
     "CONTROLLERS",
     "Controller",
     "ControllerContext",
+    "KernelLaw",
     "Params",
     "Reference",
     "controller_class",
     "make_controller",
+    "record",
 ]
 
 #: Registry: config name → controller class.

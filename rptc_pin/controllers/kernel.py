@@ -24,6 +24,8 @@ A :class:`KernelLaw` subclass declares
   model, Pinocchio's ``crba`` otherwise);
 * ``torque_by_rnea``: True when ``out`` is an acceleration a and the torque is
   ``rnea(q, q̇, a)`` of the nominal model (M̂a + Ĉq̇ + ĝ), computed by the base AFTER the kernel;
+* ``adds_torque`` (with ``torque_by_rnea``): ``out`` is then (2, n), out[0] the acceleration
+  a and out[1] a torque [N·m] the base adds to the RNEA's (a switching term, …);
 * ``friction``: the law's own friction estimate (:mod:`._friction`) or None; the base adds
   its τ̂_f(q̇) = b̂q̇ + F̂_c tanh(q̇/v_b) to the torque last.
 
@@ -87,6 +89,7 @@ class KernelLaw(Controller):
     logged: ClassVar[tuple[tuple[str, int | str], ...]] = ()
     nominal: ClassVar[str] = "none"
     torque_by_rnea: ClassVar[bool] = False
+    adds_torque: ClassVar[bool] = False
 
     def __init__(self, context: ControllerContext, params: Params) -> None:
         super().__init__(context, params)
@@ -246,45 +249,47 @@ class _Bound:
         # the kernel's output, and the torque after it
         self.torque = np.empty((B, n))  # [N·m]
         U = self.torque
-        OUT = np.empty((B, n)) if law.torque_by_rnea else U
-        after: Callable[[int], None] | None = None
+        adds = law.torque_by_rnea and law.adds_torque
+        OUT = np.empty((B, 2, n) if adds else (B, n)) if law.torque_by_rnea else U
+        A = OUT[:, 0] if adds else OUT  # the RNEA's accelerations, (B, n)
+        ADD = OUT if adds else np.zeros((1, 2, n))
         fr = law.friction
-        F = (
-            np.ascontiguousarray(np.stack([fr.viscous, fr.coulomb, fr.velocity_band]), dtype=np.float64)
-            if fr is not None
-            else None
-        )
+        F = np.ones((3, n)) if fr is None else np.stack([fr.viscous, fr.coulomb, fr.velocity_band]).astype(np.float64)
+        finish = adds or fr is not None  # something to add to the torque
+        after: Callable[[int], None] | None = None
         if law.torque_by_rnea:
             if B == 1:
-                rnea, q0, v0, a0 = pin.rnea, Q[0], V[0], OUT[0]
-                if F is None:  # the torque is rnea's own output buffer, the data's tau
-                    self.torque = data.tau[np.newaxis, :]
+                rnea, q0, v0, a0 = pin.rnea, Q[0], V[0], A[0]
+                TAU = data.tau[np.newaxis, :]  # rnea writes the data's own tau
+                if not finish:  # the torque is rnea's output buffer
+                    self.torque = TAU
 
                     def after(m: int) -> None:
                         rnea(model, data, q0, v0, a0)
 
                 else:
-                    TAU = data.tau[np.newaxis, :]
-                    add = entry_point(_add_friction, 1, V, TAU, F, U)
+                    add = entry_point(_finish, 1, V, TAU, ADD, adds, F, fr is not None, U)
+                    has_f = fr is not None
 
                     def after(m: int) -> None:
                         rnea(model, data, q0, v0, a0)
-                        add(1, V, TAU, F, U)
+                        add(1, V, TAU, ADD, adds, F, has_f, U)
 
             else:
                 par = pin.rneaInParallel
-                add = entry_point(_add_friction, 1, V, U, F, U) if F is not None else None
+                add = entry_point(_finish, 1, V, U, ADD, adds, F, fr is not None, U) if finish else None
+                has_f = fr is not None
 
                 def after(m: int) -> None:
-                    par(threads, pool, Q[:m].T, V[:m].T, OUT[:m].T, U[:m].T)  # M̂a + Ĉq̇ + ĝ
+                    par(threads, pool, Q[:m].T, V[:m].T, A[:m].T, U[:m].T)  # M̂a + Ĉq̇ + ĝ
                     if add is not None:
-                        add(m, V, U, F, U)
+                        add(m, V, U, ADD, adds, F, has_f, U)
 
-        elif F is not None:
-            add = entry_point(_add_friction, 1, V, U, F, U)
+        elif fr is not None:
+            add = entry_point(_finish, 1, V, U, ADD, False, F, True, U)
 
             def after(m: int) -> None:
-                add(m, V, U, F, U)
+                add(m, V, U, ADD, False, F, True, U)
 
         loop = entry_point(_rows_loop(type(law).kernel), 0, 1, 0.0, self.R, Q, V, NOM, self.P, S, rows, OUT, self.L)
         times, R, P, L = self.times, self.R, self.P, self.L
@@ -383,9 +388,15 @@ def _mass_rows(m, Q, ints, reals, Z, M) -> None:
 
 
 @njit(cache=True)
-def _add_friction(m, V, TAU, F, U) -> None:
-    """U[b] = TAU[b] + b̂q̇ + F̂_c tanh(q̇/v_b) for the running rows b < m; F = [b̂ | F̂_c | v_b] (3, n)."""
+def _finish(m, V, TAU, ADD, adds, F, friction, U) -> None:
+    """U[b] = TAU[b] (+ ADD[b, 1] if ``adds``) (+ b̂q̇ + F̂_c tanh(q̇/v_b) if ``friction``) for the
+    running rows b < m, (n,) [N·m]; F = [b̂ | F̂_c | v_b] (3, n)."""
     n = V.shape[1]
     for b in range(m):
         for i in range(n):
-            U[b, i] = TAU[b, i] + friction_compensation(V[b, i], F[0, i], F[1, i], F[2, i])
+            x = TAU[b, i]
+            if adds:
+                x = x + ADD[b, 1, i]
+            if friction:
+                x = x + friction_compensation(V[b, i], F[0, i], F[1, i], F[2, i])
+            U[b, i] = x
