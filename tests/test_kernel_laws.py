@@ -160,7 +160,7 @@ class Capped(KernelLaw):
     def initial_state(self):
         return record(calls=0.0)
 
-    def describe_failure(self, code, logged):
+    def describe_failure(self, code, logged, state):
         return f"capped: |q_0| = {logged['abs_q0'][0]:.3g} passed the cap (code {code:g})"
 
     def compiled_law(self, reference, state):

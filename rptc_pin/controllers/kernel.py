@@ -111,9 +111,9 @@ class KernelLaw(Controller):
         """The state record ``s`` of a run before its first sample (a :func:`record`)."""
         return record()
 
-    def describe_failure(self, code: float, logged: Mapping[str, np.ndarray]) -> str:
+    def describe_failure(self, code: float, logged: Mapping[str, np.ndarray], state: Any) -> str:
         """The message of a state whose kernel returned ``code`` ≠ 0 (``logged``: that sample's
-        internals)."""
+        internals, ``state``: its state record as the kernel left it, fields by name)."""
         return f"{self.name}: the law could not be evaluated (code {code:g})"
 
     # --- what the base derives -------------------------------------------------------------
@@ -149,8 +149,8 @@ class KernelLaw(Controller):
         return one.torque[0].copy()
 
     def internals(self) -> dict[str, np.ndarray]:
-        """The logged internals of the last :meth:`compute_torque`, name → (width,)."""
-        return self._last
+        """The logged internals of the last :meth:`compute_torque`, name → (width,) (copies)."""
+        return {name: x.copy() for name, x in self._last.items()}
 
     @classmethod
     def has_batched_law(cls) -> bool:
@@ -337,7 +337,7 @@ class _Bound:
         if code == 0.0:
             return None
         logged = {name: x[r, k].copy() for name, x in self.internals.items()}
-        return DivergenceError(self.law.describe_failure(code, logged))
+        return DivergenceError(self.law.describe_failure(code, logged, self.S.view(np.recarray)[r]))
 
 
 # --- the compiled pieces the base owns -----------------------------------------------------------

@@ -11,9 +11,8 @@ The paper ports the sliding surface and controller of its Ref. [47] to robot arm
     γ2  = α2^((β2 q2 − 1)/p2) Γ((1 − β2 q2)/p2) / (p2 Tc2)                        (43)
 
 with e = q − q_d, ė = q̇ − q̇_d (5) and sig^r(x) = |x|^r sign(x) (4). Every diag{·} acts
-elementwise, so the law is evaluated joint by joint, in one compiled kernel (:func:`_law`)
-that :meth:`PSMC.compute_torque` and the simulator's fast path (:meth:`PSMC.compiled_law`,
-single and batched) both call. The law calls no Pinocchio function.
+elementwise, so the law is evaluated joint by joint, in one compiled row kernel (:func:`_law`,
+a :class:`~.kernel.KernelLaw`). The law calls no Pinocchio function.
 
 Readings (see ``docs/paper-notes.md``):
 
@@ -35,22 +34,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..errors import DivergenceError
-from ..sim.log import batch_buffer
-from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._kernels import power, sign
-from .base import (
-    CompiledLaw,
-    Controller,
-    ControllerContext,
-    Params,
-    Reference,
-    SampledReference,
-    StateViews,
-    check_state_buffers,
-    require,
-)
+from .base import ControllerContext, Params, require
 from .base import number as _number
+from .kernel import KernelLaw, record
 
 __all__ = ["PSMC", "PSMCParams", "psmc_gains"]
 
@@ -112,7 +99,7 @@ def psmc_gains(params: PSMCParams) -> tuple[float, float]:
     return gamma1, gamma2
 
 
-class PSMC(Controller):
+class PSMC(KernelLaw):
     """Predefined-time sliding mode control (38)–(43), model-free, hard sign.
 
     Args:
@@ -122,120 +109,52 @@ class PSMC(Controller):
 
     name = "psmc"
     Params = PSMCParams
+    logged = (("S", "n"),)  # S of (38) [rad/s]
 
     def __init__(self, context: ControllerContext, params: PSMCParams) -> None:
         super().__init__(context, params)
-        p = params
-        self.gamma1, self.gamma2 = psmc_gains(p)  # (42), (43) [-]
-        self._g1sq = self.gamma1**2
-        self._P = np.array(
-            [self._g1sq, self.gamma2, p.q1, p.p1, p.p2, p.alpha2, p.beta2 * p.q2, p.b0, p.b1, p.b2], dtype=np.float64
-        )  # the kernel's parameters, layout _G1SQ … _B2
-        self._S = np.zeros(self.n)
+        self.gamma1, self.gamma2 = psmc_gains(params)  # (42), (43) [-]
 
-    def compute_torque(self, t: float, q: np.ndarray, v: np.ndarray, ref: Reference) -> np.ndarray:
-        """Torque u_r of (39), (n,) [N·m].
+    def kernel_params(self) -> np.ndarray:
+        """γ1², γ2, q1, p1, p2, α2, β2·q2, b0, b1, b2 of (39)–(43)."""
+        p = self.params
+        return record(
+            g1sq=self.gamma1**2, g2=self.gamma2, q1=p.q1, p1=p.p1, p2=p.p2, alpha2=p.alpha2, bq2=p.beta2 * p.q2,
+            b0=p.b0, b1=p.b1, b2=p.b2,
+        )  # fmt: skip
 
-        Raises:
-            DivergenceError: exp(|e|^p1) or exp(α2 |S|^p2) would overflow.
-        """
-        q = np.ascontiguousarray(q, dtype=np.float64)
-        v = np.ascontiguousarray(v, dtype=np.float64)
-        ref_q, ref_v = (np.ascontiguousarray(x, dtype=np.float64) for x in ref[:2])
-        u, S, st = np.empty(self.n), np.empty(self.n), np.empty(2)
-        if _law(q, v, ref_q, ref_v, self._P, u, S, st) != _OK:
-            raise _overflow(st)
-        self._S = S
-        return u
+    def initial_state(self) -> np.ndarray:
+        """The max |e| [rad] or max |S| [rad/s] of an overflow, for its message."""
+        return record(overflow=0.0)
 
-    @classmethod
-    def has_batched_law(cls) -> bool:
-        """True: :meth:`compiled_law` steps any number of states (unless a subclass overrides
-        :meth:`compute_torque`)."""
-        return cls.compute_torque is PSMC.compute_torque
-
-    def compiled_law(self, reference: SampledReference, state: StateViews) -> CompiledLaw | None:
-        """The law bound to a sampled reference and to the simulator's state buffers (the
-        protocol of :meth:`rptc_pin.controllers.rptc.RPTC.compiled_law`): the kernel of
-        :meth:`compute_torque`, for one state or row by row for B, S logged per run.
-
-        Returns None for a subclass that overrides :meth:`compute_torque`.
-
-        Raises:
-            ValueError: for one state, ``state.q[0]`` or ``state.v[0]`` is not an (n,)
-                C-contiguous float64 array.
-        """
-        if type(self).compute_torque is not PSMC.compute_torque:
-            return None
-        n = self.n
-        Q, V, rows = state.q, state.v, state.rows
-        B = Q.shape[0]
-        R = np.ascontiguousarray(np.hstack([reference.q, reference.v]), dtype=np.float64)  # (T, 2n)
-        L = batch_buffer(B, R.shape[0], n)  # logged S per run and sample, (B, T, n)
-        U = np.empty((B, n))  # [N·m]
-        ST = np.zeros((B, 2))  # per running row: [status, the |e| or |S| that overflowed]
-        P = self._P
-
-        def failure(i: int) -> DivergenceError | None:
-            return None if ST[i, 0] == _OK else _overflow(ST[i])
-
-        if B == 1:
-            q, v, u, L0, st = Q[0], V[0], U[0], L[0], ST[0]
-            check_state_buffers("psmc", n, q, v)
-            # the kernel's buffers as one integer (BufferTable)
-            table = BufferTable([q, v, R, P, u, L0, st], (n, R.shape[0]))
-            tab = table.address
-            kernel = entry_point(_step_row, 0, tab)
-
-            def step(k: int, m: int, _keep=table) -> int:  # _keep: the table's buffers live with the law
-                return kernel(k, tab)
-
-        else:
-            strided = np.zeros((2, 2, 1))[:, 0]  # (m, n) views of any strides
-            kernel = entry_point(_step_batch, 0, strided, strided, R, P, U, rows, L, ST)
-
-            def step(k: int, m: int) -> int:
-                return kernel(k, Q[:m], V[:m], R, P, U, rows, L, ST)
-
-        return CompiledLaw(step=step, torque=U, failure=failure, internals={"S": L})
-
-    def internals(self) -> dict[str, np.ndarray]:
-        """The sliding variable S of (38) at the last call, (n,) [rad/s]."""
-        return {"S": self._S.copy()}
-
-    def reset(self) -> None:
-        """Forget the last S."""
-        self._S = np.zeros(self.n)
-
-
-def _overflow(st: np.ndarray) -> DivergenceError:
-    """The error of a kernel status [code, max |e| or max |S|]."""
-    if st[0] == _EXP_E:
-        return DivergenceError(f"psmc: exp(|e|^p1) overflows (max |e| = {st[1]:.3g} rad)")
-    return DivergenceError(f"psmc: exp(α2 |S|^p2) overflows (max |S| = {st[1]:.3g})")
+    def describe_failure(self, code: float, logged, state) -> str:
+        """exp(|e|^p1) or exp(α2 |S|^p2) of (39) overflows."""
+        if code == _EXP_E:
+            return f"psmc: exp(|e|^p1) overflows (max |e| = {state.overflow:.3g} rad)"
+        return f"psmc: exp(α2 |S|^p2) overflows (max |S| = {state.overflow:.3g})"
 
 
 # --- the law, compiled (numba, no fast-math: IEEE arithmetic in the written order) -------------
 
-_OK, _EXP_E, _EXP_S = 0, 1, 2  # kernel status: evaluated, exp(|e|^p1) or exp(α2|S|^p2) overflows
-_G1SQ, _G2, _Q1, _P1, _P2, _ALPHA2, _BQ2, _B0, _B1, _B2 = range(10)  # layout of P
+_OK, _EXP_E, _EXP_S = 0.0, 1.0, 2.0  # kernel status: evaluated, exp(|e|^p1) or exp(α2|S|^p2) overflows
 
 
 @njit(cache=True)
-def _law(q, v, qd, vd, P, u, S, st) -> int:
+def _law(t, q, v, ref, nominal, p, st, u, S) -> float:
     """u_r of (39) into u (n,) [N·m] and S of (38) into S (n,); returns _OK, or _EXP_E / _EXP_S
-    with st = [status, max |e| or max |S|] (u, S then unspecified)."""
+    with the max |e| or max |S| in st.overflow (u, S then unspecified)."""
     n = q.shape[0]
-    g1sq, q1, p1 = P[_G1SQ], P[_Q1], P[_P1]
+    qd, vd = ref[0], ref[1]
+    g1sq, q1, p1 = p.g1sq, p.q1, p.p1
     max_ae, max_p1 = 0.0, 0.0
     for i in range(n):
         ae = abs(q[i] - qd[i])
         x = power(ae, p1)  # |e_i|^p1
         max_ae, max_p1 = max(max_ae, ae), max(max_p1, x)
     if max_p1 > _EXP_MAX:
-        st[0], st[1] = _EXP_E, max_ae
+        st.overflow = max_ae
         return _EXP_E
-    alpha2, p2 = P[_ALPHA2], P[_P2]
+    alpha2, p2 = p.alpha2, p.p2
     max_aS, max_arg = 0.0, 0.0
     qq, vv = 0.0, 0.0
     for i in range(n):
@@ -251,10 +170,10 @@ def _law(q, v, qd, vd, P, u, S, st) -> int:
         qq += q[i] * q[i]
         vv += v[i] * v[i]
     if max_arg > _EXP_MAX:
-        st[0], st[1] = _EXP_S, max_aS
+        st.overflow = max_aS
         return _EXP_S
-    k = P[_B0] + P[_B1] * math.sqrt(qq) + P[_B2] * vv  # (41) [N·m]
-    g2, bq2 = P[_G2], P[_BQ2]
+    k = p.b0 + p.b1 * math.sqrt(qq) + p.b2 * vv  # (41) [N·m]
+    g2, bq2 = p.g2, p.bq2
     for i in range(n):
         ae = abs(q[i] - qd[i])
         ae_p1 = power(ae, p1)
@@ -263,29 +182,7 @@ def _law(q, v, qd, vd, P, u, S, st) -> int:
         x = -g1sq * (q1 + p1 * ae_p1) * power(ae, q1 - 1.0) * math.exp(ae_p1) * sg  # (39), term by term
         x = x - k * sg
         u[i] = x - g2 * math.exp(alpha2 * power(aS, p2)) * (power(aS, bq2) * sg)
-    st[0] = _OK
     return _OK
 
 
-@njit(cache=True)
-def _step_row(k, tab) -> int:
-    """_law at sample k of the bound reference R = [q_d | q̇_d], (T, 2n), S into L[k], on the
-    buffers of a :class:`~rptc_pin.util.jit.BufferTable` [q, v, R, P, u, L, st | n, T]: 0, or 1
-    with the status in st."""
-    n, T = table_int(tab, 7), table_int(tab, 8)
-    q, v, u = f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 4, n)
-    R, L = f64_view(tab, 2, (T, 2 * n)), f64_view(tab, 5, (T, n))
-    st = _law(q, v, R[k, :n], R[k, n:], f64_view(tab, 3, _B2 + 1), u, L[k], f64_view(tab, 6, 2))
-    return 0 if st == _OK else 1
-
-
-@njit(cache=True)
-def _step_batch(k, Q, V, R, P, U, rows, L, ST) -> int:
-    """_law at sample k for every row b of (Q, V), (m, n): torque into U[b], S into
-    L[rows[b], k] ((B, T, n)), status into ST[b]; returns how many failed."""
-    n = Q.shape[1]
-    failed = 0
-    for b in range(Q.shape[0]):
-        if _law(Q[b], V[b], R[k, :n], R[k, n:], P, U[b], L[rows[b], k], ST[b]) != _OK:
-            failed += 1
-    return failed
+PSMC.kernel = _law
