@@ -1,5 +1,5 @@
-"""The laws on :class:`rptc_pin.controllers.KernelLaw` (ctc, pd_gravity, pttc and the compiled
-plug-in example), through public seams:
+"""The laws on :class:`rptc_pin.controllers.KernelLaw` (ctc, pd_gravity, pttc, psmc and the
+compiled plug-in example), through public seams:
 
 * a batch equals its single runs to the bit (one kernel, one Pinocchio algorithm for every B);
 * ``compute_torque`` equals the compiled law to the bit at given states, one state and a batch;
@@ -39,9 +39,10 @@ CASES = [
     ("pd_gravity", {"kp": 200.0, "kd": 20.0, "friction_estimate": FRICTION}),
     ("pttc", PTTC),
     ("pttc", {**PTTC, "friction_estimate": FRICTION}),
+    ("psmc", {}),
     (COMPILED, SMC),
 ]
-IDS = ["ctc-ki", "ctc-friction", "pd_gravity", "pd_gravity-friction", "pttc", "pttc-friction", "plugin"]
+IDS = ["ctc-ki", "ctc-friction", "pd_gravity", "pd_gravity-friction", "pttc", "pttc-friction", "psmc", "plugin"]
 ARRAYS = ("q", "v", "u", "u_cmd")
 
 

@@ -51,12 +51,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
+from numba import carray, njit
+from numba import types as nbtypes
+from numba.extending import intrinsic
 
 from ..errors import DivergenceError
 from ..model import rbd
 from ..sim.log import batch_buffer
-from ..util.jit import entry_point
+from ..util.jit import BufferTable, entry_point, f64_view, table_int
 from ._kernels import friction_compensation
 from .base import CompiledLaw, Controller, ControllerContext, Params, Reference, SampledReference, StateViews
 
@@ -140,7 +142,7 @@ class KernelLaw(Controller):
             reference = SampledReference(np.zeros(1), np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n)))
             self._one = _Bound(self, reference, views, self._state)
         one = self._one
-        one.times[0] = float(t)
+        one.times[0] = one.t[0] = float(t)
         one.R[0, 0], one.R[0, 1], one.R[0, 2] = ref.q, ref.v, ref.a
         one.Q[0], one.V[0] = q, v
         if one.step(0, 1):
@@ -206,7 +208,6 @@ class _Bound:
         threads = max(int(state.num_threads), 1)
         pool = pin.ModelPool(model, threads) if B > 1 else None
         data = model.createData()
-        self._last_k = 0
 
         # the nominal term before the kernel, into NOM (B, …)
         before: Callable[[int], None] | None = None
@@ -291,48 +292,60 @@ class _Bound:
             def after(m: int) -> None:
                 add(m, V, U, ADD, False, F, True, U)
 
-        loop = entry_point(_rows_loop(type(law).kernel), 0, 1, 0.0, self.R, Q, V, NOM, self.P, S, rows, OUT, self.L)
         times, R, P, L = self.times, self.R, self.P, self.L
         self.NOM = NOM
+        self.t = np.array(self.times)  # [s], the one-state loop's copy
+        one = [Q[0], V[0], R, NOM[0], OUT[0], P, S, L[0], self.t] if B == 1 else []
+        if one and all(x.flags.c_contiguous and x.flags.aligned for x in one):
+            # one state: the loop takes its buffers from one integer; the table owns them (and data)
+            self.table = BufferTable(one, (n, T, self.width), owner=data)
+            one_loop = entry_point(_one_loop(type(law).kernel, P, S, NOM.ndim - 1, OUT.ndim - 1), 0, 0)
+            table = self.table
+
+            def run(k: int, m: int) -> int:
+                return one_loop(k, table.address)
+
+        else:
+            loop = entry_point(_rows_loop(type(law).kernel), 0, 1, 0.0, R, Q, V, NOM, P, S, rows, OUT, L)
+
+            def run(k: int, m: int) -> int:
+                return loop(k, m, times[k], R, Q, V, NOM, P, S, rows, OUT, L)
 
         # one closure per combination (a Python call costs about as much as a small kernel)
         if before is None and after is None:
-
-            def step(k: int, m: int) -> int:
-                return loop(k, m, times[k], R, Q, V, NOM, P, S, rows, OUT, L)
-
+            self.step = run
         elif before is None:
 
             def step(k: int, m: int) -> int:
-                failed = loop(k, m, times[k], R, Q, V, NOM, P, S, rows, OUT, L)
+                failed = run(k, m)
                 after(m)
                 return failed
 
+            self.step = step
         elif after is None:
 
             def step(k: int, m: int) -> int:
                 before(m)
-                return loop(k, m, times[k], R, Q, V, NOM, P, S, rows, OUT, L)
+                return run(k, m)
 
+            self.step = step
         else:
 
             def step(k: int, m: int) -> int:
                 before(m)
-                failed = loop(k, m, times[k], R, Q, V, NOM, P, S, rows, OUT, L)
+                failed = run(k, m)
                 after(m)
                 return failed
 
-        def checked(k: int, m: int) -> int:
-            failed = step(k, m)
-            if failed:
-                self._last_k = k
-            return failed
-
-        self.step = checked
+            self.step = step
 
     def failure(self, i: int) -> DivergenceError | None:
         """The error of running row i after a step that returned > 0, None if row i is fine."""
-        r, k = int(self.rows[i]), self._last_k
+        r = int(self.rows[i])
+        written = np.flatnonzero(~np.isnan(self.L[r, :, self.width]))  # the row's samples so far
+        if written.size == 0:
+            return None
+        k = int(written[-1])  # its last: the sample of the step that failed
         code = float(self.L[r, k, self.width])
         if code == 0.0:
             return None
@@ -351,7 +364,7 @@ def _loop_factory(_law: str):  # noqa: ANN202 - the template of every kernel's l
         failed = 0
         for b in range(m):
             r = rows[b]
-            code = _kernel(tk, Q[b], V[b], R[k], NOM[b], p, S[r], OUT[b], L[r, k, :w])  # noqa: F821 - a global of the loop (_rows_loop)
+            code = _kernel(tk, Q[b], V[b], R[k], NOM[b], p, S[r], OUT[b], L[r, k, :w])  # noqa: F821 - a global
             L[r, k, w] = code
             if code != 0.0:
                 failed += 1
@@ -360,24 +373,102 @@ def _loop_factory(_law: str):  # noqa: ANN202 - the template of every kernel's l
     return rows_loop
 
 
+def _one_factory(_law: str):  # noqa: ANN202 - the template of every kernel's one-state loop
+    def one_loop(k, tab):
+        _law  # noqa: B018 - the kernel's identity and records: part of numba's cache key
+        n, T, w = table_int(tab, _SLOTS), table_int(tab, _SLOTS + 1), table_int(tab, _SLOTS + 2)
+        L = f64_view(tab, 7, (T, w + 1))
+        P = carray(_void_pointer(table_int(tab, 5)), (1,), _P_DTYPE)  # noqa: F821 - a global
+        S = carray(_void_pointer(table_int(tab, 6)), (1,), _S_DTYPE)  # noqa: F821 - a global
+        code = _kernel(  # noqa: F821 - a global
+            f64_view(tab, 8, T)[k], f64_view(tab, 0, n), f64_view(tab, 1, n), f64_view(tab, 2, (T, 3, n))[k],
+            _nominal(tab, n), P[0], S[0], _out(tab, n), L[k, :w],  # noqa: F821 - globals
+        )  # fmt: skip
+        L[k, w] = code
+        return 0 if code == 0.0 else 1
+
+    return one_loop
+
+
 _LOOPS: dict[Any, Any] = {}
 
 
-def _rows_loop(kernel: Any) -> Any:
-    """The compiled loop of ``kernel`` over the running rows (one per kernel and process).
+def _generated(factory: Any, kernel: Any, extra: str = "", **globs: Any) -> Any:
+    """``factory``'s loop with ``kernel`` (and ``globs``) as its globals, compiled with numba's
+    cache (one per kernel, records and process).
 
-    The loop is the code of :func:`_loop_factory` with ``kernel`` as its global ``_kernel``; the
-    closure's one cell, the kernel's module, name and source hash, keys numba's on-disk cache
-    (the cache hashes a closure's cells, not its globals)."""
-    if kernel not in _LOOPS:
+    The closure's one cell, the kernel's module, name and source hash (and ``extra``: the
+    records' layouts), keys numba's on-disk cache: the cache hashes a closure's cells, not its
+    globals."""
+    key = (factory, kernel, extra)
+    if key not in _LOOPS:
         py = kernel.py_func
         source = inspect.getsource(py)
-        tag = f"{py.__module__}.{py.__qualname__}:{hashlib.sha256(source.encode()).hexdigest()}"
-        proto = _loop_factory(tag)
-        fn = types.FunctionType(proto.__code__, {"_kernel": kernel}, proto.__name__, None, proto.__closure__)
+        tag = f"{py.__module__}.{py.__qualname__}:{hashlib.sha256(source.encode()).hexdigest()}:{extra}"
+        proto = factory(tag)
+        g = {"_kernel": kernel, "table_int": table_int, "f64_view": f64_view, "carray": carray,
+             "_void_pointer": _void_pointer, "_SLOTS": _SLOTS, **globs}  # fmt: skip
+        fn = types.FunctionType(proto.__code__, g, proto.__name__, None, proto.__closure__)
         fn.__module__, fn.__qualname__ = proto.__module__, proto.__qualname__
-        _LOOPS[kernel] = njit(cache=True)(fn)
-    return _LOOPS[kernel]
+        _LOOPS[key] = njit(cache=True)(fn)
+    return _LOOPS[key]
+
+
+def _rows_loop(kernel: Any) -> Any:
+    """The compiled loop of ``kernel`` over the running rows of a batch."""
+    return _generated(_loop_factory, kernel)
+
+
+#: the buffers of the one-state table: q, v, R, nominal, out, P, S, L, t, then n, T, width
+_SLOTS = 9
+
+
+def _one_loop(kernel: Any, P: np.ndarray, S: np.ndarray, nominal_ndim: int, out_ndim: int) -> Any:
+    """The compiled one-state loop of ``kernel``: it takes its buffers from ONE integer, the
+    address of a :class:`~rptc_pin.util.jit.BufferTable` (one array argument costs about as
+    much as a small kernel)."""
+    extra = f"{P.dtype.descr}|{S.dtype.descr}|{nominal_ndim}|{out_ndim}"
+    views = (_view0, _view1, _view2)
+    return _generated(
+        _one_factory, kernel, extra, _P_DTYPE=P.dtype, _S_DTYPE=S.dtype,
+        _nominal=views[nominal_ndim], _out=(_out1, _out2)[out_ndim - 1],
+    )  # fmt: skip
+
+
+@intrinsic
+def _void_pointer(typingctx, address):
+    """The integer ``address`` as a void pointer (no check: see :class:`BufferTable`)."""
+    sig = nbtypes.voidptr(nbtypes.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nbtypes.voidptr))
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def _view0(tab, n):
+    return f64_view(tab, 3, 0)
+
+
+@njit(cache=True, inline="always")
+def _view1(tab, n):
+    return f64_view(tab, 3, n)
+
+
+@njit(cache=True, inline="always")
+def _view2(tab, n):
+    return f64_view(tab, 3, (n, n))
+
+
+@njit(cache=True, inline="always")
+def _out1(tab, n):
+    return f64_view(tab, 4, n)
+
+
+@njit(cache=True, inline="always")
+def _out2(tab, n):
+    return f64_view(tab, 4, (2, n))
 
 
 @njit(cache=True)

@@ -62,10 +62,10 @@ class BufferTable:
     """The addresses of a fixed set of buffers, and of a few integers, in one int64 array whose
     own address (:attr:`address`) a kernel takes as its only buffer argument.
 
-    Slot i holds the address of ``buffers[i]`` (a C-contiguous, aligned float64 or int64 array,
-    checked here), then come the integers ``ints`` (e.g. n, T). A kernel reads slot i back as an
-    array with :func:`f64_view` / :func:`i64_view` (of the shape it knows) and the integers with
-    :func:`table_int`.
+    Slot i holds the address of ``buffers[i]`` (a C-contiguous, aligned float64 or int64 array, or
+    a structured array of float64 fields, checked here), then come the integers ``ints`` (e.g.
+    n, T). A kernel reads slot i back as an array with :func:`f64_view` / :func:`i64_view` (of the
+    shape it knows) and the integers with :func:`table_int`.
 
     The table keeps references to its buffers, so they live as long as it does; whoever calls
     the kernel keeps the table. A buffer must not be reallocated while the table is in use (numpy
@@ -80,14 +80,21 @@ class BufferTable:
         for i, x in enumerate(buffers):
             if not (
                 isinstance(x, np.ndarray)
-                and x.dtype in (np.float64, np.int64)
+                and (x.dtype in (np.float64, np.int64) or _float_record(x.dtype))
                 and x.flags.c_contiguous
                 and x.flags.aligned
             ):
-                raise ValueError(f"buffer table: slot {i} must be a C-contiguous, aligned float64 or int64 array")
+                raise ValueError(
+                    f"buffer table: slot {i} must be a C-contiguous, aligned float64, int64 or float64-record array"
+                )
         self.buffers, self.owner = list(buffers), owner
         self.table = np.array([x.ctypes.data for x in buffers] + [int(i) for i in ints], dtype=np.int64)
         self.address = int(self.table.ctypes.data)
+
+
+def _float_record(dtype: np.dtype) -> bool:
+    """Whether ``dtype`` is a structured dtype of float64 fields (scalars or subarrays)."""
+    return dtype.names is not None and all(dtype[name].base == np.float64 for name in dtype.names)
 
 
 @intrinsic
