@@ -38,10 +38,6 @@ initial-error box the effort limits allow at a given Tc is :func:`feasible_box`.
 The law is one compiled row kernel (:func:`_kernel`, a :class:`~.kernel.KernelLaw`): it is given
 M_nom(q) (the W-norms of (P5), (P6)) and returns c·ν; the base computes the RNEA of (P1) after
 it and adds τ̂_f.
-
-The module is longer than ≈ 600 lines because it holds the law, its compiled kernels and the
-torque bound (:func:`torque_bound`) that sizes the law's feasible initial errors: one concept,
-read together.
 """
 
 from __future__ import annotations
