@@ -37,6 +37,10 @@ class ResultError(RptcError):
     """A result directory or file is missing, incomplete, or would be overwritten."""
 
 
+class FolderInUseError(ResultError):
+    """A result folder is locked by another rptc-pin process."""
+
+
 class DivergenceError(SimulationError):
     """Raised inside a run (e.g. exp(·) of eq. (23) overflows); the simulator catches it and
     flags the run ``diverged`` with ``t_fail`` and this reason instead of crashing."""
@@ -49,3 +53,8 @@ class RptcWarning(UserWarning):
 
 class RobotLoadWarning(RptcWarning):
     """A robot loaded with a change or an assumption (an inertia repaired, a base fixed)."""
+
+
+class DataError(RptcError):
+    """A measured log cannot be used: a missing file, topic or joint column, too few samples, or
+    data that cannot identify a model (e.g. a trajectory that excites nothing)."""

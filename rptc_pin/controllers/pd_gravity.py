@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from ..util.budget import MAX_POSTURES, check_count, check_seed
 from ._friction import friction_estimate
 from .base import ControllerContext, Params, joint_vector, require
 from .kernel import KernelLaw, record
@@ -59,6 +60,9 @@ class PDGravityParams(Params):
     seed: int = 0
     friction_estimate: Mapping[str, Any] | None = None
 
+    #: search space of ``rptc-pin tune`` [N·m/rad, N·m·s/rad] (per unit inertia with per_inertia)
+    tunable: ClassVar[Mapping[str, tuple]] = {"kp": (1.0, 1e4, "log"), "kd": (0.1, 1000.0, "log")}
+
     def validate(self, n: int) -> None:
         """``kp`` and ``kd`` must be > 0 (scalar or n values)."""
         joint_vector(self.kp, n, "pd_gravity: kp")
@@ -67,12 +71,8 @@ class PDGravityParams(Params):
             isinstance(self.per_inertia, bool),
             f"pd_gravity: per_inertia must be true or false, got {self.per_inertia!r}",
         )
-        require(
-            isinstance(self.samples, int) and not isinstance(self.samples, bool) and self.samples >= 1,
-            f"pd_gravity: samples must be an integer ≥ 1, got {self.samples!r}",
-        )
-        require(isinstance(self.seed, int) and not isinstance(self.seed, bool),
-                f"pd_gravity: seed must be an integer, got {self.seed!r}")
+        check_count(self.samples, "pd_gravity: samples", most=MAX_POSTURES)
+        check_seed(self.seed, "pd_gravity: seed")
         friction_estimate(self.friction_estimate, n, "pd_gravity")
 
 

@@ -20,11 +20,11 @@ Keys (units in brackets; the defaults are the specs' fields)::
     robots = [...]                (instead of robot: every run is repeated on each robot)
     [model]       nominal_scale, true_scale, uncertainty, seed      (ModelSpec)
     [bounds]      samples, seed, margin, uncertainty                 (BoundsSpec)
-    [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic", + its keys
+    [trajectory]  kind = "sinusoid" | "paper_exp" | "paper_sine" | "quintic" | "file", + its keys
     [disturbance] kind = "none" | "paper" | "sinusoids" | "noise", + its keys
     [plant]       engine = "pinocchio" | "mujoco", viscous [N·m·s/rad], coulomb [N·m] (one number,
-                  one per joint, "urdf": the URDF's <dynamics damping friction>, or "p%" of the
-                  effort limit), actuator_lag [s], torque_rate_limit [N·m/s], delay_samples,
+                  one per joint, "urdf" / "model": the model file's <dynamics> or MJCF damping and frictionloss, or "p%"
+                  of the effort limit), actuator_lag [s], torque_rate_limit [N·m/s], delay_samples,
                   random_friction, [plant.robots.<name>] viscous/coulomb    (PlantSpec)
     [sensor]      encoder_counts, position_noise [rad],
                   velocity = "true" | "difference" | { filter = <Hz> }, seed    (SensorSpec)
@@ -34,6 +34,8 @@ Keys (units in brackets; the defaults are the specs' fields)::
                   q0_offset = 0.0 [rad] (q0 = q_d(0) + offset when q0 is not given),
                   robot_params = { <robot> = {...} } (per-robot overrides of params),
                   ideal = false (true: this run ignores [plant] effects and [sensor])
+    [tune.<label>] <key> = [lo, hi] or [lo, hi, "log"]   (search space of `rptc-pin tune`,
+                  read by :mod:`rptc_pin.tune.space`; ignored by every other command)
 
 The module is longer than most (about 700 lines) on purpose: each spec's fields (types,
 defaults) and the parsing rules of its table sit side by side, so one key reads in one place.
@@ -56,6 +58,8 @@ import numpy as np
 
 from ..design.bounds import DEFAULT_SAMPLES
 from ..errors import ConfigError
+from ..model.payload import Payload
+from ..util.budget import MAX_POSTURES, check_count, check_seed
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -149,6 +153,18 @@ class RobotSpec:
     gravity: float | None = None
     srdf: str | None = None
     strict_inertia: bool = False  # refuse a slightly non-physical link inertia (default: repair it)
+    repair_inertia: bool = False  # repair any non-physical link inertia (default: refuse a gross one)
+    inertia_from_geometry: float | None = None  # [kg/m³] inertias of links without <inertial> from geometry
+    package_dirs: tuple[str, ...] = ()  # folders D holding packages D/NAME (package://, $(find NAME))
+    xacro_args: tuple[tuple[str, str], ...] = ()  # NAME=VALUE arguments of a .xacro file
+
+    def load_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`rptc_pin.model.robot.load_robot` besides the name and the locks."""
+        return {
+            "gravity": self.gravity, "srdf": self.srdf, "strict_inertia": self.strict_inertia,
+            "repair_inertia": self.repair_inertia, "inertia_from_geometry": self.inertia_from_geometry,
+            "package_dirs": self.package_dirs, "xacro_args": dict(self.xacro_args),
+        }
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -157,6 +173,10 @@ class RobotSpec:
             "gravity": self.gravity,
             "srdf": self.srdf,
             "strict_inertia": self.strict_inertia,
+            "repair_inertia": self.repair_inertia,
+            "inertia_from_geometry": self.inertia_from_geometry,
+            "package_dirs": list(self.package_dirs),
+            "xacro_args": dict(self.xacro_args),
         }
 
 
@@ -175,12 +195,16 @@ class ModelSpec:
         uncertainty: p ∈ [0, 1): the true plant's bodies are further scaled by seeded random
             factors in [1 − p, 1 + p].
         seed: seed of those factors.
+        payload: an unmodelled tool fixed to a link of the true plant only
+            (:class:`~rptc_pin.model.payload.Payload`: ``{ link, mass [kg], com [m], inertia
+            [kg·m²] }``), or None.
     """
 
     nominal_scale: Scale = 1.0
     true_scale: Scale = 1.0
     uncertainty: float = 0.0
     seed: int = 0
+    payload: Payload | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.model.model_pair.make_model_pair`."""
@@ -189,10 +213,16 @@ class ModelSpec:
             "true_scale": _plain(self.true_scale),
             "uncertainty": self.uncertainty,
             "seed": self.seed,
+            "payload": self.payload,
         }
 
     def to_dict(self) -> dict[str, Any]:
-        return self.kwargs()
+        out = self.kwargs()
+        if self.payload is None:  # left out, so that digests of configs without one stay
+            del out["payload"]
+        else:
+            out["payload"] = self.payload.to_dict()
+        return out
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -205,16 +235,20 @@ class BoundsSpec:
         seed: seed of the postures.
         margin: relative widening of γ1, γ2, in [0, 1).
         uncertainty: p ∈ [0, 1) of the per-link box the bounds cover.
+        refine: how many worst samples each extreme is refined from (0: none, the sampled
+            extremes as they are: for a long chain the refinement dominates); None: the
+            default of :func:`~rptc_pin.bounds.compute_bounds`.
     """
 
     samples: int = DEFAULT_SAMPLES
     seed: int = 0
     margin: float = 0.0
     uncertainty: float = 0.0
+    refine: int | None = None
 
     def kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`~rptc_pin.design.bounds.compute_bounds`."""
-        return dataclasses.asdict(self)
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
     def to_dict(self) -> dict[str, Any]:
         return self.kwargs()
@@ -289,7 +323,12 @@ class PlantSpec:
         for key, urdf in (("viscous", robot.model.damping), ("coulomb", robot.model.friction)):
             x = over.get(key, getattr(self, key))
             if x == "urdf":
-                out.append(np.array(urdf, dtype=float))
+                vals = np.array(urdf, dtype=float)
+                if not np.all(np.isfinite(vals) & (vals >= 0)):
+                    tag = "damping" if key == "viscous" else "friction"
+                    raise ConfigError(f"[plant] {key} = \"urdf\": {robot.name}'s URDF gives <dynamics {tag}> "
+                                      f"{vals.tolist()}, which must be ≥ 0 on every joint")
+                out.append(vals)
             elif isinstance(x, str):  # "p%" of the effort limit
                 limit = np.asarray(robot.effort_limit, dtype=float)
                 if not np.all(np.isfinite(limit)):
@@ -424,6 +463,7 @@ class Config:
     sensor: SensorSpec = SensorSpec()
     saturation: str | bool = "auto"
     effort_limit: tuple[float, ...] | None = None
+    tune: FrozenTable = dataclasses.field(default_factory=FrozenTable)  # [tune]: rptc_pin.tune.space reads it
     source: str | None = None
 
     def with_duration(self, duration: float) -> Config:
@@ -450,6 +490,7 @@ class Config:
             "sensor": None if self.sensor == SensorSpec() else self.sensor.to_dict(),
             "saturation": self.saturation,
             "effort_limit": None if self.effort_limit is None else list(self.effort_limit),
+            "tune": _plain(self.tune) or None,
             "runs": [r.to_dict() for r in self.runs],
         }
 
@@ -460,7 +501,7 @@ def _keys(cls) -> set[str]:
 
 _TOP = {
     "name", "description", "robot", "robots", "duration", "dt", "substeps", "t_ss", "model",
-    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs",
+    "bounds", "trajectory", "disturbance", "plant", "sensor", "saturation", "effort_limit", "runs", "tune",
 }  # fmt: skip
 _ROBOT = _keys(RobotSpec)
 _RUN = _keys(RunSpec)
@@ -495,10 +536,10 @@ def _table(x, key: str) -> dict[str, Any]:
     return dict(x)
 
 
-def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
+def _robot_spec(x, where: str, base: Path | None, options: Mapping[str, Any] | None = None) -> RobotSpec:
     if isinstance(x, str):
         x = {"name": x}
-    x = _table(x, where)
+    x = {**_table(x, where), **(options or {})}  # the command line's loader flags win
     _unknown(where, x, _ROBOT)
     if "name" not in x or not isinstance(x["name"], str) or not x["name"]:
         raise ConfigError(f"{where}: needs a robot name (bundled name or URDF path)")
@@ -518,16 +559,37 @@ def _robot_spec(x, where: str, base: Path | None) -> RobotSpec:
     srdf = x.get("srdf")
     if srdf is not None and not isinstance(srdf, str):
         raise ConfigError(f"{where}: srdf must be a path, got {srdf!r}")
-    strict = x.get("strict_inertia", False)
-    if not isinstance(strict, bool):
-        raise ConfigError(f"{where}: strict_inertia must be true or false, got {strict!r}")
+    flags = {k: x.get(k, False) for k in ("strict_inertia", "repair_inertia")}
+    for k, v in flags.items():
+        if not isinstance(v, bool):
+            raise ConfigError(f"{where}: {k} must be true or false, got {v!r}")
+    if flags["strict_inertia"] and flags["repair_inertia"]:
+        raise ConfigError(f"{where}: strict_inertia and repair_inertia contradict each other: give one")
+    rho = x.get("inertia_from_geometry")
+    if rho is not None and (isinstance(rho, bool) or not isinstance(rho, (int, float)) or not math.isfinite(rho)
+                            or rho <= 0):
+        raise ConfigError(f"{where}: inertia_from_geometry must be a density > 0 [kg/m³], got {rho!r}")
+    dirs = x.get("package_dirs", [])
+    if not isinstance(dirs, list) or not all(isinstance(d, str) and d for d in dirs):
+        raise ConfigError(f"{where}: package_dirs must be a list of folders, got {dirs!r}")
+    dirs = [str((base / d).resolve()) if base is not None and not Path(d).is_absolute() else d for d in dirs]
+    xargs = x.get("xacro_args", {})
+    if not isinstance(xargs, Mapping) or not all(isinstance(v, (str, int, float, bool)) for v in xargs.values()):
+        raise ConfigError(f"{where}: xacro_args must be a table of NAME = VALUE, got {xargs!r}")
     return RobotSpec(
         name=name,
         lock_joints=None if lock is None else tuple(lock),
         gravity=None if gravity is None else float(gravity),
         srdf=srdf,
-        strict_inertia=strict,
+        inertia_from_geometry=None if rho is None else float(rho),
+        package_dirs=tuple(dirs),
+        xacro_args=tuple((str(k), _xacro_value(v)) for k, v in sorted(xargs.items())),
+        **flags,
     )
+
+
+def _xacro_value(v) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
 
 def _vector(x, key: str) -> tuple[float, ...]:
@@ -557,13 +619,13 @@ def _model_spec(x) -> ModelSpec:
     _unknown("[model]", m, _keys(ModelSpec))
     d = ModelSpec()
     seed = m.get("seed", d.seed)
-    if not _is_int(seed):
-        raise ConfigError(f"[model] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[model] seed")
     return ModelSpec(
         nominal_scale=_scale(m.get("nominal_scale", d.nominal_scale), "[model] nominal_scale"),
         true_scale=_scale(m.get("true_scale", d.true_scale), "[model] true_scale"),
         uncertainty=_fraction(m.get("uncertainty", d.uncertainty), "[model] uncertainty"),
         seed=seed,
+        payload=None if m.get("payload") is None else Payload.from_table(m["payload"]),
     )
 
 
@@ -572,15 +634,14 @@ def _bounds_spec(x) -> BoundsSpec:
     _unknown("[bounds]", b, _keys(BoundsSpec))
     d = BoundsSpec()
     samples, seed = b.get("samples", d.samples), b.get("seed", d.seed)
-    if not _is_int(samples) or samples < 1:
-        raise ConfigError(f"[bounds] samples must be an integer ≥ 1, got {samples!r}")
-    if not _is_int(seed):
-        raise ConfigError(f"[bounds] seed must be an integer, got {seed!r}")
+    check_count(samples, "[bounds] samples", most=MAX_POSTURES)
+    check_seed(seed, "[bounds] seed")
     return BoundsSpec(
         samples=samples,
         seed=seed,
         margin=_fraction(b.get("margin", d.margin), "[bounds] margin"),
         uncertainty=_fraction(b.get("uncertainty", d.uncertainty), "[bounds] uncertainty"),
+        refine=None if b.get("refine") is None else check_count(b["refine"], "[bounds] refine", least=0, most=1000),
     )
 
 
@@ -593,6 +654,14 @@ def _kind_spec(cls, x, key: str):
     return cls(kind=kind, options=FrozenTable(t))
 
 
+def _with_base_path(spec: TrajectorySpec, base: Path | None) -> TrajectorySpec:
+    """A ``file`` trajectory's relative ``path`` resolved against the config's folder."""
+    path = spec.options.get("path")
+    if spec.kind != "file" or not isinstance(path, str) or base is None or Path(path).is_absolute():
+        return spec
+    return dataclasses.replace(spec, options=FrozenTable({**spec.options, "path": str(Path(base) / path)}))
+
+
 def _nonneg(x, key: str, *, integer: bool = False) -> Any:
     ok = not isinstance(x, bool) and isinstance(x, int if integer else (int, float)) and math.isfinite(x) and x >= 0
     if not ok:
@@ -603,7 +672,7 @@ def _nonneg(x, key: str, *, integer: bool = False) -> Any:
 def _joint_values(v, key: str) -> JointValues:
     """A friction value: a number ≥ 0, a list of them, "urdf" or a percentage "p%" (p ≥ 0)."""
     unit = "[N·m·s/rad]" if key.endswith("viscous") else "[N·m]"
-    if v == "urdf":
+    if v in ("urdf", "model"):  # the model file's own values: URDF <dynamics>, MJCF damping / frictionloss
         return "urdf"
     if isinstance(v, str):
         try:
@@ -638,7 +707,8 @@ def _plant_spec(x) -> PlantSpec:
         raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
     return PlantSpec(
         engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
-        torque_rate_limit=rate, delay_samples=_nonneg(p.get("delay_samples", 0), "[plant] delay_samples", integer=True),
+        torque_rate_limit=rate,
+        delay_samples=check_count(p.get("delay_samples", 0), "[plant] delay_samples", least=0, most=10**6),
         random_friction=rf, robots=FrozenTable(robots),
     )
 
@@ -656,8 +726,7 @@ def _sensor_spec(x) -> SensorSpec:
     elif vel not in ("true", "difference"):
         raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
     seed = s.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"[sensor] seed must be an integer, got {seed!r}")
+    check_seed(seed, "[sensor] seed")
     return SensorSpec(
         encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
         position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
@@ -665,7 +734,27 @@ def _sensor_spec(x) -> SensorSpec:
     )
 
 
-def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
+#: The longest config name or run label [characters] (each names files and folders).
+MAX_NAME = 100
+
+
+def safe_name(x, key: str) -> str:
+    """The rule for a config ``name`` and a run ``label``, which name a folder (results/NAME)
+    and files (LABEL.npz): a non-empty string of at most :data:`MAX_NAME` printable characters,
+    none of ``/ \\ : * ? " < > |``, not starting with ``.`` (so never ``..`` or an absolute path).
+
+    Raises:
+        ConfigError: ``<key> must be a plain file name …, got …``.
+    """
+    ok = (isinstance(x, str) and 0 < len(x) <= MAX_NAME and x.isprintable() and not x.startswith(".")
+          and x.strip() == x and not any(c in x for c in "/\\:*?\"<>|"))  # fmt: skip
+    if not ok:
+        raise ConfigError(f"{key} must be a plain file name (≤ {MAX_NAME} printable characters, no / \\ : * ? \" "
+                          f"< > |, not starting with '.'), got {x!r}")
+    return x
+
+
+def _run_spec(i: int, r, labels: set[str], base: Path | None, options: Mapping[str, Any] | None = None) -> RunSpec:
     from ..controllers import controller_class
     from ..controllers.plugin import canonical_spec, is_plugin_spec
 
@@ -681,9 +770,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
         cls = controller_class(ctrl)  # imported and checked now: a bad plug-in fails the load
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    label = r.get("label", cls.name)
-    if not isinstance(label, str) or not label or any(c in label for c in "/\\:*?\"<>|") or label.startswith("."):
-        raise ConfigError(f"{where}: label must be a plain file-name-safe string, got {label!r}")
+    label = safe_name(r.get("label", cls.name), f"{where}: label")
     if label in labels:
         raise ConfigError(f"{where}: duplicate label {label!r}")
     labels.add(label)
@@ -701,7 +788,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
         raise ConfigError(f"{where}: q0_offset must be a number or a list of numbers, got {off!r}")
     else:
         off = float(off)
-    run_robot = _robot_spec(r["robot"], f"{where} robot", base) if "robot" in r else None
+    run_robot = _robot_spec(r["robot"], f"{where} robot", base, options) if "robot" in r else None
     ideal = r.get("ideal", False)
     if not isinstance(ideal, bool):
         raise ConfigError(f"{where}: ideal must be true or false, got {ideal!r}")
@@ -710,7 +797,7 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None) -> RunSpec:
 
 
 def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
-                     base: Path | None = None) -> Config:
+                     base: Path | None = None, robot_options: Mapping[str, Any] | None = None) -> Config:
     """Validate a config mapping (as parsed from TOML) into a :class:`Config`.
 
     Every key is checked here, against every robot it is used with (module docstring).
@@ -728,9 +815,9 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     if "robots" in data:
         if not isinstance(data["robots"], list) or not data["robots"]:
             raise ConfigError("config: robots must be a non-empty list")
-        robots = tuple(_robot_spec(r, f"robots[{i}]", base) for i, r in enumerate(data["robots"]))
+        robots = tuple(_robot_spec(r, f"robots[{i}]", base, robot_options) for i, r in enumerate(data["robots"]))
     else:
-        robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base),)
+        robots = (_robot_spec(data.get("robot", "paper_2dof"), "robot", base, robot_options),)
 
     d = {f.name: f.default for f in dataclasses.fields(Config)}
     duration = _positive(data.get("duration", d["duration"]), "duration")
@@ -758,13 +845,13 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
     if not isinstance(runs_in, list) or not runs_in:
         raise ConfigError("config: needs at least one [[runs]] entry")
     labels: set[str] = set()
-    runs = tuple(_run_spec(i, r, labels, base) for i, r in enumerate(runs_in))
+    runs = tuple(_run_spec(i, r, labels, base, robot_options) for i, r in enumerate(runs_in))
 
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
             raise ConfigError(f"{key} must be a string, got {data[key]!r}")
     cfg = Config(
-        name=data.get("name", name),
+        name=safe_name(data.get("name", name), "name"),
         description=data.get("description", d["description"]),
         robots=robots,
         runs=runs,
@@ -774,12 +861,13 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         t_ss=float(t_ss),
         model=_model_spec(data.get("model", {})),
         bounds=_bounds_spec(data.get("bounds", {})),
-        trajectory=_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"),
+        trajectory=_with_base_path(_kind_spec(TrajectorySpec, data.get("trajectory", {}), "trajectory"), base),
         disturbance=_kind_spec(DisturbanceSpec, data.get("disturbance", {}), "disturbance"),
         plant=_plant_spec(data.get("plant", {})),
         sensor=_sensor_spec(data.get("sensor", {})),
         saturation=saturation,
         effort_limit=effort_limit,
+        tune=FrozenTable(_table(data.get("tune", {}), "tune")),
         source=source,
     )
     check_against_robots(cfg)
@@ -798,17 +886,19 @@ def check_against_robots(cfg: Config) -> None:
 
     specs = list(dict.fromkeys([*cfg.robots, *(r.robot for r in cfg.runs if r.robot is not None)]))
     dof: dict[RobotSpec, int] = {}
+    plant_keys: set[str] = set()  # the names [plant.robots.<name>] may use
     for spec in specs:
         robot = load_robot_spec(spec)
         try:
             make_model_pair(robot, **cfg.model.kwargs())
         except ConfigError as exc:
             raise ConfigError(f"[model] on {robot.name}: {exc}") from None
-        make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper)
+        make_trajectory(cfg.trajectory.to_dict(), robot.lower, robot.upper, joint_names=robot.joint_names)
         make_disturbance(cfg.disturbance.to_dict()).evaluate(np.zeros(1), robot.n)
         effort_limit_for(cfg, robot)
         cfg.plant.friction(robot)  # lengths, percentages of effort limits
         dof[spec] = robot.n
+        plant_keys.add(robot_key_of(robot))
 
     for i, run in enumerate(cfg.runs):
         where = f"runs[{i}] ({run.label})"
@@ -826,9 +916,20 @@ def check_against_robots(cfg: Config) -> None:
                 p.validate(n)
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+            except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
+                raise ConfigError(f"{where}: {run.controller}: validate raised {type(exc).__name__}: "
+                                  f"{' '.join(str(exc).split())}") from exc
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
+            if isinstance(run.q0_offset, tuple) and len(run.q0_offset) not in (1, n):
+                raise ConfigError(f"{where}: q0_offset needs 1 or {n} values for {spec.name}, "
+                                  f"got {len(run.q0_offset)}")
+    names = plant_keys | {robot_key(s) for s in specs}
+    ghosts = sorted(set(cfg.plant.robots) - names)
+    if ghosts:
+        raise ConfigError(f"[plant.robots.{ghosts[0]}]: no such robot in the config "
+                          f"(robots: {', '.join(sorted(names))})")
 
 
 def effort_limit_for(cfg: Config, robot) -> np.ndarray | None:
@@ -878,10 +979,7 @@ def load_robot_spec(spec: RobotSpec):
     key = (spec, _stamp(spec.name), _stamp(spec.srdf))
     robot = _ROBOTS.get(key)
     if robot is None:
-        robot = load_robot(
-            spec.name, lock_joints=spec.lock_joints, gravity=spec.gravity, srdf=spec.srdf,
-            strict_inertia=spec.strict_inertia,
-        )
+        robot = load_robot(spec.name, lock_joints=spec.lock_joints, **spec.load_kwargs())
         while len(_ROBOTS) >= _MAX_ROBOTS:
             _ROBOTS.pop(next(iter(_ROBOTS)))
         _ROBOTS[key] = robot
@@ -897,8 +995,9 @@ def bundled_config_dir() -> Path:
     return here / "_data" / "configs"
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file."""
+def load_config(path: str | Path, *, robot_options: Mapping[str, Any] | None = None) -> Config:
+    """Read and validate a TOML config file; ``robot_options`` (the command line's loader flags,
+    e.g. ``{"repair_inertia": True}``) are set in every robot table it names."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config '{path}' does not exist")
@@ -908,4 +1007,4 @@ def load_config(path: str | Path) -> Config:
         raise ConfigError(f"config '{path}' is not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read config '{path}': {exc}") from None
-    return config_from_dict(data, name=path.stem, source=str(path), base=path.parent)
+    return config_from_dict(data, name=path.stem, source=str(path), base=path.parent, robot_options=robot_options)

@@ -25,7 +25,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["automatic_locks", "lock_joints", "parse_lock_list", "parse_set", "with_locks", "with_params"]
+__all__ = [
+    "automatic_locks", "lock_joints", "parse_lock_list", "parse_set", "with_locks", "with_params", "with_runs",
+]  # fmt: skip
 
 
 def parse_lock_list(text: str | None) -> tuple[str, ...]:
@@ -33,15 +35,22 @@ def parse_lock_list(text: str | None) -> tuple[str, ...]:
     return tuple(x.strip() for x in (text or "").split(",") if x.strip())
 
 
-def automatic_locks(robot: str, srdf: str | None = None) -> tuple[str, ...]:
-    """The joints the loader locks by default for ``robot`` (a bundled name or a URDF path)."""
+def automatic_locks(robot: str, srdf: str | None = None, **load_kwargs: Any) -> tuple[str, ...]:
+    """The joints the loader locks by default for ``robot`` (a bundled name or a model path);
+    ``load_kwargs``: the loader's other options (:func:`rptc_pin.model.robot.load_robot`)."""
+    import warnings
+
+    from ..errors import RobotLoadWarning
     from ..model.robot import load_robot
 
-    return tuple(load_robot(robot, srdf=srdf).locked_joints)
+    with warnings.catch_warnings():  # a probe: the notices are the robot's as locked, issued when it loads
+        warnings.simplefilter("ignore", RobotLoadWarning)
+        return tuple(load_robot(robot, srdf=srdf, **load_kwargs).locked_joints)
 
 
 def lock_joints(
-    robot: str, given: Sequence[str] | None, extra: Sequence[str], *, auto: bool = True, srdf: str | None = None
+    robot: str, given: Sequence[str] | None, extra: Sequence[str], *, auto: bool = True, srdf: str | None = None,
+    load_kwargs: dict[str, Any] | None = None,
 ) -> tuple[str, ...] | None:
     """The lock list of one robot: ``given`` (the config's ``lock_joints``) or, when it is None,
     the automatic locks (unless ``auto`` is False), plus ``extra``, without duplicates.
@@ -50,7 +59,10 @@ def lock_joints(
     """
     if not extra and auto:
         return None if given is None else tuple(given)
-    base: tuple[str, ...] = tuple(given) if given is not None else (automatic_locks(robot, srdf) if auto else ())
+    kw = {k: v for k, v in (load_kwargs or {}).items() if k != "srdf"}
+    base: tuple[str, ...] = tuple(given) if given is not None else (
+        automatic_locks(robot, srdf, **kw) if auto else ()
+    )
     return tuple(dict.fromkeys((*base, *extra)))
 
 
@@ -61,7 +73,8 @@ def with_locks(cfg: Config, extra: Sequence[str] = (), *, auto: bool = True) -> 
         return cfg
 
     def spec(s: RobotSpec) -> RobotSpec:
-        return dataclasses.replace(s, lock_joints=lock_joints(s.name, s.lock_joints, extra, auto=auto, srdf=s.srdf))
+        locks = lock_joints(s.name, s.lock_joints, extra, auto=auto, srdf=s.srdf, load_kwargs=s.load_kwargs())
+        return dataclasses.replace(s, lock_joints=locks)
 
     robots = tuple(spec(s) for s in cfg.robots)
     runs = tuple(r if r.robot is None else dataclasses.replace(r, robot=spec(r.robot)) for r in cfg.runs)
@@ -103,3 +116,19 @@ def _revalidated(cfg: Config) -> Config:
 
     check_against_robots(cfg)
     return cfg
+
+
+def with_runs(cfg: Config, labels: Sequence[str] | None) -> Config:
+    """The config with only the runs labelled ``labels`` (``run --run LABEL``, repeatable), in the
+    config's order; None, ``()`` or ``"all"`` among them: every run.
+
+    Raises:
+        ConfigError: a label names no run of the config (the message lists the runs).
+    """
+    if not labels or "all" in labels:
+        return cfg
+    known = [r.label for r in cfg.runs]
+    missing = [lab for lab in labels if lab not in known]
+    if missing:
+        raise ConfigError(f"config {cfg.name}: no run labelled {missing[0]!r} (runs: {', '.join(known)}, or all)")
+    return dataclasses.replace(cfg, runs=tuple(r for r in cfg.runs if r.label in labels))

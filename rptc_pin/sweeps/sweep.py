@@ -38,6 +38,7 @@ from .figures import save_sweep_figures
 from .plan import (
     DEFAULT_VELOCITY_BOX,
     VELOCITY_BOX_RULE,
+    built_digest,
     chunk_size,
     chunks,
     config_digest,
@@ -248,7 +249,8 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
     if qb is not None:  # the box of initial errors around q_d(0), inside the joint limits
         from ..scenario.trajectories import make_trajectory
 
-        q_d0 = make_trajectory(cfg.trajectory.to_dict(), rob.lower, rob.upper).evaluate(np.zeros(1))[0][0]
+        traj = make_trajectory(cfg.trajectory.to_dict(), rob.lower, rob.upper, joint_names=rob.joint_names)
+        q_d0 = traj.evaluate(np.zeros(1))[0][0]
         lower, upper = np.maximum(lower, q_d0 - np.asarray(qb)), np.minimum(upper, q_d0 + np.asarray(qb))
     check_run_size(duration=cfg.duration, dt=cfg.dt, substeps=cfg.substeps, n=rob.n,
                    disturbance=cfg.disturbance.kind != "none",
@@ -259,7 +261,7 @@ def _plan(cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box, q
         "config": cfg.name,
         "source": cfg.source,
         "config_digest": config_digest(cfg),
-        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb, random_plants),
+        "fingerprint": fingerprint(cfg, run, spec, seed, vb, qb, random_plants, built_digest(rob, run)),
         "run": run.label,
         "controller": run.controller,
         "robot": spec.name,
@@ -322,7 +324,7 @@ def _start(cfg, spec, run, todo: list[int], executor, workers, batch, *, n: int)
             from ..design.mismatch import export_cache
             from ..scenario.runner import build_controller
 
-            build_controller(run, scenario)
+            build_controller(run, scenario, cfg.dt)
             memo = export_cache()
         setup_s = time.perf_counter() - t_setup
         for f in ready:

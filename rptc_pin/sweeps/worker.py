@@ -39,7 +39,9 @@ _METRICS = (
     "rms_velocity_error_ss",
     "torque_tv_ss",
     "max_abs_torque",
-    "saturation_fraction",
+    "saturation_fraction",  # metrics.saturation: at the limit, whoever put it there
+    "saturation_by",  # ... split into the plant's clip and the law's own scaling
+    "chatter_ss",  # metrics.chatter
     "diverged",
     "t_fail",
     "reason",
@@ -167,8 +169,8 @@ def _records(tasks: Sequence[SweepTask], sc: Scenario, logs: Sequence, fingerpri
             "initial_state_error_norm": float(math.sqrt(float(e0 @ e0 + ed0 @ ed0))),
         }
         rec.update({k: met[k] for k in _METRICS})
-        # the four of metrics.performance_metrics a record keeps (batch_metrics: the same functions' numbers)
-        rec["iae"], rec["energy"] = met["iae"], met["energy"]
+        # the ones of metrics.performance_metrics a record keeps (batch_metrics: the same functions' numbers)
+        rec["iae"], rec["ise"], rec["itae"], rec["energy"] = met["iae"], met["ise"], met["itae"], met["energy"]
         rec["torque_tv_rate_ss"], rec["hf_power_share_ss"] = met["torque_tv_rate_ss"], met["hf_power_share_ss"]
         rec["V0"] = None
         rec["chi_settling_time"] = {k: None for k in KEYS}
@@ -260,8 +262,7 @@ def keep_heap(nbytes: int) -> None:
     """Make this process keep the memory its chunks allocate, and fault ``nbytes`` of it in now.
 
     A chunk's log buffers are tens of MB; by default glibc maps each one afresh and unmaps it
-    when freed, so every chunk pays the page faults again (≈ 0.1 s for 64 Panda runs of 2 s on
-    the first chunk, with transparent huge pages; ≈ 10 ms later). Raised thresholds (glibc
+    when freed, so every chunk pays the page faults again (docs/performance.md). Raised thresholds (glibc
     ``mallopt``; a no-op elsewhere) keep them in the heap, and the first chunk finds them
     there, faulted in while the sweep's parent builds the scenario."""
     try:
