@@ -4,8 +4,8 @@
   that overrides ``compute_torque``, run by the simulator's adapter) give the same closed loop:
   ≤ 1e-12 on every logged array (they call the same kernels, so in fact the same bits).
 * A batch (B > 1, Pinocchio's batched calls, formulas that may differ in the last bits: ĝ as
-  ``rnea(q, 0, 0)``, PRSC's Ĉq̇_m by polarisation, PTTC's M x from a gravity-free RNEA) equals
-  the B single runs to ≤ 1e-10, also when a state leaves the batch early.
+  ``rnea(q, 0, 0)``, PRSC's Ĉq̇_m by polarisation) equals the B single runs to ≤ 1e-10, also
+  when a state leaves the batch early (the KernelLaw laws to the bit: tests/test_kernel_laws.py).
 * At given states, the compiled law's torque (one state and a batch) equals ``compute_torque``,
   whose values ``tests/test_baselines.py`` checks against the printed equations; PTTC's is
   checked here against a numpy transcription of (P1)–(P6) with the full CRBA matrix.
