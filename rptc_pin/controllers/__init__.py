@@ -16,6 +16,7 @@ from ..errors import ConfigError, RptcError
 from .base import Controller, ControllerContext, Params, Reference, joint_vector, number, parse_params, require
 from .ctc import ComputedTorque
 from .ftsmc import FTSMC
+from .kernel import KernelLaw, record
 from .pd_gravity import PDGravity
 from .plugin import is_plugin_spec, load_plugin
 from .prsc import PRSC
@@ -29,12 +30,14 @@ __all__ = [
     "ConfigError",
     "Controller",
     "ControllerContext",
+    "KernelLaw",
     "Params",
     "Reference",
     "controller_class",
     "joint_vector",
     "make_controller",
     "number",
+    "record",
     "require",
 ]
 
