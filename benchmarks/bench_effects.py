@@ -123,8 +123,15 @@ def measure(robot: str, controller: str, duration: float, reps: int, batches: li
         out[name] = {"off": off, "off_min": off_min, "off_all": user["off"], "off_sys": system["off"]}
         for k in variants:
             on, on_min = statistics.median(user[k]), min(user[k])
-            out[name][k] = {"us": on, "ratio": on / off, "cost_us": on - off, "us_min": on_min,
-                            "cost_min_us": on_min - off_min, "all": user[k], "sys_us": system[k]}
+            out[name][k] = {
+                "us": on,
+                "ratio": on / off,
+                "cost_us": on - off,
+                "us_min": on_min,
+                "cost_min_us": on_min - off_min,
+                "all": user[k],
+                "sys_us": system[k],
+            }
     return out
 
 
@@ -150,8 +157,12 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
     g = pin.computeGeneralizedGravity(model, model.createData(), q0)  # (n,) [N·m]
     fric = {"viscous": np.full(n, PLANT["viscous"] * scale), "coulomb": np.full(n, PLANT["coulomb"] * scale)}
     act = {"actuator_lag": PLANT["actuator_lag"], "torque_rate_limit": PLANT["torque_rate_limit"]}
-    sensor = Sensor(encoder_counts=SENSOR["encoder_counts"], position_noise=SENSOR["position_noise"],
-                    velocity="filter", filter_hz=SENSOR["velocity"]["filter"])
+    sensor = Sensor(
+        encoder_counts=SENSOR["encoder_counts"],
+        position_noise=SENSOR["position_noise"],
+        velocity="filter",
+        filter_hz=SENSOR["velocity"]["filter"],
+    )
     d = PLANT["delay_samples"]
     # case → (effects, sensor, delay, push [N·m])
     cases = {
@@ -171,8 +182,19 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
         X, UU = batch_buffer(B, T, 2 * n), batch_buffer(B, T, 3 * n)
         rows = np.arange(B, dtype=np.int64)
         run = PinocchioPlant(model, effects).start(
-            np.tile(q0, (B, 1)), np.zeros((B, n)), dt=1e-3, substeps=1, steps=steps, disturbance=NoDisturbance(),
-            effort_limit=np.full(n, 1e4), X=X, UU=UU, rows=rows, state_limit=1e6, num_threads=1)
+            np.tile(q0, (B, 1)),
+            np.zeros((B, n)),
+            dt=1e-3,
+            substeps=1,
+            steps=steps,
+            disturbance=NoDisturbance(),
+            effort_limit=np.full(n, 1e4),
+            X=X,
+            UU=UU,
+            rows=rows,
+            state_limit=1e6,
+            num_threads=1,
+        )
         bound = None if sens is None else sens.bind(run.q, run.v, rows, dt=1e-3, T=T, seeds=list(range(B)))
         measure, loop_d = run.take_io(bound, delay)
         U = np.tile(g + push, (B, 1))
@@ -210,8 +232,15 @@ def plant_costs(robot_name: str, B: int, reps: int, steps: int = 1000) -> dict:
             if rep:
                 times[k].append(x)
     off, off_min = statistics.median(times["off"]), min(times["off"])
-    return {k: {"us": statistics.median(v), "us_min": min(v), "cost_us": statistics.median(v) - off,
-                "cost_min_us": min(v) - off_min} for k, v in times.items()}
+    return {
+        k: {
+            "us": statistics.median(v),
+            "us_min": min(v),
+            "cost_us": statistics.median(v) - off,
+            "cost_min_us": min(v) - off_min,
+        }
+        for k, v in times.items()
+    }
 
 
 def sweep_rates(robot: str, controller: str, samples: int, duration: float, reps: int) -> dict:
@@ -228,14 +257,29 @@ def sweep_rates(robot: str, controller: str, samples: int, duration: float, reps
         for k in rates:
             cfg = config(robot, controller, duration, k)
             with tempfile.TemporaryDirectory() as tmp:
-                res = sweep(cfg, samples=samples, duration=duration, out_dir=Path(tmp) / "sweep",
-                            plots=False, progress=False, echo=lambda _s: None)
+                res = sweep(
+                    cfg,
+                    samples=samples,
+                    duration=duration,
+                    out_dir=Path(tmp) / "sweep",
+                    plots=False,
+                    progress=False,
+                    echo=lambda _s: None,
+                )
             rates[k].append(res["timing"]["traj_steps_per_s"])
     off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
     # each repetition's pair (off, then on, minutes apart at most): the machine's drift cancels
     paired = statistics.median(a / b for a, b in zip(rates["off"], rates["on"], strict=True))
-    return {"samples": samples, "duration": duration, "off": off, "on": on, "ratio": off / on,
-            "paired_ratio": paired, "off_all": rates["off"], "on_all": rates["on"]}
+    return {
+        "samples": samples,
+        "duration": duration,
+        "off": off,
+        "on": on,
+        "ratio": off / on,
+        "paired_ratio": paired,
+        "off_all": rates["off"],
+        "on_all": rates["on"],
+    }
 
 
 def main() -> int:
@@ -247,10 +291,20 @@ def main() -> int:
     ap.add_argument("--robots", nargs="+", default=["paper_2dof", "panda"])
     ap.add_argument("--laws", nargs="+", default=["rptc_acc", "pd_gravity"])
     ap.add_argument("--per-effect", action="store_true", help="also each effect alone")
-    ap.add_argument("--plant", action="store_true",
-                    help="the plant side alone (no law), per effect and regime, single and --batch sizes")
-    ap.add_argument("--sweep", type=int, nargs="?", const=256, default=0, metavar="N",
-                    help="real sweeps of N samples (default 256), effects off and on alternated")
+    ap.add_argument(
+        "--plant",
+        action="store_true",
+        help="the plant side alone (no law), per effect and regime, single and --batch sizes",
+    )
+    ap.add_argument(
+        "--sweep",
+        type=int,
+        nargs="?",
+        const=256,
+        default=0,
+        metavar="N",
+        help="real sweeps of N samples (default 256), effects off and on alternated",
+    )
     args = ap.parse_args()
     keep_heap(0)  # freed log memory stays in the heap, as in a sweep's worker (page faults once, not per run)
     if args.sweep:
@@ -258,11 +312,15 @@ def main() -> int:
         for robot in args.robots:
             for controller in args.laws:
                 r = res["sweep"][f"{robot}/{controller}"] = sweep_rates(
-                    robot, controller, args.sweep, args.duration, args.reps)
+                    robot, controller, args.sweep, args.duration, args.reps
+                )
                 each = {k: [round(x / 1e3, 1) for x in r[f"{k}_all"]] for k in ("off", "on")}
-                print(f"{robot:11s} {controller:10s} sweep {args.sweep} x {args.duration:g} s: off "
-                      f"{r['off'] / 1e3:6.1f} k traj-steps/s, on {r['on'] / 1e3:6.1f} k: {r['ratio']:.2f}x, "
-                      f"paired {r['paired_ratio']:.2f}x (off {each['off']}, on {each['on']})", file=sys.stderr)
+                print(
+                    f"{robot:11s} {controller:10s} sweep {args.sweep} x {args.duration:g} s: off "
+                    f"{r['off'] / 1e3:6.1f} k traj-steps/s, on {r['on'] / 1e3:6.1f} k: {r['ratio']:.2f}x, "
+                    f"paired {r['paired_ratio']:.2f}x (off {each['off']}, on {each['on']})",
+                    file=sys.stderr,
+                )
         res["load_average_end"] = os.getloadavg()
         print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)
         if args.json:
@@ -274,8 +332,11 @@ def main() -> int:
             for B in [1, *args.batch]:
                 r = res["plant"][f"{robot}/B={B}"] = plant_costs(robot, B, args.reps)
                 for k, v in r.items():
-                    print(f"{robot:11s} B={B:<3d} {k:34s} {v['us']:6.2f} µs  {v['cost_us']:+5.2f}"
-                          f"  (min {v['us_min']:6.2f}, {v['cost_min_us']:+5.2f})", file=sys.stderr)
+                    print(
+                        f"{robot:11s} B={B:<3d} {k:34s} {v['us']:6.2f} µs  {v['cost_us']:+5.2f}"
+                        f"  (min {v['us_min']:6.2f}, {v['cost_min_us']:+5.2f})",
+                        file=sys.stderr,
+                    )
         res["load_average_end"] = os.getloadavg()
         print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)
         if args.json:
@@ -288,12 +349,16 @@ def main() -> int:
             r = measure(robot, controller, args.duration, args.reps, args.batch, variants)
             res["cases"][f"{robot}/{controller}"] = r
             for name, d in r.items():
-                line = (f"{robot:11s} {controller:10s} {name:8s} off {d['off']:6.2f} (min {d['off_min']:6.2f}) µs"
-                        f" sys {d['off_sys']:4.2f}")
+                line = (
+                    f"{robot:11s} {controller:10s} {name:8s} off {d['off']:6.2f} (min {d['off_min']:6.2f}) µs"
+                    f" sys {d['off_sys']:4.2f}"
+                )
                 for k in variants:
                     v = d[k]
-                    line += (f" | {k} {v['ratio']:.2f}x {v['cost_us']:+5.2f} (min {v['cost_min_us']:+5.2f})"
-                             f" sys {v['sys_us']:4.2f}")
+                    line += (
+                        f" | {k} {v['ratio']:.2f}x {v['cost_us']:+5.2f} (min {v['cost_min_us']:+5.2f})"
+                        f" sys {v['sys_us']:4.2f}"
+                    )
                 print(line, file=sys.stderr)
     res["load_average_end"] = os.getloadavg()
     print(f"load average {res['load_average_start']} → {res['load_average_end']}", file=sys.stderr)

@@ -202,14 +202,10 @@ def _worker_scenario(name, duration):
     return _WORKER[name]
 
 
-def bench_batch(
-    name: str, sizes: list[int], threads: list[int], reps: int, traj_steps: float
-) -> dict:
+def bench_batch(name: str, sizes: list[int], threads: list[int], reps: int, traj_steps: float) -> dict:
     """Throughput of run_batch [trajectory-steps/s] for each batch size B and thread count."""
     cfg, sc = scenario(name, 1.0)
-    run_batch(
-        cfg, cfg.runs[0], sc, q0s=_q0s(cfg, sc, 2), duration=0.01, num_threads=1
-    )  # load kernels
+    run_batch(cfg, cfg.runs[0], sc, q0s=_q0s(cfg, sc, 2), duration=0.01, num_threads=1)  # load kernels
     floors = [floor_us(sc) for _ in range(3)]
     out = {"robot": name, "dof": sc.robot.n, "floor_us": float(np.median(floors)), "rows": []}
     for B in sizes:
@@ -330,13 +326,11 @@ def bench_sweep(samples: int, duration: float, reps: int, run_label: str = "rptc
         "traj_steps_per_s_total": float(np.median([r["steps"] / r["total_s"] for r in rows])),
         "floor_us": float(np.median(floors)),
         "x_own_floor": [
-            rate * 0.5 * (f0 + f1) * 1e-6
-            for rate, f0, f1 in zip(rates, floors[:-1], floors[1:], strict=True)
+            rate * 0.5 * (f0 + f1) * 1e-6 for rate, f0, f1 in zip(rates, floors[:-1], floors[1:], strict=True)
         ],
         "ceiling_traj_steps_per_s": ceilings,
         "ceiling_x_own_floor": [
-            c * 0.5 * (f0 + f1) * 1e-6
-            for c, f0, f1 in zip(ceilings, floors[:-1], floors[1:], strict=True)
+            c * 0.5 * (f0 + f1) * 1e-6 for c, f0, f1 in zip(ceilings, floors[:-1], floors[1:], strict=True)
         ],
         "x_ceiling": [rate / c for rate, c in zip(rates, ceilings, strict=True)],
     }
@@ -398,9 +392,7 @@ def plots(result: dict, out: Path) -> list[str]:
         fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=110)
         series = sorted({(r["mode"], r["threads"]) for r in rows})
         for mode, th in series:
-            rr = sorted(
-                (r for r in rows if (r["mode"], r["threads"]) == (mode, th)), key=lambda r: r["B"]
-            )
+            rr = sorted((r for r in rows if (r["mode"], r["threads"]) == (mode, th)), key=lambda r: r["B"])
             B = np.array([r["B"] for r in rr], dtype=float)
             us = np.array([1e6 / r["traj_steps_per_s"] for r in rr])
             label = f"{th} OpenMP thread(s)" if mode == "openmp" else f"{th} processes × 1 thread"
@@ -422,9 +414,7 @@ def plots(result: dict, out: Path) -> list[str]:
             ax.grid(alpha=0.3, which="both")
         ax1.legend(fontsize=7)
         ax2.legend(fontsize=7)
-        fig.suptitle(
-            f"batched {result['batch']['robot']} ({result['batch']['dof']} DOF)", fontsize=9
-        )
+        fig.suptitle(f"batched {result['batch']['robot']} ({result['batch']['dof']} DOF)", fontsize=9)
         fig.tight_layout()
         p = out / "perf_batch.png"
         fig.savefig(p)
@@ -443,9 +433,7 @@ def log_sweep(log, sw: dict) -> None:
         f"{len(sw['traj_steps_per_s_all'])}: "
         + ", ".join(f"{x / 1e3:.1f}" for x in sw["traj_steps_per_s_all"])
         + f" k), {sw['x_one_core_floor']:.2f}x the one-core floor measured around the sweeps "
-        f"({sw['floor_us']:.1f} µs; per sweep "
-        + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"])
-        + "x); "
+        f"({sw['floor_us']:.1f} µs; per sweep " + ", ".join(f"{x:.2f}" for x in sw["x_own_floor"]) + "x); "
         f"{sw['steps_per_s_per_worker'] / 1e3:.1f} k per worker, wall {sw['wall_s']:.1f} s "
         f"(whole sweep {sw['total_s']:.1f} s: setup {sw['setup_s']:.2f} s while the pool starts "
         f"in {sw['pool_start_s']:.2f} s; {sw['traj_steps_per_s_total'] / 1e3:.1f} k over it)\n"
@@ -469,9 +457,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="only the three robots, the Panda batch and the bounds",
     )
-    ap.add_argument(
-        "--plots", type=Path, default=None, help="write perf_dof.png and perf_batch.png here"
-    )
+    ap.add_argument("--plots", type=Path, default=None, help="write perf_dof.png and perf_batch.png here")
     ap.add_argument("--sweep-only", action="store_true", help="only the Panda sweeps and their ceilings")
     args = ap.parse_args(argv)
     quick = args.quick
@@ -490,10 +476,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "single": [],
     }
-    log(
-        f"load average {os.getloadavg()[0]:.2f} on {default_threads()} core(s); "
-        f"medians of {reps} repetitions"
-    )
+    log(f"load average {os.getloadavg()[0]:.2f} on {default_threads()} core(s); medians of {reps} repetitions")
     if args.sweep_only:
         result["sweep"] = {}
         for label in SWEEP_RUNS:
@@ -504,10 +487,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             print(json.dumps(result, indent=2))
         return 0
-    log(
-        f"{'robot':18s} {'DOF':>3s} {'µs/step':>8s} {'floor µs':>8s} {'ratio':>6s} "
-        f"{'x real time':>11s}"
-    )
+    log(f"{'robot':18s} {'DOF':>3s} {'µs/step':>8s} {'floor µs':>8s} {'ratio':>6s} {'x real time':>11s}")
     for name in ("paper_2dof", "ur5", "panda"):
         r = bench_single(name, reps, duration)
         result["single"].append(r)
@@ -521,15 +501,10 @@ def main(argv: list[str] | None = None) -> int:
     traj_steps = 1e5 if quick else 4e5
     bat = bench_batch("panda", sizes, threads, 2 if quick else 3, traj_steps)
     if default_threads() > 1:
-        bat["rows"].append(
-            bench_processes("panda", 256, default_threads(), 2 if quick else 3, traj_steps)
-        )
+        bat["rows"].append(bench_processes("panda", 256, default_threads(), 2 if quick else 3, traj_steps))
     result["batch"] = bat
     one_core = 1e6 / bat["floor_us"]
-    log(
-        f"\nbatched Panda (run_batch), one-core floor {one_core / 1e3:.1f} k steps/s "
-        f"(1 / {bat['floor_us']:.1f} µs)"
-    )
+    log(f"\nbatched Panda (run_batch), one-core floor {one_core / 1e3:.1f} k steps/s (1 / {bat['floor_us']:.1f} µs)")
     log(f"{'B':>5s} {'threads':>7s} {'mode':>9s} {'k traj-steps/s':>14s} {'x one-core floor':>16s}")
     for r in bat["rows"]:
         r["x_one_core_floor"] = r["traj_steps_per_s"] / one_core
@@ -548,18 +523,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_scaling:
         log("\nscaling with the DOF (single run; batched B = 256 with all cores)")
         for name in robot_configs():
-            s = next((r for r in result["single"] if r["robot"] == name), None) or bench_single(
-                name, 3, 2.0
-            )
+            s = next((r for r in result["single"] if r["robot"] == name), None) or bench_single(name, 3, 2.0)
             cfg, sc = scenario(name, 1.0)
             run_batch(cfg, cfg.runs[0], sc, q0s=_q0s(cfg, sc, 2), duration=0.01)
             rate = float(
-                np.median(
-                    [
-                        _batch_rate(cfg, sc, _q0s(cfg, sc, 256), 0.2, default_threads())
-                        for _ in range(2)
-                    ]
-                )
+                np.median([_batch_rate(cfg, sc, _q0s(cfg, sc, 256), 0.2, default_threads()) for _ in range(2)])
             )
             row = {**s, "batched_B": 256, "batched_us_per_traj_step": 1e6 / rate}
             result["scaling_dof"].append(row)

@@ -87,8 +87,19 @@ def measure(name: str, urdf: Path, out: Path, duration: float, samples: int) -> 
         row["ctc_verdict"] = run_verdict(ctc)["status"]
     if samples > 0:
         sweep_dir = out / f"{urdf.stem}-sweep"
-        proc = _cli("sweep", str(urdf), "--samples", str(samples), "--duration", f"{duration:g}",
-                    "--workers", "1", "--no-plots", "--out", str(sweep_dir))
+        proc = _cli(
+            "sweep",
+            str(urdf),
+            "--samples",
+            str(samples),
+            "--duration",
+            f"{duration:g}",
+            "--workers",
+            "1",
+            "--no-plots",
+            "--out",
+            str(sweep_dir),
+        )
         if proc.returncode != 0:
             row["sweep_error"] = _last_error(proc)
         else:

@@ -37,8 +37,9 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
     cfg = _resolve_config(args.target, args.duration, args)
     tol = Tolerances(model_rel=args.model_tol, q_abs=args.q_tol)
-    result = crosscheck(cfg, states=args.states, tolerances=tol,
-                        echo=None if args.json else (lambda s: print(s, file=sys.stderr)))
+    result = crosscheck(
+        cfg, states=args.states, tolerances=tol, echo=None if args.json else (lambda s: print(s, file=sys.stderr))
+    )
     from .util.jsonutil import dumps
 
     print(dumps(result, indent=2) if args.json else format_table(result))  # strict JSON: non-finite → null
@@ -54,10 +55,20 @@ def _add_crosscheck_parser(sub) -> None:
     sp.add_argument("target", help="config.toml, a bundled config or a robot (name or URDF)")
     sp.add_argument("--duration", type=float, default=None, metavar="S", help="override the duration [s]")
     sp.add_argument("--states", type=int, default=100, metavar="N", help="random states of the model check (100)")
-    sp.add_argument("--model-tol", type=float, default=1e-9, metavar="R",
-                    help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)")
-    sp.add_argument("--q-tol", type=float, default=1e-6, metavar="RAD",
-                    help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)")
+    sp.add_argument(
+        "--model-tol",
+        type=float,
+        default=1e-9,
+        metavar="R",
+        help="largest relative difference of M(q), C q̇ + g and the URDF inertias (default 1e-9)",
+    )
+    sp.add_argument(
+        "--q-tol",
+        type=float,
+        default=1e-6,
+        metavar="RAD",
+        help="largest |q_pin − q_mujoco| over a run (default 1e-6 rad)",
+    )
     sp.add_argument("--json", action="store_true", help="print one JSON object")
     add_load_flags(sp)
 
@@ -107,8 +118,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"robot     {robot.name}  ({robot.urdf_path})")
     print(f"DOF       {robot.n}   gravity {robot.gravity:g} m/s² along -z")
     if auto_locked:
-        print(f"auto-lock {len(auto_locked)} joint(s), hand/gripper by name or the bundled robot's extra "
-              f"(--no-auto-lock keeps them): {', '.join(auto_locked)}")
+        print(
+            f"auto-lock {len(auto_locked)} joint(s), hand/gripper by name or the bundled robot's extra "
+            f"(--no-auto-lock keeps them): {', '.join(auto_locked)}"
+        )
     if given:
         print(f"locked    {', '.join(given)}")
     if len(robot.limbs) > 1:
@@ -124,8 +137,7 @@ def _print_joint_table(robot) -> None:
     import numpy as np
 
     w = max(24, max(len(n) for n in robot.joint_names) + 2)
-    hdr = (f"{'joint':<{w}}{'unit':<5}{'lower':>9}{'upper':>9}{'effort':>10}{'vel':>9}"
-           f"{'mass[kg]':>10}{'armature':>10}")
+    hdr = f"{'joint':<{w}}{'unit':<5}{'lower':>9}{'upper':>9}{'effort':>10}{'vel':>9}{'mass[kg]':>10}{'armature':>10}"
     print(hdr)
     print("-" * len(hdr))
     for i, name in enumerate(robot.joint_names):
@@ -137,8 +149,10 @@ def _print_joint_table(robot) -> None:
             f"{name:<{w}}{unit:<5}{robot.lower[i]:>9.4g}{robot.upper[i]:>9.4g}{eff:>10}{vel:>9}"
             f"{robot.link_masses[i]:>10.4g}{robot.armature[i]:>10.4g}{cont}"
         )
-    print("\nlower/upper in the unit shown; effort in N·m (N for a joint in m), velocity in rad/s (m/s); mass of "
-          "the body each joint moves; 'no limit': the model gives no effort limit (effort_limit in a config clips)")
+    print(
+        "\nlower/upper in the unit shown; effort in N·m (N for a joint in m), velocity in rad/s (m/s); mass of "
+        "the body each joint moves; 'no limit': the model gives no effort limit (effort_limit in a config clips)"
+    )
 
 
 @_command("bounds")
@@ -153,9 +167,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     true_model = None
     if args.true_uncertainty is not None:
-        pair = make_model_pair(
-            robot, nominal_scale=args.mass_scale, uncertainty=args.true_uncertainty, seed=args.seed
-        )
+        pair = make_model_pair(robot, nominal_scale=args.mass_scale, uncertainty=args.true_uncertainty, seed=args.seed)
         nominal, true_model = pair.nominal, pair.true
     elif args.mass_scale != 1.0:
         nominal = scale_model(robot.model, args.mass_scale)
@@ -176,14 +188,22 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     check = None if true_model is None else check_assumption(b, true_model)
     elapsed = time.perf_counter() - t0
     if args.json:
-        d = {"robot": robot.name, "mass_scale": args.mass_scale, **b.to_dict(),
-             **({} if check is None else check.to_dict()), "wall_s": elapsed}
+        d = {
+            "robot": robot.name,
+            "mass_scale": args.mass_scale,
+            **b.to_dict(),
+            **({} if check is None else check.to_dict()),
+            "wall_s": elapsed,
+        }
         from .util.jsonutil import dumps
 
         print(dumps(d, indent=2))
         return 0
-    print(f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
-          + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "") + ")")
+    print(
+        f"robot {robot.name}: bounds of M⁻¹(q) over the joint limits (mass scale {args.mass_scale:g}"
+        + (f", uncertainty ±{args.uncertainty:g}" if args.uncertainty else "")
+        + ")"
+    )
     refined = "no refinement" if args.refine == 0 else "+ local refinement"
     print(f"  samples        {b.samples} ({refined}), {elapsed:.2f} s")
     print(f"  gamma1         {b.gamma1:.6g}   = min_q λmin(M⁻¹)   at q = {_fmt_vec(b.q_gamma1)}")
@@ -232,8 +252,11 @@ def _resolve_target(target: str, duration: float | None, options: dict | None = 
         cfg = load_config(path, robot_options=options)
     else:
         bundled = bundled_config_dir() / f"{target}.toml"
-        cfg = (load_config(bundled, robot_options=options) if bundled.exists()
-               else default_config(target, robot_options=options))
+        cfg = (
+            load_config(bundled, robot_options=options)
+            if bundled.exists()
+            else default_config(target, robot_options=options)
+        )
     if duration is not None:
         before, cfg = cfg, cfg.with_duration(duration)
         if cfg.t_ss != before.t_ss:
@@ -254,8 +277,11 @@ def print_summary(result: dict) -> None:
 
 
 def _mesh_kwargs(args: argparse.Namespace) -> dict:
-    return {"package_dirs": args.package_dir or (), "allow_outside_meshes": args.allow_outside_meshes,
-            "no_meshes": args.no_meshes}
+    return {
+        "package_dirs": args.package_dir or (),
+        "allow_outside_meshes": args.allow_outside_meshes,
+        "no_meshes": args.no_meshes,
+    }
 
 
 def _check_meshes(cfg, args: argparse.Namespace) -> None:
@@ -296,8 +322,11 @@ def _compile_notice(cfg) -> None:
 
         kernels += [*effects.cache_probes(), *sensors.cache_probes()]
     if cache_is_cold(*kernels):
-        print("rptc-pin: first run after installing: compiling the simulator's kernels (once, about half a "
-              "minute; cached for every later run)", file=sys.stderr)
+        print(
+            "rptc-pin: first run after installing: compiling the simulator's kernels (once, about half a "
+            "minute; cached for every later run)",
+            file=sys.stderr,
+        )
 
 
 @_command("run")
@@ -336,8 +365,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_play(args: argparse.Namespace) -> int:
     from .playback import play
 
-    play(args.dir, runs=args.run, speed=args.speed, zmq_url=args.zmq_url, loop=args.loop,
-         open_browser=args.open, **_mesh_kwargs(args))
+    play(
+        args.dir,
+        runs=args.run,
+        speed=args.speed,
+        zmq_url=args.zmq_url,
+        loop=args.loop,
+        open_browser=args.open,
+        **_mesh_kwargs(args),
+    )
     return 0
 
 
@@ -375,34 +411,73 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     sp = subparsers.add_parser(
         "sweep", help="run one run of a config from N random initial states (process pool or Dask)"
     )
-    sp.add_argument("target", metavar="CONFIG_OR_ROBOT",
-                    help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)")
+    sp.add_argument(
+        "target",
+        metavar="CONFIG_OR_ROBOT",
+        help="config.toml, a bundled config (paper_fig11, …) or a robot (name or URDF)",
+    )
     sp.add_argument("--samples", type=_count, required=True, metavar="N", help="number of initial states")
-    sp.add_argument("--run", default=None, metavar="LABEL",
-                    help="which run of the config (default the first); 'all': every run, one after the other, "
-                    "each into its own sub-folder DIR/<label>/")
-    sp.add_argument("--workers", type=_count, default=None, metavar="W",
-                    help="processes of the local pool (default: all CPUs; 1 = serial in this process)")
-    sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                    help="run on an existing Dask cluster, e.g. tcp://host:8786 (pip install rptc-pin[dask])")
+    sp.add_argument(
+        "--run",
+        default=None,
+        metavar="LABEL",
+        help="which run of the config (default the first); 'all': every run, one after the other, "
+        "each into its own sub-folder DIR/<label>/",
+    )
+    sp.add_argument(
+        "--workers",
+        type=_count,
+        default=None,
+        metavar="W",
+        help="processes of the local pool (default: all CPUs; 1 = serial in this process)",
+    )
+    sp.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing Dask cluster, e.g. tcp://host:8786 (pip install rptc-pin[dask])",
+    )
     sp.add_argument("--duration", type=float, default=None, metavar="T", help="override the duration [s]")
     sp.add_argument("--seed", type=_count, default=0, metavar="S", help="seed of the initial states (default 0)")
-    sp.add_argument("--out", default=None, metavar="DIR",
-                    help="result directory (default results/<config>-sweep-<run>/, with --run all "
-                    "results/<config>-sweep-all/); rerun to resume")
-    sp.add_argument("--velocity-box", type=float, default=DEFAULT_VELOCITY_BOX, metavar="V",
-                    help=f"v0 uniform in [-V, V] rad/s (default per joint {VELOCITY_BOX_RULE} of the URDF "
-                    "velocity limits; 0 = at rest)")
-    sp.add_argument("--batch", type=_count, default=None, metavar="B",
-                    help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
-                    "has a batched law, e.g. rptc, else 1; results do not depend on it)")
-    sp.add_argument("--q-box", type=float, default=None, metavar="B",
-                    help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)")
-    sp.add_argument("--robot", default=None, metavar="NAME",
-                    help="which robot of a multi-robot config (default the first)")
-    sp.add_argument("--random-plants", action="store_true",
-                    help="each sample also draws its own true plant ([model] uncertainty box), friction "
-                    "([plant] random_friction) and sensor-noise seed, recorded in its record")
+    sp.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="result directory (default results/<config>-sweep-<run>/, with --run all "
+        "results/<config>-sweep-all/); rerun to resume",
+    )
+    sp.add_argument(
+        "--velocity-box",
+        type=float,
+        default=DEFAULT_VELOCITY_BOX,
+        metavar="V",
+        help=f"v0 uniform in [-V, V] rad/s (default per joint {VELOCITY_BOX_RULE} of the URDF "
+        "velocity limits; 0 = at rest)",
+    )
+    sp.add_argument(
+        "--batch",
+        type=_count,
+        default=None,
+        metavar="B",
+        help=f"samples stepped together per task (default {DEFAULT_BATCH} when the controller "
+        "has a batched law, e.g. rptc, else 1; results do not depend on it)",
+    )
+    sp.add_argument(
+        "--q-box",
+        type=float,
+        default=None,
+        metavar="B",
+        help="q0 uniform in q_d(0) ± B rad, inside the joint limits (default: the whole limits)",
+    )
+    sp.add_argument(
+        "--robot", default=None, metavar="NAME", help="which robot of a multi-robot config (default the first)"
+    )
+    sp.add_argument(
+        "--random-plants",
+        action="store_true",
+        help="each sample also draws its own true plant ([model] uncertainty box), friction "
+        "([plant] random_friction) and sensor-noise seed, recorded in its record",
+    )
     sp.add_argument("--no-plots", action="store_true", help="skip the figures")
     add_override_options(sp)  # --lock, --no-auto-lock, --set
     add_load_flags(sp)
@@ -452,8 +527,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                       f"'{path}': run the same command again to resume", file=sys.stderr)  # fmt: skip
                 return _exit_code(exc)
             print(("\n" if i else "") + "\n".join(verdict_lines(result)))
-            print(f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
-                  + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}") + ")")
+            print(
+                f"\nresults in {out}/ ({store.RESULT_FILE}, {store.SAMPLES_FILE}"
+                + ("" if args.no_plots else f", {store.HIST_FILE}, {store.SCATTER_FILE}")
+                + ")"
+            )
     finally:
         if client is not None:
             client.close()
@@ -464,17 +542,27 @@ def _lock_arg(args: argparse.Namespace):
     """The lock list of ``info``/``bounds``: the automatic locks (unless --no-auto-lock) plus --lock."""
     from .scenario.overrides import lock_joints, parse_lock_list
 
-    return lock_joints(args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock,
-                       load_kwargs=load_kwargs(args))
+    return lock_joints(
+        args.robot, None, parse_lock_list(args.lock), auto=not args.no_auto_lock, load_kwargs=load_kwargs(args)
+    )
 
 
 def add_override_options(sp: argparse.ArgumentParser) -> None:
     """``--lock``, ``--no-auto-lock`` and ``--set`` of ``run`` and ``sweep`` (:mod:`rptc_pin.scenario.overrides`)."""
-    sp.add_argument("--lock", default=None, metavar="J1,J2",
-                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument(
+        "--lock",
+        default=None,
+        metavar="J1,J2",
+        help="joints to lock at 0, in addition to the automatic (gripper) locks",
+    )
     sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
-    sp.add_argument("--set", action="append", default=None, metavar="LABEL.KEY=VALUE",
-                    help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)")
+    sp.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="LABEL.KEY=VALUE",
+        help="set a controller parameter of run LABEL, e.g. rptc_acc.lam=80 (repeatable)",
+    )
 
 
 @_command("excite")
@@ -540,18 +628,33 @@ def _parser() -> argparse.ArgumentParser:
 
     def robot_args(sp):
         sp.add_argument("robot", help="bundled name (paper_2dof, ur3, ur5, ur10, panda) or URDF path")
-        sp.add_argument("--lock", default=None, metavar="J1,J2",
-                        help="joints to lock at 0, in addition to the automatic (gripper) locks")
+        sp.add_argument(
+            "--lock",
+            default=None,
+            metavar="J1,J2",
+            help="joints to lock at 0, in addition to the automatic (gripper) locks",
+        )
         sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
         add_load_flags(sp)
 
     def mesh_args(sp):
-        sp.add_argument("--package-dir", action="append", default=None, metavar="DIR",
-                        help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)")
-        sp.add_argument("--allow-outside-meshes", action="store_true",
-                        help="let playback read mesh files outside the robot's package roots")
-        sp.add_argument("--no-meshes", action="store_true",
-                        help="draw the robots from their kinematics (capsules between the joints), reading no mesh")
+        sp.add_argument(
+            "--package-dir",
+            action="append",
+            default=None,
+            metavar="DIR",
+            help="a folder holding packages for package://NAME mesh URIs (DIR/NAME; repeatable)",
+        )
+        sp.add_argument(
+            "--allow-outside-meshes",
+            action="store_true",
+            help="let playback read mesh files outside the robot's package roots",
+        )
+        sp.add_argument(
+            "--no-meshes",
+            action="store_true",
+            help="draw the robots from their kinematics (capsules between the joints), reading no mesh",
+        )
 
     sp = sub.add_parser("info", help="DOF, joints, limits, masses, armature of a robot")
     robot_args(sp)
@@ -559,19 +662,35 @@ def _parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("bounds", help="sample the bounds γ1, γ2 of M⁻¹ and M0, σ of eqs. (14)-(17)")
     robot_args(sp)
-    sp.add_argument("--samples", type=int, default=None,
-                    help="uniform postures (default: rptc_pin.design.bounds.DEFAULT_SAMPLES)")
+    sp.add_argument(
+        "--samples", type=int, default=None, help="uniform postures (default: rptc_pin.design.bounds.DEFAULT_SAMPLES)"
+    )
     sp.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
-    sp.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
-                    help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)")
-    sp.add_argument("--uncertainty", type=float, default=0.0, metavar="P",
-                    help="bound over all models with links scaled within ±P")
+    sp.add_argument(
+        "--mass-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="scale every link's mass and inertia by F first (0.8: the paper's nominal model)",
+    )
+    sp.add_argument(
+        "--uncertainty", type=float, default=0.0, metavar="P", help="bound over all models with links scaled within ±P"
+    )
     sp.add_argument("--margin", type=float, default=0.0, help="relative safety margin on the bounds")
-    sp.add_argument("--refine", type=int, default=None, metavar="K",
-                    help="refine each extreme from its K worst samples (default 6; 0: no refinement, much faster "
-                    "on long chains)")
-    sp.add_argument("--true-uncertainty", type=float, default=None, metavar="P",
-                    help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)")
+    sp.add_argument(
+        "--refine",
+        type=int,
+        default=None,
+        metavar="K",
+        help="refine each extreme from its K worst samples (default 6; 0: no refinement, much faster on long chains)",
+    )
+    sp.add_argument(
+        "--true-uncertainty",
+        type=float,
+        default=None,
+        metavar="P",
+        help="also check ‖I − M0·M_true⁻¹‖ ≤ σ on a true plant perturbed by ±P (seeded)",
+    )
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
     _add_crosscheck_parser(sub)
@@ -585,17 +704,27 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--html", action="store_true", help="also write DIR/playback.html (meshcat animation)")
     sp.add_argument("--strict", action="store_true", help="exit 1 when a run diverged")
     add_load_flags(sp, package_dir=False)
-    sp.add_argument("--run", action="append", default=None, metavar="LABEL",
-                    help="run only the run(s) labelled LABEL (repeatable; 'all': every run, the default)")
+    sp.add_argument(
+        "--run",
+        action="append",
+        default=None,
+        metavar="LABEL",
+        help="run only the run(s) labelled LABEL (repeatable; 'all': every run, the default)",
+    )
     mesh_args(sp)
     add_override_options(sp)
 
     sp = sub.add_parser("init", help="write a commented starter config (TOML) for a robot")
     sp.add_argument("robot", help="bundled name or URDF path")
-    sp.add_argument("--out", default=None, metavar="FILE",
-                    help="the file to write (default ./<robot>.toml; never overwritten)")
-    sp.add_argument("--lock", default=None, metavar="J1,J2",
-                    help="joints to lock at 0, in addition to the automatic (gripper) locks")
+    sp.add_argument(
+        "--out", default=None, metavar="FILE", help="the file to write (default ./<robot>.toml; never overwritten)"
+    )
+    sp.add_argument(
+        "--lock",
+        default=None,
+        metavar="J1,J2",
+        help="joints to lock at 0, in addition to the automatic (gripper) locks",
+    )
     sp.add_argument("--no-auto-lock", action="store_true", help="do not lock the gripper joints automatically")
 
     sp = sub.add_parser("play", help="play a result live in meshcat")

@@ -167,20 +167,10 @@ def prsc_reference(p, terms, q, v, qd, vd, ad):
     nS = np.linalg.norm(S)
     gam, eta, Tc, k, delta = p.gamma, p.eta, p.Tc, p.k, p.delta
     if nS >= delta:
-        u1 = (
-            -math.pi
-            / (eta * Tc)
-            * (gam ** (1 - eta / 2) * nS**-eta + gam ** (1 + eta / 2) * nS**eta)
-            * S
-        )
+        u1 = -math.pi / (eta * Tc) * (gam ** (1 - eta / 2) * nS**-eta + gam ** (1 + eta / 2) * nS**eta) * S
         u2 = -k * S / nS
     else:
-        u1 = (
-            -math.pi
-            * (gam ** (1 - eta / 2) * delta**-eta + gam ** (1 + eta / 2) * delta**eta)
-            / (eta * Tc)
-            * S
-        )
+        u1 = -math.pi * (gam ** (1 - eta / 2) * delta**-eta + gam ** (1 + eta / 2) * delta**eta) / (eta * Tc) * S
         u2 = -k / delta * S
     M, C, g = terms(q, v)
     Y = M @ qddm + C @ qdm + g
@@ -197,9 +187,7 @@ def ftsmc_reference(p, terms, q, v, qd, vd, ad):
     S = e + sig(e, G1v) + sig(de, G2v)
     M0, C0, g0 = terms(q, v)
     M0inv = np.linalg.inv(M0)
-    zeta = np.linalg.norm(M0inv, 2) * (
-        p.c0 + p.c1 * np.linalg.norm(q) + p.c2 * np.linalg.norm(v) ** 2
-    )
+    zeta = np.linalg.norm(M0inv, 2) * (p.c0 + p.c1 * np.linalg.norm(q) + p.c2 * np.linalg.norm(v) ** 2)
     F2 = -M0inv @ (C0 @ v + g0) - ad
     nS = np.linalg.norm(S)
     b = S / nS if nS != 0 else np.zeros(n)
@@ -292,9 +280,7 @@ def special_states(n, seed):
 VARIANTS = {
     PSMC: dict(q1=1.5, p1=0.8, Tc1=0.5, q2=1.0, p2=2.0, Tc2=3.0, alpha2=1e-4, beta2=0.8),
     PRSC: dict(alpha=5.0, gamma=0.1, eta=0.7, Tc=2.0, k=50.0, delta=0.2),
-    FTSMC: dict(
-        Gamma1=(2.0, 1.5, 3.0), Gamma2=(5 / 3, 1.2, 1.9), M1=1.5, M2=3.0, c0=5.0, c1=1.0, c2=0.5
-    ),
+    FTSMC: dict(Gamma1=(2.0, 1.5, 3.0), Gamma2=(5 / 3, 1.2, 1.9), M1=1.5, M2=3.0, c0=5.0, c1=1.0, c2=0.5),
     ComputedTorque: dict(kp=(100.0, 50.0, 80.0), kd=(20.0, 14.0, 18.0)),
     PDGravity: dict(kp=(200.0, 150.0, 120.0), kd=(20.0, 10.0, 15.0)),
 }
@@ -316,9 +302,7 @@ def check_against_reference(cls, params, model, terms, states):
         assert tau.shape == (len(q),) and tau.dtype == float
         np.testing.assert_allclose(tau, ref, rtol=RTOL, atol=RTOL * max(1.0, np.abs(ref).max()))
         if S is not None:
-            np.testing.assert_allclose(
-                ctrl.internals()["S"], S, rtol=RTOL, atol=RTOL * max(1.0, np.abs(S).max())
-            )
+            np.testing.assert_allclose(ctrl.internals()["S"], S, rtol=RTOL, atol=RTOL * max(1.0, np.abs(S).max()))
 
 
 # --------------------------------------------------------------------------- torque values
@@ -597,9 +581,9 @@ def test_closed_loop_ctc(paper_robot, paper_nominal, paper_loop):
     assert np.abs(E[2500:]).max() < 1e-2
     q_inf = np.array([1.25, 1.25])
     dn, dt_ = paper_nominal.createData(), paper_robot.model.createData()
-    dg = pin.computeGeneralizedGravity(
-        paper_robot.model, dt_, q_inf
-    ) - pin.computeGeneralizedGravity(paper_nominal, dn, q_inf)
+    dg = pin.computeGeneralizedGravity(paper_robot.model, dt_, q_inf) - pin.computeGeneralizedGravity(
+        paper_nominal, dn, q_inf
+    )
     e_pred = -np.linalg.solve(pin.crba(paper_nominal, dn, q_inf), dg) / 100.0  # (6.4e-4, 3.6e-3)
     # q_d still moves at 0.07 rad/s at 3 s, hence 5e-4 (observed gap 3.2e-4 on joint 1)
     np.testing.assert_allclose(E[-1], e_pred, atol=5e-4)

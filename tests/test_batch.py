@@ -55,16 +55,12 @@ def test_rptc_batch_equals_single_runs(fig11):
     rng = np.random.default_rng(7)
     q0s = rng.uniform(-2.5, 2.5, (5, 2))
     v0s = rng.uniform(-1.0, 1.0, (5, 2))
-    logs = run_batch(
-        cfg, run, sc, q0s=q0s, v0s=v0s, duration=0.5, labels=[f"s{b}" for b in range(5)]
-    )
+    logs = run_batch(cfg, run, sc, q0s=q0s, v0s=v0s, duration=0.5, labels=[f"s{b}" for b in range(5)])
     assert len(logs) == 5
     for b, log in enumerate(logs):
         assert not log.diverged
         assert log.meta["batch"]["size"] == 5
-        assert_same_log(
-            log, run_one(cfg, run, sc, label=f"s{b}", q0=q0s[b], v0=v0s[b], duration=0.5)
-        )
+        assert_same_log(log, run_one(cfg, run, sc, label=f"s{b}", q0=q0s[b], v0=v0s[b], duration=0.5))
 
 
 def test_samples_that_diverge_are_flagged_and_dropped(fig9):
@@ -77,9 +73,7 @@ def test_samples_that_diverge_are_flagged_and_dropped(fig9):
         logs = run_batch(cfg, run, sc, q0s=q0s, v0s=v0s, duration=0.2)
         assert [log.diverged for log in logs] == expect
         for b, log in enumerate(logs):
-            assert_same_log(
-                log, run_one(cfg, run, sc, label=log.label, q0=q0s[b], v0=v0s[b], duration=0.2)
-            )
+            assert_same_log(log, run_one(cfg, run, sc, label=log.label, q0=q0s[b], v0=v0s[b], duration=0.2))
 
 
 def test_a_state_beyond_the_limit_stops_only_its_sample(fig9):
@@ -92,15 +86,11 @@ def test_a_state_beyond_the_limit_stops_only_its_sample(fig9):
     assert logs[1].meta["reason"].startswith("state")
     assert logs[1].meta["t_fail"] == pytest.approx(1e-3)
     for b, log in enumerate(logs):
-        assert_same_log(
-            log, simulate(sc.pair.true, make(), sc.trajectory, q0=q0s[b], v0=v0s[b], duration=0.1)
-        )
+        assert_same_log(log, simulate(sc.pair.true, make(), sc.trajectory, q0=q0s[b], v0=v0s[b], duration=0.1))
 
 
 def _context(sc):
-    return ControllerContext(
-        nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit
-    )
+    return ControllerContext(nominal=sc.pair.nominal, bounds=sc.bounds, effort_limit=sc.robot.effort_limit)
 
 
 @pytest.mark.parametrize(

@@ -61,9 +61,7 @@ def test_paper_bounds_match_dense_scan(paper_robot, scale):
         sources = [(pair, pair.nominal), (scaled, scaled)]
     for src, model in sources:
         src = src.nominal if hasattr(src, "nominal") else src
-        b = compute_bounds(
-            src, lower=paper_robot.lower, upper=paper_robot.upper, samples=5000, seed=2
-        )
+        b = compute_bounds(src, lower=paper_robot.lower, upper=paper_robot.upper, samples=5000, seed=2)
         assert b.gamma1 == pytest.approx(g1_ref, rel=REL)
         assert b.gamma2 == pytest.approx(g2_ref, rel=REL)
         assert b.M0 == pytest.approx(2.0 / (b.gamma1 + b.gamma2), rel=1e-14)
@@ -110,12 +108,7 @@ def test_E_max_true_is_the_direct_norm_on_the_same_samples(paper_pair, paper_rob
     qs = sample_postures(paper_robot.lower, paper_robot.upper, N, seed)
     data = paper_pair.true.createData()
     I2 = np.eye(2)
-    E = np.array(
-        [
-            np.linalg.norm(I2 - b.M0 * np.linalg.inv(_sym(pin.crba(paper_pair.true, data, q))), 2)
-            for q in qs
-        ]
-    )
+    E = np.array([np.linalg.norm(I2 - b.M0 * np.linalg.inv(_sym(pin.crba(paper_pair.true, data, q))), 2) for q in qs])
     assert check.E_max_true == pytest.approx(E.max(), abs=1e-9)
     np.testing.assert_array_equal(check.q_E_max, qs[int(np.argmax(E))])
     # A pair whose true plant is the nominal model satisfies the assumption.
@@ -140,12 +133,8 @@ def test_uncertainty_bounds_are_the_corners_and_cover_random_models(paper_robot,
     assert b.gamma2 == pytest.approx(g2_light, rel=REL)
     # and against the library on the corner models themselves (same samples)
     lo, hi = paper_robot.lower, paper_robot.upper
-    heavy = compute_bounds(
-        scale_model(paper_robot.model, 1 + p), lower=lo, upper=hi, samples=5000, seed=3
-    )
-    light = compute_bounds(
-        scale_model(paper_robot.model, 1 - p), lower=lo, upper=hi, samples=5000, seed=3
-    )
+    heavy = compute_bounds(scale_model(paper_robot.model, 1 + p), lower=lo, upper=hi, samples=5000, seed=3)
+    light = compute_bounds(scale_model(paper_robot.model, 1 - p), lower=lo, upper=hi, samples=5000, seed=3)
     assert b.gamma1 == pytest.approx(heavy.gamma1, rel=1e-9)
     assert b.gamma2 == pytest.approx(light.gamma2, rel=1e-9)
     # wider than the model alone
@@ -182,9 +171,7 @@ def test_mass_matrices_equal_per_sample_crba(panda_robot, rng):
     assert Ms.shape == (50, 7, 7)
     data = panda_robot.model.createData()
     for q, M in zip(qs, Ms, strict=True):
-        np.testing.assert_allclose(
-            M, _sym(pin.crba(panda_robot.model, data, q)), rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(M, _sym(pin.crba(panda_robot.model, data, q)), rtol=0, atol=1e-12)
         np.testing.assert_array_equal(M, M.T)
 
 
@@ -241,9 +228,7 @@ def test_bad_arguments_raise_config_error(paper_robot, kwargs, key):
 def test_bare_model_needs_limits(paper_robot):
     with pytest.raises(ConfigError, match="lower and upper"):
         compute_bounds(paper_robot.model)
-    b = compute_bounds(
-        paper_robot.model, lower=paper_robot.lower, upper=paper_robot.upper, samples=500
-    )
+    b = compute_bounds(paper_robot.model, lower=paper_robot.lower, upper=paper_robot.upper, samples=500)
     assert b.gamma1 > 0
 
 
@@ -251,8 +236,6 @@ def test_singular_mass_matrix_raises_bounds_error():
     """A joint whose only body is a point mass on its own axis moves nothing: M = 0."""
     model = pin.Model()
     jid = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
-    model.appendBodyToJoint(
-        jid, pin.Inertia(1.0, np.array([0.0, 0.0, 0.3]), np.zeros((3, 3))), pin.SE3.Identity()
-    )
+    model.appendBodyToJoint(jid, pin.Inertia(1.0, np.array([0.0, 0.0, 0.3]), np.zeros((3, 3))), pin.SE3.Identity())
     with pytest.raises(BoundsError, match="positive definite"):
         compute_bounds(model, lower=np.array([-1.0]), upper=np.array([1.0]), samples=10)

@@ -33,11 +33,7 @@ def _link(name, mass=1.0, inertia=GOOD_INERTIA, inertial=True):
 
 
 def _joint(name, parent, child, jtype="revolute"):
-    limit = (
-        '<limit lower="-1" upper="1" effort="10" velocity="2"/>'
-        if jtype in ("revolute", "prismatic")
-        else ""
-    )
+    limit = '<limit lower="-1" upper="1" effort="10" velocity="2"/>' if jtype in ("revolute", "prismatic") else ""
     return (
         f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/><child link="{child}"/>'
         f'<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>{limit}</joint>'
@@ -160,9 +156,7 @@ def test_folder_is_not_a_urdf(tmp_path, capsys):
 
 
 def test_unknown_lock_joint_via_cli(capsys):
-    _assert_one_line_error(
-        *_cli(capsys, ["info", "panda", "--lock", "panda_joint9"]), [r"panda_joint9"]
-    )
+    _assert_one_line_error(*_cli(capsys, ["info", "panda", "--lock", "panda_joint9"]), [r"panda_joint9"])
 
 
 @pytest.mark.parametrize(
@@ -226,9 +220,7 @@ def test_bounds_json_panda_against_random_samples(capsys, panda_robot):
     assert d["robot"] == "panda" and d["samples"] == 5000
     assert d["gamma1"] == pytest.approx(0.21, abs=0.01)
     assert d["M0"] == pytest.approx(2.0 / (d["gamma1"] + d["gamma2"]), rel=1e-12)
-    assert d["sigma"] == pytest.approx(
-        (d["gamma2"] - d["gamma1"]) / (d["gamma1"] + d["gamma2"]), rel=1e-12
-    )
+    assert d["sigma"] == pytest.approx((d["gamma2"] - d["gamma1"]) / (d["gamma1"] + d["gamma2"]), rel=1e-12)
     # direct check on an independent random sample of postures
     model = panda_robot.model
     data = model.createData()

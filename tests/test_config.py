@@ -13,13 +13,16 @@ from rptc_pin.errors import ConfigError, RobotLoadError
 from rptc_pin.scenario.config import config_from_dict, load_config
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
-RPTC_RUN = {"label": "rptc", "controller": "rptc", "q0": [-2.0, 2.5],
-            "params": {"gamma1": 0.09, "gamma2": 0.2}}
+RPTC_RUN = {"label": "rptc", "controller": "rptc", "q0": [-2.0, 2.5], "params": {"gamma1": 0.09, "gamma2": 0.2}}
 
 
 def base(**over):
-    d = {"robot": "paper_2dof", "model": {"nominal_scale": 0.8}, "trajectory": {"kind": "paper_exp"},
-         "runs": [dict(RPTC_RUN)]}
+    d = {
+        "robot": "paper_2dof",
+        "model": {"nominal_scale": 0.8},
+        "trajectory": {"kind": "paper_exp"},
+        "runs": [dict(RPTC_RUN)],
+    }
     d.update(over)
     return d
 
@@ -84,8 +87,9 @@ def test_every_key_is_checked_when_loaded_before_any_folder_exists(tmp_path, ove
 
 def test_cli_run_with_a_bad_disturbance_key_makes_no_folder(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text('robot = "paper_2dof"\n[disturbance]\nkind = "sinusoids"\nfrequncy = [1.0]\n'
-                   '[[runs]]\ncontroller = "ctc"\n')
+    bad.write_text(
+        'robot = "paper_2dof"\n[disturbance]\nkind = "sinusoids"\nfrequncy = [1.0]\n[[runs]]\ncontroller = "ctc"\n'
+    )
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["rptc-pin: error: disturbance 'sinusoids': unknown key(s) frequncy"]
@@ -105,8 +109,12 @@ def test_config_specs_are_frozen_typed_and_json_as_before():
         cfg.runs[2].robot_params["panda"]["kp"] = 1.0  # type: ignore[index]
     d = cfg.to_dict()
     assert json.loads(json.dumps(d)) == d  # plain JSON types only
-    assert d["disturbance"] == {"kind": "sinusoids", "amplitude": [0.15, 0.05], "frequency": [0.5, 5.0],
-                                "phase": [0.0, 1.0]}
+    assert d["disturbance"] == {
+        "kind": "sinusoids",
+        "amplitude": [0.15, 0.05],
+        "frequency": [0.5, 5.0],
+        "phase": [0.0, 1.0],
+    }
     assert d["runs"][3]["robot_params"] == {"panda": {"kd": [20.0, 20.0, 20.0, 20.0, 2.0, 2.0, 2.0]}}
     assert d["bounds"] == {"samples": 20000, "seed": 0, "margin": 0.0, "uncertainty": 0.2}
     assert d["plant"] == {"engine": "pinocchio"}
@@ -121,8 +129,9 @@ def test_a_run_loads_each_robot_once(tmp_path, monkeypatch):
     monkeypatch.setattr(robot_mod, "load_robot", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
     arm = tmp_path / "arm.urdf"
     arm.write_text((CONFIGS.parent / "urdf" / "paper_2dof.urdf").read_text())
-    cfg = config_from_dict({"robot": "arm.urdf", "duration": 0.05, "t_ss": 0.0, "runs": [{"controller": "ctc"}]},
-                           base=tmp_path)
+    cfg = config_from_dict(
+        {"robot": "arm.urdf", "duration": 0.05, "t_ss": 0.0, "runs": [{"controller": "ctc"}]}, base=tmp_path
+    )
     run_config(cfg, tmp_path / "out", plots=False, echo=lambda s: None)
     assert calls == [str(arm)]
 
@@ -196,9 +205,19 @@ def test_configured_effort_limits_saturate(tmp_path):
 def test_robot_params_override_per_robot():
     from rptc_pin.scenario.runner import build_scenario, run_one
 
-    data = {"robots": ["paper_2dof", "ur5"], "duration": 0.05, "t_ss": 0.0,
-            "runs": [{"label": "pd", "controller": "pd_gravity", "params": {"kp": 100.0, "kd": 10.0},
-                      "robot_params": {"ur5": {"kd": 2.0}}}]}
+    data = {
+        "robots": ["paper_2dof", "ur5"],
+        "duration": 0.05,
+        "t_ss": 0.0,
+        "runs": [
+            {
+                "label": "pd",
+                "controller": "pd_gravity",
+                "params": {"kp": 100.0, "kd": 10.0},
+                "robot_params": {"ur5": {"kd": 2.0}},
+            }
+        ],
+    }
     cfg = config_from_dict(data)
     run = cfg.runs[0]
     assert run.params_for("ur5") == {"kp": 100.0, "kd": 2.0}

@@ -42,16 +42,16 @@ def test_fit_keeps_the_feedforward_torque_and_velocity_in_the_budget(ur5_robot):
     t_fine = np.linspace(0.0, 10.0, 2001)  # 5x finer than the fit's grid
     before, _ = _peak_ratios(r.model, base, effort, r.velocity_limit, t_fine)
     assert before > 0.5
-    traj, fit = fit_to_limits(base, r.model, r.lower, r.upper, effort, r.velocity_limit, fraction=0.5,
-                              duration=10.0, margin=0.15)
+    traj, fit = fit_to_limits(
+        base, r.model, r.lower, r.upper, effort, r.velocity_limit, fraction=0.5, duration=10.0, margin=0.15
+    )
     tau_ratio, v_ratio = _peak_ratios(r.model, traj, effort, r.velocity_limit, t_fine)
     assert fit.fits and tau_ratio <= 0.5 * (1 + 1e-3) and v_ratio <= 0.5
     assert fit.peak_effort_ratio == pytest.approx(tau_ratio, rel=1e-2)
     assert np.all(traj.home - traj.amplitude >= r.lower + 0.15 - 1e-12)
     assert np.all(traj.home + traj.amplitude <= r.upper - 0.15 + 1e-12)
     if fit.amplitude_scale < 1.0:  # the largest amplitude found: 2 % more breaks the budget
-        bigger = Sinusoid(home=traj.home, amplitude=traj.amplitude * 1.02, frequency=traj.frequency,
-                          phase=traj.phase)
+        bigger = Sinusoid(home=traj.home, amplitude=traj.amplitude * 1.02, frequency=traj.frequency, phase=traj.phase)
         assert _peak_ratios(r.model, bigger, effort, r.velocity_limit, np.linspace(0, 10, 400))[0] > 0.5
     assert "fitted into 50 %" in fit.notice(r.joint_names)
 
@@ -75,8 +75,11 @@ def test_default_config_leads_with_rptc_acc_and_its_fit_is_recorded():
 
 
 def _acc(robot, **params):
-    ctx = ControllerContext(nominal=robot.model, effort_limit=np.asarray(robot.effort_limit),
-                            velocity_limit=np.asarray(robot.velocity_limit))
+    ctx = ControllerContext(
+        nominal=robot.model,
+        effort_limit=np.asarray(robot.effort_limit),
+        velocity_limit=np.asarray(robot.velocity_limit),
+    )
     fixed = {"sigma": 0.2, "inertia_scale": 1.0, "a0": 1.0, "a1": 0.1, "surface_speed": "none"}  # the uncapped (21)
     return make_controller("rptc_acc", ctx, {**fixed, **params})
 
@@ -138,11 +141,27 @@ def _log(q, *, dt=0.01, limits=None, names=None, diverged=False, t_fail=None):
     q = np.asarray(q, dtype=float)
     T, n = q.shape
     z = np.zeros((T, n))
-    meta = {"label": "x", "controller": "c", "diverged": diverged, "t_fail": t_fail,
-            "limits": limits, "joint_names": names}
-    return SimLog(t=np.arange(T) * dt, q=q, v=np.vstack([z[:1], np.diff(q, axis=0) / dt]), q_d=z.copy(),
-                  v_d=z.copy(), a_d=z.copy(), u=z.copy(), u_cmd=z.copy(), saturated=np.zeros((T, n), bool),
-                  d=z.copy(), meta=meta)
+    meta = {
+        "label": "x",
+        "controller": "c",
+        "diverged": diverged,
+        "t_fail": t_fail,
+        "limits": limits,
+        "joint_names": names,
+    }
+    return SimLog(
+        t=np.arange(T) * dt,
+        q=q,
+        v=np.vstack([z[:1], np.diff(q, axis=0) / dt]),
+        q_d=z.copy(),
+        v_d=z.copy(),
+        a_d=z.copy(),
+        u=z.copy(),
+        u_cmd=z.copy(),
+        saturated=np.zeros((T, n), bool),
+        d=z.copy(),
+        meta=meta,
+    )
 
 
 def test_limit_violations_count_worst_and_first_time():
@@ -152,11 +171,19 @@ def test_limit_violations_count_worst_and_first_time():
     q[:, 2] = 50.0  # a joint without a range: never a violation
     lim = {"lower": [-1.0, -1.0, None], "upper": [1.0, 1.0, None], "velocity": [100.0, 100.0, None]}
     v = limit_violations(_log(q, limits=lim, names=["a", "b", "c"]))
-    assert v["position"] == {"count": 4, "worst_excursion": pytest.approx(0.5), "worst_joint": "b",
-                             "first_time": pytest.approx(0.03)}
+    assert v["position"] == {
+        "count": 4,
+        "worst_excursion": pytest.approx(0.5),
+        "worst_joint": "b",
+        "first_time": pytest.approx(0.03),
+    }
     # q̇ = Δq/dt: ±120 rad/s on joint a at samples 3 and 6, ±150 rad/s on joint b at 7 and 8
-    assert v["velocity"] == {"count": 4, "worst_excursion": pytest.approx(50.0), "worst_joint": "b",
-                             "first_time": pytest.approx(0.03)}
+    assert v["velocity"] == {
+        "count": 4,
+        "worst_excursion": pytest.approx(50.0),
+        "worst_joint": "b",
+        "first_time": pytest.approx(0.03),
+    }
     assert limit_violations(_log(np.zeros((0, 3)), limits=lim)) is None
 
 
@@ -180,8 +207,14 @@ def test_a_run_far_outside_its_range_is_lost_and_the_cli_says_what_report_says(c
 
 
 def test_verdict_is_one_rule():
-    run = {"rms_error_ss": [2e-4, 8e-4], "max_abs_error_ss": [4e-4, 1e-3], "saturation_fraction": 0.0,
-           "settling_time": {"0.01": 0.3}, "diverged": False, "final_abs_error": 1e-4}
+    run = {
+        "rms_error_ss": [2e-4, 8e-4],
+        "max_abs_error_ss": [4e-4, 1e-3],
+        "saturation_fraction": 0.0,
+        "settling_time": {"0.01": 0.3},
+        "diverged": False,
+        "final_abs_error": 1e-4,
+    }
     assert run_verdict(run)["status"] == "meets target"
     assert run_verdict({**run, "saturation_fraction": 0.6})["status"] == "saturated"
     assert run_verdict({**run, "final_abs_error": 2.0})["status"] == "lost"
@@ -242,8 +275,9 @@ def test_init_writes_a_commented_starter_that_loads_into_the_default_run(tmp_pat
     assert rc == 0 and out.strip() == str(path)
     text = path.read_text(encoding="utf-8")
     assert "# 6 DOF" in text and "shoulder_pan_joint" in text and "[s]" in text and "[rad]" in text
-    assert all(line.startswith("#") or "#" in line or not line.strip() or line.startswith("[")
-               for line in text.splitlines())  # every key carries a comment
+    assert all(
+        line.startswith("#") or "#" in line or not line.strip() or line.startswith("[") for line in text.splitlines()
+    )  # every key carries a comment
     cfg, ref = load_config(path), default_config("ur5")
     assert cfg.runs == ref.runs and cfg.trajectory == ref.trajectory and cfg.plant == ref.plant
     assert cfg.model == ref.model and cfg.bounds == ref.bounds and cfg.duration == ref.duration
@@ -285,7 +319,9 @@ def test_playback_skips_a_run_that_diverged_at_t0(tmp_path, capsys):
         'name = "div0"\nrobot = "paper_2dof"\nduration = 0.2\nt_ss = 0.1\nsaturation = false\n'
         '[trajectory]\nkind = "paper_sine"\n'
         '[[runs]]\nlabel = "ok"\ncontroller = "ctc"\n'
-        '[[runs]]\nlabel = "boom"\ncontroller = "rptc"\nq0 = [1e30, 1e30]\n', encoding="utf-8")
+        '[[runs]]\nlabel = "boom"\ncontroller = "rptc"\nq0 = [1e30, 1e30]\n',
+        encoding="utf-8",
+    )
     out = tmp_path / "res"
     rc, _, err = _cli(capsys, ["run", str(cfg_path), "--out", str(out), "--html"])
     assert rc == 0 and (out / "playback.html").exists()

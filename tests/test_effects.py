@@ -64,8 +64,9 @@ def test_coulomb_friction_stops_pd_gravity_inside_the_stiction_band(paper_robot)
     out = {}
     for label, eff in (("friction", PlantEffects(coulomb=fc)), ("none", None)):
         ctrl = make_controller("pd_gravity", ctx, {"kp": kp.tolist(), "kd": [50.0, 30.0]})
-        out[label] = simulate(PinocchioPlant(model, eff), ctrl, _hold(goal, 2), q0=goal + [0.3, 0.25],
-                              duration=6.0, dt=1e-3)
+        out[label] = simulate(
+            PinocchioPlant(model, eff), ctrl, _hold(goal, 2), q0=goal + [0.3, 0.25], duration=6.0, dt=1e-3
+        )
     log = out["friction"]
     assert not log.diverged
     e_end = log.e[-1]
@@ -105,8 +106,15 @@ def test_viscous_friction_decays_a_free_joint_exponentially(free_joint):
     J = float(pin.crba(model, model.createData(), np.zeros(1))[0, 0])
     b = 0.5 * J  # a time constant of 2 s
     zero = Replay(ControllerContext(nominal=model), np.zeros((1, 1)))
-    log = simulate(PinocchioPlant(model, PlantEffects(viscous=[b])), zero, _hold([0.0], 1),
-                   q0=[0.0], v0=[2.0], duration=3.0, dt=1e-3)
+    log = simulate(
+        PinocchioPlant(model, PlantEffects(viscous=[b])),
+        zero,
+        _hold([0.0], 1),
+        q0=[0.0],
+        v0=[2.0],
+        duration=3.0,
+        dt=1e-3,
+    )
     v_ref = 2.0 * np.exp(-b * log.t / J)
     q_ref = 2.0 * J / b * (1 - np.exp(-b * log.t / J))
     np.testing.assert_allclose(log.v[:, 0], v_ref, rtol=1e-12, atol=0)
@@ -123,10 +131,16 @@ def test_actuator_lag_and_rate_limit_against_the_closed_form(free_joint):
     c, dt = 2.0, 1e-3
     torques = np.vstack([np.zeros((1, 1)), np.full((1, 1), c)])
     for eff, a_ref, v_ref in (
-        (PlantEffects(actuator_lag=0.02), lambda s: c * (1 - np.exp(-s / 0.02)),
-         lambda s: c / J * (s - 0.02 * (1 - np.exp(-s / 0.02)))),
-        (PlantEffects(torque_rate_limit=40.0), lambda s: np.minimum(40.0 * s, c),
-         lambda s: np.where(s < 0.05, 20.0 * s**2, 20.0 * 0.05**2 + c * (s - 0.05)) / J),
+        (
+            PlantEffects(actuator_lag=0.02),
+            lambda s: c * (1 - np.exp(-s / 0.02)),
+            lambda s: c / J * (s - 0.02 * (1 - np.exp(-s / 0.02))),
+        ),
+        (
+            PlantEffects(torque_rate_limit=40.0),
+            lambda s: np.minimum(40.0 * s, c),
+            lambda s: np.where(s < 0.05, 20.0 * s**2, 20.0 * 0.05**2 + c * (s - 0.05)) / J,
+        ),
     ):
         ctrl = Replay(ControllerContext(nominal=model), torques)
         log = simulate(PinocchioPlant(model, eff), ctrl, _hold([0.0], 1), q0=[0.0], duration=0.2, dt=dt)
@@ -175,8 +189,9 @@ def test_encoder_quantization_and_difference_velocity(paper_robot, effects):
     for velocity in ("difference", "filter"):
         pd = make_controller("pd_gravity", ctx, {"kp": 80.0, "kd": 12.0})
         sensor = Sensor(encoder_counts=counts, velocity=velocity, filter_hz=fc if velocity == "filter" else None)
-        log = simulate(_plant(model, effects), pd, PaperExp(), q0=[0.2, -0.1], v0=[0.5, 0.0], duration=0.5, dt=dt,
-                       sensor=sensor)
+        log = simulate(
+            _plant(model, effects), pd, PaperExp(), q0=[0.2, -0.1], v0=[0.5, 0.0], duration=0.5, dt=dt, sensor=sensor
+        )
         qm, vm = log.extras["q_meas"], log.extras["v_meas"]
         steps = qm / delta
         np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-9)
@@ -203,8 +218,9 @@ def test_position_noise_is_seeded(paper_robot):
     ctx = ControllerContext(nominal=model)
     sensor = Sensor(position_noise=1e-3)
     logs = [
-        simulate(model, Replay(ctx, np.zeros((1, 2))), PaperExp(), q0=[0.2, -0.1], duration=0.1,
-                 sensor=sensor, sensor_seed=s)
+        simulate(
+            model, Replay(ctx, np.zeros((1, 2))), PaperExp(), q0=[0.2, -0.1], duration=0.1, sensor=sensor, sensor_seed=s
+        )
         for s in (7, 7, 8)
     ]
     noise = logs[0].extras["q_meas"] - logs[0].q
@@ -214,7 +230,10 @@ def test_position_noise_is_seeded(paper_robot):
 
 
 EVERYTHING = dict(
-    viscous=[0.3, 0.2], coulomb=[2.0, 1.0], actuator_lag=0.005, torque_rate_limit=5e3,
+    viscous=[0.3, 0.2],
+    coulomb=[2.0, 1.0],
+    actuator_lag=0.005,
+    torque_rate_limit=5e3,
 )
 
 
@@ -234,8 +253,9 @@ def test_a_batch_with_every_effect_equals_its_single_runs(paper_robot, controlle
     kw = dict(duration=1.0, sensor=sensor, delay_samples=1, effort_limit=np.array([60.0, 30.0]))
     batch = simulate(plant, make_controller(controller, ctx, params), PaperExp(), q0=Q0, sensor_seed=seeds, **kw)
     for b in range(3):
-        one = simulate(plant, make_controller(controller, ctx, params), PaperExp(), q0=Q0[b],
-                       sensor_seed=seeds[b], **kw)
+        one = simulate(
+            plant, make_controller(controller, ctx, params), PaperExp(), q0=Q0[b], sensor_seed=seeds[b], **kw
+        )
         assert not one.diverged
         for name in ("q", "v", "u", "u_cmd"):
             np.testing.assert_allclose(getattr(batch[b], name), getattr(one, name), rtol=0, atol=1e-10)
@@ -285,8 +305,11 @@ def test_a_batch_with_every_effect_frees_its_log_buffers_without_the_garbage_col
     gc.disable()
     try:
         logs = simulate(plant, ctrl, _hold(Q0[0], 2), q0=Q0, duration=0.05, sensor=sensor, delay_samples=1)
-        refs = [weakref.ref(owner(logs[0].q)), weakref.ref(owner(logs[0].extras["tau_friction"])),
-                weakref.ref(owner(logs[0].extras["q_meas"]))]
+        refs = [
+            weakref.ref(owner(logs[0].q)),
+            weakref.ref(owner(logs[0].extras["tau_friction"])),
+            weakref.ref(owner(logs[0].extras["q_meas"])),
+        ]
         del logs
         alive = [r() is not None for r in refs]
     finally:
@@ -339,8 +362,9 @@ def _held_reference(M, rhs, fc):
         del stuck[w]
 
 
-@pytest.mark.parametrize("name, m_source", [("paper_2dof", "compiled"), ("ur5", "compiled"), ("panda", "compiled"),
-                                            ("panda", "pinocchio")])
+@pytest.mark.parametrize(
+    "name, m_source", [("paper_2dof", "compiled"), ("ur5", "compiled"), ("panda", "compiled"), ("panda", "pinocchio")]
+)
 def test_holding_torques_solve_the_constrained_dynamics(name, m_source, monkeypatch):
     """An arm at rest under a constant torque: at the first step every joint with Coulomb friction
     is a stuck candidate, and the plant's holding torques (the logged friction torque) must be the
@@ -367,8 +391,14 @@ def test_holding_torques_solve_the_constrained_dynamics(name, m_source, monkeypa
         tau = g + push
         fr_ref, ddq_ref = _held_reference(pin.crba(model, data, q0), tau - g, fc)
         ctrl = Replay(ControllerContext(nominal=model), tau[None, :])
-        log = simulate(PinocchioPlant(model, PlantEffects(coulomb=fc)), ctrl, _hold(q0, n), q0=q0,
-                       duration=0.002, effort_limit=np.full(n, 1e6))
+        log = simulate(
+            PinocchioPlant(model, PlantEffects(coulomb=fc)),
+            ctrl,
+            _hold(q0, n),
+            q0=q0,
+            duration=0.002,
+            effort_limit=np.full(n, 1e6),
+        )
         fr = log.extras["tau_friction"][0]
         np.testing.assert_allclose(fr, fr_ref, rtol=1e-9, atol=1e-9 * np.abs(fr_ref).max())
         held = np.abs(np.abs(fr_ref) - fc) > 1e-9 * fc  # strictly inside the band

@@ -61,8 +61,7 @@ def test_rptc_acc_compiled_path_with_estimate_equals_compute_torque(paper_robot)
     model = paper_robot.model
     ctx = ControllerContext(nominal=model)
     params = {**LAWS["rptc_acc"], "friction_estimate": ESTIMATE}
-    traj = Sinusoid(home=np.zeros(2), amplitude=np.array([0.3, 0.2]), frequency=np.array([0.5, 0.7]),
-                    phase=np.zeros(2))
+    traj = Sinusoid(home=np.zeros(2), amplitude=np.array([0.3, 0.2]), frequency=np.array([0.5, 0.7]), phase=np.zeros(2))
     eff = PlantEffects(viscous=np.array([0.5, 0.25]), coulomb=np.array([1.0, 0.5]))
     q0 = np.array([[0.1, 0.05], [-0.1, 0.1]])
     run = dict(duration=0.5, dt=1e-3)
@@ -92,8 +91,9 @@ def test_matching_viscous_estimate_recovers_the_frictionless_tracking_error(pape
     one is off by more than 20 % of it (measured ≈ 30–45 %)."""
     model = paper_robot.model
     b = np.array([8.0, 4.0])  # [N·m·s/rad], large against Kd so that the lag is visible
-    traj = Sinusoid(home=np.array([0.2, -0.1]), amplitude=np.array([0.4, 0.3]), frequency=np.array([0.3, 0.4]),
-                    phase=np.zeros(2))
+    traj = Sinusoid(
+        home=np.array([0.2, -0.1]), amplitude=np.array([0.4, 0.3]), frequency=np.array([0.3, 0.4]), phase=np.zeros(2)
+    )
     run = dict(q0=np.array([0.2, -0.1]), duration=8.0, dt=1e-3)
     est = {"viscous": b.tolist(), "coulomb": 0.0}
     ideal = simulate(model, _pd(model), traj, **run)
@@ -156,8 +156,12 @@ def test_a_config_with_a_bad_per_robot_estimate_fails_at_load():
     """A run's ``robot_params`` estimate is validated when the config loads, with the run's label."""
     from rptc_pin.scenario.config import config_from_dict
 
-    run = {"label": "pd-fric", "controller": "pd_gravity", "params": {"kp": 100.0},
-           "robot_params": {"paper_2dof": {"friction_estimate": {"coulomb": [1.0, 1.0, 1.0]}}}}
+    run = {
+        "label": "pd-fric",
+        "controller": "pd_gravity",
+        "params": {"kp": 100.0},
+        "robot_params": {"paper_2dof": {"friction_estimate": {"coulomb": [1.0, 1.0, 1.0]}}},
+    }
     data = {"robot": "paper_2dof", "trajectory": {"kind": "paper_exp"}, "runs": [run]}
     with pytest.raises(ConfigError) as info:
         config_from_dict(data)

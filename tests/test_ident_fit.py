@@ -213,13 +213,22 @@ def test_set_bounds_of_a_scaled_set(ur5_robot):
     robot = ur5_robot
     space = parameter_space(robot.model, robot.lower, robot.upper)
     pi = urdf_parameters(robot.model).copy()
-    pi[10 * robot.n: 11 * robot.n] = 0.05  # armature
+    pi[10 * robot.n : 11 * robot.n] = 0.05  # armature
     n10 = 11 * robot.n  # inertial + armature
     hi, lo = pi.copy(), pi.copy()
     hi[:n10] *= 1.1
     lo[:n10] *= 0.95
-    f = Fit(space=space, beta=np.zeros(space.r), cov=np.eye(space.r), sigma=np.ones(robot.n), pi=pi,
-            models=np.array([hi, lo]), condition=1.0, samples=1, correlation=1.0)
+    f = Fit(
+        space=space,
+        beta=np.zeros(space.r),
+        cov=np.eye(space.r),
+        sigma=np.ones(robot.n),
+        pi=pi,
+        models=np.array([hi, lo]),
+        condition=1.0,
+        samples=1,
+        correlation=1.0,
+    )
     b = set_bounds(f, robot.lower, robot.upper, postures=200)
     assert b.mu_lo == pytest.approx(0.95, rel=1e-9) and b.mu_hi == pytest.approx(1.1, rel=1e-9)
     assert b.p == pytest.approx(0.1, rel=1e-9)

@@ -14,9 +14,17 @@ def make_log(t, e, *, u=None, saturated=None, meta=None, v=None):
     zeros = np.zeros((T, n))
     u = zeros if u is None else u
     return SimLog(
-        t=t, q=e.copy(), v=zeros.copy() if v is None else v, q_d=zeros.copy(), v_d=zeros.copy(), a_d=zeros.copy(),
-        u=u, u_cmd=u.copy(), saturated=np.zeros((T, n), bool) if saturated is None else saturated,
-        d=zeros.copy(), meta=meta or {"label": "syn", "controller": "none"},
+        t=t,
+        q=e.copy(),
+        v=zeros.copy() if v is None else v,
+        q_d=zeros.copy(),
+        v_d=zeros.copy(),
+        a_d=zeros.copy(),
+        u=u,
+        u_cmd=u.copy(),
+        saturated=np.zeros((T, n), bool) if saturated is None else saturated,
+        d=zeros.copy(),
+        meta=meta or {"label": "syn", "controller": "none"},
     )
 
 
@@ -68,8 +76,9 @@ def test_saturation_fraction_counts_samples_with_any_joint_clipped():
 
 def test_compute_metrics_of_a_diverged_log():
     t = np.arange(50) * 1e-3
-    log = make_log(t, np.ones((50, 2)), meta={"label": "x", "controller": "c", "diverged": True, "t_fail": 0.05,
-                                              "reason": "boom"})
+    log = make_log(
+        t, np.ones((50, 2)), meta={"label": "x", "controller": "c", "diverged": True, "t_fail": 0.05, "reason": "boom"}
+    )
     m = compute_metrics(log)
     assert m["diverged"] and m["t_fail"] == 0.05 and m["reason"] == "boom"
     assert m["settling_time"] == {"0.01": None, "0.001": None}

@@ -75,9 +75,17 @@ def _random_logs(rng, B: int, T: int, n: int) -> list[SimLog]:
             keep, meta = T // 2, {**meta, "diverged": True, "t_fail": float(t[T // 2])}
         logs.append(
             SimLog(
-                t=t[:keep], q=q[:keep], v=(v_d + rng.normal(size=(T, n)))[:keep], q_d=q_d[:keep], v_d=v_d[:keep],
-                a_d=np.zeros((keep, n)), u=u[:keep], u_cmd=u[:keep], saturated=(np.abs(u) > 15.0)[:keep],
-                d=np.zeros((keep, n)), meta=meta,
+                t=t[:keep],
+                q=q[:keep],
+                v=(v_d + rng.normal(size=(T, n)))[:keep],
+                q_d=q_d[:keep],
+                v_d=v_d[:keep],
+                a_d=np.zeros((keep, n)),
+                u=u[:keep],
+                u_cmd=u[:keep],
+                saturated=(np.abs(u) > 15.0)[:keep],
+                d=np.zeros((keep, n)),
+                meta=meta,
             )  # fmt: skip
         )
     return logs

@@ -141,9 +141,7 @@ def test_pinocchio_matches_closed_form(paper_robot, which):
         g = pin.computeGeneralizedGravity(model, data, q)
         np.testing.assert_allclose(g, closed_form_g(m1, m2, q), rtol=0, atol=TOL, err_msg=label)
         Cv_rnea = pin.nonLinearEffects(model, data, q, v) - g
-        np.testing.assert_allclose(
-            Cv_rnea, closed_form_Cv(m1, m2, q, v), rtol=0, atol=TOL, err_msg=label
-        )
+        np.testing.assert_allclose(Cv_rnea, closed_form_Cv(m1, m2, q, v), rtol=0, atol=TOL, err_msg=label)
         C = pin.computeCoriolisMatrix(model, data, q, v)
         np.testing.assert_allclose(C, closed_form_C(m1, m2, q, v), rtol=0, atol=TOL, err_msg=label)
         np.testing.assert_allclose(C @ v, Cv_rnea, rtol=0, atol=TOL, err_msg=label)
@@ -180,9 +178,7 @@ def test_mdot_minus_2c_is_skew(request, robot_fixture):
         # and Pinocchio's C really is Ṁ = C + Cᵀ (the Christoffel property)
         np.testing.assert_allclose(C + C.T, Mdot, atol=1e-6 * scale)
         if robot_fixture == "paper_robot":
-            np.testing.assert_allclose(
-                Mdot, np.einsum("kij,k->ij", closed_form_dM(*M_TRUE, q), v), atol=1e-6
-            )
+            np.testing.assert_allclose(Mdot, np.einsum("kij,k->ij", closed_form_dM(*M_TRUE, q), v), atol=1e-6)
 
 
 # --- part 2: scaling and perturbation ----------------------------------------------------------
@@ -231,9 +227,7 @@ def test_perturbed_models_stay_physical(request, robot_fixture):
         assert eig[0] + eig[1] >= eig[2] * (1 - 1e-12)  # triangle inequality
         np.testing.assert_array_equal(It.lever, I0.lever)  # COM unchanged
         assert It.mass / I0.mass == pytest.approx(f[k], rel=1e-14)
-        np.testing.assert_allclose(
-            np.array(It.inertia), f[k] * np.array(I0.inertia), rtol=1e-14, atol=0
-        )
+        np.testing.assert_allclose(np.array(It.inertia), f[k] * np.array(I0.inertia), rtol=1e-14, atol=0)
         # the nominal model is the URDF model itself (nominal_scale = 1)
         assert In.mass == I0.mass
         np.testing.assert_array_equal(np.array(In.inertia), np.array(I0.inertia))
@@ -296,26 +290,20 @@ def test_explicit_factors_by_list_and_by_name(paper_robot):
     np.testing.assert_allclose([s.inertias[1].mass, s.inertias[2].mass], [0.45, 1.65], rtol=1e-15)
     s = scale_model(model, {"joint2": 1.2})  # unnamed links keep factor 1
     np.testing.assert_allclose([s.inertias[1].mass, s.inertias[2].mass], [0.5, 1.8], rtol=1e-15)
-    pair = make_model_pair(
-        paper_robot, nominal_scale={"joint1": 0.8, "joint2": 0.8}, true_scale=[1.0, 1.2]
-    )
+    pair = make_model_pair(paper_robot, nominal_scale={"joint1": 0.8, "joint2": 0.8}, true_scale=[1.0, 1.2])
     np.testing.assert_allclose(pair.describe()["nominal_masses"], [0.4, 1.2], rtol=1e-15)
     np.testing.assert_allclose(pair.describe()["true_masses"], [0.5, 1.8], rtol=1e-15)
     assert pair.describe()["links"] == ["joint1", "joint2"]
     # uncertainty multiplies the explicit true scale
     pu = make_model_pair(paper_robot, true_scale=[1.0, 1.2], uncertainty=0.1, seed=5)
-    np.testing.assert_allclose(
-        pu.true_factors, np.array([1.0, 1.2]) * random_link_factors(2, 0.1, 5)
-    )
+    np.testing.assert_allclose(pu.true_factors, np.array([1.0, 1.2]) * random_link_factors(2, 0.1, 5))
 
 
 def test_scale_model_by_name_on_panda(panda_robot):
     s = scale_model(panda_robot.model, {"panda_joint7": 2.0})
     for j in range(1, 8):
         factor = 2.0 if j == 7 else 1.0
-        assert s.inertias[j].mass == pytest.approx(
-            factor * panda_robot.model.inertias[j].mass, rel=1e-15
-        )
+        assert s.inertias[j].mass == pytest.approx(factor * panda_robot.model.inertias[j].mass, rel=1e-15)
 
 
 BAD_FACTORS = [

@@ -46,8 +46,7 @@ def test_notebook_is_stripped(path: Path):
     dirty = [
         i
         for i, cell in enumerate(nb.cells)
-        if cell.cell_type == "code"
-        and (cell.get("outputs") or cell.get("execution_count") is not None)
+        if cell.cell_type == "code" and (cell.get("outputs") or cell.get("execution_count") is not None)
     ]
     assert not dirty, f"{path.name}: cells {dirty} hold outputs or execution counts; clear them"
 

@@ -145,9 +145,7 @@ def assert_self_contained(html: str) -> None:
     # it); the payloads are base64, which cannot hold "://".
     urls = set()
     for m in re.finditer("://", html):  # (a regex with a leading [A-Za-z]* is quadratic here)
-        scheme = re.search(
-            r"[A-Za-z][A-Za-z0-9+.-]{0,15}$", html[max(0, m.start() - 16) : m.start()]
-        )
+        scheme = re.search(r"[A-Za-z][A-Za-z0-9+.-]{0,15}$", html[max(0, m.start() - 16) : m.start()])
         rest = re.match(r"[^\s\"'()<>]*", html[m.end() : m.end() + 200])
         urls.add((scheme.group(0) if scheme else "") + "://" + rest.group(0))
     assert urls <= {"http://www.w3.org/1999/xhtml", "ws://${location.host}`"}, urls
@@ -191,9 +189,7 @@ def check_animation(anim_cmd: dict, robot, logs: dict[str, SimLog], fps: float) 
                 assert len(times) == n_frames
                 assert times == sorted(times) and times[0] == 0
                 assert times[-1] / fps == pytest.approx(duration, abs=1e-9)
-            np.testing.assert_allclose(
-                last_key(tracks[".position"])["value"], pose.translation, atol=1e-9
-            )
+            np.testing.assert_allclose(last_key(tracks[".position"])["value"], pose.translation, atol=1e-9)
             x, y, z, w = last_key(tracks[".quaternion"])["value"]
             R = pin.Quaternion(w, x, y, z).toRotationMatrix()
             np.testing.assert_allclose(R, pose.rotation, atol=1e-9)
@@ -204,9 +200,7 @@ def check_animation(anim_cmd: dict, robot, logs: dict[str, SimLog], fps: float) 
 
 @pytest.fixture(scope="module")
 def paper_export(tmp_path_factory, paper_robot):
-    d = write_result_dir(
-        tmp_path_factory.mktemp("paper"), [(paper_robot, "RPTC", 0.3), (paper_robot, "PSMC", 0.6)]
-    )
+    d = write_result_dir(tmp_path_factory.mktemp("paper"), [(paper_robot, "RPTC", 0.3), (paper_robot, "PSMC", 0.6)])
     t0 = time.perf_counter()
     out = export_html(d)
     elapsed = time.perf_counter() - t0
@@ -217,9 +211,7 @@ def paper_export(tmp_path_factory, paper_robot):
 
 @pytest.fixture(scope="module")
 def panda_export(tmp_path_factory, panda_robot):
-    d = write_result_dir(
-        tmp_path_factory.mktemp("panda"), [(panda_robot, "RPTC", 0.3), (panda_robot, "PSMC", 0.6)]
-    )
+    d = write_result_dir(tmp_path_factory.mktemp("panda"), [(panda_robot, "RPTC", 0.3), (panda_robot, "PSMC", 0.6)])
     t0 = time.perf_counter()
     out = export_html(d)
     elapsed = time.perf_counter() - t0

@@ -88,9 +88,7 @@ def chromium() -> str:
 def empty_twin(page: Path, out: Path) -> Path:
     """The same page without the robots: same camera, grid, axes and background."""
     data = embedded(page.read_text(encoding="utf-8"))
-    keep = [
-        umsgpack.packb(c) for c in data["commands"] if not c["path"].startswith("/meshcat/rptc/")
-    ]
+    keep = [umsgpack.packb(c) for c in data["commands"] if not c["path"].startswith("/meshcat/rptc/")]
     assert any(c["path"] == "/Cameras/default/rotated/<object>" for c in data["commands"])
     out.write_text(render_html(keep), encoding="utf-8")
     return out
@@ -234,11 +232,7 @@ def assert_no_js_error(log: str, name: str) -> None:
     ready = [line for line in lines if "RPTC-PLAYBACK-READY" in line]
     assert ready, f"{name}: the page never reported ready:\n" + "\n".join(lines[-20:])
     assert "remote_loads=0" in ready[0], ready[0]
-    bad = [
-        line
-        for line in lines
-        if any(s in line for s in ("Uncaught", "RPTC-PLAYBACK-ERROR", "RPTC-CONSOLE-ERROR"))
-    ]
+    bad = [line for line in lines if any(s in line for s in ("Uncaught", "RPTC-PLAYBACK-ERROR", "RPTC-CONSOLE-ERROR"))]
     assert not bad, f"{name}: JavaScript errors:\n" + "\n".join(bad)
 
 

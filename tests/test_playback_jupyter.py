@@ -66,12 +66,8 @@ def browser(ws_url: str, received: list[bytes]) -> threading.Thread:
 
 
 @pytest.mark.slow
-def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
-    tmp_path, monkeypatch, paper_robot
-):
-    result = write_result_dir(
-        tmp_path / "result", [(paper_robot, "RPTC", 0.3), (paper_robot, "PSMC", 0.6)], T=2.0
-    )
+def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(tmp_path, monkeypatch, paper_robot):
+    result = write_result_dir(tmp_path / "result", [(paper_robot, "RPTC", 0.3), (paper_robot, "PSMC", 0.6)], T=2.0)
     monkeypatch.delenv("RPTC_HEADLESS", raising=False)  # the kernel inherits this environment
     nb = new_notebook(
         cells=[
@@ -89,9 +85,7 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
     )
     from nbclient import NotebookClient
 
-    client = NotebookClient(
-        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
-    )
+    client = NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}})
     received: list[bytes] = []
     with client.setup_kernel():
         client.execute_cell(nb.cells[0], 0)
@@ -132,7 +126,6 @@ def test_play_in_a_kernel_returns_at_once_and_plays_once_the_viewer_connects(
     assert any(np.allclose(m, start, atol=1e-6) for m in poses[first_end + 1 :]), (
         "replay() did not play the motion again from its start"
     )
-
 
 
 @pytest.mark.browser
@@ -180,9 +173,7 @@ def test_the_live_viewer_in_a_cell_output_plays_in_chromium_from_loopback_only(t
     )
     from nbclient import NotebookClient
 
-    client = NotebookClient(
-        nb, timeout=180, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
-    )
+    client = NotebookClient(nb, timeout=180, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}})
     with client.setup_kernel():
         client.execute_cell(nb.cells[0], 0)
         (viewer,) = html_outputs(nb.cells[0])

@@ -101,11 +101,7 @@ def final_pose(robot, log: SimLog, name: str) -> np.ndarray:
 
 def transforms(commands: list[dict]) -> dict[str, np.ndarray]:
     """The last transform sent to each path, (4, 4)."""
-    return {
-        c["path"]: np.array(c["matrix"]).reshape(4, 4).T
-        for c in commands
-        if c["type"] == "set_transform"
-    }
+    return {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in commands if c["type"] == "set_transform"}
 
 
 def test_headless_play_starts_a_loopback_server_and_stops_it(paper_dir, servers, monkeypatch):
@@ -125,9 +121,7 @@ def test_headless_play_starts_a_loopback_server_and_stops_it(paper_dir, servers,
     assert not port_open(url)
 
 
-def test_play_waits_for_a_browser_then_streams_the_motion(
-    paper_dir, servers, monkeypatch, paper_robot
-):
+def test_play_waits_for_a_browser_then_streams_the_motion(paper_dir, servers, monkeypatch, paper_robot):
     monkeypatch.delenv("RPTC_HEADLESS", raising=False)
     received: list[bytes] = []
 

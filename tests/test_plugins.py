@@ -35,8 +35,17 @@ def cfg():
 @pytest.fixture(scope="module")
 def serial(cfg, tmp_path_factory):
     out = tmp_path_factory.mktemp("plugin") / "serial"
-    return sweep(cfg, samples=N, out_dir=out, run_label="smc_bl", workers=1, batch=1, plots=False,
-                 progress=False, echo=lambda s: None)
+    return sweep(
+        cfg,
+        samples=N,
+        out_dir=out,
+        run_label="smc_bl",
+        workers=1,
+        batch=1,
+        plots=False,
+        progress=False,
+        echo=lambda s: None,
+    )
 
 
 def _records(result):
@@ -91,8 +100,17 @@ def test_batched_equals_single_runs(cfg):
 
 
 def test_process_pool_sweep_reimports_the_plugin(cfg, serial, tmp_path):
-    result = sweep(cfg, samples=N, out_dir=tmp_path / "pool", run_label="smc_bl", workers=2, batch=2,
-                   plots=False, progress=False, echo=lambda s: None)
+    result = sweep(
+        cfg,
+        samples=N,
+        out_dir=tmp_path / "pool",
+        run_label="smc_bl",
+        workers=2,
+        batch=2,
+        plots=False,
+        progress=False,
+        echo=lambda s: None,
+    )
     assert result["timing"]["executor"] == "ProcessPoolExecutor(2)"
     assert _records(result) == _records(serial)
     assert result["Tc"] is None and result["fraction_settled_by_Tc"] == {"0.01": None, "0.001": None}
@@ -102,10 +120,22 @@ def test_process_pool_sweep_reimports_the_plugin(cfg, serial, tmp_path):
 def test_dask_sweep_reimports_the_plugin(cfg, serial, tmp_path):
     import distributed
 
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        result = sweep(cfg, samples=N, out_dir=tmp_path / "dask", run_label="smc_bl",
-                       executor=client.get_executor(), plots=False, progress=False, echo=lambda s: None)
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        result = sweep(
+            cfg,
+            samples=N,
+            out_dir=tmp_path / "dask",
+            run_label="smc_bl",
+            executor=client.get_executor(),
+            plots=False,
+            progress=False,
+            echo=lambda s: None,
+        )
     assert _records(result) == _records(serial)
 
 
@@ -163,8 +193,10 @@ def test_cli_bad_plugin_is_one_line_exit_2(tmp_path, capsys):
     bad.write_text('robot = "paper_2dof"\n[[runs]]\ncontroller = "nowhere.py:Law"\n')
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"rptc-pin: error: runs[0]: controller '{tmp_path / 'nowhere.py'}:Law': "
-                   f"file '{tmp_path / 'nowhere.py'}' does not exist"]
+    assert err == [
+        f"rptc-pin: error: runs[0]: controller '{tmp_path / 'nowhere.py'}:Law': "
+        f"file '{tmp_path / 'nowhere.py'}' does not exist"
+    ]
     assert not (tmp_path / "out").exists()
 
 

@@ -14,9 +14,13 @@ from rptc_pin.sweeps.store import SAMPLES_FILE
 from rptc_pin.sweeps.sweep import sweep
 
 CFG = {
-    "robot": "paper_2dof", "duration": 0.3, "t_ss": 0.1,
-    "model": {"uncertainty": 0.2, "seed": 0}, "bounds": {"samples": 500, "uncertainty": 0.2},
-    "trajectory": {"kind": "paper_exp"}, "saturation": False,
+    "robot": "paper_2dof",
+    "duration": 0.3,
+    "t_ss": 0.1,
+    "model": {"uncertainty": 0.2, "seed": 0},
+    "bounds": {"samples": 500, "uncertainty": 0.2},
+    "trajectory": {"kind": "paper_exp"},
+    "saturation": False,
     "plant": {"coulomb": [1.0, 0.5], "viscous": 0.2, "random_friction": 0.5, "delay_samples": 1},
     "sensor": {"encoder_counts": 65536, "position_noise": 1e-5, "velocity": {"filter": 100.0}},
     "runs": [{"label": "pd", "controller": "pd_gravity", "params": {"kp": 80.0, "kd": 12.0}}],

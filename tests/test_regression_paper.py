@@ -57,9 +57,7 @@ def _config(name: str, labels: set[str] | None = None):
     """The config ``name`` restricted to registered controllers (and to ``labels`` if given)."""
     data = tomllib.loads((ROOT / "configs" / f"{name}.toml").read_text(encoding="utf-8"))
     data["runs"] = [
-        r
-        for r in data["runs"]
-        if r["controller"] in CONTROLLERS and (labels is None or r["label"] in labels)
+        r for r in data["runs"] if r["controller"] in CONTROLLERS and (labels is None or r["label"] in labels)
     ]
     if not data["runs"]:
         return None
@@ -153,9 +151,7 @@ def main(argv: list[str]) -> int:
     ref["sample_times"] = list(SAMPLE_TIMES)
     for name in names:
         ref["configs"][name] = compute(name)
-        print(
-            f"{name}: {', '.join(ref['configs'][name]) or '(no registered runs)'}", file=sys.stderr
-        )
+        print(f"{name}: {', '.join(ref['configs'][name]) or '(no registered runs)'}", file=sys.stderr)
     REFERENCE.parent.mkdir(parents=True, exist_ok=True)
     REFERENCE.write_text(json.dumps(ref, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return 0

@@ -17,9 +17,7 @@ def _run(label, robot, controller, *, rms, sat=0.0, diverged=False, **extra):
         "label": label,
         "robot": robot,
         "controller": controller,
-        "settling_time": {"0.01": 0.5, "0.001": 1.2}
-        if not diverged
-        else {"0.01": None, "0.001": None},
+        "settling_time": {"0.01": 0.5, "0.001": 1.2} if not diverged else {"0.01": None, "0.001": None},
         "rms_error_ss": rms,
         "max_abs_error_ss": None if rms is None else [2 * x for x in rms],
         "max_abs_torque": [10.0, 80.0],
@@ -40,9 +38,7 @@ RESULT = {
         "t_ss": 3.0,
         "model": {"uncertainty": 0.2},
     },
-    "bounds": {
-        "arm": {"gamma1": 0.2, "gamma2": 60.0, "M0": 0.033, "sigma": 0.9934, "samples": 100}
-    },
+    "bounds": {"arm": {"gamma1": 0.2, "gamma2": 60.0, "M0": 0.033, "sigma": 0.9934, "samples": 100}},
     "runs": [
         _run(
             "arm-rptc",
@@ -89,15 +85,9 @@ def test_render_has_a_table_per_robot_and_verdicts():
     text = render_report(RESULT, {"arm": ["arm_position_errors.png"]})
     assert "## arm" in text and "## twodof" in text
     arm = text[text.index("## arm") : text.index("## twodof")]
-    assert (
-        arm.count("| rptc | rptc |") == 1
-        and "| rptc_acc | rptc_acc |" in arm
-        and "| ctc | ctc |" in arm
-    )
+    assert arm.count("| rptc | rptc |") == 1 and "| rptc_acc | rptc_acc |" in arm and "| ctc | ctc |" in arm
     assert "**diverged** at 0.42 s: exp(·) of eq. (23) overflows" in arm
-    assert (
-        "80 / 87" not in arm and "10 / 87 (j1, 11 %)" in arm
-    )  # only joints with a limit are compared
+    assert "80 / 87" not in arm and "10 / 87 (j1, 11 %)" in arm  # only joints with a limit are compared
     assert "σ = 0.9934" in arm and "1/(1 − σ) = 152" in arm
     assert "ā0 7" in arm
     assert "![arm position errors](arm_position_errors.png)" in arm
@@ -131,9 +121,7 @@ def test_compare_arms_end_to_end(tmp_path):
     result = run_config(cfg, tmp_path, echo=lambda s: None)
     robots = {"paper_2dof", "ur5", "panda"}
     labels = {r["label"] for r in result["runs"]}
-    assert labels == {
-        f"{rb}-{lab}" for rb in robots for lab in ("rptc", "rptc_acc", "ctc", "pd_gravity")
-    }
+    assert labels == {f"{rb}-{lab}" for rb in robots for lab in ("rptc", "rptc_acc", "ctc", "pd_gravity")}
     assert set(result["bounds"]) == robots
     for r in result["runs"]:
         assert r["robot"] in robots and r["controller"]

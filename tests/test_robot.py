@@ -136,9 +136,7 @@ def test_ur5_joint_names_and_limits(ur5_robot):
         "wrist_2_joint",
         "wrist_3_joint",
     )
-    np.testing.assert_allclose(
-        ur5_robot.upper, [2 * PI, 2 * PI, PI, 2 * PI, 2 * PI, 2 * PI], atol=1e-6
-    )
+    np.testing.assert_allclose(ur5_robot.upper, [2 * PI, 2 * PI, PI, 2 * PI, 2 * PI, 2 * PI], atol=1e-6)
     np.testing.assert_allclose(ur5_robot.lower, -ur5_robot.upper, atol=0)
     assert ur5_robot.gravity == 9.81
     np.testing.assert_array_equal(ur5_robot.armature, np.zeros(6))
@@ -179,9 +177,7 @@ def test_gravity_override_and_rejection():
     r = load_robot("paper_2dof", gravity=0.0)
     assert r.gravity == 0.0
     q = np.array([0.3, -1.1])
-    np.testing.assert_allclose(
-        pin.computeGeneralizedGravity(r.model, r.model.createData(), q), 0.0, atol=1e-15
-    )
+    np.testing.assert_allclose(pin.computeGeneralizedGravity(r.model, r.model.createData(), q), 0.0, atol=1e-15)
     with pytest.raises(RobotLoadError, match="gravity"):
         load_robot("paper_2dof", gravity=-1.0)
 
@@ -304,9 +300,7 @@ def test_a_ctrl_c_while_yourdfpy_loads_is_raised_after_it_not_swallowed(tmp_path
 
 
 def test_lock_unknown_or_all_joints_errors(tmp_path):
-    path = _write(
-        tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))])
-    )
+    path = _write(tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))]))
     with pytest.raises(RobotLoadError, match="nope") as e:
         load_robot(path, lock_joints=["nope"])
     assert "\n" not in str(e.value)
@@ -328,9 +322,7 @@ def test_gripper_like_joints_are_locked_by_default(tmp_path):
 
 
 def test_srdf_beside_the_urdf_sets_armature(tmp_path):
-    path = _write(
-        tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))])
-    )
+    path = _write(tmp_path, _urdf([("j1", "revolute", _lim(-1, 1)), ("j2", "revolute", _lim(-1, 1))]))
     assert np.all(load_robot(path).armature == 0.0)
     (tmp_path / "arm.srdf").write_text(
         '<?xml version="1.0"?><robot name="arm"><rotor_params>'
@@ -356,8 +348,12 @@ _ERD_ARMS = {  # URDF under example-robot-data/robots → the joints the automat
     "so_arm_description/urdf/so100.urdf": ["gripper"],
     "so_arm_description/urdf/so101.urdf": ["gripper"],
     "talos_data/robots/talos_left_arm.urdf": ["gripper_left_joint"],
-    "baxter_description/urdf/baxter.urdf": ["l_gripper_l_finger_joint", "l_gripper_r_finger_joint",
-                                            "r_gripper_l_finger_joint", "r_gripper_r_finger_joint"],
+    "baxter_description/urdf/baxter.urdf": [
+        "l_gripper_l_finger_joint",
+        "l_gripper_r_finger_joint",
+        "r_gripper_l_finger_joint",
+        "r_gripper_r_finger_joint",
+    ],
     # a human model's spine joints named "middle_…" are not a hand's middle finger
     "human_description/robots/human.urdf": [],
 }

@@ -50,9 +50,7 @@ def hand_rptc(q, v, qd, vd, ad, nle, *, lam, alpha, r, Tc, a0, a1, kappa, gamma1
     S = sum(abs(chi[i]) + 0.5 * abs(e[i]) ** 2 for i in range(n))
     D = np.diag([abs(x) ** (alpha - 1) for x in e])
     u_r0 = (
-        -lam * alpha * M0 * (D @ ed)
-        - M0 * sgn * (ed @ e)
-        - M0 * sgn * (1.0 / ((r - 1) * Tc)) * math.exp(S ** (r - 1))
+        -lam * alpha * M0 * (D @ ed) - M0 * sgn * (ed @ e) - M0 * sgn * (1.0 / ((r - 1) * Tc)) * math.exp(S ** (r - 1))
     )  # (23)
     w = (a0 + a1 * np.linalg.norm(v) ** 2 + sigma * np.linalg.norm(u_r0 - eta)) / (1 - sigma)  # (25)
     u_r1 = -(gamma1 + gamma2) / 2 * M0 * sgn * w  # (24)

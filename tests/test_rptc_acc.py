@@ -91,6 +91,7 @@ def hand_rptc_acc(
     else:
         S = np.sum(np.abs(chi)) + 0.5 * e @ e
         reach = math.exp(S ** (r - 1)) / ((r - 1) * Tc)
+
         def sgn(k):
             return np.sign(chi) if sign == "hard" else np.tanh(k / 2 * chi)
 
@@ -230,9 +231,7 @@ def test_sigma_closed_form_without_armature(ur5_robot, rng):
     mb = mismatch_bounds(m, ur5_robot.lower, ur5_robot.upper, uncertainty=p, samples=20)
     assert mb.inertia_scale == pytest.approx(1 - p**2, abs=1e-12)
     assert mb.sigma == pytest.approx(p, abs=1e-12)
-    c1 = mismatch_bounds(
-        m, ur5_robot.lower, ur5_robot.upper, uncertainty=p, inertia_scale=1.0, samples=20
-    )
+    c1 = mismatch_bounds(m, ur5_robot.lower, ur5_robot.upper, uncertainty=p, inertia_scale=1.0, samples=20)
     assert c1.sigma == pytest.approx(p / (1 - p), abs=1e-12)
     # dense direct computation: random postures, random factor vectors (corners and interior)
     qs = sample_postures(ur5_robot.lower, ur5_robot.upper, 200, 3)
@@ -247,9 +246,7 @@ def test_sigma_closed_form_without_armature(ur5_robot, rng):
             worst = max(worst, float(np.max(np.abs(1 - mu.real))))
             # the M̂-weighted norm of E equals its spectral radius
             R = sla.sqrtm(mb.inertia_scale * Mn[k]).real
-            assert np.linalg.norm(R @ E @ np.linalg.inv(R), 2) == pytest.approx(
-                np.max(np.abs(1 - mu.real)), rel=1e-6
-            )
+            assert np.linalg.norm(R @ E @ np.linalg.inv(R), 2) == pytest.approx(np.max(np.abs(1 - mu.real)), rel=1e-6)
     assert worst <= mb.sigma + 1e-9
     # the all-light corner attains σ exactly
     Ml = _M(scale_model(m, 1 - p), qs[0])
@@ -276,9 +273,7 @@ def test_mismatch_bounds_cover_sampled_plants(ur5_robot, rng):
     """σ and ā0, ā1 (W-weighted) hold on random plants of the box at random states."""
     p, dbar = 0.2, 0.3
     m = ur5_robot.model
-    mb = mismatch_bounds(
-        m, ur5_robot.lower, ur5_robot.upper, uncertainty=p, disturbance=dbar, samples=300
-    )
+    mb = mismatch_bounds(m, ur5_robot.lower, ur5_robot.upper, uncertainty=p, disturbance=dbar, samples=300)
     c, mref = mb.inertia_scale, mb.inertia_ref
     d = m.createData()
     for _ in range(60):
@@ -287,11 +282,7 @@ def test_mismatch_bounds_cover_sampled_plants(ur5_robot, rng):
         q = rng.uniform(ur5_robot.lower, ur5_robot.upper)
         v = rng.normal(size=6)
         dist = dbar * rng.choice([-1.0, 1.0], 6)
-        delta = (
-            pin.rnea(m, d, q, v, np.zeros(6))
-            - pin.rnea(plant, plant.createData(), q, v, np.zeros(6))
-            + dist
-        )
+        delta = pin.rnea(m, d, q, v, np.zeros(6)) - pin.rnea(plant, plant.createData(), q, v, np.zeros(6)) + dist
         x = np.linalg.solve(_M(plant, q), delta)
         assert math.sqrt(x @ (c * _M(m, q) / mref) @ x) <= mb.a0 + mb.a1 * (v @ v)
 
@@ -323,9 +314,7 @@ def test_true_plant_within_sigma(panda_robot):
     ],
 )
 def test_params_are_validated(bad, msg):
-    with pytest.raises(
-        ConfigError, match=msg.replace("[", r"\[").replace(")", r"\)").replace("(", r"\(")
-    ):
+    with pytest.raises(ConfigError, match=msg.replace("[", r"\[").replace(")", r"\)").replace("(", r"\(")):
         RPTCAccParams(**bad).validate(2)
 
 

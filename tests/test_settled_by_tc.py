@@ -81,8 +81,18 @@ def test_report_judges_each_row_against_its_own_tc(result):
 
 
 def test_sweep_judges_against_the_overridden_tc(cfg, tmp_path):
-    res = sweep(cfg, samples=3, out_dir=tmp_path / "s", run_label="rptc", robot="paper_2dof", duration=2.5,
-                workers=1, plots=False, progress=False, echo=lambda s: None)
+    res = sweep(
+        cfg,
+        samples=3,
+        out_dir=tmp_path / "s",
+        run_label="rptc",
+        robot="paper_2dof",
+        duration=2.5,
+        workers=1,
+        plots=False,
+        progress=False,
+        echo=lambda s: None,
+    )
     assert res["Tc"] == TC_OWN
     for k in ("0.01", "0.001"):
         ts = [r["settling_time"][k] for r in res["samples"]]

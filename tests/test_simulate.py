@@ -138,8 +138,9 @@ def test_disturbance_is_evaluated_in_continuous_time(pair):
 
     dist = PaperDisturbance()
     x0 = np.array([0.2, 1.0, 0.0, 0.0])
-    log = simulate(pair.true, Zero(ControllerContext(pair.nominal)), PaperExp(), q0=x0[:2], duration=0.05,
-                   disturbance=dist)
+    log = simulate(
+        pair.true, Zero(ControllerContext(pair.nominal)), PaperExp(), q0=x0[:2], duration=0.05, disturbance=dist
+    )
     t = log.t
     np.testing.assert_allclose(log.d[:, 0], 2 * np.sin(t) + 0.5 * np.sin(200 * np.pi * t), atol=1e-12)
     np.testing.assert_allclose(log.d[:, 1], np.cos(2 * t) + 0.5 * np.sin(200 * np.pi * t), atol=1e-12)

@@ -114,16 +114,12 @@ def test_sweep_json_has_the_documented_keys_and_consistent_fractions(serial):
     assert result["timing"]["batch"] == 1 and result["timing"]["chunks"] == N
     assert (out / "sweep_settling_hist.png").stat().st_size > 0
     assert (out / "sweep_settling_vs_error.png").stat().st_size > 0
-    for key, value in summarize(
-        result["samples"], tc=1.8
-    ).items():  # a pure function of the samples
+    for key, value in summarize(result["samples"], tc=1.8).items():  # a pure function of the samples
         assert result[key] == value, key
 
 
 def test_process_pool_gives_the_serial_results(cfg, serial, tmp_path):
-    result = sweep(
-        cfg, samples=N, out_dir=tmp_path / "pool", workers=2, duration=DURATION, plots=False
-    )
+    result = sweep(cfg, samples=N, out_dir=tmp_path / "pool", workers=2, duration=DURATION, plots=False)
     assert result["timing"]["executor"] == "ProcessPoolExecutor(2)"
     assert _per_sample(result) == _per_sample(serial[1])
     assert _summary(result) == _summary(serial[1])
@@ -175,7 +171,12 @@ def test_resume_after_a_crash_equals_an_uninterrupted_sweep(cfg, serial, tmp_pat
     out = tmp_path / "crash"
     with pytest.raises(SimulationError, match=r"executor failed .*simulated crash.* records completed are kept"):
         sweep(
-            cfg, samples=N, out_dir=out, executor=_CrashAfter(2), duration=DURATION, plots=False,
+            cfg,
+            samples=N,
+            out_dir=out,
+            executor=_CrashAfter(2),
+            duration=DURATION,
+            plots=False,
             batch=1,
         )
     lines = (out / SAMPLES_FILE).read_text().splitlines()
@@ -254,8 +255,7 @@ def test_ctrl_c_keeps_the_finished_samples_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130
     lines = [ln for ln in err.decode().splitlines() if ln.strip()]
     assert lines[-1] == (
-        f"rptc-pin: interrupted; {k} finished sample(s) are kept in '{path}': "
-        "run the same command again to resume"
+        f"rptc-pin: interrupted; {k} finished sample(s) are kept in '{path}': run the same command again to resume"
     ), err.decode()
     assert "Traceback" not in err.decode()
     assert 2 <= k < 40

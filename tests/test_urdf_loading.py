@@ -247,8 +247,9 @@ def test_judge_inertia_kinds():
 
 def _ur5_with_mimic(tmp_path, multiplier=-2.0, offset=0.3):
     root = _ur5()
-    ET.SubElement(_joint(root, "wrist_2_joint"), "mimic", joint="wrist_1_joint",
-                  multiplier=repr(multiplier), offset=repr(offset))
+    ET.SubElement(
+        _joint(root, "wrist_2_joint"), "mimic", joint="wrist_1_joint", multiplier=repr(multiplier), offset=repr(offset)
+    )
     return _write(tmp_path, root)
 
 

@@ -31,7 +31,14 @@ post, t_peak = [], []
 for r in records:
     draw = None if "plant_draw" not in r else draw_plant(sc.robot, cfg.model, cfg.plant, tuple(r["plant_draw"]["seed"]))
     log = run_one(
-        cfg, run, sc, label=run.label, q0=np.array(r["q0"]), v0=np.array(r["v0"]), duration=cfg.duration, draw=draw,
+        cfg,
+        run,
+        sc,
+        label=run.label,
+        q0=np.array(r["q0"]),
+        v0=np.array(r["v0"]),
+        duration=cfg.duration,
+        draw=draw,
     )
     k = int(np.searchsorted(log.t, tc - 1e-9))
     err = np.abs(log.e[k:])  # (T - k, n) [rad]

@@ -64,8 +64,10 @@ def main() -> None:
     b = 20.0
     a, m = both(robot, model, PlantEffects(viscous=[b]), lambda t: 0.0, v0=1.0)
     ref = np.exp(-b * a.t / J)
-    print(f"(1) viscous decay b={b}: max|v-exp| pinocchio {np.abs(a.v[:, 0] - ref).max():.2e}, "
-          f"mujoco {np.abs(m.v[:, 0] - ref).max():.2e}, engines {np.abs(a.v - m.v).max():.2e} rad/s")
+    print(
+        f"(1) viscous decay b={b}: max|v-exp| pinocchio {np.abs(a.v[:, 0] - ref).max():.2e}, "
+        f"mujoco {np.abs(m.v[:, 0] - ref).max():.2e}, engines {np.abs(a.v - m.v).max():.2e} rad/s"
+    )
     # (2) torque ramp 0 → 2 F_c over 2 s: when does the joint break away?
     fc = 10.0
     eff = PlantEffects(coulomb=[fc])
@@ -74,13 +76,17 @@ def main() -> None:
         moving = np.flatnonzero(np.abs(lg.v[:, 0]) > 1e-3)
         tb = lg.t[moving[0]] if moving.size else math.nan
         k = int(round(0.5 / 1e-3))  # τ = F_c/2
-        print(f"(2) ramp {name}: |q̇| > 1e-3 rad/s from τ = {fc * tb:.3f} N·m (F_c = {fc}); "
-              f"q at τ = F_c/2: {lg.q[k, 0]:.3e} rad, q̇ {lg.v[k, 0]:.3e} rad/s; q at 2 s {lg.q[-1, 0]:.4f}")
+        print(
+            f"(2) ramp {name}: |q̇| > 1e-3 rad/s from τ = {fc * tb:.3f} N·m (F_c = {fc}); "
+            f"q at τ = F_c/2: {lg.q[k, 0]:.3e} rad, q̇ {lg.v[k, 0]:.3e} rad/s; q at 2 s {lg.q[-1, 0]:.4f}"
+        )
     # (3) constant τ inside the band for 2 s: the creep of a soft constraint
     for frac in (0.1, 0.5, 0.9):
         a, m = both(robot, model, eff, lambda t, frac=frac: frac * fc)
-        print(f"(3) τ = {frac:.1f} F_c for 2 s: q(2 s) pinocchio {a.q[-1, 0]:.3e} rad, mujoco {m.q[-1, 0]:.3e} rad "
-              f"(q̇ {m.v[-1, 0]:.3e} rad/s)")
+        print(
+            f"(3) τ = {frac:.1f} F_c for 2 s: q(2 s) pinocchio {a.q[-1, 0]:.3e} rad, mujoco {m.q[-1, 0]:.3e} rad "
+            f"(q̇ {m.v[-1, 0]:.3e} rad/s)"
+        )
     # (4) PD + gravity regulation of paper_2dof to q_d(∞) with Coulomb friction 10 N·m per joint
     robot = load_robot("paper_2dof")
     model = robot.model
@@ -93,9 +99,11 @@ def main() -> None:
         a = simulate(PinocchioPlant(model, eff), make_controller("pd_gravity", ctx, law), traj, **kw)
         m = simulate(build_mujoco_plant(robot, model, eff), make_controller("pd_gravity", ctx, law), traj, **kw)
         qd = traj.evaluate(a.t[-1:])[0][0]
-        print(f"(4) pd_gravity F_c = {fcs}: final |e| pinocchio {np.abs(a.q[-1] - qd).max():.3e}, "
-              f"mujoco {np.abs(m.q[-1] - qd).max():.3e} rad; max|Δq| {np.abs(a.q - m.q).max():.3e} rad, "
-              f"max|Δq̇| {np.abs(a.v - m.v).max():.3e} rad/s")
+        print(
+            f"(4) pd_gravity F_c = {fcs}: final |e| pinocchio {np.abs(a.q[-1] - qd).max():.3e}, "
+            f"mujoco {np.abs(m.q[-1] - qd).max():.3e} rad; max|Δq| {np.abs(a.q - m.q).max():.3e} rad, "
+            f"max|Δq̇| {np.abs(a.v - m.v).max():.3e} rad/s"
+        )
 
 
 if __name__ == "__main__":

@@ -170,8 +170,10 @@ def bounds_cover(directory: Path) -> None:
     print(f"identified set: σ = {sb.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {E:.4g} ({'holds' if holds else 'VIOLATED'})")
     b = compute_bounds(robot.model, lower=robot.lower, upper=robot.upper, uncertainty=0.2)
     c = check_assumption(b, arm)
-    print(f"URDF ±0.2 box: σ = {b.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {c.E_max_true:.4g} "
-          f"({'holds' if c.holds else 'VIOLATED'})")
+    print(
+        f"URDF ±0.2 box: σ = {b.sigma:.4g}, max‖I − M0·M_true⁻¹‖ = {c.E_max_true:.4g} "
+        f"({'holds' if c.holds else 'VIOLATED'})"
+    )
 
 
 if __name__ == "__main__":

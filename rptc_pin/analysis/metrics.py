@@ -270,8 +270,10 @@ def compute_metrics(log: SimLog, t_ss: float = 3.0) -> dict[str, Any]:
 
 def _saturation_keys(log: SimLog) -> dict[str, Any]:
     sat = saturation(log)
-    return {"saturation_fraction": sat["fraction"],
-            "saturation_by": {"plant_clip": sat["plant_clip"], "law_scaling": sat["law_scaling"]}}
+    return {
+        "saturation_fraction": sat["fraction"],
+        "saturation_by": {"plant_clip": sat["plant_clip"], "law_scaling": sat["law_scaling"]},
+    }
 
 
 def _unsettle_failed(rec: dict[str, Any]) -> None:
@@ -534,8 +536,10 @@ def _batch_limits(logs: list[SimLog], Q: np.ndarray, V: np.ndarray) -> list[dict
     when the logs share their limits and joint names (a batch's do), else one by one."""
     ref = logs[0].meta
     lim, names = ref.get("limits"), ref.get("joint_names")
-    if not lim or len(lim["lower"]) != Q.shape[1] or any(
-        lg.meta.get("limits") != lim or lg.meta.get("joint_names") != names for lg in logs
+    if (
+        not lim
+        or len(lim["lower"]) != Q.shape[1]
+        or any(lg.meta.get("limits") != lim or lg.meta.get("joint_names") != names for lg in logs)
     ):
         return [limit_violations(lg) for lg in logs]
 
@@ -676,9 +680,11 @@ def run_verdict(run: dict[str, Any]) -> dict[str, Any]:
     rms = run.get("rms_error_ss")
     worst, worst_abs = _worst(rms), _worst(run.get("max_abs_error_ss"))
     sat = run.get("saturation_fraction") or 0.0
-    sat_miss = [] if sat < TARGET["saturation_fraction"] else [
-        f"saturated {100 * sat:.1f} % of the time (≥ {100 * TARGET['saturation_fraction']:g} %)"
-    ]
+    sat_miss = (
+        []
+        if sat < TARGET["saturation_fraction"]
+        else [f"saturated {100 * sat:.1f} % of the time (≥ {100 * TARGET['saturation_fraction']:g} %)"]
+    )
     if (pos.get("worst_excursion") or 0.0) > LOST_EXCURSION:
         return out("lost", [f"left the joint limits by more than {LOST_EXCURSION:g} rad", *sat_miss])
     final = run.get("final_abs_error")

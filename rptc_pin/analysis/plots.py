@@ -142,8 +142,9 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     rows, jcols = _grid(n)
     width = min(MAX_SIZE[0], 11.0 if jcols == 1 else 4.6 * jcols)
     height = min(MAX_SIZE[1], 1.9 * rows + 1.2)
-    fig, axes = plt.subplots(rows, 2 * jcols, figsize=(width, height), squeeze=False,
-                             gridspec_kw={"width_ratios": [1.2, 1.0] * jcols})
+    fig, axes = plt.subplots(
+        rows, 2 * jcols, figsize=(width, height), squeeze=False, gridspec_kw={"width_ratios": [1.2, 1.0] * jcols}
+    )
     tc_lines = _tc_lines(logs)
     small = jcols > 1
     log_scale = series != "u"  # errors: |e| on a log scale beside the linear panel
@@ -160,8 +161,14 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             if i >= log.n or len(log.t) == 0:
                 continue
             y = getattr(log, series)[:, i]
-            style = dict(color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=0.5 if thin[k] else 1.1,
-                         alpha=0.55 if thin[k] else 1.0, zorder=1 if thin[k] else 3, label=_failure_label(log))
+            style = dict(
+                color=_COLORS[k % len(_COLORS)],
+                ls=_dash(k),
+                lw=0.5 if thin[k] else 1.1,
+                alpha=0.55 if thin[k] else 1.0,
+                zorder=1 if thin[k] else 3,
+                label=_failure_label(log),
+            )
             if thin[k] and not log_scale:  # torque: its local mean over a faint band of its range
                 _band(ax_full, log.t, y, style, bands)
             else:
@@ -197,8 +204,9 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
             ax_zoom.axvspan(t_ss, max(float(log.t[-1]) for log in logs if len(log.t)), color="0.9", zorder=0)
             ax_zoom.set_ylim(bottom=max(_LOG_FLOOR, ax_zoom.get_ylim()[0]))
             if r == 0:
-                ax_zoom.set_title(f"$|{symbol}|$ (log); shaded: t ≥ {t_ss:g} s", fontsize=8 if small else 9,
-                                  loc="right")
+                ax_zoom.set_title(
+                    f"$|{symbol}|$ (log); shaded: t ≥ {t_ss:g} s", fontsize=8 if small else 9, loc="right"
+                )
         else:
             ax_zoom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
             if r == 0:
@@ -206,8 +214,11 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     fig.suptitle(title, y=0.995, fontsize=11)
     handles, labels = [], []
     for k, log in enumerate(logs):  # every run, also one without samples
-        handles.append(plt.Line2D([], [], color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1,
-                                  marker="x" if log.diverged else None))
+        handles.append(
+            plt.Line2D(
+                [], [], color=_COLORS[k % len(_COLORS)], ls=_dash(k), lw=1.1, marker="x" if log.diverged else None
+            )
+        )
         labels.append(_failure_label(log))
     for _, color, ls, text in tc_lines:
         handles.append(plt.Line2D([], [], color=color, ls=ls, lw=0.8))
@@ -225,8 +236,15 @@ def _two_column(logs: Sequence[SimLog], series: str, symbol: str, unit: str, t_s
     fit = int(72.0 * width_in // (5.0 * max(len(x) for x in labels) + 45.0))
     ncol = max(1, min(len(labels), 6, fit))
     legend_rows = -(-len(labels) // ncol)
-    fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
-               bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in), fontsize=9)
+    fig.legend(
+        handles,
+        labels,
+        loc="upper center",
+        ncol=ncol,
+        frameon=False,
+        bbox_to_anchor=(0.5, 1.0 - 0.2 / height_in),
+        fontsize=9,
+    )
     fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.19 * legend_rows) / height_in))
     return fig
 
@@ -290,8 +308,16 @@ def _clip_torque_panels(logs: Sequence[SimLog], i: int, axes, t_ss: float) -> No
                 ax.axhline(sign * lim, color="0.35", ls=(0, (1, 1)), lw=0.8, zorder=2)
         ax.set_ylim(bottom, top)
         if outside:
-            ax.text(0.99, 0.02, f"clipped at ±{TORQUE_RANGE:g}× limit; ▲: beyond", transform=ax.transAxes,
-                    ha="right", va="bottom", fontsize=6, color="0.3")
+            ax.text(
+                0.99,
+                0.02,
+                f"clipped at ±{TORQUE_RANGE:g}× limit; ▲: beyond",
+                transform=ax.transAxes,
+                ha="right",
+                va="bottom",
+                fontsize=6,
+                color="0.3",
+            )
 
 
 def plot_errors(logs: Sequence[SimLog], *, t_ss: float = 3.0, velocity: bool = False, title: str | None = None):
@@ -352,8 +378,13 @@ def plot_tracking(log: SimLog, *, title: str | None = None):
     """Desired and actual joint positions of one run (Fig. 2), ≤ MAX_ROWS joints per column."""
     n = log.n
     rows, cols = _grid(n)
-    fig, axes = plt.subplots(rows, cols, figsize=(min(MAX_SIZE[0], 8.0 if cols == 1 else 4.5 * cols),
-                                                  min(MAX_SIZE[1], 1.8 * rows + 1.0)), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(min(MAX_SIZE[0], 8.0 if cols == 1 else 4.5 * cols), min(MAX_SIZE[1], 1.8 * rows + 1.0)),
+        squeeze=False,
+        sharex=True,
+    )
     for i in range(rows * cols):
         ax = axes[i % rows, i // rows]
         if i >= n:
@@ -368,8 +399,9 @@ def plot_tracking(log: SimLog, *, title: str | None = None):
         if i % rows == rows - 1 or i == n - 1:
             ax.set_xlabel("t [s]")
     axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{title}: position tracking, {log.label}" if title else f"position tracking: {log.label}",
-                 fontsize=11)
+    fig.suptitle(
+        f"{title}: position tracking, {log.label}" if title else f"position tracking: {log.label}", fontsize=11
+    )
     fig.tight_layout()
     return fig
 

@@ -103,10 +103,7 @@ def _torque(run: Mapping[str, Any]) -> str:
     if not peaks:
         return "—"
     lim = run.get("effort_limit") or [None] * len(peaks)
-    ratios = [
-        p / L if _finite(p) and _finite(L) and L > 0 else None
-        for p, L in zip(peaks, lim, strict=False)
-    ]
+    ratios = [p / L if _finite(p) and _finite(L) and L > 0 else None for p, L in zip(peaks, lim, strict=False)]
     if any(r is not None for r in ratios):
         k = max((i for i, r in enumerate(ratios) if r is not None), key=lambda i: ratios[i])
         return f"{peaks[k]:.3g} / {lim[k]:.3g} ({_joint(run, k)}, {100 * ratios[k]:.0f} %)"
@@ -308,9 +305,7 @@ def _ranking(robot: str, runs: list[Mapping[str, Any]]) -> list[str]:
     return out
 
 
-def render_report(
-    result: Mapping[str, Any], figures: Mapping[str, Sequence[str]] | None = None
-) -> str:
+def render_report(result: Mapping[str, Any], figures: Mapping[str, Sequence[str]] | None = None) -> str:
     """The report's Markdown text.
 
     Args:
@@ -340,9 +335,7 @@ def render_report(
         facts.append(f"steady state from t = {_g(cfg['t_ss'])} s")
     model = cfg.get("model") or {}
     if model.get("uncertainty"):
-        facts.append(
-            f"true plant ±{100 * model['uncertainty']:g} % per link (seed {model.get('seed', 0)})"
-        )
+        facts.append(f"true plant ±{100 * model['uncertainty']:g} % per link (seed {model.get('seed', 0)})")
     if cfg.get("saturation") is not None:
         facts.append(f"saturation {cfg['saturation']}")
     dist = cfg.get("disturbance") or {}
@@ -368,14 +361,21 @@ def render_report(
         if rptc:
             met = [_short_label(r, robot) for r in rptc if meets_target(r)[0]]
             missed = [_short_label(r, robot) for r in rptc if not meets_target(r)[0]]
-            summary.append([escape_markdown(robot), ", ".join(met) if met else "**none**",
-                            ", ".join(missed) if missed else "none"])
+            summary.append(
+                [escape_markdown(robot), ", ".join(met) if met else "**none**", ", ".join(missed) if missed else "none"]
+            )
     if summary:
         lines += [
             "## Summary",
             "",
-            *markdown_table((Column(header="robot"), Column(header="RPTC runs meeting the target"),
-                             Column(header="RPTC runs missing it")), summary),
+            *markdown_table(
+                (
+                    Column(header="robot"),
+                    Column(header="RPTC runs meeting the target"),
+                    Column(header="RPTC runs missing it"),
+                ),
+                summary,
+            ),
             "",
         ]
     return "\n".join(lines)

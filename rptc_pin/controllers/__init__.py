@@ -85,5 +85,6 @@ def make_controller(name: str, context: ControllerContext, params: Mapping[str, 
     except RptcError:
         raise
     except (Exception, SystemExit) as exc:  # a plug-in's own bug (or sys.exit): one line (--debug: traceback)
-        raise ConfigError(f"controller {name!r}: __init__ raised {type(exc).__name__}: {' '.join(str(exc).split())}") \
-            from exc
+        raise ConfigError(
+            f"controller {name!r}: __init__ raised {type(exc).__name__}: {' '.join(str(exc).split())}"
+        ) from exc

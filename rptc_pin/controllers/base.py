@@ -213,9 +213,7 @@ def parse_params(cls: type[Params], values: Mapping[str, Any] | None, where: str
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - names)
     if unknown:
-        raise ConfigError(
-            f"{where}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})"
-        )
+        raise ConfigError(f"{where}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})")
     try:
         return cls(**values)
     except TypeError as exc:  # wrong type that the dataclass itself rejects
@@ -225,9 +223,11 @@ def parse_params(cls: type[Params], values: Mapping[str, Any] | None, where: str
 def joint_vector(value: float | list | tuple | np.ndarray, n: int, key: str, *, positive: bool = True) -> np.ndarray:
     """A scalar or per-joint value as an (n,) float array (read-only), checked > 0 if asked;
     a boolean is no number here (``true`` is not 1.0)."""
-    if isinstance(value, (bool, np.bool_)) or (
-        isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in value)
-    ) or (isinstance(value, np.ndarray) and value.dtype == bool):
+    if (
+        isinstance(value, (bool, np.bool_))
+        or (isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in value))
+        or (isinstance(value, np.ndarray) and value.dtype == bool)
+    ):
         raise ConfigError(f"{key} must be a number or a list of {n} numbers, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)

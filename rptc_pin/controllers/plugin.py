@@ -124,9 +124,7 @@ def check_interface(cls: object, spec: str) -> None:
         raise ConfigError(f"controller {spec!r}: does not implement {missing}")
     name = getattr(cls, "name", None)
     if not isinstance(name, str) or not name:
-        raise ConfigError(f"controller {spec!r}: needs a class attribute name = \"...\" (a non-empty string)")
+        raise ConfigError(f'controller {spec!r}: needs a class attribute name = "..." (a non-empty string)')
     p = getattr(cls, "Params", None)
     if not (isinstance(p, type) and issubclass(p, Params) and dataclasses.is_dataclass(p)):
-        raise ConfigError(
-            f"controller {spec!r}: Params must be a dataclass subclassing rptc_pin.controllers.Params"
-        )
+        raise ConfigError(f"controller {spec!r}: Params must be a dataclass subclassing rptc_pin.controllers.Params")

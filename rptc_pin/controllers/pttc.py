@@ -151,7 +151,9 @@ class PTTCParams(Params):
 
     #: search space of ``rptc-pin tune`` (Tc, the predefined time, is the specification: fixed)
     tunable: ClassVar[Mapping[str, tuple]] = {
-        "lam": (5.0, 500.0, "log"), "bandwidth": (50.0, 1000.0, "log"), "eta": (0.1, 20.0, "log"),
+        "lam": (5.0, 500.0, "log"),
+        "bandwidth": (50.0, 1000.0, "log"),
+        "eta": (0.1, 20.0, "log"),
     }
 
     def validate(self, n: int) -> None:

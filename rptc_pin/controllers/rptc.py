@@ -226,8 +226,7 @@ class RPTC(Controller):
         """The error of eq. (23) for the exponent ``expo`` the kernel stopped at."""
         if not expo <= EXP_LIMIT:
             return DivergenceError(
-                "exp(·) of eq. (23) overflows: exponent (Σ|χ|+½|e|²)^(r−1) = "
-                f"{expo:.4g} > {EXP_LIMIT:g}"
+                f"exp(·) of eq. (23) overflows: exponent (Σ|χ|+½|e|²)^(r−1) = {expo:.4g} > {EXP_LIMIT:g}"
             )
         reach = math.exp(expo) / ((self.r - 1.0) * self.Tc)
         return DivergenceError(

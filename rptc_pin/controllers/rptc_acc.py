@@ -71,7 +71,6 @@ from .base import (
 __all__ = ["RPTCAcc", "RPTCAccParams", "load_batch_kernel"]
 
 
-
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class RPTCAccParams(Params):
     """Parameters of the acceleration-level RPTC.
@@ -151,14 +150,10 @@ class RPTCAccParams(Params):
             self.saturation in ("scale", "clip"),
             f"rptc_acc: saturation must be 'scale' or 'clip', got {self.saturation!r}",
         )
-        require(
-            is_number(self.alpha) and self.alpha > 1, f"rptc_acc: alpha must be > 1, got {self.alpha}"
-        )
+        require(is_number(self.alpha) and self.alpha > 1, f"rptc_acc: alpha must be > 1, got {self.alpha}")
         require(is_number(self.r) and self.r > 1, f"rptc_acc: r must be > 1, got {self.r}")
         require(is_number(self.Tc) and self.Tc > 0, f"rptc_acc: Tc must be > 0, got {self.Tc}")
-        require(
-            is_number(self.kappa) and self.kappa > 0, f"rptc_acc: kappa must be > 0, got {self.kappa}"
-        )
+        require(is_number(self.kappa) and self.kappa > 0, f"rptc_acc: kappa must be > 0, got {self.kappa}")
         require(
             is_number(self.bandwidth) and self.bandwidth >= 0,
             f"rptc_acc: bandwidth must be ≥ 0, got {self.bandwidth}",
@@ -258,9 +253,7 @@ class RPTCAcc(Controller):
     def _overflow(self, expo: float) -> DivergenceError:
         """The error of eq. (23) for the exponent S^(r−1) the kernel stopped at."""
         if not expo <= EXP_LIMIT:  # also NaN
-            return DivergenceError(
-                f"exp(·) of eq. (23) overflows: exponent S^(r−1) = {expo:.4g} > {EXP_LIMIT:g}"
-            )
+            return DivergenceError(f"exp(·) of eq. (23) overflows: exponent S^(r−1) = {expo:.4g} > {EXP_LIMIT:g}")
         reach = math.exp(expo) / ((self.r - 1.0) * self.Tc)  # [rad/s²]
         return DivergenceError(f"reaching term exp({expo:.4g})/((r−1)Tc) = {reach:.3g} overflows")
 

@@ -393,8 +393,10 @@ def compute_bounds(
     if not (0.0 <= margin < 1.0):
         raise ConfigError(f"margin must be in [0, 1), got {margin}")
     if isinstance(source, ModelPair):
-        raise TypeError("compute_bounds takes the nominal model (pair.nominal, with lower/upper), not a ModelPair; "
-                        "check the true plant with check_assumption(bounds, pair.true)")
+        raise TypeError(
+            "compute_bounds takes the nominal model (pair.nominal, with lower/upper), not a ModelPair; "
+            "check the true plant with check_assumption(bounds, pair.true)"
+        )
     if isinstance(source, Robot):
         model, robot = source.model, source
     else:

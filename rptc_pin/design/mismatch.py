@@ -92,11 +92,7 @@ def joint_box(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
 def max_inertia_eig(model: pin.Model, samples: int = 500, seed: int | None = 0) -> float:
     """Sampled max over :func:`joint_box` of λmax(M(q)) [kg·m²] (m_ref / c of the weight)."""
     lo, hi = joint_box(model)
-    return float(
-        np.max(
-            np.linalg.eigvalsh(mass_matrices(model, sample_postures(lo, hi, int(samples), seed)))
-        )
-    )
+    return float(np.max(np.linalg.eigvalsh(mass_matrices(model, sample_postures(lo, hi, int(samples), seed)))))
 
 
 def corner_matrix(k: int, half_width: float | np.ndarray) -> np.ndarray:
@@ -278,9 +274,7 @@ class _BodyTerms:
         self.data = model.createData()
         self.n = model.nv
         self.nb = model.njoints - 1
-        self.pi = np.stack(
-            [model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)]
-        )  # (nb, 10)
+        self.pi = np.stack([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])  # (nb, 10)
         self.A = np.diag(np.asarray(model.armature, dtype=float))  # (n, n) [kg·m²]
         self._z = np.zeros(self.n)
 
@@ -290,15 +284,11 @@ class _BodyTerms:
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g_k(q) as columns, (n, nb) [N·m]."""
-        return self._split(
-            pin.computeJointTorqueRegressor(self.model, self.data, q, self._z, self._z)
-        )
+        return self._split(pin.computeJointTorqueRegressor(self.model, self.data, q, self._z, self._z))
 
     def coriolis(self, q: np.ndarray, v: np.ndarray, G: np.ndarray) -> np.ndarray:
         """C_k(q, v)v as columns, (n, nb) [N·m], given the gravity columns G."""
-        return (
-            self._split(pin.computeJointTorqueRegressor(self.model, self.data, q, v, self._z)) - G
-        )
+        return self._split(pin.computeJointTorqueRegressor(self.model, self.data, q, v, self._z)) - G
 
     def inertia(self, q: np.ndarray, G: np.ndarray) -> np.ndarray:
         """M_k(q), (nb, n, n) [kg·m²] (armature excluded)."""
@@ -306,10 +296,7 @@ class _BodyTerms:
         for j in range(self.n):
             a = np.zeros(self.n)
             a[j] = 1.0
-            out[:, :, j] = (
-                self._split(pin.computeJointTorqueRegressor(self.model, self.data, q, self._z, a))
-                - G
-            ).T
+            out[:, :, j] = (self._split(pin.computeJointTorqueRegressor(self.model, self.data, q, self._z, a)) - G).T
         return out
 
 
@@ -362,9 +349,7 @@ def mismatch_bounds(
     n = nominal.nv
     dbar = np.broadcast_to(np.asarray(disturbance, dtype=float), (n,)).copy()
     if not np.all(np.isfinite(dbar)) or np.any(dbar < 0):
-        raise ConfigError(
-            f"disturbance bound must be ≥ 0 (scalar or {n} values), got {disturbance!r}"
-        )
+        raise ConfigError(f"disturbance bound must be ≥ 0 (scalar or {n} values), got {disturbance!r}")
     if lower is None or upper is None:
         lo, hi = joint_box(nominal)
         lower = lo if lower is None else lower
@@ -381,9 +366,7 @@ def mismatch_bounds(
     sigma = max(c * mu_hi - 1.0, 1.0 - c * mu_lo)
     sigma_cf = max(c / (1.0 - p) - 1.0, 1.0 - c / (1.0 + p))
     if sigma >= 1.0:
-        raise BoundsError(
-            f"inertia_scale c = {c:g} gives σ = {sigma:.3g} ≥ 1: no robust gain exists"
-        )
+        raise BoundsError(f"inertia_scale c = {c:g} gives σ = {sigma:.3g} ≥ 1: no robust gain exists")
 
     terms = _BodyTerms(nominal)
     nb = terms.nb

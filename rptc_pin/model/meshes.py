@@ -144,7 +144,7 @@ def _plain_package(where: str, pkg: str) -> None:
 def _locate(where: str, uri: str, urdf_path: Path, search: Sequence[Path]) -> tuple[Path, Path | None]:
     """The file a mesh URI names and the package root it was found in (None for a plain path)."""
     if uri.startswith("package://"):
-        pkg, _, rest = uri[len("package://"):].partition("/")
+        pkg, _, rest = uri[len("package://") :].partition("/")
         pkg = unquote(pkg)
         _plain_package(where, pkg)
         tried = [d / pkg for d in search]
@@ -165,7 +165,7 @@ def _locate(where: str, uri: str, urdf_path: Path, search: Sequence[Path]) -> tu
     elif "://" in uri and not uri.startswith("file://"):
         raise RobotLoadError(f"{where}: only package://, file:// and plain paths are supported")
     else:
-        raw = Path(unquote(uri[len("file://"):] if uri.startswith("file://") else uri))
+        raw = Path(unquote(uri[len("file://") :] if uri.startswith("file://") else uri))
         path = (raw if raw.is_absolute() else urdf_path.parent / raw).resolve()
         pkg_root = None
         if not path.exists():

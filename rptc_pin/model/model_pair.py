@@ -142,9 +142,7 @@ class ModelPair:
             "nominal_factors": [float(x) for x in self.nominal_factors],
             "true_factors": [float(x) for x in self.true_factors],
             "true_masses": [float(self.true.inertias[j].mass) for j in range(1, self.true.njoints)],
-            "nominal_masses": [
-                float(self.nominal.inertias[j].mass) for j in range(1, self.nominal.njoints)
-            ],
+            "nominal_masses": [float(self.nominal.inertias[j].mass) for j in range(1, self.nominal.njoints)],
         }
 
 

@@ -115,6 +115,7 @@ def is_hand_joint(name: str) -> bool:
     phalanx = _PHALANX_WORDS.intersection(words) or re.search(r"(?:^|_)q\d", name)
     return bool(FINGER_NAMES.intersection(words) and phalanx)
 
+
 _PI = float(np.pi)
 
 
@@ -138,9 +139,7 @@ BUNDLED_ROBOTS: dict[str, _Bundled] = {
     ),
     "ur3": _Bundled("robots/ur_description/urdf/ur3_robot.urdf", "erd", description="UR3, 6 DOF"),
     "ur5": _Bundled("robots/ur_description/urdf/ur5_robot.urdf", "erd", description="UR5, 6 DOF"),
-    "ur10": _Bundled(
-        "robots/ur_description/urdf/ur10_robot.urdf", "erd", description="UR10, 6 DOF"
-    ),
+    "ur10": _Bundled("robots/ur_description/urdf/ur10_robot.urdf", "erd", description="UR10, 6 DOF"),
     "panda": _Bundled(
         "robots/panda_description/urdf/panda.urdf",
         "erd",
@@ -177,9 +176,7 @@ def _erd_share_dir() -> Path:
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError as exc:
-        raise RobotLoadError(
-            "example-robot-data is not installed (pip install example-robot-data)"
-        ) from exc
+        raise RobotLoadError("example-robot-data is not installed (pip install example-robot-data)") from exc
     for f in dist.files or ():
         parts = Path(str(f)).parts
         if "example-robot-data" in parts and "robots" in parts:
@@ -376,9 +373,7 @@ def _build_model(urdf_label: str, xml: str) -> pin.Model:
 def _limbs(model: pin.Model) -> tuple[tuple[str, ...], ...]:
     """The joints of each kinematic subtree that hangs from the base, in joint order."""
     return tuple(
-        tuple(model.names[k] for k in model.subtrees[j])
-        for j in range(1, model.njoints)
-        if model.parents[j] == 0
+        tuple(model.names[k] for k in model.subtrees[j]) for j in range(1, model.njoints) if model.parents[j] == 0
     )
 
 
@@ -409,7 +404,9 @@ def _parse_structure(label: str, xml_root: ET.Element):
         with c_stderr_captured() as said:
             try:
                 parsed = yourdfpy.URDF.load(
-                    io.BytesIO(ET.tostring(xml_root)), build_scene_graph=False, load_meshes=False,
+                    io.BytesIO(ET.tostring(xml_root)),
+                    build_scene_graph=False,
+                    load_meshes=False,
                     load_collision_meshes=False,
                 )
                 failure = None
@@ -440,16 +437,12 @@ def _choose_locks(
         lock = list(dict.fromkeys(lock_joints))
     unknown = [n for n in lock if n not in names]
     if unknown:
-        raise RobotLoadError(
-            f"{label}: cannot lock unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})"
-        )
+        raise RobotLoadError(f"{label}: cannot lock unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})")
     if lock_joints is None:
         # the automatic locks: a joint that a locked mimic joint follows is locked too (a hand
         # joint driving finger joints), and a robot whose every joint looks like a finger's
         # (a finger test bench) keeps them all
-        lock = list(dict.fromkeys(
-            lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]
-        ))
+        lock = list(dict.fromkeys(lock + [p for n in lock if n in joints.mimic and (p := joints.mimic[n][0]) in names]))
         if len(locks_with_mimics(label, lock, joints)) == len(names):
             lock = []
     lock = locks_with_mimics(label, lock, joints)
@@ -488,8 +481,10 @@ def _load_armature(label: str, model: pin.Model, srdf_path: Path) -> None:
 def _base_notice(label: str, base: str, made_fixed: list[str], limbs: tuple[tuple[str, ...], ...]) -> str:
     """One line: the base is fixed to the world, its limbs, and what to lock to keep one."""
     made = ", ".join(f"'{j}'" for j in made_fixed)
-    line = (f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
-            "fixed to the world (rptc-pin simulates fixed-base robots)")
+    line = (
+        f"{label}: {'floating joint ' + made + ' made fixed: ' if made else ''}base link '{base}' "
+        "fixed to the world (rptc-pin simulates fixed-base robots)"
+    )
     if len(limbs) > 1:
         keep = max(limbs, key=len)
         others = [j for lb in limbs if lb is not keep for j in lb]
@@ -656,9 +651,15 @@ def load_robot(
         srdf_path=srdf_path,
         limbs=limbs,
         notices=tuple(notices),
-        load_options=_options(gravity=gravity, srdf=srdf, strict_inertia=strict_inertia, repair_inertia=repair_inertia,
-                              inertia_from_geometry=inertia_from_geometry, package_dirs=package_dirs,
-                              xacro_args=xacro_args),
+        load_options=_options(
+            gravity=gravity,
+            srdf=srdf,
+            strict_inertia=strict_inertia,
+            repair_inertia=repair_inertia,
+            inertia_from_geometry=inertia_from_geometry,
+            package_dirs=package_dirs,
+            xacro_args=xacro_args,
+        ),
         **arrays,
     )
     line = _check_moves_mass(label, robot_obj, missing)
@@ -674,15 +675,20 @@ def _load_mjcf(
     label: str, name: str, path: Path, text: str, lock_joints: Sequence[str] | None, gravity: float | None
 ) -> Robot:
     """The :class:`Robot` of an MJCF file (:mod:`rptc_pin.model.mjcf`)."""
-    arm = read_mjcf_arm(label, path, lock=None if lock_joints is None else list(lock_joints),
-                        auto_lock=is_hand_joint, gravity=gravity)
+    arm = read_mjcf_arm(
+        label, path, lock=None if lock_joints is None else list(lock_joints), auto_lock=is_hand_joint, gravity=gravity
+    )
     if gravity is not None and (not np.isfinite(gravity) or gravity < 0):
         raise RobotLoadError(f"gravity must be a finite magnitude ≥ 0 m/s², got {gravity}")
     model = arm.model
     kept = tuple(model.names[j] for j in range(1, model.njoints))
     arrays = {
-        "lower": arm.lower, "upper": arm.upper, "effort_limit": arm.effort_limit,
-        "velocity_limit": arm.velocity_limit, "continuous": arm.continuous, "armature": model.armature.copy(),
+        "lower": arm.lower,
+        "upper": arm.upper,
+        "effort_limit": arm.effort_limit,
+        "velocity_limit": arm.velocity_limit,
+        "continuous": arm.continuous,
+        "armature": model.armature.copy(),
     }
     for a in arrays.values():
         a.setflags(write=False)
@@ -691,10 +697,22 @@ def _load_mjcf(
     if unlimited:
         notices.append(no_effort_notice(label, unlimited))
     robot_obj = Robot(
-        name=name, model=model, urdf_path=path, urdf_xml=text, package_dirs=(), joint_names=kept,
-        locked_joints=arm.locked, locked_values=arm.locked_values, gravity=arm.gravity, limbs=arm.limbs,
-        notices=(), model_format="mjcf", left_out_bodies=arm.left_out, fixed_base_joints=arm.fixed_base,
-        load_options=_options(gravity=gravity), **arrays,
+        name=name,
+        model=model,
+        urdf_path=path,
+        urdf_xml=text,
+        package_dirs=(),
+        joint_names=kept,
+        locked_joints=arm.locked,
+        locked_values=arm.locked_values,
+        gravity=arm.gravity,
+        limbs=arm.limbs,
+        notices=(),
+        model_format="mjcf",
+        left_out_bodies=arm.left_out,
+        fixed_base_joints=arm.fixed_base,
+        load_options=_options(gravity=gravity),
+        **arrays,
     )
     line = _check_moves_mass(label, robot_obj)
     if line is not None:
@@ -724,7 +742,7 @@ def _options(**given: Any) -> tuple[tuple[str, Any], ...]:
 def no_effort_notice(label: str, joints: Sequence[str]) -> str:
     """The one line for joints whose model gives no effort limit (URDF ``effort="0"`` or none)."""
     return (
-        f"{label}: no effort limit for joint(s) {', '.join(joints)} (effort=\"0\" or none in the model): their "
+        f'{label}: no effort limit for joint(s) {", ".join(joints)} (effort="0" or none in the model): their '
         "torque is unbounded and no run saturates; give effort_limit = [...] [N·m or N] in the config to clip"
     )
 
@@ -743,9 +761,12 @@ def _check_moves_mass(label: str, robot: Robot, missing: Sequence[str] = ()) -> 
     diag = np.diag(M)
     for i, d in enumerate(diag):
         if d <= 1e-12 * max(1.0, float(diag.max())):
-            why = (f": link(s) {', '.join(missing)} have no <inertial>; {GEOMETRY_HINT}" if missing else
-                   "; lock it (lock_joints / --lock), or identify the arm from a log of it moving "
-                   "(rptc-pin identify LOG --robot URDF, docs/identification.md)")
+            why = (
+                f": link(s) {', '.join(missing)} have no <inertial>; {GEOMETRY_HINT}"
+                if missing
+                else "; lock it (lock_joints / --lock), or identify the arm from a log of it moving "
+                "(rptc-pin identify LOG --robot URDF, docs/identification.md)"
+            )
             raise RobotLoadError(
                 f"{label}: joint '{robot.joint_names[i]}' moves no mass or inertia (M(q) is singular){why}"
             )
@@ -754,8 +775,10 @@ def _check_moves_mass(label: str, robot: Robot, missing: Sequence[str] = ()) -> 
         raise RobotLoadError(f"{label}: M(q) is not positive definite at the home posture")
     if w[0] < NEAR_SINGULAR_RATIO * w[-1]:
         joints = [robot.joint_names[int(i)] for i in np.argsort(-np.abs(V[:, 0]))[:3] if abs(V[i, 0]) > 0.3]
-        return (f"{label}: M(q) is nearly singular at the home posture (smallest eigenvalue {w[0]:.2g}, "
-                f"{w[0] / w[-1]:.1e} of the largest) along joint(s) {', '.join(joints)}: what they move carries almost "
-                "no inertia, so a closed loop at 1 ms will likely diverge; lock them (lock_joints / --lock) or "
-                "give them armature")
+        return (
+            f"{label}: M(q) is nearly singular at the home posture (smallest eigenvalue {w[0]:.2g}, "
+            f"{w[0] / w[-1]:.1e} of the largest) along joint(s) {', '.join(joints)}: what they move carries almost "
+            "no inertia, so a closed loop at 1 ms will likely diverge; lock them (lock_joints / --lock) or "
+            "give them armature"
+        )
     return None

@@ -83,6 +83,7 @@ def with_said(message: str, said: list[str]) -> str:
 
 # --------------------------------------------------------------------------- URDF checks
 
+
 def warn_load(message: str) -> None:
     warnings.warn(message, RobotLoadWarning, stacklevel=3)
 
@@ -141,9 +142,7 @@ def rewrite_joints(urdf_label: str, xml_root: ET.Element) -> Joints:
             except ValueError:
                 raise RobotLoadError(f"{urdf_label}: joint '{jname}' has unreadable limits") from None
             if lo > hi:
-                raise RobotLoadError(
-                    f"{urdf_label}: joint '{jname}' has lower limit {lo:g} > upper limit {hi:g}"
-                )
+                raise RobotLoadError(f"{urdf_label}: joint '{jname}' has lower limit {lo:g} > upper limit {hi:g}")
         out.limits[jname] = (lo, hi)
         mimic = joint.find("mimic")
         if mimic is not None:

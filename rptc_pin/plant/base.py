@@ -156,7 +156,6 @@ class Plant(ABC):
         return {}
 
 
-
 _loaded = False
 
 
@@ -206,5 +205,3 @@ def hold(k, m, U, lim, UU, rows, applied) -> int:
     for b in range(m):
         bad += hold_row(k, 1, U[b], lim, UU[rows[b]], 0, applied[b])
     return bad
-
-

@@ -66,8 +66,11 @@ def draw_plant(robot, model_spec: Any, plant_spec: Any, seed: tuple[int, ...] | 
         plant_spec: the :class:`~rptc_pin.scenario.config.PlantSpec` (friction, its ± range, actuator).
         seed: the draw's entropy, e.g. (sweep seed, sample index).
     """
-    get = model_spec.get if isinstance(model_spec, dict) or hasattr(model_spec, "get") else (
-        lambda k, d: getattr(model_spec, k, d))
+    get = (
+        model_spec.get
+        if isinstance(model_spec, dict) or hasattr(model_spec, "get")
+        else (lambda k, d: getattr(model_spec, k, d))
+    )
     true_scale, p = get("true_scale", 1.0), float(get("uncertainty", 0.0))
     seed = tuple(int(s) for s in seed)
     body_seed, friction_seed, noise_seq = np.random.SeedSequence(list(seed)).spawn(3)

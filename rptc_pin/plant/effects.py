@@ -384,8 +384,9 @@ def _stepper(run, m: int, command: np.ndarray) -> Callable[[int], int]:
             aba(p1, p2, q2, v2, ts, out)
             stage(W, A, 2, h, tc)
             aba(p1, p2, q3, v3, ts, out)
-            bad += final(WP, A, sixth_h, X, k + 1, limit, E, k if s == 0 else -1, S, L,
-                         k + 1 if measured and s == last else -1)
+            bad += final(
+                WP, A, sixth_h, X, k + 1, limit, E, k if s == 0 else -1, S, L, k + 1 if measured and s == last else -1
+            )
         return bad
 
     advance.tables = (run.M_table,)  # the kernels hold only its address
@@ -446,9 +447,17 @@ def _one_final(tab, k) -> int:
     a, b, _ = _dims(tab, 5)
     C, IC = f64_view(tab, 9, 6), i64_view(tab, 10, 6)
     return _final_fric(
-        f64_view(tab, 2, _dims(tab, 2)), f64_view(tab, 5, (a, b)), C[4], f64_view(tab, 6, _dims(tab, 6)),
-        k + 1, C[5], f64_view(tab, 4, _dims(tab, 4)), k, f64_view(tab, 7, _dims(tab, 7)),
-        f64_view(tab, 8, _dims(tab, 8)), k + IC[3],
+        f64_view(tab, 2, _dims(tab, 2)),
+        f64_view(tab, 5, (a, b)),
+        C[4],
+        f64_view(tab, 6, _dims(tab, 6)),
+        k + 1,
+        C[5],
+        f64_view(tab, 4, _dims(tab, 4)),
+        k,
+        f64_view(tab, 7, _dims(tab, 7)),
+        f64_view(tab, 8, _dims(tab, 8)),
+        k + IC[3],
     )
 
 

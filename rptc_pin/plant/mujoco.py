@@ -268,8 +268,19 @@ class MujocoPlant(Plant):
         return out
 
     def start(
-        self, q0: np.ndarray, v0: np.ndarray, *, dt: float, substeps: int, steps: int, disturbance: Disturbance,
-        effort_limit: np.ndarray, X: np.ndarray, UU: np.ndarray, rows: np.ndarray, state_limit: float,
+        self,
+        q0: np.ndarray,
+        v0: np.ndarray,
+        *,
+        dt: float,
+        substeps: int,
+        steps: int,
+        disturbance: Disturbance,
+        effort_limit: np.ndarray,
+        X: np.ndarray,
+        UU: np.ndarray,
+        rows: np.ndarray,
+        state_limit: float,
         num_threads: int = 1,
     ) -> MujocoRun:
         """Start B states (q0, v0: (B, n)) for ``steps`` samples of ``dt`` [s], ``substeps`` RK4
@@ -382,7 +393,7 @@ def apply_effects(plant: MujocoPlant, effects: Any) -> None:
     mj, model = plant._mj, plant.model
     if effects is not None and effects.actuator:
         raise EngineError(
-            "[plant] actuator_lag and torque_rate_limit need engine = \"pinocchio\" "
+            '[plant] actuator_lag and torque_rate_limit need engine = "pinocchio" '
             "(MuJoCo has no joint-torque actuator dynamics to map them onto)"
         )
     b, fc = (np.zeros(plant.n), np.zeros(plant.n)) if effects is None else effects.vectors(plant.n)
@@ -421,8 +432,9 @@ def build_mujoco_plant(robot: Robot, true_model: pin.Model, effects: Any = None)
         if robot.model_format == "mjcf":  # the same file Pinocchio read, the props and actuators left out
             from ..model.mjcf import arm_spec
 
-            model = arm_spec(robot.urdf_path, robot.left_out_bodies,
-                             dict(zip(robot.locked_joints, robot.locked_values, strict=True)))
+            model = arm_spec(
+                robot.urdf_path, robot.left_out_bodies, dict(zip(robot.locked_joints, robot.locked_values, strict=True))
+            )
         else:
             model = _compile_urdf(mj, robot)
     except ValueError as exc:
@@ -536,8 +548,14 @@ def _check_kinematics(label: str, plant: MujocoPlant, model: pin.Model, robot: R
 
 
 def model_differences(
-    plant: MujocoPlant, true_model: pin.Model, lower: np.ndarray, upper: np.ndarray, *, states: int = 100,
-    seed: int = 0, v_max: float = 2.0,
+    plant: MujocoPlant,
+    true_model: pin.Model,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    states: int = 100,
+    seed: int = 0,
+    v_max: float = 2.0,
 ) -> dict[str, float]:
     """Largest relative differences of M(q) and C(q, q̇)q̇ + g(q) between the engines.
 

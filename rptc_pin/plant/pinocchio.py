@@ -39,6 +39,7 @@ from .disturbances import NoDisturbance
 
 __all__ = ["PinocchioPlant", "load_kernels"]
 
+
 class PinocchioPlant(Plant):
     """A Pinocchio model integrated with classical RK4, ABA in the WORLD convention.
 
@@ -241,7 +242,6 @@ def _substepper(rk4: Callable[..., int], taus: tuple, held: bool) -> Callable[[i
         return bad
 
     return advance
-
 
 
 # --- compiled pieces (numba, no fast-math: IEEE arithmetic in the written order) ----------------

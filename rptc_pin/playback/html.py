@@ -44,9 +44,7 @@ def _record_animation(vis: meshcat.Visualizer, scene: Scene, fps: float) -> Anim
         for run in g.runs:
             viz = scene.visualizers[run.label]
             data, gdata = model.createData(), geoms.createData()
-            names = [
-                viz.getViewerNodeName(o, pin.GeometryType.VISUAL) for o in geoms.geometryObjects
-            ]
+            names = [viz.getViewerNodeName(o, pin.GeometryType.VISUAL) for o in geoms.geometryObjects]
             frames = _frames(run.duration, fps)
             Q = run.q_at(np.array(frames, dtype=float) / fps)  # (F, n)
             for k, q in zip(frames, Q, strict=True):

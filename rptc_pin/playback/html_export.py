@@ -114,9 +114,7 @@ class RecordingWindow:
                 find_node(self.tree, path[:-1]).pop(path[-1], None)
                 prefix = "/" + "/".join(path)
                 self.instances = [
-                    s
-                    for s in self.instances
-                    if s["dst"] != prefix and not s["dst"].startswith(prefix + "/")
+                    s for s in self.instances if s["dst"] != prefix and not s["dst"].startswith(prefix + "/")
                 ]
             else:
                 self.tree = SceneTree()
@@ -136,9 +134,7 @@ class RecordingWindow:
             color: material colour, 0xRRGGBB.
             opacity: material opacity in (0, 1]; below 1 the material is transparent.
         """
-        self.instances.append(
-            {"src": src, "dst": dst, "color": int(color), "opacity": float(opacity)}
-        )
+        self.instances.append({"src": src, "dst": dst, "color": int(color), "opacity": float(opacity)})
 
     def has_object(self, path: str) -> bool:
         """Whether the node at meshcat path ``path`` holds an object."""
@@ -298,8 +294,7 @@ def render_html(
     """
     viewer_js = meshcat_viewer_js().replace("</script", "<\\/script")
     lines = [
-        f'<span class="sw" style="background:#{e.color:06x}"></span>{html.escape(e.text)}<br>'
-        for e in legend or ()
+        f'<span class="sw" style="background:#{e.color:06x}"></span>{html.escape(e.text)}<br>' for e in legend or ()
     ]
     lines += [f'<span class="note">{html.escape(n)}</span><br>' for n in notes or ()]
     return _PAGE.format(
@@ -308,8 +303,6 @@ def render_html(
         viewer_js=viewer_js,
         commands=_json_script([base64.b64encode(c).decode("ascii") for c in commands]),
         instances=_json_script(list(instances or ())),
-        animation=_json_script(
-            base64.b64encode(animation).decode("ascii") if animation is not None else None
-        ),
+        animation=_json_script(base64.b64encode(animation).decode("ascii") if animation is not None else None),
         boot_js=_BOOT_JS,
     )

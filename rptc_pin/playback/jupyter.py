@@ -94,11 +94,13 @@ class LivePlayback:
         """
         from IPython.display import HTML, display
 
-        display(HTML(
-            f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
-            f'<iframe src="{html.escape(self.url)}" style="width: 100%; height: 100%; border: none">'
-            "</iframe></div>"
-        ))
+        display(
+            HTML(
+                f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
+                f'<iframe src="{html.escape(self.url)}" style="width: 100%; height: 100%; border: none">'
+                "</iframe></div>"
+            )
+        )
 
     def _run(self) -> None:
         try:

@@ -107,14 +107,10 @@ class _Server:
             while len(found) < 2:
                 left = deadline - time.monotonic()
                 if left <= 0 or not sel.select(left):
-                    raise RptcError(
-                        f"the meshcat server did not start within {SERVER_TIMEOUT:g} s"
-                    )
+                    raise RptcError(f"the meshcat server did not start within {SERVER_TIMEOUT:g} s")
                 line = self.proc.stdout.readline().decode("utf-8", "replace").strip()
                 if not line and self.proc.poll() is not None:
-                    raise RptcError(
-                        f"the meshcat server exited at start (code {self.proc.returncode})"
-                    )
+                    raise RptcError(f"the meshcat server exited at start (code {self.proc.returncode})")
                 key, _, value = line.partition("=")
                 if key in ("zmq_url", "web_url"):
                     found[key] = value
@@ -258,8 +254,9 @@ def play(
         if not headless and in_jupyter_kernel():
             if open_browser:
                 webbrowser.open(url, new=2)
-            handle = LivePlayback(scene, vis, server, speed=speed, fps=fps, loop=loop,
-                                  keep_alive=keep_alive is not False)
+            handle = LivePlayback(
+                scene, vis, server, speed=speed, fps=fps, loop=loop, keep_alive=keep_alive is not False
+            )
             handle.show()
             server = vis = None  # the handle owns them now: not closed below
             handle.replay()  # starts the background thread

@@ -152,9 +152,7 @@ def load_runs(result_dir: str | Path, runs: Sequence[str] | str | None) -> list[
         chosen = list(dict.fromkeys([runs] if isinstance(runs, str) else [str(r) for r in runs]))
         unknown = [r for r in chosen if r not in by_label]
         if unknown:
-            raise ResultError(
-                f"unknown run label(s) {', '.join(unknown)} in '{d}' (runs: {', '.join(by_label)})"
-            )
+            raise ResultError(f"unknown run label(s) {', '.join(unknown)} in '{d}' (runs: {', '.join(by_label)})")
         if not chosen:
             raise ResultError(f"no run selected in '{d}'")
 
@@ -209,8 +207,13 @@ def playback_title(result_dir: str | Path) -> str:
     try:
         metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
         name = str((metrics.get("config") or {}).get("name") or "")
-        robots = list(dict.fromkeys(str(r.get("robot_name") or Path(str(r.get("robot", ""))).stem)
-                                    for r in metrics.get("runs") or [] if isinstance(r, dict)))
+        robots = list(
+            dict.fromkeys(
+                str(r.get("robot_name") or Path(str(r.get("robot", ""))).stem)
+                for r in metrics.get("runs") or []
+                if isinstance(r, dict)
+            )
+        )
     except (OSError, ValueError, AttributeError):
         name, robots = "", []
     robots = [r for r in robots if r and r != name]
@@ -240,8 +243,15 @@ def _robot_options(x) -> dict:
     """The loader options a log records (JSON), as :func:`rptc_pin.model.robot.load_robot` takes them."""
     if not isinstance(x, dict):
         return {}
-    keys = {"strict_inertia", "repair_inertia", "inertia_from_geometry", "package_dirs", "xacro_args", "gravity",
-            "srdf"}
+    keys = {
+        "strict_inertia",
+        "repair_inertia",
+        "inertia_from_geometry",
+        "package_dirs",
+        "xacro_args",
+        "gravity",
+        "srdf",
+    }
     out = {k: v for k, v in x.items() if k in keys}
     if "package_dirs" in out:
         out["package_dirs"] = tuple(str(d) for d in out["package_dirs"] or ())
@@ -251,7 +261,9 @@ def _robot_options(x) -> dict:
 
 
 def group_runs(
-    runs: list[_Run], package_dirs: Sequence[str | Path] = (), allow_outside_meshes: bool = False,
+    runs: list[_Run],
+    package_dirs: Sequence[str | Path] = (),
+    allow_outside_meshes: bool = False,
     no_meshes: bool = False,
 ) -> list[_Group]:
     """Load each robot once and group the runs by robot, in order of first appearance; each
@@ -262,8 +274,9 @@ def group_runs(
         if key not in groups:
             robot = load_robot(run.robot_key, lock_joints=run.lock_joints, **run.robot_options)
             fid, off = _tool_point(robot.model)
-            visual = visual_model(robot, package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes,
-                                  no_meshes=no_meshes)
+            visual = visual_model(
+                robot, package_dirs=package_dirs, allow_outside_meshes=allow_outside_meshes, no_meshes=no_meshes
+            )
             groups[key] = _Group(robot, visual, [], fid, off)
         group = groups[key]
         if run.q.shape[1] != group.robot.n:
@@ -356,9 +369,7 @@ def _layout(groups: list[_Group]) -> _View:
     lo = np.min([p[0] for p in placed], axis=0)
     hi = np.max([p[1] for p in placed], axis=0)
     center = 0.5 * (lo + hi)
-    rel = (
-        np.vstack([pts + g.offset for g, pts in zip(groups, local, strict=True)]) - center
-    )  # (N, 3)
+    rel = np.vstack([pts + g.offset for g, pts in zip(groups, local, strict=True)]) - center  # (N, 3)
     # Closest camera distance along d at which every point, grown by the margin, is in view.
     depth = rel @ d + margin
     u = np.abs(rel @ right) + margin

@@ -13,9 +13,7 @@ __all__: list[str] = []
 SERVER_TIMEOUT = 20.0  # [s] to start or reach a meshcat server
 
 
-def stream_motion(
-    scene: Scene, speed: float, fps: float, loop: bool, stop: threading.Event | None = None
-) -> int:
+def stream_motion(scene: Scene, speed: float, fps: float, loop: bool, stop: threading.Event | None = None) -> int:
     """Show the motion in real time × speed; returns the number of frames shown.
 
     Frame k is due at wall time k / fps after the start and shows log time k·speed / fps;

@@ -161,9 +161,13 @@ class RobotSpec:
     def load_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of :func:`rptc_pin.model.robot.load_robot` besides the name and the locks."""
         return {
-            "gravity": self.gravity, "srdf": self.srdf, "strict_inertia": self.strict_inertia,
-            "repair_inertia": self.repair_inertia, "inertia_from_geometry": self.inertia_from_geometry,
-            "package_dirs": self.package_dirs, "xacro_args": dict(self.xacro_args),
+            "gravity": self.gravity,
+            "srdf": self.srdf,
+            "strict_inertia": self.strict_inertia,
+            "repair_inertia": self.repair_inertia,
+            "inertia_from_geometry": self.inertia_from_geometry,
+            "package_dirs": self.package_dirs,
+            "xacro_args": dict(self.xacro_args),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -326,8 +330,10 @@ class PlantSpec:
                 vals = np.array(urdf, dtype=float)
                 if not np.all(np.isfinite(vals) & (vals >= 0)):
                     tag = "damping" if key == "viscous" else "friction"
-                    raise ConfigError(f"[plant] {key} = \"urdf\": {robot.name}'s URDF gives <dynamics {tag}> "
-                                      f"{vals.tolist()}, which must be ≥ 0 on every joint")
+                    raise ConfigError(
+                        f'[plant] {key} = "urdf": {robot.name}\'s URDF gives <dynamics {tag}> '
+                        f"{vals.tolist()}, which must be ≥ 0 on every joint"
+                    )
                 out.append(vals)
             elif isinstance(x, str):  # "p%" of the effort limit
                 limit = np.asarray(robot.effort_limit, dtype=float)
@@ -346,8 +352,14 @@ class PlantSpec:
     def any_effect(self) -> bool:
         """Whether some robot may get friction, an actuator or a delay from this table (a
         friction value that is not the default 0 counts, whatever it resolves to)."""
-        return (self.viscous != 0.0 or self.coulomb != 0.0 or bool(self.robots) or self.actuator_lag > 0
-                or self.torque_rate_limit is not None or self.delay_samples > 0)
+        return (
+            self.viscous != 0.0
+            or self.coulomb != 0.0
+            or bool(self.robots)
+            or self.actuator_lag > 0
+            or self.torque_rate_limit is not None
+            or self.delay_samples > 0
+        )
 
     def effects(self, robot, *, friction: tuple[np.ndarray, np.ndarray] | None = None):
         """The :class:`~rptc_pin.plant.effects.PlantEffects` of ``robot`` (``friction``: (b, F_c)
@@ -391,13 +403,21 @@ class SensorSpec:
         """The :class:`~rptc_pin.sim.sensors.Sensor`."""
         from ..sim.sensors import Sensor
 
-        return Sensor(encoder_counts=self.encoder_counts, position_noise=self.position_noise,
-                      velocity=self.velocity, filter_hz=self.filter_hz)
+        return Sensor(
+            encoder_counts=self.encoder_counts,
+            position_noise=self.position_noise,
+            velocity=self.velocity,
+            filter_hz=self.filter_hz,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         v: Any = {"filter": self.filter_hz} if self.velocity == "filter" else self.velocity
-        return {"encoder_counts": self.encoder_counts, "position_noise": self.position_noise, "velocity": v,
-                "seed": self.seed}
+        return {
+            "encoder_counts": self.encoder_counts,
+            "position_noise": self.position_noise,
+            "velocity": v,
+            "seed": self.seed,
+        }
 
 
 def robot_key_of(robot) -> str:
@@ -566,8 +586,9 @@ def _robot_spec(x, where: str, base: Path | None, options: Mapping[str, Any] | N
     if flags["strict_inertia"] and flags["repair_inertia"]:
         raise ConfigError(f"{where}: strict_inertia and repair_inertia contradict each other: give one")
     rho = x.get("inertia_from_geometry")
-    if rho is not None and (isinstance(rho, bool) or not isinstance(rho, (int, float)) or not math.isfinite(rho)
-                            or rho <= 0):
+    if rho is not None and (
+        isinstance(rho, bool) or not isinstance(rho, (int, float)) or not math.isfinite(rho) or rho <= 0
+    ):
         raise ConfigError(f"{where}: inertia_from_geometry must be a density > 0 [kg/m³], got {rho!r}")
     dirs = x.get("package_dirs", [])
     if not isinstance(dirs, list) or not all(isinstance(d, str) and d for d in dirs):
@@ -680,7 +701,7 @@ def _joint_values(v, key: str) -> JointValues:
         except ValueError:
             ok = False
         if not ok:
-            raise ConfigError(f"{key} must be a number, a list, \"urdf\" or a percentage like \"2%\", got {v!r}")
+            raise ConfigError(f'{key} must be a number, a list, "urdf" or a percentage like "2%", got {v!r}')
         return v
     if isinstance(v, list):
         return tuple(_nonneg(e, f"{key}[{i}]") for i, e in enumerate(v))
@@ -706,10 +727,13 @@ def _plant_spec(x) -> PlantSpec:
     if rf >= 1:
         raise ConfigError(f"[plant] random_friction must be in [0, 1), got {rf!r}")
     return PlantSpec(
-        engine=engine, **friction, actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
+        engine=engine,
+        **friction,
+        actuator_lag=_nonneg(p.get("actuator_lag", 0.0), "[plant] actuator_lag [s]"),
         torque_rate_limit=rate,
         delay_samples=check_count(p.get("delay_samples", 0), "[plant] delay_samples", least=0, most=10**6),
-        random_friction=rf, robots=FrozenTable(robots),
+        random_friction=rf,
+        robots=FrozenTable(robots),
     )
 
 
@@ -724,13 +748,15 @@ def _sensor_spec(x) -> SensorSpec:
         hz = _positive(vel["filter"], "[sensor] velocity filter [Hz]")
         vel = "filter"
     elif vel not in ("true", "difference"):
-        raise ConfigError(f"[sensor] velocity must be \"true\", \"difference\" or {{ filter = <Hz> }}, got {vel!r}")
+        raise ConfigError(f'[sensor] velocity must be "true", "difference" or {{ filter = <Hz> }}, got {vel!r}')
     seed = s.get("seed", 0)
     check_seed(seed, "[sensor] seed")
     return SensorSpec(
         encoder_counts=_nonneg(s.get("encoder_counts", 0), "[sensor] encoder_counts", integer=True),
         position_noise=_nonneg(s.get("position_noise", 0.0), "[sensor] position_noise [rad]"),
-        velocity=vel, filter_hz=hz, seed=seed,
+        velocity=vel,
+        filter_hz=hz,
+        seed=seed,
     )
 
 
@@ -749,8 +775,10 @@ def safe_name(x, key: str) -> str:
     ok = (isinstance(x, str) and 0 < len(x) <= MAX_NAME and x.isprintable() and not x.startswith(".")
           and x.strip() == x and not any(c in x for c in "/\\:*?\"<>|"))  # fmt: skip
     if not ok:
-        raise ConfigError(f"{key} must be a plain file name (≤ {MAX_NAME} printable characters, no / \\ : * ? \" "
-                          f"< > |, not starting with '.'), got {x!r}")
+        raise ConfigError(
+            f'{key} must be a plain file name (≤ {MAX_NAME} printable characters, no / \\ : * ? " '
+            f"< > |, not starting with '.'), got {x!r}"
+        )
     return x
 
 
@@ -792,12 +820,27 @@ def _run_spec(i: int, r, labels: set[str], base: Path | None, options: Mapping[s
     ideal = r.get("ideal", False)
     if not isinstance(ideal, bool):
         raise ConfigError(f"{where}: ideal must be true or false, got {ideal!r}")
-    return RunSpec(label=label, controller=ctrl, params=FrozenTable(params), q0=q0, v0=v0, q0_offset=off,
-                   robot=run_robot, robot_params=FrozenTable(robot_params), ideal=ideal)
+    return RunSpec(
+        label=label,
+        controller=ctrl,
+        params=FrozenTable(params),
+        q0=q0,
+        v0=v0,
+        q0_offset=off,
+        robot=run_robot,
+        robot_params=FrozenTable(robot_params),
+        ideal=ideal,
+    )
 
 
-def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: str | None = None,
-                     base: Path | None = None, robot_options: Mapping[str, Any] | None = None) -> Config:
+def config_from_dict(
+    data: Mapping[str, Any],
+    *,
+    name: str = "config",
+    source: str | None = None,
+    base: Path | None = None,
+    robot_options: Mapping[str, Any] | None = None,
+) -> Config:
     """Validate a config mapping (as parsed from TOML) into a :class:`Config`.
 
     Every key is checked here, against every robot it is used with (module docstring).
@@ -832,7 +875,7 @@ def config_from_dict(data: Mapping[str, Any], *, name: str = "config", source: s
         raise ConfigError(f"t_ss must be in [0, duration) = [0, {duration}) s, got {t_ss!r}")
     saturation = data.get("saturation", d["saturation"])
     if saturation not in ("auto", True, False):
-        raise ConfigError(f"saturation must be \"auto\", true or false, got {saturation!r}")
+        raise ConfigError(f'saturation must be "auto", true or false, got {saturation!r}')
     effort_limit = None
     if "effort_limit" in data:
         effort_limit = _vector(data["effort_limit"], "effort_limit")
@@ -906,8 +949,9 @@ def check_against_robots(cfg: Config) -> None:
         names = {robot_key(s) for s in used}
         unknown = sorted(set(run.robot_params) - names)
         if unknown:
-            raise ConfigError(f"{where}: robot_params for unknown robot(s) {', '.join(unknown)} "
-                              f"(robots: {', '.join(sorted(names))})")
+            raise ConfigError(
+                f"{where}: robot_params for unknown robot(s) {', '.join(unknown)} (robots: {', '.join(sorted(names))})"
+            )
         cls = controller_class(run.controller)
         for spec in used:
             n = dof[spec]
@@ -917,19 +961,20 @@ def check_against_robots(cfg: Config) -> None:
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
             except Exception as exc:  # a plug-in's own bug: one line naming it (--debug: the traceback)
-                raise ConfigError(f"{where}: {run.controller}: validate raised {type(exc).__name__}: "
-                                  f"{' '.join(str(exc).split())}") from exc
+                raise ConfigError(
+                    f"{where}: {run.controller}: validate raised {type(exc).__name__}: {' '.join(str(exc).split())}"
+                ) from exc
             for key, vec in (("q0", run.q0), ("v0", run.v0)):
                 if vec is not None and len(vec) != n:
                     raise ConfigError(f"{where}: {key} needs {n} values for {spec.name}, got {len(vec)}")
             if isinstance(run.q0_offset, tuple) and len(run.q0_offset) not in (1, n):
-                raise ConfigError(f"{where}: q0_offset needs 1 or {n} values for {spec.name}, "
-                                  f"got {len(run.q0_offset)}")
+                raise ConfigError(f"{where}: q0_offset needs 1 or {n} values for {spec.name}, got {len(run.q0_offset)}")
     names = plant_keys | {robot_key(s) for s in specs}
     ghosts = sorted(set(cfg.plant.robots) - names)
     if ghosts:
-        raise ConfigError(f"[plant.robots.{ghosts[0]}]: no such robot in the config "
-                          f"(robots: {', '.join(sorted(names))})")
+        raise ConfigError(
+            f"[plant.robots.{ghosts[0]}]: no such robot in the config (robots: {', '.join(sorted(names))})"
+        )
 
 
 def effort_limit_for(cfg: Config, robot) -> np.ndarray | None:

@@ -69,9 +69,7 @@ def _us_per_step(log: SimLog) -> float:
     return 1e6 * float(log.meta["sim_wall_s"]) / max(int(log.meta["steps"]), 1)
 
 
-def crosscheck(
-    cfg: Config, *, states: int = 100, tolerances: Tolerances | None = None, echo=None
-) -> dict[str, Any]:
+def crosscheck(cfg: Config, *, states: int = 100, tolerances: Tolerances | None = None, echo=None) -> dict[str, Any]:
     """Run the model check and the closed-loop check of every run of ``cfg`` on both engines.
 
     Args:
@@ -114,8 +112,7 @@ def crosscheck(
             echo(f"  {label}: Pinocchio, Pinocchio from q0 + {PROBE:g} rad, MuJoCo …")
             runs.append(_closed_loop_check(cfg, run, sc, plant, label, tol))
     model_ok = all(
-        max(r["mass_matrix_rel_diff"], r["bias_rel_diff"], r["urdf_inertia_rel_diff"]) <= tol.model_rel
-        for r in robots
+        max(r["mass_matrix_rel_diff"], r["bias_rel_diff"], r["urdf_inertia_rel_diff"]) <= tol.model_rel for r in robots
     )
     return {
         "config": cfg.name,

@@ -49,7 +49,12 @@ def automatic_locks(robot: str, srdf: str | None = None, **load_kwargs: Any) -> 
 
 
 def lock_joints(
-    robot: str, given: Sequence[str] | None, extra: Sequence[str], *, auto: bool = True, srdf: str | None = None,
+    robot: str,
+    given: Sequence[str] | None,
+    extra: Sequence[str],
+    *,
+    auto: bool = True,
+    srdf: str | None = None,
     load_kwargs: dict[str, Any] | None = None,
 ) -> tuple[str, ...] | None:
     """The lock list of one robot: ``given`` (the config's ``lock_joints``) or, when it is None,
@@ -60,9 +65,7 @@ def lock_joints(
     if not extra and auto:
         return None if given is None else tuple(given)
     kw = {k: v for k, v in (load_kwargs or {}).items() if k != "srdf"}
-    base: tuple[str, ...] = tuple(given) if given is not None else (
-        automatic_locks(robot, srdf, **kw) if auto else ()
-    )
+    base: tuple[str, ...] = tuple(given) if given is not None else (automatic_locks(robot, srdf, **kw) if auto else ())
     return tuple(dict.fromkeys((*base, *extra)))
 
 

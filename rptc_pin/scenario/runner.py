@@ -88,7 +88,7 @@ class Scenario:
         and the effects."""
         if draw is not None:
             if self.plant is not None:
-                raise ConfigError("sweep --random-plants needs [plant] engine = \"pinocchio\"")
+                raise ConfigError('sweep --random-plants needs [plant] engine = "pinocchio"')
             return PinocchioPlant(draw.model, draw.effects)
         if run.ideal:
             if self.plant is not None:
@@ -407,9 +407,13 @@ def _run_all(cfg: Config, out_dir: Path, *, plots: bool, echo: Callable[[str], N
         result["runs"].append(met)
         write_json(out_dir / "metrics.json", result)
         logs_by_robot.setdefault(sc.robot.name, []).append(log)
-        status = f"DIVERGED at t = {log.meta['t_fail']:.4g} s: {log.meta['reason']}" if log.diverged else (
-            f"settled(1e-2) {_s(met['settling_time']['0.01'])}, rms e_ss max {_maxs(met['rms_error_ss'])} rad"
-            f" — {met['verdict']['status']}"
+        status = (
+            f"DIVERGED at t = {log.meta['t_fail']:.4g} s: {log.meta['reason']}"
+            if log.diverged
+            else (
+                f"settled(1e-2) {_s(met['settling_time']['0.01'])}, rms e_ss max {_maxs(met['rms_error_ss'])} rad"
+                f" — {met['verdict']['status']}"
+            )
         )
         echo(f"[{i + 1}/{len(jobs)}] {label}: {status}  ({log.meta['sim_wall_s']:.2f} s)")
 
@@ -455,7 +459,10 @@ DEFAULT_RUNS = (
 
 
 def default_config(
-    robot: str, *, duration: float = 10.0, lock_joints: tuple[str, ...] | None = None,
+    robot: str,
+    *,
+    duration: float = 10.0,
+    lock_joints: tuple[str, ...] | None = None,
     robot_options: dict[str, Any] | None = None,
 ) -> Config:
     """The "point at a URDF and run" config.

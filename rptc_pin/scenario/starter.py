@@ -109,22 +109,33 @@ def starter_toml(robot: str, lock_joints: tuple[str, ...] | None = None) -> str:
     body = [
         _line("name", cfg.name, "names the result folder results/<name>/", active=True),
         _line("description", cfg.description, "free text for report.md", active=True),
-        (_line("robot", rspec, "bundled name or URDF path (relative to this file)", active=True) if lock_joints is None
-         else f"robot = {{ name = {json.dumps(rspec)}, lock_joints = {json.dumps(list(lock_joints))} }}"
-              "   # bundled name or model path; the joints locked (held at 0)"),
-        "# robot = { name = \"...\", lock_joints = [\"j1\"], gravity = 9.81, srdf = \"arm.srdf\" }"
+        (
+            _line("robot", rspec, "bundled name or URDF path (relative to this file)", active=True)
+            if lock_joints is None
+            else f"robot = {{ name = {json.dumps(rspec)}, lock_joints = {json.dumps(list(lock_joints))} }}"
+            "   # bundled name or model path; the joints locked (held at 0)"
+        ),
+        '# robot = { name = "...", lock_joints = ["j1"], gravity = 9.81, srdf = "arm.srdf" }'
         "   # the table form: lock_joints replaces the automatic locks [names], gravity [m/s²], SRDF with rotor_params",
         _line("duration", cfg.duration, "[s] simulated time. Default 10.0.", active=True),
         _line("dt", cfg.dt, "[s] sampling period, zero-order hold. Default 0.001.", active=True),
         _line("substeps", cfg.substeps, "RK4 substeps of the plant per sample. Default 1.", active=False),
         _line("t_ss", cfg.t_ss, "[s] start of the steady-state window of the metrics. Default 3.0.", active=True),
-        _line("saturation", cfg.saturation,
-              '"auto" (clip where the URDF gives effort limits), true, false. Default "auto".', active=True),
+        _line(
+            "saturation",
+            cfg.saturation,
+            '"auto" (clip where the URDF gives effort limits), true, false. Default "auto".',
+            active=True,
+        ),
         "# effort_limit = [...]              # [N·m] one per joint: overrides the URDF's effort limits",
         "",
         "[model]  # the true plant the simulator integrates; the controllers see the nominal (URDF) model",
-        _line("uncertainty", 0.2, "p: every body's mass and inertia × U[1−p, 1+p] in the true plant. Default 0.0.",
-              active=True),
+        _line(
+            "uncertainty",
+            0.2,
+            "p: every body's mass and inertia × U[1−p, 1+p] in the true plant. Default 0.0.",
+            active=True,
+        ),
         _line("seed", 0, "seed of that perturbation. Default 0.", active=True),
         _line("nominal_scale", 1.0, "nominal model = URDF × this (0.8: the paper's). Default 1.0.", active=False),
         _line("true_scale", 1.0, "true plant = URDF × this, before the perturbation. Default 1.0.", active=False),
@@ -136,13 +147,25 @@ def starter_toml(robot: str, lock_joints: tuple[str, ...] | None = None) -> str:
         _line("uncertainty", 0.0, "cover the ±p per-link set too. Default 0.0.", active=False),
         "",
         "[trajectory]",
-        _line("kind", "sinusoid", '"sinusoid", "quintic" (start, goal, duration), "paper_exp", "paper_sine" (2 DOF).',
-              active=True),
-        _line("effort_fraction", DEFAULT_EFFORT_FRACTION,
-              "fit q_d into this fraction of the effort and velocity limits on the nominal model (moves the home, "
-              "scales the amplitude). Default: no fit.", active=True),
-        _line("margin", traj.get("margin", 0.05), "[rad] keep q_d this far inside the joint limits. "
-              "Default 0.05.", active="margin" in traj),
+        _line(
+            "kind",
+            "sinusoid",
+            '"sinusoid", "quintic" (start, goal, duration), "paper_exp", "paper_sine" (2 DOF).',
+            active=True,
+        ),
+        _line(
+            "effort_fraction",
+            DEFAULT_EFFORT_FRACTION,
+            "fit q_d into this fraction of the effort and velocity limits on the nominal model (moves the home, "
+            "scales the amplitude). Default: no fit.",
+            active=True,
+        ),
+        _line(
+            "margin",
+            traj.get("margin", 0.05),
+            "[rad] keep q_d this far inside the joint limits. Default 0.05.",
+            active="margin" in traj,
+        ),
         _line("home", None, "[rad] one per joint. Default mid-range (0 for one-turn joints).", active=False),
         _line("amplitude", 0.3, "[rad] scalar or one per joint (clipped to the room). Default 0.3.", active=False),
         _line("frequency", 0.25, "[Hz] scalar or one per joint. Default 0.25.", active=False),
@@ -152,8 +175,12 @@ def starter_toml(robot: str, lock_joints: tuple[str, ...] | None = None) -> str:
         _line("engine", cfg.plant.engine, '"pinocchio" (ABA + RK4) or "mujoco". Default "pinocchio".', active=False),
         "",
         "[disturbance]",
-        _line("kind", "none", '"none", "paper", "sinusoids" (amplitude [N·m], frequency [Hz], phase [rad]), "noise".',
-              active=True),
+        _line(
+            "kind",
+            "none",
+            '"none", "paper", "sinusoids" (amplitude [N·m], frequency [Hz], phase [rad]), "noise".',
+            active=True,
+        ),
     ]
     for r in DEFAULT_RUNS:
         body += [
@@ -161,8 +188,12 @@ def starter_toml(robot: str, lock_joints: tuple[str, ...] | None = None) -> str:
             "[[runs]]",
             _line("label", r["label"], "names the run's log <label>.npz", active=True),
             _line("controller", r["controller"], "rptc_acc, rptc, ctc, pd_gravity, psmc, prsc, ftsmc", active=True),
-            _line("q0_offset", r.get("q0_offset", 0.0), "[rad] q0 = q_d(0) + offset (unless q0 is given). Default 0.0.",
-                  active=True),
+            _line(
+                "q0_offset",
+                r.get("q0_offset", 0.0),
+                "[rad] q0 = q_d(0) + offset (unless q0 is given). Default 0.0.",
+                active=True,
+            ),
             "# q0 = [...]                          # [rad] initial position, one per joint",
             "# v0 = [...]                          # [rad/s] initial velocity, one per joint. Default 0.",
             *_params_block(r["controller"], dict(r.get("params", {}))),

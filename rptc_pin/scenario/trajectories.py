@@ -138,9 +138,11 @@ class Sinusoid(Trajectory):
         room = np.minimum(home - lo, hi - home)
         amp = np.minimum(np.broadcast_to(np.asarray(amplitude, dtype=float), (n,)), room)
         freq = np.broadcast_to(np.asarray(frequency, dtype=float), (n,)).copy()
-        ph = (np.pi / 4.0 + np.arange(n) * np.pi / 3.0) if phase is None else np.broadcast_to(
-            np.asarray(phase, dtype=float), (n,)
-        ).copy()
+        ph = (
+            (np.pi / 4.0 + np.arange(n) * np.pi / 3.0)
+            if phase is None
+            else np.broadcast_to(np.asarray(phase, dtype=float), (n,)).copy()
+        )
         return cls(home=home, amplitude=amp, frequency=freq, phase=ph)
 
 
@@ -245,9 +247,7 @@ def joint_offsets(lower: np.ndarray, upper: np.ndarray, offset: float) -> np.nda
     return np.sign(offset) * np.minimum(abs(float(offset)), OFFSET_SHARE * width)
 
 
-def make_trajectory(
-    spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray, *, joint_names=None
-) -> Trajectory:
+def make_trajectory(spec: dict[str, Any], lower: np.ndarray, upper: np.ndarray, *, joint_names=None) -> Trajectory:
     """Build a trajectory from a config table (``kind`` plus that kind's keys).
 
     Kinds: ``paper_exp`` (52), ``paper_sine`` (58), ``sinusoid`` (keys home, amplitude,

@@ -128,10 +128,9 @@ class SimLog:
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {name: np.array(z[name]) for name in _ARRAYS}
-                extras = {k[len("extra__"):]: np.array(z[k]) for k in z.files if k.startswith("extra__")}
+                extras = {k[len("extra__") :]: np.array(z[k]) for k in z.files if k.startswith("extra__")}
                 meta = json.loads(str(z["meta_json"]))
         except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             msg = " ".join(str(exc).split()) or type(exc).__name__
             raise ResultError(f"log '{path}' is not an rptc-pin log (truncated or corrupt?): {msg}") from None
         return cls(**arrays, meta=meta, extras=extras)
-

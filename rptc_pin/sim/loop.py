@@ -197,7 +197,6 @@ def _state_failure(fail_t: float, amax: float, limit: float) -> str:
     return f"state became non-finite at t = {fail_t:.4g} s"
 
 
-
 @njit(cache=True)
 def _delay(k, m, U, rows, R, L) -> None:
     """The delay line of d = R.shape[0] − 2 samples for the m running rows: the law's torque
@@ -221,5 +220,3 @@ def _delay(k, m, U, rows, R, L) -> None:
             R[w, r, i] = x
         for i in range(n):
             R[0, b, i] = R[old, r, i] if finite else U[b, i]
-
-

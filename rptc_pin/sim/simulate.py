@@ -200,9 +200,7 @@ def _initial_states(q0, v0, n: int) -> tuple[np.ndarray, np.ndarray, bool]:
         Q = Q.reshape(1, -1)
         V = np.zeros((1, n)) if v0 is None else np.array(v0, dtype=float).reshape(1, -1)
         if Q.shape != (1, n) or V.shape != (1, n):
-            raise SimulationError(
-                f"initial state needs {n} positions and {n} velocities, got {Q.size} and {V.size}"
-            )
+            raise SimulationError(f"initial state needs {n} positions and {n} velocities, got {Q.size} and {V.size}")
         return Q, V, True
     if Q.ndim != 2 or Q.shape[1] != n or Q.shape[0] < 1:
         raise SimulationError(f"q0 must be ({n},) or (B, {n}) with B ≥ 1, got shape {Q.shape}")
@@ -256,9 +254,7 @@ def _read_only(x: np.ndarray) -> np.ndarray:
     return view
 
 
-def _python_law(
-    ctrls: list[Controller], ref: SampledReference, state: StateViews, log_internals: bool
-) -> CompiledLaw:
+def _python_law(ctrls: list[Controller], ref: SampledReference, state: StateViews, log_internals: bool) -> CompiledLaw:
     """The law of B plain controllers, one per log row, called through ``compute_torque`` with
     copies of each running state (and a fresh :class:`Reference` per call)."""
     Q, V, rows = state.q, state.v, state.rows
@@ -304,15 +300,14 @@ def _as_torque(u: Any, n: int, who: str) -> np.ndarray:
     try:
         u = np.asarray(u, dtype=np.float64)
     except (TypeError, ValueError):
-        raise SimulationError(f"controller {who!r} returned {type(u).__name__} {u!r:.60}, not a torque of numbers") \
-            from None
+        raise SimulationError(
+            f"controller {who!r} returned {type(u).__name__} {u!r:.60}, not a torque of numbers"
+        ) from None
     if u.shape != (n,):
         try:
             u = np.broadcast_to(u, (n,))
         except ValueError:
-            raise SimulationError(
-                f"controller {who!r} returned a torque of shape {u.shape}, expected ({n},)"
-            ) from None
+            raise SimulationError(f"controller {who!r} returned a torque of shape {u.shape}, expected ({n},)") from None
     return u
 
 

@@ -120,9 +120,7 @@ _ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?(\[[0-9a-fA-F:]+\]|[
 def _check_address(address: str) -> None:
     m = _ADDRESS.match(address)
     if m is None or (m.group(3) is not None and not 0 < int(m.group(3)) < 65536):
-        raise SimulationError(
-            f"--scheduler {address!r} is not a Dask scheduler address (e.g. tcp://host:8786)"
-        )
+        raise SimulationError(f"--scheduler {address!r} is not a Dask scheduler address (e.g. tcp://host:8786)")
 
 
 def dask_executor(address: str, *, timeout: float = 10.0, quiet: bool = False):

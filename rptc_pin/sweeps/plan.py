@@ -81,9 +81,7 @@ def sample_state(
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     q0 = rng.uniform(lower, upper)  # (n,) [rad]
-    v0 = (
-        np.asarray(velocity_box, dtype=float) * rng.uniform(-1.0, 1.0, lower.shape) + 0.0
-    )  # (n,); +0.0: no −0.0
+    v0 = np.asarray(velocity_box, dtype=float) * rng.uniform(-1.0, 1.0, lower.shape) + 0.0  # (n,); +0.0: no −0.0
     return q0, v0
 
 
@@ -183,8 +181,14 @@ def built_digest(robot: Any, run: RunSpec) -> str:
 
 
 def fingerprint(
-    cfg: Config, run: RunSpec, spec: RobotSpec, seed: int, velocity_box: Any, q_box: Any = None,
-    random_plants: bool = False, built: str | None = None,
+    cfg: Config,
+    run: RunSpec,
+    spec: RobotSpec,
+    seed: int,
+    velocity_box: Any,
+    q_box: Any = None,
+    random_plants: bool = False,
+    built: str | None = None,
 ) -> str:
     """The identity of a sweep's samples: config digest, run, robot and seed (and the boxes the
     initial states are drawn in, which move every q0 and v0), and ``built``
@@ -230,8 +234,18 @@ def make_tasks(
     for i in indices:
         q0, v0 = sample_state(seed, i, lower, upper, velocity_box)
         tasks.append(
-            SweepTask(cfg, spec, run.label, int(i), tuple(q0.tolist()), tuple(v0.tolist()), key, scenario,
-                      seed if random_plants else None, memo)
+            SweepTask(
+                cfg,
+                spec,
+                run.label,
+                int(i),
+                tuple(q0.tolist()),
+                tuple(v0.tolist()),
+                key,
+                scenario,
+                seed if random_plants else None,
+                memo,
+            )
         )
     return tasks
 

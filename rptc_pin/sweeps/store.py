@@ -43,8 +43,18 @@ HIST_FILE = "sweep_settling_hist.png"
 SCATTER_FILE = "sweep_settling_vs_error.png"
 
 #: Header keys that must match for a sweep to be resumed, in the order they are reported.
-_SAME = ("format", "run", "robot", "seed", "duration", "velocity_box", "q_box", "random_plants", "config_digest",
-         "fingerprint")
+_SAME = (
+    "format",
+    "run",
+    "robot",
+    "seed",
+    "duration",
+    "velocity_box",
+    "q_box",
+    "random_plants",
+    "config_digest",
+    "fingerprint",
+)
 
 
 def check_header(out_dir: Path, header: dict[str, Any]) -> None:

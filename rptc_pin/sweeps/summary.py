@@ -163,14 +163,10 @@ def summarize(records: Sequence[dict[str, Any]], *, tc: float | None) -> dict[st
         "fraction": len(div) / n if n else None,
         "indices": [r["index"] for r in div],
         "reasons": reasons,
-        "max_initial_error_norm_not_diverged": float(
-            np.max(e_norm[[not r["diverged"] for r in recs]])
-        )
+        "max_initial_error_norm_not_diverged": float(np.max(e_norm[[not r["diverged"] for r in recs]]))
         if n > len(div)
         else None,
-        "min_initial_error_norm_diverged": min(r["initial_error_norm"] for r in div)
-        if div
-        else None,
+        "min_initial_error_norm_diverged": min(r["initial_error_norm"] for r in div) if div else None,
     }
     out["failed"] = _failed_summary(recs)
     out["initial_error_norm_range"] = [float(e_norm.min()), float(e_norm.max())] if n else None
@@ -275,8 +271,7 @@ def _verdict(s: dict[str, Any]) -> dict[str, Any]:
         chi_txt = (
             ""
             if chi_frac is None or not cs["settled"]
-            else f"; max|χ_i| below {float(k):g} by Tc in {round(chi_frac * n)}/{n} "
-            f"(max {cs['max']:.3f} s)"
+            else f"; max|χ_i| below {float(k):g} by Tc in {round(chi_frac * n)}/{n} (max {cs['max']:.3f} s)"
         )
         v[k] = {
             "bound_holds": bool(below),
@@ -311,10 +306,7 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
         + (f", Tc = {tc:g} s" if tc is not None else "")
         + (f", plant {s['plant']['engine']}" if isinstance(s.get("plant"), dict) else "")
     )
-    hdr = (
-        f"{'':<6}{'threshold':>10}{'by Tc':>8}{'settled':>9}{'min':>8}{'median':>8}{'p95':>8}"
-        f"{'max':>8}{'ρ(‖e0‖)':>9}"
-    )
+    hdr = f"{'':<6}{'threshold':>10}{'by Tc':>8}{'settled':>9}{'min':>8}{'median':>8}{'p95':>8}{'max':>8}{'ρ(‖e0‖)':>9}"
     lines.append(hdr)
     lines.append("-" * len(hdr))
     g = lambda x: "n/a" if x is None else f"{x:.3f}"  # noqa: E731
@@ -341,8 +333,7 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
     if d["count"]:
         lines.append(
             f"diverged: {d['count']} sample(s) {d['indices'][:10]}"
-            f"{' …' if d['count'] > 10 else ''}: "
-            + "; ".join(f"{n}× {r}" for r, n in d["reasons"].items())
+            f"{' …' if d['count'] > 10 else ''}: " + "; ".join(f"{n}× {r}" for r, n in d["reasons"].items())
         )
     f = result.get("failed") or {}
     if f.get("lost"):
@@ -357,7 +348,8 @@ def verdict_lines(result: dict[str, Any]) -> list[str]:
     rate = t["traj_steps_per_s"]
     lines.append(
         f"{t['samples_run']} run now, {t['samples_resumed']} resumed; {t['executor']}, "
-        f"{t['wall_s']:.1f} s" + ("" if rate is None else f", {rate:.0f} trajectory steps/s")
+        f"{t['wall_s']:.1f} s"
+        + ("" if rate is None else f", {rate:.0f} trajectory steps/s")
         + ("" if t.get("total_s") is None else f" ({t['total_s']:.1f} s with the start-up)")
     )
     lines.append(

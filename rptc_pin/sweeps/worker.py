@@ -101,7 +101,13 @@ def run_sample(task: SweepTask, fingerprint: str | None = None) -> dict[str, Any
 
         draw = draw_plant(sc.robot, cfg.model, cfg.plant, (task.plant_seed, task.index))
     log = run_one(
-        cfg, run, sc, label=_label(run, task), q0=np.array(task.q0), v0=np.array(task.v0), duration=cfg.duration,
+        cfg,
+        run,
+        sc,
+        label=_label(run, task),
+        q0=np.array(task.q0),
+        v0=np.array(task.v0),
+        duration=cfg.duration,
         draw=draw,
     )
     rec = _records([task], sc, [log], fingerprint)[0]
