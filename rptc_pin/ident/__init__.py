@@ -9,3 +9,7 @@ identify; ``commands`` is the CLI. This file imports nothing, so the CLI's parse
 
 #: The ROS 2 topic of ``sensor_msgs/msg/JointState`` read from a bag unless ``--topic`` says otherwise.
 DEFAULT_TOPIC = "/joint_states"
+
+#: [Hz] the zero-phase low-pass cut-off of positions and efforts unless ``--cutoff`` says otherwise
+#: (:mod:`.filtering`).
+DEFAULT_CUTOFF = 10.0

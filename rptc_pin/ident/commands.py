@@ -10,7 +10,7 @@ __all__ = ["add_parsers", "run_excite", "run_identify", "run_predict"]
 
 def add_parsers(sub) -> None:
     """Add the three sub-parsers to the CLI's subparsers."""
-    from . import DEFAULT_TOPIC  # the parser is built for every command: nothing heavy here
+    from . import DEFAULT_CUTOFF, DEFAULT_TOPIC  # the parser is built for every command: nothing heavy here
 
     sp = sub.add_parser(
         "excite",
@@ -57,7 +57,7 @@ def add_parsers(sub) -> None:
         type=float,
         default=None,
         metavar="HZ",
-        help="low-pass cut-off [Hz] (default rptc_pin.ident.filtering.DEFAULT_CUTOFF)",
+        help=f"low-pass cut-off [Hz] (default {DEFAULT_CUTOFF:g})",
     )
     sp.add_argument("--models", type=int, default=20, metavar="N", help="models of the uncertainty set (default 20)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the uncertainty set (default 0)")

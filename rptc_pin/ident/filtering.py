@@ -36,12 +36,12 @@ import numpy as np
 import scipy.signal
 
 from ..errors import DataError
+from . import DEFAULT_CUTOFF
 from .logs import JointLog
 
 __all__ = ["DEFAULT_CUTOFF", "GAP_FACTOR", "ORDER", "States", "states_of"]
 
 ORDER = 4  #: Butterworth order of one pass (forward-backward: 2·ORDER)
-DEFAULT_CUTOFF = 10.0  #: [Hz] low-pass cut-off
 GAP_FACTOR = 5.0  #: a step longer than this many median steps cuts the log
 MIN_SEGMENT = 4.0  #: fewest 1/f_c of samples a segment must keep
 EDGE = 3.0  #: periods 1/f_c trimmed at each end of a segment, where the filter's start-up transient is
