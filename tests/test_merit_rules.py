@@ -152,3 +152,12 @@ def test_the_run_table_never_runs_columns_together_and_elides_long_names_with_a_
     assert "…[1]" in row and "…[2]" in row and long_label not in row
     assert f"[1] {long_label}" in lines and "[2] my_package.controllers:AVeryLongControllerClassName" in lines
     assert "short  " in lines[3]
+
+
+def test_the_saturation_cell_never_reads_zero_when_samples_were_at_the_limit():
+    from rptc_pin.analysis.run_table import saturation_cell
+
+    by = {"plant_clip": 0.0, "law_scaling": 1e-4}
+    assert saturation_cell({"saturation_fraction": 1e-4, "saturation_by": by}) == "<0.1% law"
+    assert saturation_cell({"saturation_fraction": 0.0, "saturation_by": {}}) == "0.0%"
+    assert saturation_cell({"saturation_fraction": 0.5, "saturation_by": {"plant_clip": 0.5}}) == "50.0% clip"

@@ -51,7 +51,8 @@ def saturation_cell(r: dict[str, Any]) -> str:
         return "n/a"
     by = r.get("saturation_by") or {}
     who = [name for key, name in (("plant_clip", "clip"), ("law_scaling", "law")) if (by.get(key) or 0) > 0]
-    return f"{100 * frac:.1f}%" + (f" {'+'.join(who)}" if who else "")
+    share = "<0.1%" if 0 < frac < 5e-4 else f"{100 * frac:.1f}%"  # a few samples at the limit are not "0.0%"
+    return share + (f" {'+'.join(who)}" if who else "")
 
 
 def _chatter(r: dict[str, Any]) -> str:
